@@ -1,0 +1,31 @@
+# Two commands run everything on a fresh machine:  `make demo`  and  `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+# Warp's compiled kernels are cached here, so only the first run compiles them.
+export WARP_CACHE_PATH ?= $(CURDIR)/.cache/warp
+# torch 2.13.0: the CPU build lies on the project's machines; elsewhere pip fetches it from PyPI.
+TORCH ?= torch==2.13.0
+
+.PHONY: setup demo test bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q "$(TORCH)"
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	touch $@
+
+demo: setup
+	$(BIN)/warpsplat demo --out runs/demo
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+bench: setup
+	$(BIN)/python benchmarks/bench_rasterizer.py
+
+clean:
+	rm -rf $(VENV) .cache .pytest_cache build *.egg-info
