@@ -3,3 +3,4 @@
 __version__ = "0.1.0"
 
 from .camera import Camera  # noqa: E402,F401
+from .render import RenderOutput, rasterize_features, render  # noqa: E402,F401

@@ -9,6 +9,12 @@ import threading
 import torch
 import warp as wp
 
+# quiet unless asked: set before anything can initialise Warp implicitly
+if not os.environ.get("WARPSPLAT_VERBOSE"):
+    if hasattr(wp, "LOG_WARNING"):  # warp >= 1.19
+        wp.config.log_level = wp.LOG_WARNING
+    else:
+        wp.config.quiet = True
 _init_lock = threading.Lock()
 _initialised = False
 
@@ -24,7 +30,6 @@ def init() -> None:
         cache = os.environ.get("WARP_CACHE_PATH")
         if cache:
             wp.config.kernel_cache_dir = cache
-        wp.config.quiet = True
         wp.init()
         _initialised = True
 

@@ -1,0 +1,96 @@
+"""Hand-written backward of the blending, one thread per pixel, front to back.
+
+With weights w_i = alpha_i T_i, an output channel is C = sum_i w_i f_i + T_final bg, and
+
+    dC/dalpha_i = T_i f_i - (C - sum_{j<=i} w_j f_j) / (1 - alpha_i),
+
+so with v the output gradients, the gradient of alpha_i needs only two scalars per pixel: the
+projection Q = v . (features, depth, alpha) of the forward outputs and the running sum
+P_i = sum_{j<=i} w_j (v . f_j). No per-channel state, any channel count, and T is recomputed by the
+same products as the forward (no divisions). The pixel walks exactly the entries the forward walked
+(``n_walked``), with the same skip rules, so the stop at TRANSMITTANCE_MIN is reproduced.
+"""
+
+import warp as wp
+
+from .constants import ALPHA_MAX, ALPHA_MIN
+from .rasterize_common import pixel_tile, splat_alpha, splat_power
+
+_ALPHA_MIN = wp.constant(ALPHA_MIN)
+_ALPHA_MAX = wp.constant(ALPHA_MAX)
+
+
+@wp.kernel
+def rasterize_bwd(
+    tile_ranges: wp.array2d(dtype=int),
+    gaussian_ids: wp.array(dtype=int),
+    means2d: wp.array(dtype=wp.vec2),
+    conics: wp.array(dtype=wp.vec3),
+    opacities: wp.array(dtype=float),
+    features: wp.array2d(dtype=float),  # [N, C]
+    depths: wp.array(dtype=float),
+    width: int,
+    tiles_x: int,
+    out_features: wp.array2d(dtype=float),  # [H*W, C] forward outputs
+    out_depth: wp.array(dtype=float),
+    out_alpha: wp.array(dtype=float),
+    n_walked: wp.array(dtype=int),
+    v_out_features: wp.array2d(dtype=float),  # [H*W, C] output gradients
+    v_out_depth: wp.array(dtype=float),
+    v_out_alpha: wp.array(dtype=float),
+    # outputs (zero-initialised, accumulated atomically)
+    v_means2d: wp.array(dtype=wp.vec2),
+    v_conics: wp.array(dtype=wp.vec3),
+    v_opacities: wp.array(dtype=float),
+    v_features: wp.array2d(dtype=float),
+    v_depths: wp.array(dtype=float),
+):
+    py, px = wp.tid()
+    pix = py * width + px
+    n = n_walked[pix]
+    if n == 0:
+        return
+    tile = pixel_tile(px, py, tiles_x)
+    start = tile_ranges[tile, 0]
+    fx = float(px) + 0.5
+    fy = float(py) + 0.5
+    C = features.shape[1]
+
+    vd = v_out_depth[pix]
+    va = v_out_alpha[pix]
+    Q = vd * out_depth[pix] + va * out_alpha[pix]
+    for c in range(C):
+        Q += v_out_features[pix, c] * out_features[pix, c]
+
+    T = float(1.0)
+    P = float(0.0)
+    for k in range(start, start + n):
+        g = gaussian_ids[k]
+        m = means2d[g]
+        dx = fx - m[0]
+        dy = fy - m[1]
+        cn = conics[g]
+        power = splat_power(cn, dx, dy)
+        if power < 0.0:
+            continue
+        o = opacities[g]
+        G = wp.exp(-power)
+        alpha = splat_alpha(o, power)
+        if alpha < _ALPHA_MIN:
+            continue
+        w = alpha * T
+        vf = vd * depths[g] + va
+        for c in range(C):
+            vc = v_out_features[pix, c]
+            vf += vc * features[g, c]
+            wp.atomic_add(v_features, g, c, w * vc)
+        wp.atomic_add(v_depths, g, w * vd)
+        P += w * vf
+        v_alpha = T * vf - (Q - P) / (1.0 - alpha)
+        T = T * (1.0 - alpha)
+        if o * G < _ALPHA_MAX:  # alpha was not clamped: it depends on o and power
+            wp.atomic_add(v_opacities, g, v_alpha * G)
+            v_power = -v_alpha * alpha
+            # power = 0.5 (a dx^2 + c dy^2) + b dx dy with d = pixel - mean
+            wp.atomic_add(v_means2d, g, wp.vec2(-(cn[0] * dx + cn[1] * dy) * v_power, -(cn[2] * dy + cn[1] * dx) * v_power))
+            wp.atomic_add(v_conics, g, wp.vec3(0.5 * dx * dx * v_power, dx * dy * v_power, 0.5 * dy * dy * v_power))

@@ -1,0 +1,78 @@
+"""``RasterizeGaussians``: the per-pixel blending kernels as a torch autograd op."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+
+from .._warp import device_of, on_torch_stream, to_wp
+from ..kernels import rasterize_backward as krb
+from ..kernels import rasterize_forward as krf
+from .binning import tile_grid
+
+
+class RasterizeGaussians(torch.autograd.Function):
+    """Blend depth-sorted 2D Gaussians into an image.
+
+    Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N],
+    background [C] (differentiable), then the binning (tile_ranges [T, 2], gaussian_ids [M]) and the
+    image size. Outputs: features [H, W, C], expected depth [H, W], alpha [H, W].
+    """
+
+    @staticmethod
+    def forward(ctx, means2d, conics, opacities, features, depths, background, tile_ranges, gaussian_ids,
+                width, height):
+        dev = means2d.device
+        C = features.shape[1]
+        tiles_x, _ = tile_grid(width, height)
+        P = width * height
+        out_features = torch.zeros(P, C, device=dev)
+        out_depth = torch.zeros(P, device=dev)
+        out_alpha = torch.zeros(P, device=dev)
+        final_T = torch.zeros(P, device=dev)
+        n_walked = torch.zeros(P, dtype=torch.int32, device=dev)
+        with on_torch_stream(dev):
+            wp.launch(
+                krf.rasterize_fwd,
+                dim=(height, width),
+                inputs=[to_wp(tile_ranges), to_wp(gaussian_ids), to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3),
+                        to_wp(opacities), to_wp(features), to_wp(depths), to_wp(background), width, tiles_x],
+                outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
+                device=device_of(means2d),
+            )
+        ctx.save_for_backward(means2d, conics, opacities, features, depths, tile_ranges, gaussian_ids,
+                              out_features, out_depth, out_alpha, final_T, n_walked)
+        ctx.size = (width, height)
+        return out_features.view(height, width, C), out_depth.view(height, width), out_alpha.view(height, width)
+
+    @staticmethod
+    def backward(ctx, v_features_out, v_depth_out, v_alpha_out):
+        (means2d, conics, opacities, features, depths, tile_ranges, gaussian_ids,
+         out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
+        width, height = ctx.size
+        tiles_x, _ = tile_grid(width, height)
+        P, C = out_features.shape
+        v_features_out = v_features_out.reshape(P, C).contiguous()
+        v_depth_out = v_depth_out.reshape(P).contiguous()
+        v_alpha_out = v_alpha_out.reshape(P).contiguous()
+        v_means2d = torch.zeros_like(means2d)
+        v_conics = torch.zeros_like(conics)
+        v_opacities = torch.zeros_like(opacities)
+        v_features = torch.zeros_like(features)
+        v_depths = torch.zeros_like(depths)
+        with on_torch_stream(means2d.device):
+            wp.launch(
+                krb.rasterize_bwd,
+                dim=(height, width),
+                inputs=[to_wp(tile_ranges), to_wp(gaussian_ids), to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3),
+                        to_wp(opacities), to_wp(features), to_wp(depths), width, tiles_x,
+                        to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
+                        to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
+                outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
+                         to_wp(v_features), to_wp(v_depths)],
+                device=device_of(means2d),
+            )
+        v_background = None
+        if ctx.needs_input_grad[5]:
+            v_background = final_T @ v_features_out  # [C]: d out / d bg = T_final per pixel
+        return v_means2d, v_conics, v_opacities, v_features, v_depths, v_background, None, None, None, None
