@@ -1,0 +1,177 @@
+"""Edge cases of the rasterizer: culling, borders, huge and crowded Gaussians, N = 0, bad inputs."""
+
+import math
+
+import pytest
+import torch
+
+import warpsplat as ws
+from warpsplat.camera import intrinsics
+from warpsplat.constants import TILE_SIZE, TRANSMITTANCE_MIN
+from warpsplat.ops.binning import bin_gaussians, tile_grid
+from warpsplat.reference import render_reference
+from scenes import ARG_ORDER, random_scene
+
+
+def _on(scene, device, dtype=torch.float32):
+    return {k: (v.to(device=device, dtype=dtype) if isinstance(v, torch.Tensor) else v) for k, v in scene.items()}
+
+
+def _both(scene, device):
+    a = _on(scene, device)
+    r = ws.rasterize_features(*[a[k] for k in ARG_ORDER], background=a["background"])
+    b = _on(scene, "cpu", torch.float64)
+    ref = render_reference(*[b[k] for k in ARG_ORDER], background=b["background"])
+    return r, ref
+
+
+def _close(r, ref, rel=1e-5):
+    for got, want in zip((r.features, r.depth, r.alpha), ref):
+        scale = max(want.abs().max().item(), 1e-3)
+        assert (got.double().cpu() - want).abs().max().item() <= rel * scale
+
+
+def _concat(a, b):
+    return {k: (torch.cat([a[k], b[k]]) if isinstance(a[k], torch.Tensor) and a[k].dim() and
+                a[k].shape[0] == len(a["means"]) and k != "viewmat" else a[k]) for k in a}
+
+
+def test_gaussians_behind_the_camera_are_culled_and_change_nothing(device):
+    front = random_scene(0, n=60, width=32, height=24)
+    behind = random_scene(1, n=40, width=32, height=24)
+    V = front["viewmat"]
+    cam = behind["means"] @ V[:3, :3].T + V[:3, 3]
+    cam[:, 2] = -cam[:, 2].abs() - 0.001  # all behind the camera (or right at it)
+    cam[:5, 2] = 0.005  # in front, but closer than the near plane
+    behind["means"] = (cam - V[:3, 3]) @ V[:3, :3]
+    both = _concat(front, behind)
+    a = _on(both, device)
+    for k in ("means", "quats", "log_scales", "opacity_logits"):
+        a[k].requires_grad_(True)
+    r = ws.rasterize_features(*[a[k] for k in ARG_ORDER], background=a["background"])
+    assert (r.radii[60:] == 0).all()
+    f = _on(front, device)
+    r_front = ws.rasterize_features(*[f[k] for k in ARG_ORDER], background=f["background"])
+    # same lists, same blending (up to the last ulp of torch's vectorised sigmoid)
+    assert r.num_intersections == r_front.num_intersections
+    assert torch.allclose(r.features, r_front.features, atol=1e-6, rtol=0)
+    assert torch.allclose(r.alpha, r_front.alpha, atol=1e-6, rtol=0)
+    (r.features.sum() + r.depth.sum()).backward()
+    for k in ("means", "quats", "log_scales", "opacity_logits"):
+        assert (a[k].grad[60:] == 0).all(), k
+        assert a[k].grad[:60].abs().sum() > 0, k
+
+
+def test_gaussians_on_image_borders_and_corners(device):
+    W, H = 37, 29
+    s = random_scene(2, n=8, width=W, height=H)
+    K = s["K"]
+    # centres exactly on the borders, the corners and just outside
+    uv = torch.tensor([[0, 0], [W, 0], [0, H], [W, H], [W / 2, 0], [W / 2, H], [-2, H / 2], [W + 2, H / 2]],
+                      dtype=torch.float32)
+    z = torch.full((8,), 3.0)
+    cam = torch.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z], -1)
+    s["means"] = (cam - s["viewmat"][:3, 3]) @ s["viewmat"][:3, :3]
+    s["opacity_logits"] = torch.full((8,), 3.0)
+    r, ref = _both(s, device)
+    assert r.alpha.max() > 0.3
+    assert (r.radii > 0).all(), "Gaussians straddling the border must be kept"
+    _close(r, ref)
+
+
+def test_one_huge_gaussian_covers_every_tile(device):
+    W, H = 50, 37
+    s = random_scene(3, n=1, width=W, height=H)
+    s["means"] = torch.tensor([[0.0, 0.0, 3.0]]) @ torch.eye(3)
+    s["viewmat"] = torch.eye(4)
+    s["log_scales"] = torch.full((1, 3), math.log(5.0))
+    s["opacity_logits"] = torch.tensor([4.0])
+    r, ref = _both(s, device)
+    tx, ty = tile_grid(W, H)
+    assert r.num_intersections == tx * ty
+    assert r.alpha.min() > 0.9
+    _close(r, ref)
+
+
+def test_hundreds_of_gaussians_in_one_tile_stop_at_min_transmittance(device):
+    W, H = 32, 32
+    s = random_scene(4, n=400, width=W, height=H)
+    K, V = s["K"], torch.eye(4)
+    g = torch.Generator().manual_seed(0)
+    uv = 2 + torch.rand(400, 2, generator=g) * (TILE_SIZE - 4)  # all inside tile (0, 0)
+    z = 2 + torch.rand(400, generator=g) * 2
+    s["means"] = torch.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z], -1)
+    s["viewmat"] = V
+    s["log_scales"] = torch.full((400, 3), math.log(0.15))
+    s["opacity_logits"] = torch.full((400,), 2.0)
+    r, ref = _both(s, device)
+    tile0 = r.alpha[:TILE_SIZE, :TILE_SIZE]
+    # the early stop was reached: blending ended before T fell below the threshold
+    assert tile0.max() > 1 - 10 * TRANSMITTANCE_MIN and tile0.max() <= 1 - TRANSMITTANCE_MIN + 1e-6
+    _close(r, ref)
+
+
+def test_zero_gaussians_render_the_background(device):
+    bg = torch.tensor([0.2, 0.4, 0.6], device=device, requires_grad=True)
+    e = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
+    K = intrinsics(20, 20, 10, 8).to(device)
+    out = ws.render(e(0, 3), e(0, 4), e(0, 3), e(0), e(0, 3), torch.eye(4, device=device), K, 21, 17,
+                    semantic_logits=e(0, 6), background=bg)
+    assert out.rgb.shape == (17, 21, 3) and out.semantics.shape == (17, 21, 6)
+    assert torch.allclose(out.rgb, bg.detach().expand(17, 21, 3))
+    assert (out.alpha == 0).all() and (out.depth == 0).all() and (out.semantics == 0).all()
+    out.rgb.sum().backward()
+    assert torch.allclose(bg.grad, torch.full((3,), 17.0 * 21.0, device=device))
+
+
+def test_intersection_overflow_fails_loudly():
+    n = 3
+    tiles_touched = torch.full((n,), 2**30, dtype=torch.int32)
+    z = torch.zeros(n, 2, dtype=torch.int32)
+    with pytest.raises(OverflowError, match="overflow"):
+        bin_gaussians(z, z, torch.ones(n), tiles_touched, 64, 64)
+
+
+def _good_inputs():
+    s = random_scene(5, n=4, width=16, height=16)
+    return [s[k] for k in ARG_ORDER]
+
+
+@pytest.mark.parametrize(
+    "index,bad,exc,name",
+    [
+        (0, torch.zeros(4, 2), ValueError, "means"),
+        (1, torch.zeros(3, 4), ValueError, "quats"),
+        (2, torch.zeros(4), ValueError, "log_scales"),
+        (3, torch.zeros(4, 1), ValueError, "opacity_logits"),
+        (4, torch.zeros(5, 3), ValueError, "features"),
+        (5, torch.eye(3), ValueError, "viewmat"),
+        (6, torch.eye(4), ValueError, "K"),
+        (0, torch.zeros(4, 3, dtype=torch.int64), TypeError, "means"),
+        (5, torch.eye(4, dtype=torch.int32), TypeError, "viewmat"),
+        (4, [[0.0, 0.0, 0.0]] * 4, TypeError, "features"),
+        (7, 0, ValueError, "width"),
+        (8, 3.5, ValueError, "height"),
+    ],
+)
+def test_bad_inputs_name_the_argument(index, bad, exc, name):
+    args = _good_inputs()
+    args[index] = bad
+    with pytest.raises(exc, match=name):
+        ws.rasterize_features(*args)
+
+
+@pytest.mark.parametrize("index,name", [(0, "means"), (2, "log_scales"), (5, "viewmat"), (4, "features")])
+def test_non_finite_inputs_name_the_argument(index, name):
+    args = _good_inputs()
+    args[index] = args[index].clone()
+    args[index].view(-1)[1] = float("nan") if index % 2 == 0 else float("inf")
+    with pytest.raises(ValueError, match=name):
+        ws.rasterize_features(*args)
+
+
+def test_mixed_devices_are_rejected():
+    args = _good_inputs()
+    args[1] = args[1].to("meta")  # any second device will do; "meta" exists without a GPU
+    with pytest.raises(ValueError, match="quats"):
+        ws.rasterize_features(*args)
