@@ -31,3 +31,19 @@ CLASS_COLORS = (
 
 # Tolerance of the rigid-transform check on poses (orthonormality and det = +1).
 RIGID_TOLERANCE = 1.0e-4
+
+# --- Evaluation (warpsplat.eval) -----------------------------------------------------------------
+DEPTH_EVAL_MAX_RANGE = 20.0  # m; depth metrics score ground truth up to this range (the seed paper's)
+DEPTH_DELTA_THRESHOLD = 1.25  # "delta < 1.25" accuracy: max(pred / gt, gt / pred) below this
+SURFACE_DISTANCE_THRESHOLD = 0.05  # m; precision / recall / F-score threshold on NN distances
+LAC_CELL_SIZE = 0.15  # m; side of a Lunar Autonomy Challenge map cell
+LAC_HEIGHT_TOLERANCE = 0.05  # m; a LAC cell counts as correct when its height error is under this
+
+# --- Stereo depth (warpsplat.perception.depth) ---------------------------------------------------
+SGBM_MIN_DEPTH = 0.5  # m; nearest depth the SGBM disparity search covers (sets numDisparities)
+SGBM_BLOCK_SIZE = 5  # px; matching block side (odd)
+SGBM_UNIQUENESS_RATIO = 10  # %; best cost must beat the second best by this margin
+SGBM_SPECKLE_WINDOW = 100  # px; disparity blobs smaller than this are removed as speckles
+SGBM_SPECKLE_RANGE = 2  # px; disparity variation allowed within one speckle blob
+SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may differ by this
+SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value

@@ -1,0 +1,209 @@
+"""Surface metrics and the LAC map score against brute-force numpy/scipy, and known shifted-copy cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.interpolate import RegularGridInterpolator
+from scipy.spatial.distance import cdist
+
+from warpsplat.constants import CLASS_NAMES
+from warpsplat.eval.surface_metrics import DemGrid, lac_map_score, nearest_distances, surface_scores
+
+
+def random_dem(rng, rows=9, cols=12, res=0.1, origin=(-0.4, 0.3)):
+    return DemGrid(rng.uniform(-0.2, 0.2, (rows, cols)), origin, res)
+
+
+def reference_heights(dem, xy):
+    """scipy's linear interpolator on the documented convention (rows = y, cols = x)."""
+    rows, cols = dem.heights.shape
+    ys = dem.origin[1] + dem.resolution * np.arange(rows)
+    xs = dem.origin[0] + dem.resolution * np.arange(cols)
+    f = RegularGridInterpolator((ys, xs), dem.heights, method="linear", bounds_error=False, fill_value=np.nan)
+    return f(np.stack([xy[:, 1], xy[:, 0]], axis=1))
+
+
+def plane_cloud(rng, n, z=0.2, size=1.0):
+    """Points on the horizontal plane z = ``z`` over [0, size]^2."""
+    return np.column_stack([rng.uniform(0, size, (n, 2)), np.full(n, z)])
+
+
+def test_bilinear_height_matches_scipy_and_is_nan_outside():
+    rng = np.random.default_rng(0)
+    dem = random_dem(rng)
+    xmin, ymin, xmax, ymax = dem.extent
+    xy = np.column_stack([rng.uniform(xmin - 0.2, xmax + 0.2, 500), rng.uniform(ymin - 0.2, ymax + 0.2, 500)])
+    xy = np.vstack([xy, [[xmin, ymin], [xmax, ymax], [xmax, ymin]]])  # exact corners are inside
+    got = dem.height_at(xy)
+    ref = reference_heights(dem, xy)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    np.testing.assert_allclose(got[~np.isnan(got)], ref[~np.isnan(ref)], rtol=0, atol=1e-12)
+    assert np.isnan(got).sum() > 50 and (~np.isnan(got)).sum() > 200
+    # node [i, j] sits at (x0 + j res, y0 + i res)
+    assert dem.height_at(np.array([[xmin + 3 * dem.resolution, ymin + 2 * dem.resolution]]))[0] == pytest.approx(
+        dem.heights[2, 3]
+    )
+
+
+def test_brute_force_distances_fscore_and_per_class():
+    rng = np.random.default_rng(1)
+    gt = rng.uniform(0, 0.5, (300, 3))
+    cls = rng.integers(0, 3, 300)
+    cls[cls == 1] = 5  # classes 0, 2 and 5 (lander) present
+    rec = gt[rng.choice(300, 150)] + rng.normal(0, 0.03, (150, 3))
+    t = 0.04
+    report = surface_scores(torch.from_numpy(rec), gt, cls, threshold=t)
+    D = cdist(rec, gt)  # [N, M]
+    d_rec, d_gt, nn = D.min(axis=1), D.min(axis=0), D.argmin(axis=1)
+    P, R = np.mean(d_rec < t), np.mean(d_gt < t)
+    o = report.overall
+    assert o.accuracy == pytest.approx(d_rec.mean(), rel=1e-12)
+    assert o.completeness == pytest.approx(d_gt.mean(), rel=1e-12)
+    assert (o.precision, o.recall) == (pytest.approx(P), pytest.approx(R))
+    assert o.fscore == pytest.approx(2 * P * R / (P + R))
+    assert 0.2 < P < 0.95 and 0.2 < R < 0.95  # both sides of the threshold are exercised
+    assert math.isnan(o.height_error) and o.n_height == 0  # no DEM given
+    assert set(report.per_class) == {CLASS_NAMES[0], CLASS_NAMES[2], CLASS_NAMES[5]}
+    for c in (0, 2, 5):
+        s = report.per_class[CLASS_NAMES[c]]
+        on_rec, on_gt = cls[nn] == c, cls == c
+        assert s.accuracy == pytest.approx(d_rec[on_rec].mean(), rel=1e-12)
+        assert s.completeness == pytest.approx(d_gt[on_gt].mean(), rel=1e-12)
+        assert s.precision == pytest.approx(np.mean(d_rec[on_rec] < t))
+        assert s.recall == pytest.approx(np.mean(d_gt[on_gt] < t))
+        assert (s.n_rec, s.n_gt) == (on_rec.sum(), on_gt.sum())
+
+
+def test_height_error_against_brute_force():
+    rng = np.random.default_rng(2)
+    dem = random_dem(rng)
+    xmin, ymin, xmax, ymax = dem.extent
+    rec = np.column_stack([rng.uniform(xmin - 0.1, xmax, 200), rng.uniform(ymin, ymax + 0.1, 200), rng.normal(0, 0.1, 200)])
+    gt = rng.uniform(-0.2, 0.2, (50, 3))
+    o = surface_scores(rec, gt, dem=dem).overall
+    ref = np.abs(rec[:, 2] - reference_heights(dem, rec))
+    assert o.n_height == np.isfinite(ref).sum() < 200
+    assert o.height_error == pytest.approx(np.nanmean(ref), rel=1e-12)
+
+
+def test_identical_clouds_score_perfectly():
+    rng = np.random.default_rng(3)
+    gt = plane_cloud(rng, 400)
+    dem = DemGrid(np.full((5, 5), 0.2), (0.0, 0.0), 0.25)
+    o = surface_scores(gt.copy(), gt, dem=dem).overall
+    assert (o.accuracy, o.completeness, o.height_error) == (0.0, 0.0, pytest.approx(0.0, abs=1e-15))
+    assert (o.precision, o.recall, o.fscore) == (1.0, 1.0, 1.0)
+
+
+def test_copy_shifted_3cm_up():
+    rng = np.random.default_rng(4)
+    gt = plane_cloud(rng, 400)
+    dem = DemGrid(np.full((5, 5), 0.2), (0.0, 0.0), 0.25)
+    rec = gt + [0.0, 0.0, 0.03]
+    at5 = surface_scores(rec, gt, dem=dem, threshold=0.05).overall
+    assert at5.accuracy == pytest.approx(0.03) and at5.completeness == pytest.approx(0.03)
+    assert at5.height_error == pytest.approx(0.03)
+    assert at5.precision == 1.0 and at5.recall == 1.0 and at5.fscore == 1.0
+    at2 = surface_scores(rec, gt, dem=dem, threshold=0.02).overall
+    assert at2.precision == 0.0 and at2.recall == 0.0 and at2.fscore == 0.0
+
+
+def test_height_error_on_a_tilted_plane_is_exact():
+    # bilinear interpolation reproduces a plane, so a 3 cm lift gives exactly 3 cm everywhere
+    a, b, c = 0.3, -0.2, 0.1
+    ys, xs = np.mgrid[0:6, 0:8] * 0.2
+    dem = DemGrid(a * xs + b * ys + c, (0.0, 0.0), 0.2)
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 1.0, (300, 2))
+    rec = np.column_stack([xy, a * xy[:, 0] + b * xy[:, 1] + c + 0.03])
+    o = surface_scores(rec, rec - [0, 0, 0.03], dem=dem).overall
+    assert o.height_error == pytest.approx(0.03, abs=1e-12) and o.n_height == 300
+
+
+def test_per_class_follows_nearest_ground_truth_class():
+    rng = np.random.default_rng(6)
+    regolith = plane_cloud(rng, 100, z=0.0)
+    rock = plane_cloud(rng, 100, z=0.0) + [5.0, 0.0, 0.0]  # far away, never reconstructed
+    gt = np.vstack([regolith, rock])
+    cls = np.r_[np.zeros(100, int), np.ones(100, int)]
+    report = surface_scores(regolith + [0, 0, 0.01], gt, cls)
+    reg, rck = report.per_class["regolith"], report.per_class["rock"]
+    assert reg.precision == 1.0 and reg.recall == 1.0 and reg.n_rec == 100
+    assert rck.n_rec == 0 and math.isnan(rck.precision) and math.isnan(rck.accuracy) and math.isnan(rck.fscore)
+    assert rck.recall == 0.0 and rck.completeness > 4.0
+    assert report.overall.recall == pytest.approx(0.5)
+
+
+def test_nearest_distances_handles_empty_sets():
+    d, i = nearest_distances(np.ones((3, 3)), np.zeros((0, 3)))
+    assert np.isinf(d).all()
+    o = surface_scores(np.zeros((0, 3)), np.ones((4, 3))).overall
+    assert o.recall == 0.0 and np.isinf(o.completeness) and math.isnan(o.precision)
+
+
+def brute_force_lac(rec, dem, cell, tol):
+    xmin, ymin, xmax, ymax = dem.extent
+    ncx, ncy = int(round((xmax - xmin) / cell)), int(round((ymax - ymin) / cell))
+    n_cells = n_correct = 0
+    for i in range(ncy):
+        for j in range(ncx):
+            x0, y0 = xmin + j * cell, ymin + i * cell
+            h_gt = reference_heights(dem, np.array([[x0 + cell / 2, y0 + cell / 2]]))[0]
+            if np.isnan(h_gt):
+                continue
+            n_cells += 1
+            inside = (rec[:, 0] >= x0) & (rec[:, 0] < x0 + cell) & (rec[:, 1] >= y0) & (rec[:, 1] < y0 + cell)
+            if inside.any() and abs(rec[inside, 2].mean() - h_gt) < tol:
+                n_correct += 1
+    return n_correct / n_cells, n_cells
+
+
+def test_lac_map_score_matches_brute_force():
+    rng = np.random.default_rng(7)
+    heights = rng.uniform(-0.05, 0.05, (10, 13))
+    heights[:3, :4] = np.nan  # a corner outside the ground-truth area
+    dem = DemGrid(heights, (1.0, -2.0), 0.05)  # 0.60 x 0.45 m: 4 x 3 cells of 15 cm
+    xmin, ymin, xmax, ymax = dem.extent
+    n = 60
+    rec = np.column_stack(
+        [rng.uniform(xmin - 0.1, xmax + 0.1, n), rng.uniform(ymin - 0.1, ymax + 0.1, n), rng.normal(0, 0.1, n)]
+    )
+    got = lac_map_score(rec, dem)
+    score, n_cells = brute_force_lac(rec, dem, 0.15, 0.05)
+    assert got.n_cells == n_cells == 11  # 12 cells, one with a NaN centre height
+    assert got.score == pytest.approx(score)
+    assert 0 < got.score < 1
+
+
+def test_lac_map_score_known_cases():
+    rng = np.random.default_rng(8)
+    dem = DemGrid(np.full((7, 7), 0.2), (0.0, 0.0), 0.15)  # 0.9 m square: 6 x 6 cells
+    dense = plane_cloud(rng, 4000, z=0.2, size=0.9)
+    assert lac_map_score(dense + [0, 0, 0.03], dem).score == 1.0
+    assert lac_map_score(dense + [0, 0, 0.06], dem).score == 0.0
+    west = dense[dense[:, 0] < 0.45]  # the eastern half of the cells has no points: failures
+    half = lac_map_score(west, dem)
+    assert half.score == 0.5 and half.n_observed == 18 and half.n_cells == 36
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="rec"):
+        surface_scores(np.ones((3, 2)), np.ones((3, 3)))
+    with pytest.raises(ValueError, match="gt"):
+        surface_scores(np.ones((3, 3)), np.array([[0.0, np.nan, 1.0]]))
+    with pytest.raises(ValueError, match="gt_classes"):
+        surface_scores(np.ones((3, 3)), np.ones((3, 3)), np.array([0, 1]))
+    with pytest.raises(ValueError, match="gt_classes"):
+        surface_scores(np.ones((3, 3)), np.ones((3, 3)), np.array([0, 1, 9]))
+    with pytest.raises(ValueError, match="heights"):
+        DemGrid(np.ones(4), (0, 0), 0.1)
+    with pytest.raises(ValueError, match="resolution"):
+        DemGrid(np.ones((3, 3)), (0, 0), 0.0)
+    with pytest.raises(ValueError, match="cell_size"):
+        lac_map_score(np.ones((3, 3)), DemGrid(np.ones((3, 3)), (0, 0), 0.01))
+    with pytest.raises(TypeError, match="dem"):
+        lac_map_score(np.ones((3, 3)), np.ones((3, 3)))

@@ -1,0 +1,268 @@
+"""Surface metrics of a reconstructed point cloud against a ground-truth surface and height grid.
+
+Definitions (``R`` the reconstruction, N points; ``G`` the ground-truth samples, M points, each with a
+class; ``d(x, S)`` the Euclidean distance from ``x`` to its nearest neighbour in ``S``; ``t`` the
+threshold, 5 cm by default):
+
+- ``accuracy``     = (1/N) sum_{r in R} d(r, G)                 [m]
+- ``completeness`` = (1/M) sum_{g in G} d(g, R)                 [m]
+- ``precision``    = (1/N) #{r : d(r, G) < t}                   (fraction in [0, 1])
+- ``recall``       = (1/M) #{g : d(g, R) < t}                   (fraction in [0, 1])
+- ``fscore``       = 2 P R / (P + R), 0 when P = R = 0
+- ``height_error`` = mean over r of |z_r - z_gt(x_r, y_r)|, with ``z_gt`` the ground-truth
+  :class:`DemGrid` interpolated bilinearly; points outside the grid (or over a NaN node) are left
+  out of this mean only (``n_height`` counts the points that entered it).
+
+Per ground-truth class: a reconstructed point takes the class of its nearest ground-truth point, so
+accuracy, precision and height error of class c are means over the points of R nearest to a class-c
+sample; completeness and recall of class c are means over the class-c samples of G. A class with no
+points on one side has NaN for the metrics of that side (and a NaN F-score).
+
+Nearest neighbours come from ``scipy.spatial.cKDTree`` queried on all cores: O((N + M) log) and fine
+for tens of millions of points.
+
+The Lunar Autonomy Challenge map score is in :func:`lac_map_score`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from ..constants import CLASS_NAMES, LAC_CELL_SIZE, LAC_HEIGHT_TOLERANCE, SURFACE_DISTANCE_THRESHOLD
+
+
+@dataclass(frozen=True)
+class DemGrid:
+    """A node-registered height grid (digital elevation model) in the world frame (x east, y north, z up).
+
+    ``heights[i, j]`` is the ground height z [m] at the world point ``(x0 + j * resolution,
+    y0 + i * resolution)``: rows run along +y (north), columns along +x (east), and ``origin = (x0, y0)``
+    is the position of node ``[0, 0]``. The grid covers ``[x0, x0 + (cols - 1) * resolution] x
+    [y0, y0 + (rows - 1) * resolution]``; NaN nodes mean "unknown".
+    """
+
+    heights: np.ndarray  # [rows (y), cols (x)] metres
+    origin: tuple[float, float]  # (x0, y0) m, world position of node [0, 0]
+    resolution: float  # m between neighbouring nodes
+
+    def __post_init__(self):
+        h = np.asarray(self.heights.cpu() if isinstance(self.heights, torch.Tensor) else self.heights)
+        if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
+            raise ValueError(f"heights must be a [rows, cols] grid with at least 2x2 nodes, got shape {h.shape}")
+        if not np.issubdtype(h.dtype, np.number):
+            raise TypeError(f"heights must be numeric, got {h.dtype}")
+        if len(self.origin) != 2 or not all(math.isfinite(float(v)) for v in self.origin):
+            raise ValueError(f"origin must be a finite (x0, y0) pair, got {self.origin!r}")
+        if not (math.isfinite(float(self.resolution)) and float(self.resolution) > 0):
+            raise ValueError(f"resolution must be a finite positive number, got {self.resolution!r}")
+        object.__setattr__(self, "heights", h.astype(np.float64))
+        object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
+        object.__setattr__(self, "resolution", float(self.resolution))
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of the grid nodes [m]."""
+        rows, cols = self.heights.shape
+        x0, y0 = self.origin
+        return x0, y0, x0 + (cols - 1) * self.resolution, y0 + (rows - 1) * self.resolution
+
+    def height_at(self, xy) -> np.ndarray:
+        """Bilinear height under world points, NaN outside the grid.  # [N, 2] (or [N, >=2]) -> [N]"""
+        xy = _as_array(xy, "xy", min_cols=2)
+        rows, cols = self.heights.shape
+        fx = (xy[:, 0] - self.origin[0]) / self.resolution  # column coordinate
+        fy = (xy[:, 1] - self.origin[1]) / self.resolution  # row coordinate
+        inside = (fx >= 0) & (fx <= cols - 1) & (fy >= 0) & (fy <= rows - 1)
+        j0 = np.clip(np.floor(np.where(inside, fx, 0)).astype(np.int64), 0, cols - 2)
+        i0 = np.clip(np.floor(np.where(inside, fy, 0)).astype(np.int64), 0, rows - 2)
+        tx, ty = fx - j0, fy - i0
+        h = self.heights
+        z = (
+            h[i0, j0] * (1 - tx) * (1 - ty)
+            + h[i0, j0 + 1] * tx * (1 - ty)
+            + h[i0 + 1, j0] * (1 - tx) * ty
+            + h[i0 + 1, j0 + 1] * tx * ty
+        )
+        return np.where(inside, z, np.nan)
+
+
+@dataclass(frozen=True)
+class SurfaceScores:
+    """Surface metrics of one point set (overall or one class); see the module docstring."""
+
+    accuracy: float  # m
+    completeness: float  # m
+    precision: float  # fraction
+    recall: float  # fraction
+    fscore: float  # fraction
+    height_error: float  # m
+    n_rec: int  # reconstructed points scored
+    n_gt: int  # ground-truth points scored
+    n_height: int  # reconstructed points with a ground-truth height under them
+
+
+@dataclass(frozen=True)
+class SurfaceReport:
+    """Overall and per-class surface metrics at one distance threshold."""
+
+    overall: SurfaceScores
+    per_class: dict[str, SurfaceScores] = field(default_factory=dict)
+    threshold: float = SURFACE_DISTANCE_THRESHOLD
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _as_array(x, name: str, min_cols: int = 3) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    if not isinstance(x, np.ndarray):
+        raise TypeError(f"{name} must be a torch.Tensor or numpy.ndarray, got {type(x).__name__}")
+    if x.ndim != 2 or x.shape[1] < min_cols:
+        raise ValueError(f"{name} must have shape [N, {min_cols}], got {x.shape}")
+    x = x.astype(np.float64, copy=False)
+    if not np.isfinite(x).all():
+        raise ValueError(f"{name} contains non-finite values")
+    return x
+
+
+def nearest_distances(query, points) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from each query point to its nearest neighbour in ``points``, and that neighbour's index.
+
+    ``query [Q, 3], points [P, 3] -> (distances [Q], indices [Q])``; with no points the distances are
+    inf (and the indices P).
+    """
+    q = _as_array(query, "query")
+    p = _as_array(points, "points")
+    if len(q) == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.int64)
+    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)  # fast build for large clouds
+    dist, idx = tree.query(q, k=1, workers=-1)
+    return dist, idx.astype(np.int64)
+
+
+def _mean(x: np.ndarray) -> float:
+    return float(x.mean()) if len(x) else float("nan")
+
+
+def _scores(d_rec: np.ndarray, d_gt: np.ndarray, h_err: np.ndarray, threshold: float) -> SurfaceScores:
+    """Metrics from NN distances rec -> GT [N], GT -> rec [M] and height errors [N] (NaN = none)."""
+    precision = _mean(d_rec < threshold)
+    recall = _mean(d_gt < threshold)
+    if math.isnan(precision) or math.isnan(recall):
+        fscore = float("nan")
+    else:
+        fscore = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    h = h_err[np.isfinite(h_err)]
+    return SurfaceScores(
+        accuracy=_mean(d_rec),
+        completeness=_mean(d_gt),
+        precision=precision,
+        recall=recall,
+        fscore=fscore,
+        height_error=_mean(h),
+        n_rec=len(d_rec),
+        n_gt=len(d_gt),
+        n_height=len(h),
+    )
+
+
+def surface_scores(
+    rec,
+    gt,
+    gt_classes=None,
+    dem: DemGrid | None = None,
+    threshold: float = SURFACE_DISTANCE_THRESHOLD,
+    class_names=CLASS_NAMES,
+) -> SurfaceReport:
+    """Accuracy, completeness, precision/recall/F-score and height error, overall and per GT class.
+
+    ``rec [N, 3]`` reconstructed points (e.g. Gaussian means of the dense map), ``gt [M, 3]`` ground-truth
+    surface samples, ``gt_classes [M]`` their class ids (indices into ``class_names``; optional),
+    ``dem`` the ground-truth height grid (optional: height errors are NaN without it). Per-class
+    entries are given for the classes present in ``gt_classes``.
+    """
+    rec = _as_array(rec, "rec")
+    gt = _as_array(gt, "gt")
+    if len(gt) == 0:
+        raise ValueError("gt must hold at least one point")
+    if not (math.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold must be a finite positive distance, got {threshold}")
+    d_rec, nn = nearest_distances(rec, gt)  # [N]
+    d_gt, _ = nearest_distances(gt, rec)  # [M]
+    h_err = np.abs(rec[:, 2] - dem.height_at(rec)) if dem is not None else np.full(len(rec), np.nan)
+    report = SurfaceReport(overall=_scores(d_rec, d_gt, h_err, threshold), threshold=float(threshold))
+    if gt_classes is None:
+        return report
+    cls = np.asarray(gt_classes.cpu() if isinstance(gt_classes, torch.Tensor) else gt_classes)
+    if cls.shape != (len(gt),) or not np.issubdtype(cls.dtype, np.integer):
+        raise ValueError(f"gt_classes must be integer class ids of shape ({len(gt)},), got {cls.dtype} {cls.shape}")
+    if cls.min() < 0 or cls.max() >= len(class_names):
+        raise ValueError(f"gt_classes holds ids outside [0, {len(class_names)}) (class_names has {len(class_names)})")
+    rec_cls = cls[nn]  # class of each reconstructed point's nearest ground-truth point
+    for c in np.unique(cls):
+        on_rec, on_gt = rec_cls == c, cls == c
+        report.per_class[class_names[c]] = _scores(d_rec[on_rec], d_gt[on_gt], h_err[on_rec], threshold)
+    return report
+
+
+@dataclass(frozen=True)
+class LacMapScore:
+    """The Lunar Autonomy Challenge map score and its cell counts (see :func:`lac_map_score`)."""
+
+    score: float  # n_correct / n_cells
+    n_cells: int  # cells of the ground-truth area
+    n_observed: int  # of those, cells holding reconstructed points
+    n_correct: int  # of those, cells whose height error is under the tolerance
+
+
+def lac_map_score(
+    rec, dem: DemGrid, cell_size: float = LAC_CELL_SIZE, tolerance: float = LAC_HEIGHT_TOLERANCE
+) -> LacMapScore:
+    """Fraction of map cells whose reconstructed height is within ``tolerance`` of the ground truth.
+
+    Cells: a square grid of side ``cell_size`` anchored at the DEM origin; cell ``(i, j)`` covers
+    ``x in [x0 + j c, x0 + (j+1) c)``, ``y in [y0 + i c, y0 + (i+1) c)``, for the whole cells inside the
+    DEM extent. Its ground-truth height is the DEM interpolated at the cell centre; cells where that
+    is NaN are outside the ground-truth area and not counted. Its reconstructed height is the mean z
+    of the reconstructed points ``rec [N, 3]`` that fall in it. A cell is correct when
+    ``|h_rec - h_gt| < tolerance``; a cell without reconstructed points counts as a failure.
+    Reconstructed points outside the cells are ignored.
+    """
+    rec = _as_array(rec, "rec")
+    if not isinstance(dem, DemGrid):
+        raise TypeError(f"dem must be a DemGrid, got {type(dem).__name__}")
+    if not (math.isfinite(cell_size) and cell_size > 0):
+        raise ValueError(f"cell_size must be a finite positive length, got {cell_size}")
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a finite positive height, got {tolerance}")
+    xmin, ymin, xmax, ymax = dem.extent
+    ncx = math.floor((xmax - xmin) / cell_size + 1e-9)
+    ncy = math.floor((ymax - ymin) / cell_size + 1e-9)
+    if ncx < 1 or ncy < 1:
+        raise ValueError(f"cell_size {cell_size} m is larger than the DEM extent {dem.extent}")
+    jc, ic = np.meshgrid(np.arange(ncx), np.arange(ncy))  # [ncy, ncx]
+    centres = np.stack([xmin + (jc.ravel() + 0.5) * cell_size, ymin + (ic.ravel() + 0.5) * cell_size], axis=1)
+    h_gt = dem.height_at(centres)  # [ncy * ncx]
+    j = np.floor((rec[:, 0] - xmin) / cell_size).astype(np.int64)
+    i = np.floor((rec[:, 1] - ymin) / cell_size).astype(np.int64)
+    inside = (j >= 0) & (j < ncx) & (i >= 0) & (i < ncy)
+    cell = i[inside] * ncx + j[inside]
+    count = np.bincount(cell, minlength=ncx * ncy)
+    z_sum = np.bincount(cell, weights=rec[inside, 2], minlength=ncx * ncy)
+    area = np.isfinite(h_gt)
+    observed = area & (count > 0)
+    h_rec = z_sum[observed] / count[observed]
+    n_correct = int((np.abs(h_rec - h_gt[observed]) < tolerance).sum())
+    n_cells = int(area.sum())
+    return LacMapScore(
+        score=n_correct / n_cells if n_cells else float("nan"),
+        n_cells=n_cells,
+        n_observed=int(observed.sum()),
+        n_correct=n_correct,
+    )
