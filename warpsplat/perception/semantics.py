@@ -1,0 +1,71 @@
+"""Semantic sources of the mapping front-end: ``source(frame) -> Semantics(labels [H, W], probs [H, W, K])``.
+
+- :class:`GroundTruthSemantics` (``"gt"``): the frame's label image, as labels and one-hot probabilities.
+
+Segmentation networks plug in behind the same interface; :func:`make_semantic_source` builds one by
+name (the CLI's ``--semantics`` choices).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import torch
+
+from ..constants import NUM_CLASSES
+from ..frame import Frame
+
+
+@dataclass(frozen=True)
+class Semantics:
+    """Per-pixel classes of one frame (class ids as in :data:`warpsplat.constants.CLASS_NAMES`)."""
+
+    labels: torch.Tensor  # [H, W] uint8, the most likely class
+    probs: torch.Tensor  # [H, W, K] float32, class probabilities (sum to 1 over K)
+
+
+class SemanticSource(abc.ABC):
+    """Per-pixel semantics of a frame's left camera: ``__call__(frame) -> Semantics``."""
+
+    name: str = ""
+
+    def __init__(self, num_classes: int = NUM_CLASSES):
+        if not isinstance(num_classes, int) or not 1 <= num_classes <= 256:
+            raise ValueError(f"num_classes must be an int in [1, 256], got {num_classes!r}")
+        self.num_classes = num_classes
+
+    @abc.abstractmethod
+    def __call__(self, frame: Frame) -> Semantics: ...
+
+
+class GroundTruthSemantics(SemanticSource):
+    """The frame's ground-truth labels (``frame.labels``) with one-hot probabilities."""
+
+    name = "gt"
+
+    def __call__(self, frame: Frame) -> Semantics:
+        if not isinstance(frame, Frame):
+            raise TypeError(f"frame must be a warpsplat.frame.Frame, got {type(frame).__name__}")
+        labels = frame.labels
+        if labels is None:
+            raise ValueError(f"frame {frame.index}: labels is None (the 'gt' semantic source needs ground-truth labels)")
+        if tuple(labels.shape) != (frame.height, frame.width) or labels.dtype != torch.uint8:
+            raise ValueError(
+                f"frame {frame.index}: labels must be uint8 of shape {(frame.height, frame.width)}, "
+                f"got {labels.dtype} {tuple(labels.shape)}"
+            )
+        if labels.numel() and int(labels.max()) >= self.num_classes:
+            raise ValueError(f"frame {frame.index}: labels holds class {int(labels.max())} >= num_classes={self.num_classes}")
+        probs = torch.nn.functional.one_hot(labels.long(), self.num_classes).to(torch.float32)
+        return Semantics(labels=labels, probs=probs)
+
+
+SEMANTIC_SOURCES: dict[str, type[SemanticSource]] = {cls.name: cls for cls in (GroundTruthSemantics,)}
+
+
+def make_semantic_source(name: str, **options) -> SemanticSource:
+    """The semantic source called ``name`` (one of :data:`SEMANTIC_SOURCES`), built with ``options``."""
+    if name not in SEMANTIC_SOURCES:
+        raise ValueError(f"name must be one of {sorted(SEMANTIC_SOURCES)}, got {name!r}")
+    return SEMANTIC_SOURCES[name](**options)
