@@ -47,3 +47,13 @@ SGBM_SPECKLE_WINDOW = 100  # px; disparity blobs smaller than this are removed a
 SGBM_SPECKLE_RANGE = 2  # px; disparity variation allowed within one speckle blob
 SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may differ by this
 SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value
+
+# --- Mapping: Gaussian map, point-cloud baseline, losses, keyframes (warpsplat.mapping) ----------
+SH_C0 = 0.28209479177387814  # degree-0 real SH basis; 3DGS PLYs store colour as f_dc = (rgb - 0.5) / SH_C0
+MAP_MIN_CAPACITY = 1024  # rows a map or point cloud allocates before its first growth
+MAP_GROWTH_FACTOR = 2.0  # capacity multiplies by this when full: appends cost amortised O(1) per row
+INITIAL_OPACITY = 0.1  # opacity of a new Gaussian unless the caller gives one (3DGS's initial value)
+MAPPING_MAX_DEPTH = 20.0  # m; mapping range: farther depths are "empty space" for the losses (= the eval range)
+SSIM_WINDOW = 11  # px, side of the Gaussian window (sigma 1.5) of the D-SSIM term
+DSSIM_LAMBDA = 0.2  # reconstruction = (1 - lambda) L1 + lambda (1 - SSIM) / 2
+SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 1] before the log
