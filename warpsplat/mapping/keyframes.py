@@ -1,0 +1,183 @@
+"""A capped buffer of past frames for the optimiser to replay, kept off the GPU.
+
+Eviction (when a frame arrives at a full buffer): the newest ``recent_window`` keyframes always
+stay; among the older ones, drop the one the others cover best: the smallest sum of pose distances
+(``d = |t_a - t_b| + rotation_weight * angle(R_a, R_b)``) to its two nearest older keyframes, the
+oldest on ties. The newest window is left out of that sum on purpose: it is dense (consecutive
+frames), and counting it would make the frames that just left it look redundant, so the map would
+keep its start and forget its middle. Measured among themselves, the old keyframes are thinned
+uniformly along a traverse (their spacing grows as it does; the start stays represented), a place
+seen again loses its older copy, and a stationary rover keeps one.
+
+Sampling: each draw is, with probability ``recent_prob``, uniform over the newest ``recent_window``
+keyframes, else uniform over all of them, so recent frames come often and every old one keeps being
+replayed with probability ``(1 - recent_prob) / len`` per draw. Draws come from a ``torch.Generator``.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+
+from ..frame import Frame
+
+_FORMAT = "warpsplat.KeyframeBuffer"
+_VERSION = 1
+_TENSOR_FIELDS = ("rgb", "c2w", "K", "depth", "labels")
+
+
+def rotation_angles(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
+    """Geodesic angles (rad) between every pair of rotations.  # [A, 3, 3], [B, 3, 3] -> [A, B]"""
+    cos = (torch.einsum("aij,bij->ab", Ra, Rb) - 1.0) / 2.0  # trace(Ra^T Rb) = sum_ij Ra_ij Rb_ij
+    return torch.arccos(cos.clamp(-1.0, 1.0))
+
+
+def pose_distances(c2w: torch.Tensor, rotation_weight: float) -> torch.Tensor:
+    """``|t_a - t_b| + rotation_weight * angle(R_a, R_b)`` for every pair.  # [M, 4, 4] -> [M, M]"""
+    c2w = c2w.to(torch.float64)
+    t, R = c2w[:, :3, 3], c2w[:, :3, :3]
+    return torch.cdist(t, t) + rotation_weight * rotation_angles(R, R)
+
+
+def eviction_choice(c2w: torch.Tensor, candidates: int, rotation_weight: float) -> int:
+    """Position (in ``[0, candidates)``) of the keyframe to drop; ``c2w [M, 4, 4]`` in insertion order,
+    the first ``candidates`` of them may go. The candidate with the smallest sum of distances to its
+    two nearest other candidates goes (the one the others cover best), the oldest on ties."""
+    if candidates <= 1:
+        return 0
+    d = pose_distances(c2w[:candidates], rotation_weight)
+    d.fill_diagonal_(float("inf"))
+    cost = torch.topk(d, k=min(2, candidates - 1), dim=1, largest=False).values.sum(dim=1)
+    return int(torch.argmin(cost))  # argmin returns the first (oldest) of equal minima
+
+
+class KeyframeBuffer:
+    """At most ``capacity`` keyframes (``Frame``s without the right image) on ``storage_device``.
+
+    ``storage_device`` defaults to the CPU, where tensors are pinned when CUDA is available (or as
+    ``pin_memory`` says) so that :meth:`sample` can copy them to the GPU asynchronously.
+    """
+
+    def __init__(self, capacity: int, recent_window: int = 8, recent_prob: float = 0.5,
+                 rotation_weight: float = 1.0, storage_device="cpu", pin_memory: Optional[bool] = None):
+        self._configure(capacity, recent_window, recent_prob, rotation_weight)
+        self.storage_device = torch.device(storage_device)
+        if pin_memory is None:
+            pin_memory = self.storage_device.type == "cpu" and torch.cuda.is_available()
+        if pin_memory and (self.storage_device.type != "cpu" or not torch.cuda.is_available()):
+            raise ValueError("pin_memory needs storage_device 'cpu' and an available CUDA device")
+        self.pin_memory = bool(pin_memory)
+        self._frames: list[Frame] = []
+        self.num_added = 0
+        self.num_evicted = 0
+
+    def _configure(self, capacity, recent_window, recent_prob, rotation_weight) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise ValueError(f"capacity must be an int >= 1, got {capacity!r}")
+        if isinstance(recent_window, bool) or not isinstance(recent_window, int) or not 1 <= recent_window <= capacity:
+            raise ValueError(f"recent_window must be an int in [1, capacity={capacity}], got {recent_window!r}")
+        if not isinstance(recent_prob, (int, float)) or not 0.0 <= recent_prob <= 1.0:
+            raise ValueError(f"recent_prob must lie in [0, 1], got {recent_prob!r}")
+        if not isinstance(rotation_weight, (int, float)) or not 0.0 <= rotation_weight < float("inf"):
+            raise ValueError(f"rotation_weight must be a finite number >= 0 (m per rad), got {rotation_weight!r}")
+        self.capacity, self.recent_window = capacity, recent_window
+        self.recent_prob, self.rotation_weight = float(recent_prob), float(rotation_weight)
+
+    # -- contents -------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def __getitem__(self, position: int) -> Frame:
+        return self._frames[position]
+
+    @property
+    def frame_indices(self) -> list[int]:
+        """``Frame.index`` of every keyframe, oldest first."""
+        return [f.index for f in self._frames]
+
+    def _stored(self, t: Optional[torch.Tensor]) -> Optional[torch.Tensor]:
+        if t is None:
+            return None
+        t = t.detach().to(self.storage_device).contiguous().clone()
+        return t.pin_memory() if self.pin_memory else t
+
+    def add(self, frame: Frame) -> Optional[int]:
+        """Store a copy of ``frame`` (validated; its right image is not kept). Returns the
+        ``Frame.index`` of the keyframe evicted to make room, or None."""
+        if not isinstance(frame, Frame):
+            raise TypeError(f"frame must be a warpsplat Frame, got {type(frame).__name__}")
+        frame.validate()
+        self._frames.append(Frame(index=frame.index, timestamp=frame.timestamp,
+                                  **{name: self._stored(getattr(frame, name)) for name in _TENSOR_FIELDS}))
+        self.num_added += 1
+        if len(self._frames) <= self.capacity:
+            return None
+        poses = torch.stack([f.c2w.to(torch.float64).cpu() for f in self._frames])
+        drop = eviction_choice(poses, len(self._frames) - self.recent_window, self.rotation_weight)
+        self.num_evicted += 1
+        return self._frames.pop(drop).index
+
+    # -- sampling -------------------------------------------------------------------------------
+
+    def sample_positions(self, n: int, generator: Optional[torch.Generator] = None) -> torch.Tensor:
+        """``n`` buffer positions drawn with replacement from the recent/uniform mixture.  # [n] int64"""
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ValueError(f"n must be an int >= 0, got {n!r}")
+        if n and not self._frames:
+            raise ValueError("cannot sample from an empty KeyframeBuffer")
+        size = len(self._frames)
+        window = min(self.recent_window, size)
+        recent = torch.rand(n, generator=generator) < self.recent_prob
+        in_window = torch.randint(size - window, size, (n,), generator=generator) if n else torch.zeros(0, dtype=torch.long)
+        anywhere = torch.randint(0, size, (n,), generator=generator) if n else torch.zeros(0, dtype=torch.long)
+        return torch.where(recent, in_window, anywhere)
+
+    def sample(self, n: int, generator: Optional[torch.Generator] = None, device=None) -> list[Frame]:
+        """``n`` keyframes from the mixture (see the module docstring), moved to ``device`` if given."""
+        frames = [self._frames[int(i)] for i in self.sample_positions(n, generator)]
+        if device is None:
+            return frames
+        return [self._moved(f, torch.device(device)) for f in frames]
+
+    def _moved(self, frame: Frame, device: torch.device) -> Frame:
+        def move(t):
+            return None if t is None else t.to(device, non_blocking=self.pin_memory)
+
+        return Frame(index=frame.index, timestamp=frame.timestamp,
+                     **{name: move(getattr(frame, name)) for name in _TENSOR_FIELDS})
+
+    # -- checkpoints ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """Configuration, counters and every keyframe (tensors on the CPU)."""
+        frames = [{"index": f.index, "timestamp": f.timestamp,
+                   **{name: None if getattr(f, name) is None else getattr(f, name).cpu().clone()
+                      for name in _TENSOR_FIELDS}} for f in self._frames]
+        return {"format": _FORMAT, "version": _VERSION,
+                "config": {"capacity": self.capacity, "recent_window": self.recent_window,
+                           "recent_prob": self.recent_prob, "rotation_weight": self.rotation_weight},
+                "num_added": self.num_added, "num_evicted": self.num_evicted, "frames": frames}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Become the saved buffer (configuration included); storage device and pinning stay this one's."""
+        if not isinstance(state, dict) or state.get("format") != _FORMAT or state.get("version") != _VERSION:
+            raise ValueError(f"state must be a {_FORMAT} state dict of version {_VERSION}")
+        config, frames = state.get("config"), state.get("frames")
+        if not isinstance(config, dict) or not isinstance(frames, list):
+            raise ValueError("state must hold a 'config' dict and a 'frames' list")
+        self._configure(**config)
+        if len(frames) > self.capacity:
+            raise ValueError(f"state holds {len(frames)} frames, more than its capacity {self.capacity}")
+        restored = []
+        for i, f in enumerate(frames):
+            frame = Frame(index=int(f["index"]), timestamp=float(f["timestamp"]),
+                          **{name: self._stored(f[name]) for name in _TENSOR_FIELDS})
+            try:
+                frame.validate()
+            except (TypeError, ValueError) as err:
+                raise type(err)(f"state['frames'][{i}]: {err}") from err
+            restored.append(frame)
+        self._frames = restored
+        self.num_added, self.num_evicted = int(state["num_added"]), int(state["num_evicted"])
