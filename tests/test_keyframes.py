@@ -178,3 +178,26 @@ def test_bad_configuration_and_frames_raise_naming_the_field():
     with pytest.raises(ValueError, match="n"):
         buf.sample_positions(-1)
     assert len(buf) == 0
+
+
+def test_sampling_while_another_thread_adds_frames():
+    import threading
+
+    buf = KeyframeBuffer(capacity=8, recent_window=2)
+    buf.add(make_frame(0))
+    errors, seen = [], set()
+
+    def sampler():
+        gen = torch.Generator().manual_seed(0)
+        try:
+            for _ in range(300):
+                seen.update(f.index for f in buf.sample(4, gen))
+        except Exception as err:  # noqa: BLE001 - reported by the assertion below
+            errors.append(err)
+
+    thread = threading.Thread(target=sampler)
+    thread.start()
+    for i in range(1, 80):
+        buf.add(make_frame(i, position=(float(i), 0.0, 0.0)))
+    thread.join()
+    assert not errors and len(buf) == 8 and seen <= set(range(80))

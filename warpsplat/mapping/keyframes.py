@@ -12,10 +12,13 @@ seen again loses its older copy, and a stationary rover keeps one.
 Sampling: each draw is, with probability ``recent_prob``, uniform over the newest ``recent_window``
 keyframes, else uniform over all of them, so recent frames come often and every old one keeps being
 replayed with probability ``(1 - recent_prob) / len`` per draw. Draws come from a ``torch.Generator``.
+
+The buffer locks itself: a background optimiser may sample while the main thread adds frames.
 """
 
 from __future__ import annotations
 
+import threading
 from typing import Optional
 
 import torch
@@ -55,8 +58,10 @@ def eviction_choice(c2w: torch.Tensor, candidates: int, rotation_weight: float) 
 class KeyframeBuffer:
     """At most ``capacity`` keyframes (``Frame``s without the right image) on ``storage_device``.
 
-    ``storage_device`` defaults to the CPU, where tensors are pinned when CUDA is available (or as
-    ``pin_memory`` says) so that :meth:`sample` can copy them to the GPU asynchronously.
+    ``recent_window`` newest keyframes are never evicted and are drawn with probability
+    ``recent_prob``; ``rotation_weight`` (m per rad) weighs rotation against translation in the pose
+    distance. ``storage_device`` defaults to the CPU, where tensors are pinned when CUDA is available
+    (or as ``pin_memory`` says) so that :meth:`sample` can copy them to the GPU asynchronously.
     """
 
     def __init__(self, capacity: int, recent_window: int = 8, recent_prob: float = 0.5,
@@ -68,6 +73,7 @@ class KeyframeBuffer:
         if pin_memory and (self.storage_device.type != "cpu" or not torch.cuda.is_available()):
             raise ValueError("pin_memory needs storage_device 'cpu' and an available CUDA device")
         self.pin_memory = bool(pin_memory)
+        self._lock = threading.RLock()
         self._frames: list[Frame] = []
         self.num_added = 0
         self.num_evicted = 0
@@ -100,8 +106,10 @@ class KeyframeBuffer:
     def _stored(self, t: Optional[torch.Tensor]) -> Optional[torch.Tensor]:
         if t is None:
             return None
-        t = t.detach().to(self.storage_device).contiguous().clone()
-        return t.pin_memory() if self.pin_memory else t
+        out = t.detach().to(self.storage_device).contiguous()
+        if self.pin_memory:
+            return out.pin_memory()  # always a copy
+        return out.clone() if out.data_ptr() == t.data_ptr() else out  # never alias the caller's tensor
 
     def add(self, frame: Frame) -> Optional[int]:
         """Store a copy of ``frame`` (validated; its right image is not kept). Returns the
@@ -109,15 +117,17 @@ class KeyframeBuffer:
         if not isinstance(frame, Frame):
             raise TypeError(f"frame must be a warpsplat Frame, got {type(frame).__name__}")
         frame.validate()
-        self._frames.append(Frame(index=frame.index, timestamp=frame.timestamp,
-                                  **{name: self._stored(getattr(frame, name)) for name in _TENSOR_FIELDS}))
-        self.num_added += 1
-        if len(self._frames) <= self.capacity:
-            return None
-        poses = torch.stack([f.c2w.to(torch.float64).cpu() for f in self._frames])
-        drop = eviction_choice(poses, len(self._frames) - self.recent_window, self.rotation_weight)
-        self.num_evicted += 1
-        return self._frames.pop(drop).index
+        stored = Frame(index=frame.index, timestamp=frame.timestamp,
+                       **{name: self._stored(getattr(frame, name)) for name in _TENSOR_FIELDS})
+        with self._lock:
+            self._frames.append(stored)
+            self.num_added += 1
+            if len(self._frames) <= self.capacity:
+                return None
+            poses = torch.stack([f.c2w.to(torch.float64).cpu() for f in self._frames])
+            drop = eviction_choice(poses, len(self._frames) - self.recent_window, self.rotation_weight)
+            self.num_evicted += 1
+            return self._frames.pop(drop).index
 
     # -- sampling -------------------------------------------------------------------------------
 
@@ -125,9 +135,10 @@ class KeyframeBuffer:
         """``n`` buffer positions drawn with replacement from the recent/uniform mixture.  # [n] int64"""
         if isinstance(n, bool) or not isinstance(n, int) or n < 0:
             raise ValueError(f"n must be an int >= 0, got {n!r}")
-        if n and not self._frames:
+        with self._lock:
+            size = len(self._frames)
+        if n and not size:
             raise ValueError("cannot sample from an empty KeyframeBuffer")
-        size = len(self._frames)
         window = min(self.recent_window, size)
         recent = torch.rand(n, generator=generator) < self.recent_prob
         in_window = torch.randint(size - window, size, (n,), generator=generator) if n else torch.zeros(0, dtype=torch.long)
@@ -136,7 +147,8 @@ class KeyframeBuffer:
 
     def sample(self, n: int, generator: Optional[torch.Generator] = None, device=None) -> list[Frame]:
         """``n`` keyframes from the mixture (see the module docstring), moved to ``device`` if given."""
-        frames = [self._frames[int(i)] for i in self.sample_positions(n, generator)]
+        with self._lock:  # positions and lookup see the same contents
+            frames = [self._frames[int(i)] for i in self.sample_positions(n, generator)]
         if device is None:
             return frames
         return [self._moved(f, torch.device(device)) for f in frames]
@@ -152,9 +164,10 @@ class KeyframeBuffer:
 
     def state_dict(self) -> dict:
         """Configuration, counters and every keyframe (tensors on the CPU)."""
-        frames = [{"index": f.index, "timestamp": f.timestamp,
-                   **{name: None if getattr(f, name) is None else getattr(f, name).cpu().clone()
-                      for name in _TENSOR_FIELDS}} for f in self._frames]
+        with self._lock:
+            frames = [{"index": f.index, "timestamp": f.timestamp,
+                       **{name: None if getattr(f, name) is None else getattr(f, name).cpu().clone()
+                          for name in _TENSOR_FIELDS}} for f in self._frames]
         return {"format": _FORMAT, "version": _VERSION,
                 "config": {"capacity": self.capacity, "recent_window": self.recent_window,
                            "recent_prob": self.recent_prob, "rotation_weight": self.rotation_weight},
@@ -179,5 +192,6 @@ class KeyframeBuffer:
             except (TypeError, ValueError) as err:
                 raise type(err)(f"state['frames'][{i}]: {err}") from err
             restored.append(frame)
-        self._frames = restored
-        self.num_added, self.num_evicted = int(state["num_added"]), int(state["num_evicted"])
+        with self._lock:
+            self._frames = restored
+            self.num_added, self.num_evicted = int(state["num_added"]), int(state["num_evicted"])

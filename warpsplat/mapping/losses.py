@@ -233,7 +233,8 @@ def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = No
         total = total + config.rgb_weight * terms["rgb"]
     if target.depth is not None:
         target_depth = target.depth.to(render_out.depth)
-        dense, empty = dense_and_empty_masks(target_depth, target.labels, config.max_depth)
+        labels = None if target.labels is None else target.labels.to(render_out.depth.device)
+        dense, empty = dense_and_empty_masks(target_depth, labels, config.max_depth)
         if config.depth_weight > 0:
             pred = render_out.depth_normalized if config.use_normalized_depth else render_out.depth
             terms["depth"] = depth_l1_loss(pred, target_depth, dense)
@@ -244,8 +245,8 @@ def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = No
         if config.dense_weight > 0:
             terms["dense"] = dense_loss(render_out.alpha, dense, config.alpha_exponent)
             total = total + config.dense_weight * terms["dense"]
-        if config.semantic_weight > 0 and target.labels is not None:
-            terms["semantic"] = semantic_nll_loss(render_out.semantics, target.labels, dense, config.semantic_eps)
+        if config.semantic_weight > 0 and labels is not None:
+            terms["semantic"] = semantic_nll_loss(render_out.semantics, labels, dense, config.semantic_eps)
             total = total + config.semantic_weight * terms["semantic"]
     if config.scale_ratio_weight > 0 and log_scales is not None:
         terms["scale_ratio"] = scale_ratio_loss(log_scales, config.max_scale_ratio)
