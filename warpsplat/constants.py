@@ -57,3 +57,8 @@ MAPPING_MAX_DEPTH = 20.0  # m; mapping range: farther depths are "empty space" f
 SSIM_WINDOW = 11  # px, side of the Gaussian window (sigma 1.5) of the D-SSIM term
 DSSIM_LAMBDA = 0.2  # reconstruction = (1 - lambda) L1 + lambda (1 - SSIM) / 2
 SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 1] before the log
+
+# --- Mapping front-end: voxel hash set and neighbour scales (warpsplat.mapping) ---------------------
+VOXEL_HASH_INITIAL_CAPACITY = 1 << 16  # slots a new VoxelHashSet starts with (a power of two)
+VOXEL_HASH_MAX_LOAD_FACTOR = 0.5  # occupied fraction of the slots beyond which the table doubles
+KNN_NEIGHBOURS = 3  # neighbours whose mean distance sizes a new Gaussian (the 3DGS convention)
