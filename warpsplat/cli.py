@@ -11,7 +11,7 @@ import importlib
 import sys
 
 SUBCOMMANDS = (
-    "warpsplat.examples_cli",  # render-and-fit example (until the mapper exists)
+    "warpsplat.mapping.cli",
 )
 
 

@@ -1,0 +1,180 @@
+"""The incremental mapper on an analytic ground-plane world: insertion, optimisation, pruning,
+background worker, checkpoints and bad input."""
+
+import dataclasses
+import math
+import time
+
+import pytest
+import torch
+
+from planar_world import ground_frame, ground_traverse
+from warpsplat.constants import SKY
+from warpsplat.mapping.background import BackgroundOptimizer
+from warpsplat.mapping.baseline import PointCloudMapper
+from warpsplat.mapping.config import MapperConfig, PruneConfig
+from warpsplat.mapping.gaussian_map import PARAM_NAMES
+from warpsplat.mapping.mapper import Mapper
+
+FAST = MapperConfig(voxel_size=0.1, iterations_per_frame=3, final_iterations=5, keyframe_capacity=8,
+                    keyframe_recent_window=4)
+
+
+def _mapper(device, **kw):
+    return Mapper(dataclasses.replace(FAST, **kw), device=device)
+
+
+def test_same_frame_twice_adds_nothing_the_second_time(device):
+    m = _mapper(device, iterations_per_frame=0)
+    f = ground_frame(0, 0.0)
+    first = m.add_frame(f)["added"]
+    assert first > 100 and len(m.map) == first
+    assert m.add_frame(f)["added"] == 0 and len(m.map) == first
+    # one Gaussian per voxel: no two means share a voxel
+    v = torch.floor(m.map.means.detach() / m.config.voxel_size).long()
+    assert torch.unique(v, dim=0).shape[0] == first
+
+
+def test_new_gaussians_take_colour_and_label_from_the_frame(device):
+    m = _mapper(device, iterations_per_frame=0)
+    f = ground_frame(0, 0.0)
+    m.add_frame(f)
+    uv, _ = __import__("warpsplat").camera.project(m.map.means.detach().cpu(), torch.linalg.inv(f.c2w), f.K)
+    px = uv.floor().long()
+    colour = f.rgb[px[:, 1], px[:, 0]].float() / 255
+    assert torch.allclose(m.map.colors.detach().cpu(), colour, atol=1 / 255 + 1e-6)
+    assert torch.equal(m.map.labels().cpu(), f.labels[px[:, 1], px[:, 0]].long())
+    # sized by the neighbours: sigma close to the spacing of the voxel-filtered points
+    sigma = m.map.log_scales.detach().exp()
+    assert torch.allclose(sigma[:, 0], sigma[:, 2]) and 0.02 < sigma.median() < 0.5
+
+
+def test_sky_only_frame_and_non_finite_depth(device):
+    m = _mapper(device, iterations_per_frame=0)
+    f = ground_frame(0, 0.0)
+    sky = dataclasses.replace(f, labels=torch.full_like(f.labels, SKY))
+    assert m.add_frame(sky)["added"] == 0 and len(m.map) == 0
+    holes = f.depth.clone()
+    holes[::2] = float("nan")
+    holes[1::4] = float("inf")
+    row = m.add_frame(dataclasses.replace(f, depth=holes))
+    assert row["added"] > 0 and torch.isfinite(m.map.means).all()
+    assert row["dense_pixels"] < int(torch.isfinite(f.depth).sum())
+
+
+def test_bad_input_names_the_field(device):
+    m = _mapper(device)
+    f = ground_frame(0, 0.0)
+    skew = f.c2w.clone()
+    skew[0, 1] += 0.2
+    with pytest.raises(ValueError, match="c2w"):
+        m.add_frame(dataclasses.replace(f, c2w=skew))
+    with pytest.raises(ValueError, match="depth"):
+        m.add_frame(f, depth=torch.ones(5, 5))
+    with pytest.raises(ValueError, match="labels"):
+        m.add_frame(f, labels=torch.zeros(5, 5, dtype=torch.uint8))
+    with pytest.raises(ValueError, match="depth"):
+        m.add_frame(dataclasses.replace(f, depth=None))
+    with pytest.raises(TypeError, match="frame"):
+        m.add_frame("frame.png")
+    assert len(m.map) == 0
+
+
+def test_optimisation_lowers_the_loss_on_the_keyframes(device):
+    m = _mapper(device, iterations_per_frame=0)
+    for f in ground_traverse(3):
+        m.add_frame(f)
+    before = m.optimize(1)[0]["total"]
+    m.optimize(40)
+    after = sum(r["total"] for r in m.optimize(5)) / 5
+    assert after < 0.8 * before, (before, after)
+    assert {"rgb", "depth", "empty", "dense", "semantic", "scale_ratio", "total"} <= set(m.loss_log[-1])
+
+
+def test_prune_against_the_prior_elevation_model(device):
+    m = _mapper(device, iterations_per_frame=0, prune=PruneConfig(dem_below_margin=0.2, dem_above_margin=1.0, max_scale=100.0))
+    m.add_frame(ground_frame(0, 0.0))
+    n = len(m.map)
+    with torch.no_grad():
+        m.map.means[:10, 2] -= 0.5  # under the ground
+        m.map.means[10:15, 2] += 2.0  # floating high above it
+        m.map.opacity_logits[15:20] = -10.0  # faint
+    m.prior_height = lambda xy: torch.where(xy[:, 0] < 100, torch.zeros(len(xy)), torch.full((len(xy),), math.nan))
+    assert m.prune() == 20 and len(m.map) == n - 20
+
+
+def _run(device, frames, stop_at=None, resume_from=None):
+    m = Mapper.from_state_dict(resume_from, device=device) if resume_from else _mapper(device)
+    for f in frames:
+        if f.index <= m.last_frame_index:
+            continue
+        m.add_frame(f)
+        if stop_at is not None and f.index == stop_at:
+            return m.state_dict()
+    m.finish()
+    return m
+
+
+def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(tmp_path):
+    frames = ground_traverse(5)
+    full = _run("cpu", frames)
+    state = _run("cpu", frames, stop_at=2)
+    path = tmp_path / "ckpt.pt"
+    from warpsplat.checkpoint import load, save_atomic
+
+    save_atomic(state, path)
+    resumed = _run("cpu", frames, resume_from=load(path))
+    assert len(resumed.map) == len(full.map) and resumed.iteration == full.iteration
+    for name in PARAM_NAMES:
+        assert torch.equal(getattr(resumed.map, name), getattr(full.map, name)), name
+    assert [r["total"] for r in resumed.loss_log] == [r["total"] for r in full.loss_log]
+
+
+def test_background_worker_runs_while_frames_arrive(device):
+    m = _mapper(device, mode="background", background_interval=0.001, prune=PruneConfig(every=0))
+    added = 0
+    with BackgroundOptimizer(m) as worker:
+        for f in ground_traverse(4):
+            added += m.add_frame(f)["added"]
+            time.sleep(0.05)
+        deadline = time.time() + 30
+        while m.iteration < 10 and time.time() < deadline:
+            time.sleep(0.01)
+    assert not worker.running and m.iteration >= 10
+    # nothing lost: every inserted Gaussian is there, and Adam's moments line up with the rows
+    assert len(m.map) == added
+    for group in m.optimizer.param_groups:
+        p = group["params"][0]
+        st = m.optimizer.state.get(p, {})
+        if "exp_avg" in st:
+            assert st["exp_avg"].shape == p.shape
+    frames_at_iteration = [r["frames_added"] for r in m.loss_log]
+    assert frames_at_iteration == sorted(frames_at_iteration) and len(set(frames_at_iteration)) > 1
+
+
+def test_background_worker_surfaces_errors():
+    m = _mapper("cpu", mode="background", background_interval=0.001)
+    m.add_frame(ground_frame(0, 0.0))
+
+    def broken(iterations):
+        raise RuntimeError("boom")
+
+    m.optimize = broken
+    w = BackgroundOptimizer(m).start()
+    time.sleep(0.05)
+    with pytest.raises(RuntimeError, match="background optimiser failed"):
+        w.stop()
+
+
+def test_point_cloud_baseline_uses_the_same_voxel_filter(device):
+    cfg = dataclasses.replace(FAST, iterations_per_frame=0)
+    m, b = Mapper(cfg, device=device), PointCloudMapper(cfg, device=device)
+    for f in ground_traverse(3):
+        m.add_frame(f)
+        b.add_frame(f)
+    assert len(b.cloud) == len(m.map)
+    assert torch.allclose(b.cloud.points, m.map.means.detach())
+    state = b.state_dict()
+    b2 = PointCloudMapper(cfg, device=device)
+    b2.load_state_dict(state)
+    assert b2.add_frame(ground_frame(2, 0.6)) == 0  # its voxel set came back too

@@ -1,0 +1,98 @@
+"""Configuration of the incremental mapper: every tunable of the method, with its default, in one place."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+from ..constants import KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
+from .losses import LossConfig
+
+
+@dataclass
+class LearningRates:
+    """Adam step sizes per Gaussian attribute (3DGS's defaults, means scaled for metre-sized scenes)."""
+
+    means: float = 2.0e-4  # m
+    quats: float = 1.0e-3
+    log_scales: float = 5.0e-3
+    opacity_logits: float = 5.0e-2
+    colors: float = 2.5e-3
+    semantic_logits: float = 1.0e-2
+
+
+@dataclass
+class PruneConfig:
+    """Map management: no opacity reset, no split or clone; prune these."""
+
+    min_opacity: float = 0.005  # Gaussians fainter than this are removed
+    max_scale: float = 1.0  # m; Gaussians with a larger axis are removed
+    # against the prior elevation model: nothing real lies under the ground, and nothing on the
+    # scene stands higher than a lander above it
+    dem_below_margin: float = 0.5  # m; removed when z < prior(x, y) - margin
+    dem_above_margin: float = 8.0  # m; removed when z > prior(x, y) + margin
+    every: int = 50  # optimiser iterations between prunes (0: only when asked and at the end)
+
+
+@dataclass
+class MapperConfig:
+    """The method's settings. ``mode`` "sync" runs ``iterations_per_frame`` after every frame;
+    "background" runs a worker thread that wakes every ``background_interval`` seconds."""
+
+    voxel_size: float = 0.05  # m; one new Gaussian per voxel never seen before
+    max_depth: float = MAPPING_MAX_DEPTH  # m; the mapping range (the dense/empty masks)
+    pixel_stride: int = 1  # back-project every n-th pixel in x and y
+    knn: int = KNN_NEIGHBOURS  # neighbours that size a new Gaussian
+    scale_factor: float = 1.0  # initial sigma = factor * mean distance to the k nearest neighbours
+    min_initial_scale: float = 1.0e-3  # m
+    initial_opacity: float = 0.5
+    semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
+    mode: str = "sync"
+    iterations_per_frame: int = 10
+    background_interval: float = 0.05  # s between the worker's bursts
+    background_iterations: int = 1  # iterations per burst
+    final_iterations: int = 100  # after the traverse
+    views_per_iteration: int = 1  # keyframes rendered and summed into one step
+    keyframe_capacity: int = 64
+    keyframe_recent_window: int = 8
+    keyframe_recent_prob: float = 0.5
+    seed: int = 0
+    lr: LearningRates = field(default_factory=LearningRates)
+    loss: LossConfig = field(default_factory=LossConfig)
+    prune: PruneConfig = field(default_factory=PruneConfig)
+
+    def __post_init__(self):
+        if self.mode not in ("sync", "background"):
+            raise ValueError(f"MapperConfig.mode must be 'sync' or 'background', got {self.mode!r}")
+        for name in ("voxel_size", "max_depth", "scale_factor", "min_initial_scale", "background_interval"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ValueError(f"MapperConfig.{name} must be a positive finite number, got {v!r}")
+        for name in ("pixel_stride", "knn", "keyframe_capacity", "keyframe_recent_window", "views_per_iteration",
+                     "background_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"MapperConfig.{name} must be an int >= 1, got {v!r}")
+        for name in ("iterations_per_frame", "final_iterations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        if not 0 < self.initial_opacity < 1:
+            raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")
+        if self.loss.max_depth != self.max_depth:
+            self.loss = LossConfig(**{**asdict(self.loss), "max_depth": self.max_depth})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MapperConfig":
+        d = dict(d)
+        nested = {"lr": LearningRates, "loss": LossConfig, "prune": PruneConfig}
+        for key, kind in nested.items():
+            if isinstance(d.get(key), dict):
+                d[key] = kind(**d[key])
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown MapperConfig fields: {sorted(unknown)}")
+        return cls(**d)

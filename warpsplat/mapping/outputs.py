@@ -1,0 +1,99 @@
+"""What a mapping run writes for people: loss CSV and plot, novel-view renders, timing and memory JSON."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..camera import Camera, look_at, viewmat_from_c2w
+from ..constants import SKY
+from ..render import RenderOutput
+
+RENDER_ALPHA_MIN = 0.5  # pixels with less rendered alpha show as sky / no depth in the pictures
+
+
+def write_loss_csv(path: Path, rows: list[dict]) -> Path:
+    """One row per optimiser iteration, one column per logged term."""
+    columns = []
+    for row in rows:
+        columns += [k for k in row if k not in columns and k != "views"]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def plot_losses(path: Path, rows: list[dict], frame_rows: list[dict]) -> Path:
+    """Loss terms against iterations, with frame arrivals marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    if rows:
+        it = np.array([r["iteration"] for r in rows])
+        terms = [k for k in rows[0] if k not in ("iteration", "frames_added", "gaussians", "views", "seconds",
+                                                 "pruned", "l1", "ssim")]
+        for term in terms:
+            y = np.array([r.get(term, np.nan) for r in rows], dtype=float)
+            if np.isfinite(y).any() and np.nanmax(y) > 0:
+                ax.plot(it, y, label=term, lw=1.2 if term == "total" else 0.8)
+        ax.set_yscale("log")
+    for fr in frame_rows:
+        ax.axvline(fr["iteration"], color="0.85", lw=0.5, zorder=0)
+    ax.set_xlabel("optimiser iteration (grey lines: frames inserted)")
+    ax.set_ylabel("loss (unweighted terms)")
+    ax.legend(fontsize=8, ncol=4)
+    ax.set_title("mapping losses over the traverse")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def render_pictures(out: RenderOutput):
+    """(rgb uint8 [H, W, 3], depth [H, W] with inf where empty, labels [H, W]) of a render, as numpy."""
+    rgb = (out.rgb.detach().clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+    solid = (out.alpha.detach() > RENDER_ALPHA_MIN).cpu().numpy()
+    depth = np.where(solid, out.depth_normalized.detach().cpu().numpy(), np.inf)
+    labels = np.full(solid.shape, SKY, dtype=np.uint8)
+    if out.semantics is not None:
+        labels = np.where(solid, out.semantics.detach().argmax(-1).cpu().numpy().astype(np.uint8), SKY)
+    return rgb, depth, labels
+
+
+def novel_cameras(c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> dict:
+    """Views no frame was taken from, around a trajectory pose ``c2w [4, 4]``: raised and behind
+    (a chase view) and shifted sideways, both looking at the point 6 m ahead on the ground."""
+    c2w = c2w.to(torch.float64)
+    eye, fwd = c2w[:3, 3], c2w[:3, 2]
+    flat = torch.stack([fwd[0], fwd[1], torch.zeros((), dtype=fwd.dtype)])
+    flat = flat / flat.norm().clamp_min(1e-9)
+    side = torch.stack([-flat[1], flat[0], torch.zeros((), dtype=fwd.dtype)])
+    target = eye + 6.0 * flat
+    target[2] = eye[2] - 1.5
+    views = {"chase": look_at(eye - 3.0 * flat + torch.tensor([0, 0, 2.0], dtype=torch.float64), target),
+             "side": look_at(eye + 1.5 * side, target)}
+    return {name: Camera(viewmat_from_c2w(v.float()), K.float(), width, height) for name, v in views.items()}
+
+
+def write_json(path: Path, data: dict) -> Path:
+    def clean(x):
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+
+    with open(path, "w") as f:
+        json.dump(clean(data), f, indent=2)
+    return path

@@ -1,0 +1,174 @@
+"""A whole mapping run over a traverse data set: the 3DGS mapper and the point-cloud baseline side by
+side, checkpoints to resume from, and every output a person looks at.
+
+Outputs in the run folder: ``map.ply`` (3DGS), ``map_points.ply``, ``baseline_points.ply``,
+``checkpoint.pt`` (resumable), ``losses.csv`` + ``losses.png``, ``renders/{partial,final}_*.png``
+(novel views: RGB, depth, semantics), ``timings.json``, ``memory.json``, ``run.json`` (settings).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+from ..checkpoint import load as load_checkpoint
+from ..checkpoint import save_atomic
+from ..dataset import TraverseDataset
+from ..perception.depth import make_depth_estimator
+from ..perception.semantics import make_semantic_source
+from ..sim.preview import contact_sheet
+from .background import BackgroundOptimizer
+from .baseline import PointCloudMapper
+from .config import MapperConfig
+from .mapper import Mapper
+from .outputs import novel_cameras, plot_losses, render_pictures, write_json, write_loss_csv
+
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass
+class RunOptions:
+    """How to run the mapper over a data set (the method's own settings are in ``MapperConfig``)."""
+
+    depth_source: str = "gt"  # "gt" or "sgbm"
+    semantic_source: str = "gt"
+    device: str = "cpu"
+    resume: bool = False
+    checkpoint_every: int = 5  # frames
+    holdout_every: int = 0  # every n-th frame is held out (not mapped) for evaluation; 0: none
+    max_frames: Optional[int] = None
+    progress: bool = True
+    stop_after: Optional[int] = None  # stop (as if killed) after mapping this many frames; for tests
+    config: MapperConfig = field(default_factory=MapperConfig)
+
+
+def is_held_out(index: int, holdout_every: int) -> bool:
+    return holdout_every > 0 and index % holdout_every == holdout_every - 1
+
+
+def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper) -> None:
+    with mapper.lock:  # no optimiser step between the two states
+        save_atomic({"mapper": mapper.state_dict(), "baseline": baseline.state_dict()}, path)
+
+
+def _render_views(run_dir: Path, tag: str, mapper: Mapper, ds: TraverseDataset, index: int) -> Path:
+    """Novel views around frame ``index`` (and the nearest held-out frame if any) as one PNG sheet."""
+    cams = novel_cameras(ds.c2w[index], ds.K, ds.width, ds.height)
+    rows = []
+    for name, cam in cams.items():
+        rows.append((f"{tag} {name}",) + render_pictures(mapper.render(cam)))
+    path = run_dir / "renders" / f"{tag}_novel_views.png"
+    path.parent.mkdir(exist_ok=True)
+    return contact_sheet(path, rows, f"{tag} map, {len(mapper.map)} Gaussians, novel views near frame {index}",
+                         max_depth=mapper.config.max_depth)
+
+
+def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout: list[int]) -> Optional[Path]:
+    if not holdout:
+        return None
+    rows = []
+    for i in holdout[:3]:
+        f = ds[i]
+        cam = mapper.camera_for(f.c2w, f.K, f.width, f.height)
+        rows.append((f"held-out {i} truth", f.rgb.numpy(), f.depth.numpy(), f.labels.numpy()))
+        rows.append((f"held-out {i} map",) + render_pictures(mapper.render(cam)))
+    path = run_dir / "renders" / "final_holdout_views.png"
+    path.parent.mkdir(exist_ok=True)
+    return contact_sheet(path, rows, "held-out frames: ground truth vs rendered map", mapper.config.max_depth)
+
+
+def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> dict:
+    """Map a traverse; returns the summary also written to ``timings.json``."""
+    opts = options or RunOptions()
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ds = TraverseDataset(dataset_dir)
+    prior = ds.prior_dem().sample if ds.has_ground_truth else None
+    depth_of = make_depth_estimator(opts.depth_source)
+    semantics_of = make_semantic_source(opts.semantic_source)
+    ckpt = run_dir / CHECKPOINT
+    if opts.resume and ckpt.is_file():
+        state = load_checkpoint(ckpt)
+        mapper = Mapper.from_state_dict(state["mapper"], device=opts.device, prior_height=prior)
+        baseline = PointCloudMapper(mapper.config, device=opts.device)
+        baseline.load_state_dict(state["baseline"])
+    else:
+        mapper = Mapper(opts.config, device=opts.device, prior_height=prior)
+        baseline = PointCloudMapper(opts.config, device=opts.device)
+    write_json(run_dir / "run.json", {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
+                                      "semantic_source": opts.semantic_source, "device": opts.device,
+                                      "config": mapper.config.to_dict()})
+
+    n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
+    todo = [i for i in range(mapper.last_frame_index + 1, n) if not is_held_out(i, opts.holdout_every)]
+    holdout = [i for i in range(n) if is_held_out(i, opts.holdout_every)]
+    partial_at = todo[len(todo) // 2] if todo and mapper.last_frame_index < 0 else None
+    worker = BackgroundOptimizer(mapper) if mapper.config.mode == "background" else None
+    bar = _progress(len(todo), opts.progress)
+    t_start = time.perf_counter()
+    mapped = 0
+    try:
+        if worker:
+            worker.start()
+        for i in todo:
+            frame = ds[i]
+            depth = depth_of(frame)
+            sem = semantics_of(frame)
+            mapper.add_frame(frame, depth=depth, labels=sem.labels)
+            if i > baseline.last_frame_index:
+                baseline.add_frame(frame, depth=depth, labels=sem.labels)
+            mapped += 1
+            if i == partial_at:
+                _render_views(run_dir, "partial", mapper, ds, i)
+            if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
+                _save_checkpoint(ckpt, mapper, baseline)
+            if bar is not None:
+                last = mapper.loss_log[-1]["total"] if mapper.loss_log else float("nan")
+                bar.set_postfix(fps=f"{mapped / (time.perf_counter() - t_start):.2f}", gaussians=len(mapper.map),
+                                loss=f"{last:.4f}")
+                bar.update(1)
+            if opts.stop_after is not None and mapped >= opts.stop_after:
+                return {"stopped_after": mapped}
+    finally:
+        if worker:
+            worker.stop()
+        if bar is not None:
+            bar.close()
+    traverse_s = time.perf_counter() - t_start
+    mapper.finish()
+    _save_checkpoint(ckpt, mapper, baseline)
+    total_s = time.perf_counter() - t_start
+    return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped)
+
+
+def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped) -> dict:
+    mapper.map.export_ply(run_dir / "map.ply")
+    mapper.map.export_points_ply(run_dir / "map_points.ply")
+    baseline.cloud.export_points_ply(run_dir / "baseline_points.ply")
+    write_loss_csv(run_dir / "losses.csv", mapper.loss_log)
+    plot_losses(run_dir / "losses.png", mapper.loss_log, mapper.frame_log)
+    _render_views(run_dir, "final", mapper, ds, n - 1)
+    _render_holdout(run_dir, mapper, ds, holdout)
+    t = mapper.timings
+    summary = {
+        "frames_mapped": t["frames"], "frames_this_session": mapped, "gaussians": len(mapper.map),
+        "baseline_points": len(baseline.cloud), "traverse_seconds": traverse_s, "total_seconds": total_s,
+        "frames_per_second": t["frames"] / max(t["frontend_s"] + t["optimise_s"], 1e-9),
+        "iterations": mapper.iteration, "iterations_per_second": t["iterations"] / max(t["optimise_s"], 1e-9),
+        "frontend_seconds": t["frontend_s"], "optimise_seconds": t["optimise_s"],
+        "memory_vs_frames": [{"frame": r["frame"], "gaussians": r["gaussians"]} for r in mapper.frame_log],
+        "held_out_frames": holdout,
+    }
+    write_json(run_dir / "timings.json", summary)
+    write_json(run_dir / "memory.json", {"gaussians": mapper.memory_report(), "baseline": baseline.memory_report()})
+    return summary
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="mapping", unit="frame")
