@@ -12,6 +12,7 @@ import sys
 
 SUBCOMMANDS = (
     "warpsplat.mapping.cli",
+    "warpsplat.sim.cli",
 )
 
 

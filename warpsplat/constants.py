@@ -62,3 +62,8 @@ SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 
 VOXEL_HASH_INITIAL_CAPACITY = 1 << 16  # slots a new VoxelHashSet starts with (a power of two)
 VOXEL_HASH_MAX_LOAD_FACTOR = 0.5  # occupied fraction of the slots beyond which the table doubles
 KNN_NEIGHBOURS = 3  # neighbours whose mean distance sizes a new Gaussian (the 3DGS convention)
+
+# --- Synthetic lunar world (warpsplat.sim) -------------------------------------------------------
+# McEwen's (1996) lunar limb-darkening polynomial of the Lunar-Lambert function:
+# L(a) = 1 + c0 a + c1 a^2 + c2 a^3, a = phase angle in degrees, as (c0, c1, c2).
+LUNAR_LAMBERT_LIMB = (-0.019, 2.42e-4, -1.46e-6)

@@ -1,0 +1,357 @@
+"""The on-disk layout of warpsplat data sets, and readers that validate every file they touch.
+
+A *sequence* folder (a traverse, or one scene of the spirals set; see docs/dataset.md)::
+
+    meta.json                 format, version, kind, image size, K, baseline, classes, sun, ground-truth grids
+    poses.json                per frame: index, timestamp (s), c2w of the left camera (4x4, OpenCV axes)
+    left/NNNNNN.png           RGB uint8
+    right/NNNNNN.png          RGB uint8, the left camera moved +baseline along its x axis
+    depth/NNNNNN.npy          float32 [H, W] metric z-depth of the left camera, inf where it sees sky
+    labels/NNNNNN.png         uint8 [H, W] class ids (warpsplat.constants.CLASS_NAMES)
+    gt_points.ply             traverse only: surface samples seen within the mapping range (x, y, z, label)
+    gt_dem.npy, prior_dem.npy traverse only: float32 elevation grids, described in meta.json
+
+Errors are :class:`DatasetError` (a ``ValueError``) whose message starts with the offending file.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from .camera import check_rigid
+from .constants import CLASS_NAMES, NUM_CLASSES
+from .frame import Frame
+from .ply import read_ply
+
+FORMAT = "warpsplat-sequence"
+SPIRALS_FORMAT = "warpsplat-spirals"
+VERSION = 1
+META_FILE = "meta.json"
+POSES_FILE = "poses.json"
+FRAME_FOLDERS = {"left": ".png", "right": ".png", "depth": ".npy", "labels": ".png"}
+GT_POINTS_FILE = "gt_points.ply"
+GT_DEM_FILE = "gt_dem.npy"
+PRIOR_DEM_FILE = "prior_dem.npy"
+CONTACT_SHEET_FILE = "contact_sheet.png"
+MAP_FILE = "map.png"
+SPLITS = ("train", "val", "test")
+
+
+class DatasetError(ValueError):
+    """A data set file is missing or wrong; the message names the file and what is wrong."""
+
+
+def frame_file(folder: str, index: int) -> str:
+    """Relative path of one frame's file, e.g. ``left/000012.png``."""
+    if folder not in FRAME_FOLDERS:
+        raise ValueError(f"folder must be one of {sorted(FRAME_FOLDERS)}, got {folder!r}")
+    return f"{folder}/{int(index):06d}{FRAME_FOLDERS[folder]}"
+
+
+def _fail(path: Path, what: str):
+    raise DatasetError(f"{path}: {what}")
+
+
+def read_json(path: Path) -> dict:
+    if not path.is_file():
+        _fail(path, "missing file")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        _fail(path, f"not valid JSON ({exc})")
+    if not isinstance(data, dict):
+        _fail(path, "must hold a JSON object")
+    return data
+
+
+def read_image(path: Path, channels: int, size: tuple[int, int]) -> np.ndarray:
+    """A PNG as uint8 ``[H, W, 3]`` RGB (channels 3) or ``[H, W]`` (channels 1); size is (W, H)."""
+    if not path.is_file():
+        _fail(path, "missing file")
+    data = np.fromfile(path, dtype=np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
+        _fail(path, "cannot be decoded as an image (corrupted or not a PNG)")
+    if image.dtype != np.uint8:
+        _fail(path, f"must be 8-bit, got {image.dtype}")
+    expected = (size[1], size[0]) if channels == 1 else (size[1], size[0], 3)
+    if image.shape != expected:
+        _fail(path, f"has shape {image.shape}, expected {expected}")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if channels == 3 else image
+
+
+def read_array(path: Path, shape: tuple, what: str) -> np.ndarray:
+    """A float32 .npy of the given shape."""
+    if not path.is_file():
+        _fail(path, "missing file")
+    try:
+        a = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        _fail(path, f"cannot be read as a .npy array ({exc})")
+    if a.dtype != np.float32:
+        _fail(path, f"{what} must be float32, got {a.dtype}")
+    if a.shape != tuple(shape):
+        _fail(path, f"{what} has shape {a.shape}, expected {tuple(shape)}")
+    return a
+
+
+@dataclass
+class Dem:
+    """An elevation grid: ``heights[i, j]`` is the height (m) at ``(x0 + j spacing, y0 + i spacing)``;
+    NaN where unknown."""
+
+    heights: torch.Tensor  # [ny, nx] float32
+    x0: float
+    y0: float
+    spacing: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.heights.shape)
+
+    def xy(self) -> torch.Tensor:
+        """Coordinates of every grid point.  # [ny, nx, 2]"""
+        ny, nx = self.shape
+        y, x = torch.meshgrid(self.y0 + self.spacing * torch.arange(ny, dtype=torch.float64),
+                              self.x0 + self.spacing * torch.arange(nx, dtype=torch.float64), indexing="ij")
+        return torch.stack([x, y], -1)
+
+    def sample(self, xy: torch.Tensor) -> torch.Tensor:
+        """Bilinear heights at points; NaN outside the grid or next to unknown cells.  # [N, 2] -> [N]"""
+        xy = torch.as_tensor(xy, dtype=torch.float64)
+        if xy.dim() != 2 or xy.shape[1] != 2:
+            raise ValueError(f"xy must have shape [N, 2], got {tuple(xy.shape)}")
+        ny, nx = self.shape
+        h = self.heights.to(torch.float64)
+        fx = (xy[:, 0] - self.x0) / self.spacing
+        fy = (xy[:, 1] - self.y0) / self.spacing
+        inside = (fx >= 0) & (fy >= 0) & (fx <= nx - 1) & (fy <= ny - 1)
+        j0 = fx.clamp(0, max(nx - 2, 0)).floor().long()
+        i0 = fy.clamp(0, max(ny - 2, 0)).floor().long()
+        j1, i1 = (j0 + 1).clamp(max=nx - 1), (i0 + 1).clamp(max=ny - 1)
+        tx, ty = (fx - j0).clamp(0, 1), (fy - i0).clamp(0, 1)
+        z = ((1 - ty) * ((1 - tx) * h[i0, j0] + tx * h[i0, j1]) + ty * ((1 - tx) * h[i1, j0] + tx * h[i1, j1]))
+        return torch.where(inside, z, torch.full_like(z, float("nan"))).to(torch.float32)
+
+
+def _require(path: Path, meta: dict, key: str, kind, what: str):
+    if key not in meta:
+        _fail(path, f"missing key {key!r} ({what})")
+    if not isinstance(meta[key], kind):
+        _fail(path, f"key {key!r} must be {what}, got {type(meta[key]).__name__}")
+    return meta[key]
+
+
+def _matrix(path: Path, value, shape: tuple, what: str) -> np.ndarray:
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        _fail(path, f"{what} is not a numeric matrix")
+    if m.shape != shape or not np.isfinite(m).all():
+        _fail(path, f"{what} must be a finite {shape} matrix, got shape {m.shape}")
+    return m
+
+
+class TraverseDataset(Sequence):
+    """One sequence folder (a traverse or a spirals scene) as a sequence of :class:`Frame` with
+    ground-truth depth and labels; scene-level ground truth through :meth:`gt_points`, :meth:`gt_dem`
+    and :meth:`prior_dem`. Opening checks meta.json, poses.json and that every frame file exists;
+    each file's content is checked when it is read (:meth:`validate` reads them all)."""
+
+    def __init__(self, root, check_files: bool = True):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DatasetError(f"{self.root}: not a data set folder (missing directory)")
+        meta_path = self.root / META_FILE
+        self.meta = meta = read_json(meta_path)
+        if meta.get("format") != FORMAT:
+            _fail(meta_path, f"format must be {FORMAT!r}, got {meta.get('format')!r}")
+        if meta.get("version") != VERSION:
+            _fail(meta_path, f"version {meta.get('version')!r} is not supported (expected {VERSION})")
+        image = _require(meta_path, meta, "image", dict, "an object with width and height")
+        self.width, self.height = int(image.get("width", 0)), int(image.get("height", 0))
+        if self.width <= 0 or self.height <= 0:
+            _fail(meta_path, f"image size must be positive, got {self.width}x{self.height}")
+        K = _matrix(meta_path, _require(meta_path, meta, "K", list, "a 3x3 matrix"), (3, 3), "K")
+        self.K = torch.tensor(K, dtype=torch.float32)
+        self.baseline = float(_require(meta_path, meta, "baseline", (int, float), "a number (m)"))
+        n = _require(meta_path, meta, "num_frames", int, "an integer")
+        if list(_require(meta_path, meta, "class_names", list, "a list")) != list(CLASS_NAMES):
+            _fail(meta_path, f"class_names must be {list(CLASS_NAMES)}, got {meta['class_names']}")
+        self.kind = str(meta.get("kind", "traverse"))
+        self._read_poses(n)
+        if check_files:
+            for i in range(n):
+                for folder in FRAME_FOLDERS:
+                    path = self.root / frame_file(folder, i)
+                    if not path.is_file():
+                        _fail(path, "missing file")
+
+    def _read_poses(self, n: int) -> None:
+        path = self.root / POSES_FILE
+        frames = _require(path, read_json(path), "frames", list, "a list of frames")
+        if len(frames) != n:
+            _fail(path, f"has {len(frames)} frames, meta.json says {n}")
+        c2w, stamps = [], []
+        for i, f in enumerate(frames):
+            if not isinstance(f, dict) or f.get("index") != i:
+                _fail(path, f"frame {i}: must be an object with index {i}")
+            T = torch.tensor(_matrix(path, f.get("c2w"), (4, 4), f"frame {i}: c2w"), dtype=torch.float64)
+            try:
+                check_rigid(T, f"frame {i}: c2w")
+            except ValueError as exc:
+                _fail(path, str(exc))
+            c2w.append(T)
+            stamps.append(float(f.get("timestamp", 0.0)))
+        if not np.all(np.isfinite(stamps)) or np.any(np.diff(stamps) < 0):
+            _fail(path, "timestamps must be finite and non-decreasing")
+        self.c2w = torch.stack(c2w).to(torch.float32) if c2w else torch.zeros(0, 4, 4)  # [N, 4, 4]
+        self.timestamps = torch.tensor(stamps, dtype=torch.float64)  # [N]
+
+    def __len__(self) -> int:
+        return int(self.c2w.shape[0])
+
+    def _index(self, index: int) -> int:
+        if not isinstance(index, (int, np.integer)):
+            raise TypeError(f"index must be an integer, got {type(index).__name__}")
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} frames")
+        return int(index) % len(self)
+
+    def rgb(self, index: int, side: str = "left") -> torch.Tensor:
+        """Left or right image.  # [H, W, 3] uint8"""
+        if side not in ("left", "right"):
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        path = self.root / frame_file(side, self._index(index))
+        return torch.from_numpy(read_image(path, 3, (self.width, self.height)))
+
+    def depth(self, index: int) -> torch.Tensor:
+        """Ground-truth z-depth of the left camera (inf: sky).  # [H, W] float32"""
+        path = self.root / frame_file("depth", self._index(index))
+        d = read_array(path, (self.height, self.width), "depth")
+        if np.isnan(d).any() or (d < 0).any():
+            _fail(path, "depth must be >= 0 (inf for sky), found NaN or negative values")
+        return torch.from_numpy(d)
+
+    def labels(self, index: int) -> torch.Tensor:
+        """Ground-truth class ids of the left camera.  # [H, W] uint8"""
+        path = self.root / frame_file("labels", self._index(index))
+        lab = read_image(path, 1, (self.width, self.height))
+        if lab.size and lab.max() >= NUM_CLASSES:
+            _fail(path, f"labels must be class ids < {NUM_CLASSES}, found {int(lab.max())}")
+        return torch.from_numpy(lab)
+
+    def __getitem__(self, index) -> Frame:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = self._index(index)
+        return Frame(index=i, rgb=self.rgb(i), c2w=self.c2w[i].clone(), K=self.K.clone(),
+                     timestamp=float(self.timestamps[i]), right=self.rgb(i, "right"), baseline=self.baseline,
+                     depth=self.depth(i), labels=self.labels(i)).validate()
+
+    def validate(self) -> "TraverseDataset":
+        """Read every file of the folder (frames and scene ground truth), raising on the first bad one."""
+        for i in range(len(self)):
+            self[i]
+        if self.has_ground_truth:
+            self.gt_points()
+            self.gt_dem()
+            self.prior_dem()
+        return self
+
+    @property
+    def has_ground_truth(self) -> bool:
+        return "gt_points" in self.meta
+
+    def _gt_entry(self, key: str) -> dict:
+        if key not in self.meta:
+            raise DatasetError(f"{self.root / META_FILE}: this {self.kind} data set has no {key!r} ground truth")
+        entry = self.meta[key]
+        if not isinstance(entry, dict) or "file" not in entry:
+            _fail(self.root / META_FILE, f"{key!r} must be an object naming its file")
+        return entry
+
+    def gt_points(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Surface samples the cameras saw within the mapping range, and their classes.  # [P, 3] f32, [P] u8"""
+        path = self.root / self._gt_entry("gt_points")["file"]
+        if not path.is_file():
+            _fail(path, "missing file")
+        try:
+            cols = read_ply(path)
+        except (ValueError, OSError) as exc:
+            _fail(path, f"cannot be read as PLY ({exc})")
+        for name, dtype in (("x", np.float32), ("y", np.float32), ("z", np.float32), ("label", np.uint8)):
+            if name not in cols or cols[name].dtype != dtype:
+                _fail(path, f"needs a {np.dtype(dtype).name} column {name!r}, has {sorted(cols)}")
+        xyz = np.stack([cols["x"], cols["y"], cols["z"]], -1)
+        if not np.isfinite(xyz).all():
+            _fail(path, "points must be finite")
+        if cols["label"].size and cols["label"].max() >= NUM_CLASSES:
+            _fail(path, f"labels must be class ids < {NUM_CLASSES}")
+        return torch.from_numpy(xyz), torch.from_numpy(cols["label"].copy())
+
+    def _dem(self, key: str) -> Dem:
+        entry = self._gt_entry(key)
+        meta_path = self.root / META_FILE
+        try:
+            shape = tuple(int(v) for v in entry["shape"])
+            x0, y0, spacing = float(entry["x0"]), float(entry["y0"]), float(entry["spacing"])
+        except (KeyError, TypeError, ValueError):
+            _fail(meta_path, f"{key!r} needs shape, x0, y0 and spacing")
+        if len(shape) != 2 or spacing <= 0:
+            _fail(meta_path, f"{key!r} needs a 2-D shape and a positive spacing")
+        heights = read_array(self.root / entry["file"], shape, key)
+        return Dem(torch.from_numpy(heights), x0, y0, spacing)
+
+    def gt_dem(self) -> Dem:
+        """Ground-truth elevation of the natural surface (terrain and rocks) over the traversed area."""
+        return self._dem("gt_dem")
+
+    def prior_dem(self) -> Dem:
+        """Coarse noisy elevation model, as an orbiter would provide."""
+        return self._dem("prior_dem")
+
+
+class SpiralsDataset(Sequence):
+    """One split (train / val / test) of a spirals data set: the frames of all its scenes in turn."""
+
+    def __init__(self, root, split: str, check_files: bool = True):
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        self.root = Path(root)
+        meta_path = self.root / META_FILE
+        self.meta = read_json(meta_path)
+        if self.meta.get("format") != SPIRALS_FORMAT:
+            _fail(meta_path, f"format must be {SPIRALS_FORMAT!r}, got {self.meta.get('format')!r}")
+        splits = _require(meta_path, self.meta, "splits", dict, "an object of split -> scene folders")
+        scenes = splits.get(split)
+        if not isinstance(scenes, list):
+            _fail(meta_path, f"splits[{split!r}] must be a list of scene folders")
+        self.sequences = [TraverseDataset(self.root / s, check_files) for s in scenes]
+        self._starts = np.cumsum([0] + [len(s) for s in self.sequences])
+
+    def __len__(self) -> int:
+        return int(self._starts[-1])
+
+    def locate(self, index: int) -> tuple[int, int]:
+        """(scene, frame) of a flat frame index."""
+        if not isinstance(index, (int, np.integer)):
+            raise TypeError(f"index must be an integer, got {type(index).__name__}")
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} frames")
+        index = int(index) % len(self)
+        scene = int(np.searchsorted(self._starts, index, side="right") - 1)
+        return scene, index - int(self._starts[scene])
+
+    def __getitem__(self, index) -> Frame:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        scene, i = self.locate(index)
+        return self.sequences[scene][i]

@@ -1,0 +1,63 @@
+"""Band-limited 2D gradient (Perlin) noise in numpy, summed over octaves into fractal noise.
+
+Deterministic in its integer seed and defined everywhere, so any tile of the world can be evaluated
+on its own at any resolution and neighbouring tiles agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_MASK = np.uint64(0xFFFFFFFF)
+_ANGLES = np.arange(256) * (2.0 * np.pi / 256.0)
+_GRADIENTS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=-1)  # [256, 2]
+
+
+def _hash(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
+    """A well-mixed 8-bit hash of integer lattice coordinates.  # [...] int64 -> [...] int64 in [0, 256)"""
+    h = (ix.astype(np.uint64) * np.uint64(0x8DA6B343)) ^ (iy.astype(np.uint64) * np.uint64(0xD8163841))
+    h = (h ^ np.uint64((seed * 0xCB1AB31F) & 0xFFFFFFFF)) & _MASK
+    h = ((h ^ (h >> np.uint64(15))) * np.uint64(0x2C1B3C6D)) & _MASK
+    h = ((h ^ (h >> np.uint64(12))) * np.uint64(0x297A2D39)) & _MASK
+    h = h ^ (h >> np.uint64(15))
+    return (h & np.uint64(255)).astype(np.int64)
+
+
+def _fade(t: np.ndarray) -> np.ndarray:
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+
+
+def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
+    """Gradient noise of unit lattice period, values in about [-0.7, 0.7].  # [...] -> [...]"""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    ix, iy = x0.astype(np.int64), y0.astype(np.int64)
+
+    def corner(dx: int, dy: int) -> np.ndarray:
+        g = _GRADIENTS[_hash(ix + dx, iy + dy, seed)]
+        return g[..., 0] * (fx - dx) + g[..., 1] * (fy - dy)
+
+    u, v = _fade(fx), _fade(fy)
+    bottom = corner(0, 0) + u * (corner(1, 0) - corner(0, 0))
+    top = corner(0, 1) + u * (corner(1, 1) - corner(0, 1))
+    return bottom + v * (top - bottom)
+
+
+def octaves(max_wavelength: float, min_wavelength: float) -> np.ndarray:
+    """Wavelengths halving from ``max_wavelength`` down to ``min_wavelength`` (inclusive-ish)."""
+    n = max(1, int(np.floor(np.log2(max_wavelength / min_wavelength) + 1e-9)) + 1)
+    return max_wavelength / 2.0 ** np.arange(n)
+
+
+def fractal(x: np.ndarray, y: np.ndarray, seed: int, wavelengths, amplitudes) -> np.ndarray:
+    """Sum of Perlin octaves ``amplitude * perlin(p / wavelength)``, each octave seeded apart."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    out = np.zeros(np.broadcast(x, y).shape)
+    for k, (lam, amp) in enumerate(zip(wavelengths, amplitudes)):
+        # a per-octave offset keeps lattice points of different octaves from lining up
+        off = 0.37 * (k + 1)
+        out += amp * perlin(x / lam + off, y / lam - off, seed + 7919 * k)
+    return out

@@ -1,0 +1,58 @@
+"""Named configurations: ``tiny`` (seconds on a CPU, for tests), ``demo`` (the README's job on a
+2-core CPU), ``paper`` (the seed paper's 120 m traverse at 1024x768, for a GPU)."""
+
+from __future__ import annotations
+
+from .config import (CameraConfig, GroundTruthConfig, ObjectsConfig, RenderConfig, RockConfig, SimConfig,
+                     SpiralsConfig, TerrainConfig, TraverseConfig, WorldConfig)
+
+PRESET_NAMES = ("tiny", "demo", "paper")
+
+
+def _world(name: str) -> WorldConfig:
+    if name == "tiny":
+        terrain = TerrainConfig(tile_size=3.2, lod_spacings=(0.05, 0.2, 0.8), lod_radii=(4.0, 10.0), margin=14.0,
+                                crater_min_diameter=0.4, crater_max_diameter=8.0)
+        return WorldConfig(terrain, RockConfig(min_diameter=0.08), ObjectsConfig())
+    if name == "demo":
+        terrain = TerrainConfig(tile_size=3.84, lod_spacings=(0.03, 0.12, 0.48), lod_radii=(5.0, 14.0),
+                                margin=30.0, crater_min_diameter=0.3, crater_max_diameter=12.0)
+        return WorldConfig(terrain, RockConfig(min_diameter=0.05), ObjectsConfig())
+    return WorldConfig()
+
+
+def _check(name: str) -> None:
+    if name not in PRESET_NAMES:
+        raise ValueError(f"preset must be one of {', '.join(PRESET_NAMES)}, got {name!r}")
+
+
+def preset(name: str) -> SimConfig:
+    """A fresh traverse configuration for a named preset."""
+    _check(name)
+    if name == "tiny":
+        return SimConfig(
+            world=_world(name),
+            camera=CameraConfig(width=64, height=48, max_pan_deg=90.0),
+            traverse=TraverseConfig(length=2.0, speed=0.5, approach=2.0, orbit_radius=8.0, orbit_angle_deg=0.0),
+            ground_truth=GroundTruthConfig(point_spacing=0.05, dem_spacing=0.1, prior_spacing=1.0),
+            name=name)
+    if name == "demo":
+        return SimConfig(
+            world=_world(name),
+            camera=CameraConfig(width=320, height=240, max_pan_deg=75.0),
+            traverse=TraverseConfig(length=15.0, speed=0.5, approach=5.0, orbit_radius=7.0, orbit_angle_deg=90.0),
+            ground_truth=GroundTruthConfig(point_spacing=0.04, dem_spacing=0.1, prior_spacing=2.0),
+            name=name)
+    return SimConfig(world=_world(name), name=name)
+
+
+def spirals_preset(name: str) -> SpiralsConfig:
+    """A fresh spirals configuration for a named preset."""
+    _check(name)
+    if name == "tiny":
+        return SpiralsConfig(world=_world(name), camera=CameraConfig(width=64, height=48), scenes=(2, 1, 1),
+                             frames_per_scene=3, name=name)
+    if name == "demo":
+        return SpiralsConfig(world=_world(name), camera=CameraConfig(width=320, height=240), scenes=(6, 2, 2),
+                             frames_per_scene=12, name=name)
+    return SpiralsConfig(world=_world(name), scenes=(48, 8, 8), frames_per_scene=30, render=RenderConfig(), name=name)

@@ -1,0 +1,107 @@
+"""The spirals data set: cameras spiralling in around a rover, a lander or an astronaut (in turn),
+each scene with its own world, sun and lights, split by scene into train / val / test.
+
+Layout: ``meta.json`` (format ``warpsplat-spirals``, the scene folders of each split) and one
+sequence folder per scene, ``<split>/scene_NNN/``, as :class:`warpsplat.dataset.TraverseDataset`
+reads them (frames only: no scene-level ground truth).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from ..dataset import CONTACT_SHEET_FILE, META_FILE, SPIRALS_FORMAT, SPLITS, VERSION
+from . import preview
+from .config import SpiralsConfig, to_dict
+from .objects import Placement
+from .presets import spirals_preset
+from .render import Renderer, SceneMesh
+from .rng import check_seed, stream
+from .simulate import camera_matrix, render_sequence, sensor_seeds, sequence_meta
+from .trajectory import right_from_left, spiral_poses, spiral_xy
+from .world import build_world
+from .writer import SequenceWriter, prepare_folder, write_json
+
+TARGETS = ("rover", "lander", "astronaut")
+TARGET_HEIGHT = {"rover": 0.8, "lander": 2.2, "astronaut": 1.0}  # m above the ground, the point looked at
+OTHER_DISTANCE = (4.0, 16.0)  # m from the target where the other objects may stand
+PLACEMENT_TRIES = 50
+CAMERA_CLEARANCE = 1.0  # m between a camera position and an object's footprint
+
+
+def _others(target: str, xy: np.ndarray, rng: np.random.Generator) -> list:
+    """The two other objects at random spots clear of the cameras and of each other (skipped if none)."""
+    placed = [Placement(target, (0.0, 0.0, 0.0), rng.uniform(0, 2 * np.pi))]
+    cams = cKDTree(xy)
+    for kind in (k for k in TARGETS if k != target):
+        for _ in range(PLACEMENT_TRIES):
+            r, a = rng.uniform(*OTHER_DISTANCE), rng.uniform(0, 2 * np.pi)
+            p = Placement(kind, (r * np.cos(a), r * np.sin(a), 0.0), rng.uniform(0, 2 * np.pi))
+            clear_of_cams = cams.query(np.asarray(p.position[:2]))[0] > p.footprint + CAMERA_CLEARANCE
+            clear_of_objects = all(np.hypot(p.position[0] - q.position[0], p.position[1] - q.position[1])
+                                   > p.footprint + q.footprint + 0.5 for q in placed)
+            if clear_of_cams and clear_of_objects:
+                placed.append(p)
+                break
+    return placed
+
+
+def _scene_render(cfg: SpiralsConfig, rng: np.random.Generator):
+    """This scene's lighting: random sun azimuth and elevation, rover lights on by chance."""
+    lit = rng.random() < cfg.light_probability
+    return dataclasses.replace(cfg.render, sun_azimuth_deg=float(rng.uniform(0.0, 360.0)),
+                               sun_elevation_deg=float(rng.uniform(*cfg.sun_elevation)),
+                               rover_light=cfg.light_power if lit else 0.0)
+
+
+def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_dir="runs/spirals", seed: int = 0,
+                     progress: bool = True, device: str = None, overwrite: bool = False) -> Path:
+    """Simulate the spirals data set into ``out_dir`` and return its path."""
+    cfg = spirals_preset(preset_or_config) if isinstance(preset_or_config, str) else preset_or_config
+    if not isinstance(cfg, SpiralsConfig):
+        raise TypeError(f"preset_or_config must be a preset name or a SpiralsConfig, got {type(cfg).__name__}")
+    seed = check_seed(seed)
+    root = prepare_folder(out_dir, overwrite)
+    cam = cfg.camera
+    K = camera_matrix(cam)
+    splits = {name: [] for name in SPLITS}
+    order = [split for split, count in zip(SPLITS, cfg.scenes) for _ in range(count)]
+    rows = []
+    for s, split in enumerate(tqdm(order, desc="spirals", unit="scene", disable=not progress)):
+        rng = stream(seed, "spiral-scene", s)
+        target = TARGETS[s % len(TARGETS)]
+        xy = spiral_xy((0.0, 0.0), cfg.frames_per_scene, cfg.radius, cfg.turns, rng)
+        placements = _others(target, xy, rng)
+        scene_seed = int(rng.integers(0, 2**31 - 1))
+        world = build_world(cfg.world, scene_seed, np.concatenate([xy, [[0.0, 0.0]]]), placements, xy)
+        aim = world.placements[0].position  # the target, now on the ground
+        left = spiral_poses(world.heightfield, xy, np.array(aim) + [0, 0, TARGET_HEIGHT[target]],
+                            cfg.camera_height, rng)
+        right = right_from_left(left, cam.baseline)
+        render = _scene_render(cfg, rng)
+        renderer = Renderer(SceneMesh(world.part, device), K, cam.width, cam.height, render)
+        folder = f"{split}/scene_{s:03d}"
+        writer = SequenceWriter(root / folder)
+        n = left.shape[0]
+        kept = render_sequence(renderer, writer, left, right, np.arange(n, dtype=np.float64),
+                               sensor_seeds(scene_seed, n), progress, folder, (n // 2,))
+        rows += [(f"{folder} ({target})", *r[1:]) for r in kept]
+        meta = sequence_meta("spirals-scene", cam, K, render, renderer.sun, scene_seed, 1.0)
+        meta.update({"split": split, "target": target, "scene": s,
+                     "objects": [{"kind": p.kind, "position": [float(v) for v in p.position]}
+                                 for p in world.placements], "world": world.summary()})
+        writer.finish(meta)
+        splits[split].append(folder)
+    write_json(root / META_FILE, {"format": SPIRALS_FORMAT, "version": VERSION, "seed": int(seed),
+                                  "preset": cfg.name, "splits": splits, "targets": list(TARGETS),
+                                  "config": to_dict(cfg)})
+    preview.contact_sheet(root / CONTACT_SHEET_FILE, rows[:preview.SHEET_FRAMES],
+                          f"warpsplat spirals '{cfg.name}' (seed {seed}): {len(order)} scenes")
+    return root
+

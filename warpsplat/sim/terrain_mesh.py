@@ -1,0 +1,111 @@
+"""Mesh the height field tile by tile at each tile's level of detail, without cracks.
+
+A tile of level k is a regular grid of ``tile_size / lod_spacings[k]`` cells. Where a neighbour is
+coarser, the tile's vertices along the shared edge are moved onto the neighbour's straight edge
+segments (linear interpolation between the coarse vertices, which both tiles share), so the two
+meshes meet exactly: no cracks and no skirts.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from ..constants import REGOLITH
+from .config import TerrainConfig
+from .geometry import NATURAL, MeshPart
+from .noise import fractal, octaves
+from .rng import stream
+from .terrain import HeightField
+
+SPECKLE_LEVELS = 2  # per-triangle albedo jitter on this many of the finest levels
+SPECKLE_CLIP = 2.5  # jitter is a normal deviate clipped to +- this
+ALBEDO_MAX_WAVELENGTH = 8.0  # m, the albedo noise's octaves span these wavelengths
+ALBEDO_MIN_WAVELENGTH = 0.25  # m
+
+
+@lru_cache(maxsize=16)
+def _grid_faces(n: int) -> np.ndarray:
+    """Two counter-clockwise (seen from +z) triangles per cell of an (n+1) x (n+1) vertex grid.  # [2 n^2, 3]"""
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    v00 = (i * (n + 1) + j).ravel()
+    v01, v10 = v00 + 1, v00 + n + 1
+    v11 = v10 + 1
+    return np.concatenate([np.stack([v00, v01, v11], 1), np.stack([v00, v11, v10], 1)]).astype(np.int32)
+
+
+def _stitch_edge(edge: np.ndarray, ratio: int) -> np.ndarray:
+    """Heights along an edge of n+1 vertices replaced by the interpolation of every ``ratio``-th one."""
+    n = edge.shape[0] - 1
+    coarse = edge[::ratio]
+    return np.interp(np.arange(n + 1) / ratio, np.arange(coarse.shape[0]), coarse)
+
+
+def stitch(Z: np.ndarray, n: int, neighbour_cells: dict) -> np.ndarray:
+    """Move the edge vertices of a tile's height grid onto coarser neighbours' edges.
+
+    ``neighbour_cells`` maps ``"south" | "north" | "west" | "east"`` to the neighbour's cells per side.
+    """
+    Z = Z.copy()
+    sides = {"south": (0, slice(None)), "north": (-1, slice(None)),
+             "west": (slice(None), 0), "east": (slice(None), -1)}
+    for side, m in neighbour_cells.items():
+        if m < n:
+            Z[sides[side]] = _stitch_edge(Z[sides[side]], n // m)
+    return Z
+
+
+def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
+    """The terrain of the whole world as one smooth-shaded part of class regolith."""
+    tiles = hf.tiles
+    ny, nx = tiles.shape
+    cells = np.round(tiles.tile_size / np.asarray(tiles.spacings)).astype(int)[tiles.levels]  # [ny, nx]
+    lam = octaves(ALBEDO_MAX_WAVELENGTH, ALBEDO_MIN_WAVELENGTH)
+    weights = (lam / lam[0]) ** 0.5
+    weights /= weights.sum()
+    albedo_seed = int(stream(seed, "albedo").integers(0, 2**31 - 1))
+    base = np.asarray(cfg.albedo, dtype=np.float32)
+    verts, norms, faces, albedo = [], [], [], []
+    offset = 0
+    for i in range(ny):
+        for j in range(nx):
+            n = int(cells[i, j])
+            xs, ys, Z = hf.tile_heights(i, j, n)
+            neighbours = {}
+            if i > 0:
+                neighbours["south"] = cells[i - 1, j]
+            if i < ny - 1:
+                neighbours["north"] = cells[i + 1, j]
+            if j > 0:
+                neighbours["west"] = cells[i, j - 1]
+            if j < nx - 1:
+                neighbours["east"] = cells[i, j + 1]
+            Z = stitch(Z, n, neighbours)
+            step = tiles.tile_size / n
+            gy, gx = np.gradient(Z, step)
+            normal = np.stack([-gx, -gy, np.ones_like(Z)], -1)
+            normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+            X, Y = np.meshgrid(xs, ys)
+            v = np.stack([X, Y, Z], -1).reshape(-1, 3)
+            f = _grid_faces(n)
+            centre = v[f].mean(axis=1)
+            variation = 1.0 + cfg.albedo_variation * fractal(centre[:, 0], centre[:, 1], albedo_seed, lam, weights)
+            if tiles.levels[i, j] < SPECKLE_LEVELS and cfg.speckle > 0:
+                jitter = stream(seed, "speckle", i, j).standard_normal(f.shape[0])
+                variation *= 1.0 + cfg.speckle * np.clip(jitter, -SPECKLE_CLIP, SPECKLE_CLIP)
+            verts.append(v)
+            norms.append(normal.reshape(-1, 3))
+            faces.append(f + offset)
+            albedo.append(np.clip(variation, 0.05, None)[:, None] * base)
+            offset += v.shape[0]
+    F = sum(f.shape[0] for f in faces)
+    return MeshPart(
+        vertices=np.concatenate(verts).astype(np.float32),
+        faces=np.concatenate(faces).astype(np.int32),
+        normals=np.concatenate(norms).astype(np.float32),
+        face_class=np.full(F, REGOLITH, dtype=np.int32),
+        face_albedo=np.concatenate(albedo).astype(np.float32),
+        face_limb=np.ones(F, dtype=np.float32),
+        face_group=np.full(F, NATURAL, dtype=np.int32),
+    ).check()

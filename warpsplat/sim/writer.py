@@ -1,0 +1,71 @@
+"""Write sequence folders in the layout of :mod:`warpsplat.dataset` (meta.json last, so an interrupted
+run leaves a folder the reader refuses)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..dataset import (CONTACT_SHEET_FILE, FRAME_FOLDERS, GT_DEM_FILE, GT_POINTS_FILE, MAP_FILE, META_FILE,
+                       POSES_FILE, PRIOR_DEM_FILE, SPLITS, frame_file)
+
+KNOWN_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, GT_DEM_FILE, PRIOR_DEM_FILE,
+                                        CONTACT_SHEET_FILE, MAP_FILE) + SPLITS
+
+
+def prepare_folder(root, overwrite: bool) -> Path:
+    """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"out: {root} exists and is not a folder")
+    if root.is_dir() and any(root.iterdir()):
+        if not overwrite:
+            raise ValueError(f"out: {root} is not empty (pass overwrite=True / --overwrite to replace it)")
+        for name in KNOWN_ENTRIES:
+            entry = root / name
+            if entry.is_dir():
+                shutil.rmtree(entry)
+            elif entry.exists():
+                entry.unlink()
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """uint8 [H, W, 3] RGB or [H, W] grey."""
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    if not cv2.imwrite(str(path), bgr):
+        raise OSError(f"{path}: could not write the image")
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, indent=1) + "\n")
+
+
+class SequenceWriter:
+    """Frames of one sequence folder, then its poses and meta."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        for folder in FRAME_FOLDERS:
+            (self.root / folder).mkdir(parents=True, exist_ok=True)
+        self.frames: list[dict] = []
+
+    def write_frame(self, timestamp: float, c2w_left: np.ndarray, left: np.ndarray, right: np.ndarray,
+                    depth: np.ndarray, labels: np.ndarray) -> None:
+        i = len(self.frames)
+        write_png(self.root / frame_file("left", i), left)
+        write_png(self.root / frame_file("right", i), right)
+        np.save(self.root / frame_file("depth", i), np.ascontiguousarray(depth, dtype=np.float32))
+        write_png(self.root / frame_file("labels", i), np.ascontiguousarray(labels, dtype=np.uint8))
+        self.frames.append({"index": i, "timestamp": float(timestamp),
+                            "c2w": np.asarray(c2w_left, dtype=np.float64).tolist()})
+
+    def finish(self, meta: dict) -> Path:
+        write_json(self.root / POSES_FILE, {"frames": self.frames})
+        write_json(self.root / META_FILE, {**meta, "num_frames": len(self.frames)})
+        return self.root
