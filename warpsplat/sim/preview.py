@@ -33,8 +33,7 @@ def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING
     for ax_row, (caption, rgb, depth, labels) in zip(axes, rows):
         shown = np.where(np.isfinite(depth), depth, np.nan)
         ax_row[0].imshow(rgb)
-        cmap = plt.get_cmap("turbo").copy()
-        cmap.set_bad("black")
+        cmap = plt.get_cmap("turbo").with_extremes(bad="black")
         im = ax_row[1].imshow(shown, cmap=cmap, vmin=0.0, vmax=max_depth)
         ax_row[2].imshow(colour_labels(labels))
         for ax, what in zip(ax_row, ("left RGB", "depth (m, black: sky)", "labels")):

@@ -118,24 +118,30 @@ class HeightField:
             z[sel] = zs
         return z.reshape(shape)
 
-    def tile_heights(self, i: int, j: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Heights on tile (i, j)'s grid of n x n cells.  # -> x [n+1], y [n+1], z [n+1, n+1] (z[row=y, col=x])"""
+    def tile_axes(self, i: int, j: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """x and y of tile (i, j)'s grid of n x n cells.  # -> [n+1], [n+1]"""
         T = self.tiles.tile_size
         frac = np.arange(n + 1) / n
-        xs = self.tiles.x0 + T * j + T * frac
-        ys = self.tiles.y0 + T * i + T * frac
-        X, Y = np.meshgrid(xs, ys)
-        Z = self.noise(X, Y)
+        return self.tiles.x0 + T * j + T * frac, self.tiles.y0 + T * i + T * frac
+
+    def add_tile_craters(self, i: int, j: int, xs: np.ndarray, ys: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """Add the craters reaching tile (i, j) to its noise heights ``Z [n+1, n+1]`` (in place)."""
         c = self.craters
-        step = T / n
+        n = xs.shape[0] - 1
+        step = self.tiles.tile_size / n
+        X, Y = np.meshgrid(xs, ys)
         for k in self._buckets[i * self.tiles.shape[1] + j]:
             reach = c.reach[k]
             a0 = max(int(np.floor((c.x[k] - reach - xs[0]) / step)), 0)
             a1 = min(int(np.ceil((c.x[k] + reach - xs[0]) / step)) + 1, n + 1)
             b0 = max(int(np.floor((c.y[k] - reach - ys[0]) / step)), 0)
             b1 = min(int(np.ceil((c.y[k] + reach - ys[0]) / step)) + 1, n + 1)
-            if a0 >= a1 or b0 >= b1:
-                continue
-            sub = Z[b0:b1, a0:a1]
-            self._add_craters(sub, X[b0:b1, a0:a1], Y[b0:b1, a0:a1], [k])
-        return xs, ys, Z
+            if a0 < a1 and b0 < b1:
+                self._add_craters(Z[b0:b1, a0:a1], X[b0:b1, a0:a1], Y[b0:b1, a0:a1], [k])
+        return Z
+
+    def tile_heights(self, i: int, j: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Heights on tile (i, j)'s grid of n x n cells.  # -> x [n+1], y [n+1], z [n+1, n+1] (z[row=y, col=x])"""
+        xs, ys = self.tile_axes(i, j, n)
+        X, Y = np.meshgrid(xs, ys)
+        return xs, ys, self.add_tile_craters(i, j, xs, ys, self.noise(X, Y))

@@ -56,56 +56,69 @@ def stitch(Z: np.ndarray, n: int, neighbour_cells: dict) -> np.ndarray:
     return Z
 
 
+def _neighbour_cells(cells: np.ndarray, i: int, j: int) -> dict:
+    ny, nx = cells.shape
+    out = {}
+    if i > 0:
+        out["south"] = cells[i - 1, j]
+    if i < ny - 1:
+        out["north"] = cells[i + 1, j]
+    if j > 0:
+        out["west"] = cells[i, j - 1]
+    if j < nx - 1:
+        out["east"] = cells[i, j + 1]
+    return out
+
+
 def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
-    """The terrain of the whole world as one smooth-shaded part of class regolith."""
+    """The terrain of the whole world as one smooth-shaded part of class regolith.
+
+    The noise of all tiles is evaluated in one batch (numpy's per-call cost dominates small tiles).
+    """
     tiles = hf.tiles
     ny, nx = tiles.shape
     cells = np.round(tiles.tile_size / np.asarray(tiles.spacings)).astype(int)[tiles.levels]  # [ny, nx]
+    order = [(i, j) for i in range(ny) for j in range(nx)]
+    axes = [hf.tile_axes(i, j, int(cells[i, j])) for i, j in order]
+    grids = [np.meshgrid(xs, ys) for xs, ys in axes]
+    sizes = np.cumsum([0] + [X.size for X, _ in grids])
+    noise = hf.noise(np.concatenate([X.ravel() for X, _ in grids]), np.concatenate([Y.ravel() for _, Y in grids]))
+    verts, norms, faces, levels = [], [], [], []
+    offset = 0
+    for k, ((i, j), (xs, ys), (X, Y)) in enumerate(zip(order, axes, grids)):
+        n = int(cells[i, j])
+        Z = hf.add_tile_craters(i, j, xs, ys, noise[sizes[k]:sizes[k + 1]].reshape(X.shape).copy())
+        Z = stitch(Z, n, _neighbour_cells(cells, i, j))
+        gy, gx = np.gradient(Z, tiles.tile_size / n)
+        normal = np.stack([-gx, -gy, np.ones_like(Z)], -1)
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        verts.append(np.stack([X, Y, Z], -1).reshape(-1, 3))
+        norms.append(normal.reshape(-1, 3))
+        faces.append(_grid_faces(n) + offset)
+        levels.append(np.full(2 * n * n, tiles.levels[i, j]))
+        offset += X.size
+    vertices, faces, levels = np.concatenate(verts), np.concatenate(faces), np.concatenate(levels)
+    F = faces.shape[0]
+    return MeshPart(
+        vertices=vertices.astype(np.float32),
+        faces=faces.astype(np.int32),
+        normals=np.concatenate(norms).astype(np.float32),
+        face_class=np.full(F, REGOLITH, dtype=np.int32),
+        face_albedo=terrain_albedo(vertices[faces].mean(axis=1), levels, cfg, seed),
+        face_limb=np.ones(F, dtype=np.float32),
+        face_group=np.full(F, NATURAL, dtype=np.int32),
+    ).check()
+
+
+def terrain_albedo(centres: np.ndarray, levels: np.ndarray, cfg: TerrainConfig, seed: int) -> np.ndarray:
+    """Per-triangle regolith albedo: large-scale noise, plus speckle on the finest levels.  # [F, 3] -> [F, 3]"""
     lam = octaves(ALBEDO_MAX_WAVELENGTH, ALBEDO_MIN_WAVELENGTH)
     weights = (lam / lam[0]) ** 0.5
     weights /= weights.sum()
     albedo_seed = int(stream(seed, "albedo").integers(0, 2**31 - 1))
-    base = np.asarray(cfg.albedo, dtype=np.float32)
-    verts, norms, faces, albedo = [], [], [], []
-    offset = 0
-    for i in range(ny):
-        for j in range(nx):
-            n = int(cells[i, j])
-            xs, ys, Z = hf.tile_heights(i, j, n)
-            neighbours = {}
-            if i > 0:
-                neighbours["south"] = cells[i - 1, j]
-            if i < ny - 1:
-                neighbours["north"] = cells[i + 1, j]
-            if j > 0:
-                neighbours["west"] = cells[i, j - 1]
-            if j < nx - 1:
-                neighbours["east"] = cells[i, j + 1]
-            Z = stitch(Z, n, neighbours)
-            step = tiles.tile_size / n
-            gy, gx = np.gradient(Z, step)
-            normal = np.stack([-gx, -gy, np.ones_like(Z)], -1)
-            normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
-            X, Y = np.meshgrid(xs, ys)
-            v = np.stack([X, Y, Z], -1).reshape(-1, 3)
-            f = _grid_faces(n)
-            centre = v[f].mean(axis=1)
-            variation = 1.0 + cfg.albedo_variation * fractal(centre[:, 0], centre[:, 1], albedo_seed, lam, weights)
-            if tiles.levels[i, j] < SPECKLE_LEVELS and cfg.speckle > 0:
-                jitter = stream(seed, "speckle", i, j).standard_normal(f.shape[0])
-                variation *= 1.0 + cfg.speckle * np.clip(jitter, -SPECKLE_CLIP, SPECKLE_CLIP)
-            verts.append(v)
-            norms.append(normal.reshape(-1, 3))
-            faces.append(f + offset)
-            albedo.append(np.clip(variation, 0.05, None)[:, None] * base)
-            offset += v.shape[0]
-    F = sum(f.shape[0] for f in faces)
-    return MeshPart(
-        vertices=np.concatenate(verts).astype(np.float32),
-        faces=np.concatenate(faces).astype(np.int32),
-        normals=np.concatenate(norms).astype(np.float32),
-        face_class=np.full(F, REGOLITH, dtype=np.int32),
-        face_albedo=np.concatenate(albedo).astype(np.float32),
-        face_limb=np.ones(F, dtype=np.float32),
-        face_group=np.full(F, NATURAL, dtype=np.int32),
-    ).check()
+    variation = 1.0 + cfg.albedo_variation * fractal(centres[:, 0], centres[:, 1], albedo_seed, lam, weights)
+    fine = levels < SPECKLE_LEVELS
+    if cfg.speckle > 0 and fine.any():
+        jitter = stream(seed, "speckle").standard_normal(int(fine.sum()))
+        variation[fine] *= 1.0 + cfg.speckle * np.clip(jitter, -SPECKLE_CLIP, SPECKLE_CLIP)
+    return (np.clip(variation, 0.05, None)[:, None] * np.asarray(cfg.albedo)[None]).astype(np.float32)
