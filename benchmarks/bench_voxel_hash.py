@@ -33,7 +33,10 @@ class TorchUniqueFilter:
         self.known = torch.zeros(0, dtype=torch.int64, device=device)  # sorted packed keys
 
     def insert(self, points: torch.Tensor) -> torch.Tensor:
-        c = torch.floor(points.to(torch.float32) / torch.tensor(self.voxel_size, dtype=torch.float32)).long()
+        # divisor on the device: a CPU scalar would make CUDA torch multiply by its reciprocal, which
+        # rounds differently from the kernel's division at voxel borders
+        size = torch.tensor(self.voxel_size, dtype=torch.float32, device=points.device)
+        c = torch.floor(points.to(torch.float32) / size).long()
         c = c + VOXEL_COORD_OFFSET
         keys = (c[:, 0] << 2 * VOXEL_KEY_BITS) | (c[:, 1] << VOXEL_KEY_BITS) | c[:, 2]
         uniq, inverse = torch.unique(keys, return_inverse=True)
@@ -96,7 +99,8 @@ def main(argv=None) -> int:
 
     hash_set, t_hash, m_hash = run_filter(lambda: VoxelHashSet(args.voxel_size, device), batches, device)
     ref, t_ref, m_ref = run_filter(lambda: TorchUniqueFilter(args.voxel_size, device), batches, device)
-    agree = all(torch.equal(a, b) for a, b in zip(m_hash, m_ref))
+    mismatched = sum(int((a != b).sum()) for a, b in zip(m_hash, m_ref))
+    agree = mismatched == 0
 
     rows = {}
     for name, times in (("warp VoxelHashSet", t_hash), ("torch.unique filter", t_ref)):
@@ -121,12 +125,13 @@ def main(argv=None) -> int:
         "hash_capacity": hash_set.capacity,
         "hash_bytes": hash_set.nbytes(),
         "masks_agree": agree,
+        "mismatched_points": mismatched,
         "filters": rows,
         "speedup_median": rows["torch.unique filter"]["median_batch_s"] / rows["warp VoxelHashSet"]["median_batch_s"],
     }
 
     print(f"voxel filter, {device} ({card}): {args.batches} batches x {args.points} points, "
-          f"voxel {args.voxel_size} m, {result['voxels']} voxels, masks agree: {agree}")
+          f"voxel {args.voxel_size} m, {result['voxels']} voxels, masks agree: {agree} ({mismatched} differ)")
     print(f"{'filter':<22}{'median ms/batch':>16}{'Mpoints/s':>12}{'total s':>10}")
     for name, r in rows.items():
         print(f"{name:<22}{1e3 * r['median_batch_s']:>16.2f}{r['points_per_s'] / 1e6:>12.2f}{r['total_s']:>10.2f}")

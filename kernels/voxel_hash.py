@@ -60,18 +60,18 @@ def voxel_keys_from_points(
     points: wp.array(dtype=wp.vec3),  # [N]
     voxel_size: float,
     keys: wp.array(dtype=wp.int64),  # [N] out: packed voxel key (EMPTY_KEY where invalid)
-    errors: wp.array(dtype=wp.int32),  # [2] out (accumulated): non-finite points, out-of-range points
+    status: wp.array(dtype=wp.int32),  # [3] out (accumulated): [0] non-finite points, [1] out of range
 ):
     i = wp.tid()
     p = points[i]
     keys[i] = _EMPTY
     if not (wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])):
-        wp.atomic_add(errors, 0, 1)
+        wp.atomic_add(status, 0, 1)
         return
     c = wp.vec3(wp.floor(p[0] / voxel_size), wp.floor(p[1] / voxel_size), wp.floor(p[2] / voxel_size))
     for a in range(3):
         if c[a] < _COORD_MIN or c[a] > _COORD_MAX:
-            wp.atomic_add(errors, 1, 1)
+            wp.atomic_add(status, 1, 1)
             return
     key = (wp.int64(int(c[0])) + _OFFSET) << (_BITS + _BITS)
     key = key | ((wp.int64(int(c[1])) + _OFFSET) << _BITS)
@@ -113,9 +113,12 @@ def insert_voxel_keys(
     owner: wp.array(dtype=wp.int32),  # [C] per-slot batch owner (see module docstring)
     count: wp.array(dtype=wp.int32),  # [1] occupied slots
     limit: int,  # occupied slots allowed (load factor x C, < C)
+    status: wp.array(dtype=wp.int32),  # [3] in: [0], [1] bad points (then insert nothing); out: [2] deferred
     slots: wp.array(dtype=wp.int32),  # [N] out: slot holding keys[i]
     deferred: wp.array(dtype=wp.int32),  # [N] out: 1 where the table was too full to claim a slot
 ):
+    if status[0] + status[1] > 0:  # voxel_keys_from_points found bad points: leave the table as it is
+        return
     i = indices[wp.tid()]
     key = keys[i]
     mask = table.shape[0] - 1
@@ -126,6 +129,7 @@ def insert_voxel_keys(
         if wp.atomic_add(count, 0, 1) >= limit:
             wp.atomic_sub(count, 0, 1)
             deferred[i] = 1
+            wp.atomic_add(status, 2, 1)
             return
         previous = wp.atomic_cas(table, empty, _EMPTY, key)
         if previous == _EMPTY:

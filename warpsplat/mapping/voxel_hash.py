@@ -109,11 +109,16 @@ class VoxelHashSet:
     def insert(self, points: torch.Tensor) -> torch.Tensor:
         """Add the voxels of ``points`` [N, 3]; return ``is_new`` [N] bool: True for exactly one point
         (the first in input order) of each voxel that was not in the set before this call."""
-        return self._insert_keys(self._point_keys(points))
+        keys, status = self._point_keys(points)
+        return self._insert_keys(keys, status)
 
     def contains(self, points: torch.Tensor) -> torch.Tensor:
         """[N] bool: the voxel of each point of ``points`` [N, 3] is in the set."""
-        return self._find(self._point_keys(points)) >= 0
+        keys, status = self._point_keys(points)
+        slots = self._find(keys)
+        if keys.shape[0]:
+            self._raise_point_errors(*status.tolist()[:2])
+        return slots >= 0
 
     def keys(self) -> torch.Tensor:
         """Packed voxel keys [M] int64, ascending (= lexicographic (i, j, k) order)."""
@@ -151,7 +156,7 @@ class VoxelHashSet:
         if keys.numel() and bool((keys < 0).any()):
             raise ValueError("state['keys'] holds negative values, which are not packed voxel keys")
         fresh = VoxelHashSet(state["voxel_size"], self._device, state["capacity"], state["max_load_factor"])
-        fresh._insert_keys(keys.to(self._device))
+        fresh._insert_keys(keys.to(self._device), torch.zeros(3, dtype=torch.int32, device=self._device))
         self.__dict__.update(fresh.__dict__)
 
     # ---- internals --------------------------------------------------------------------------------
@@ -174,25 +179,26 @@ class VoxelHashSet:
         with on_torch_stream(self._device):
             wp.launch(kernel, dim=dim, inputs=args, device=device_of(self._table))
 
-    def _point_keys(self, points) -> torch.Tensor:
-        """Validate ``points`` [N, 3] and return their packed voxel keys [N] int64."""
+    def _point_keys(self, points) -> tuple[torch.Tensor, torch.Tensor]:
+        """Check ``points`` [N, 3] and launch their packed voxel keys [N] int64; also return the status
+        [3] int32 (non-finite points, out-of-range points, deferred insertions), read later in one sync."""
         check_tensor("points", points, (None, 3), self._device)
         points = points.detach().to(torch.float32).contiguous()
         n = points.shape[0]
         keys = torch.empty(n, dtype=torch.int64, device=self._device)
-        errors = torch.zeros(2, dtype=torch.int32, device=self._device)
-        if n:
-            self._launch(kv.voxel_keys_from_points, n, [to_wp(points, wp.vec3), self._voxel_size, keys, errors])
-            non_finite, out_of_range = errors.tolist()
-            if non_finite:
-                raise ValueError(f"points contains {non_finite} non-finite point(s)")
-            if out_of_range:
-                raise ValueError(
-                    f"points: {out_of_range} point(s) fall outside the voxel coordinate range "
-                    f"[{VOXEL_COORD_MIN}, {VOXEL_COORD_MAX}] (|p| < {2.0**20 * self._voxel_size:g} m "
-                    f"at voxel_size {self._voxel_size:g})"
-                )
-        return keys
+        status = torch.zeros(3, dtype=torch.int32, device=self._device)
+        self._launch(kv.voxel_keys_from_points, n, [to_wp(points, wp.vec3), self._voxel_size, keys, status])
+        return keys, status
+
+    def _raise_point_errors(self, non_finite: int, out_of_range: int) -> None:
+        if non_finite:
+            raise ValueError(f"points contains {non_finite} non-finite point(s)")
+        if out_of_range:
+            raise ValueError(
+                f"points: {out_of_range} point(s) fall outside the voxel coordinate range "
+                f"[{VOXEL_COORD_MIN}, {VOXEL_COORD_MAX}] (|p| < {2.0**20 * self._voxel_size:g} m "
+                f"at voxel_size {self._voxel_size:g})"
+            )
 
     def _find(self, keys: torch.Tensor) -> torch.Tensor:
         """Slot of each key [N] int32, -1 where absent."""
@@ -209,25 +215,29 @@ class VoxelHashSet:
         self._count = count
         self._launch(kv.rehash_voxel_table, old_table.shape[0], [old_table, old_owner, self._table, self._owner])
 
-    def _insert_keys(self, keys: torch.Tensor) -> torch.Tensor:
-        """Insert packed keys [N] int64; return ``is_new`` [N] bool (first key of each new voxel)."""
+    def _insert_keys(self, keys: torch.Tensor, status: torch.Tensor) -> torch.Tensor:
+        """Insert packed keys [N] int64 unless ``status`` [3] reports bad points (then raise, the set
+        unchanged); return ``is_new`` [N] bool (the first key of each new voxel)."""
         n = keys.shape[0]
         is_new = torch.zeros(n, dtype=torch.bool, device=self._device)
         if n == 0:
             return is_new
-        slots = torch.full((n,), -1, dtype=torch.int32, device=self._device)
+        slots = torch.empty(n, dtype=torch.int32, device=self._device)
         deferred = torch.zeros(n, dtype=torch.int32, device=self._device)
         pending = torch.arange(n, dtype=torch.int32, device=self._device)
         grew = False
         while True:
-            deferred.zero_()
             self._launch(
                 kv.insert_voxel_keys, pending.shape[0],
-                [keys, pending, self._table, self._owner, self._count, self._limit(), slots, deferred],
+                [keys, pending, self._table, self._owner, self._count, self._limit(), status, slots, deferred],
             )
-            pending = torch.nonzero(deferred).flatten().to(torch.int32)
-            if pending.numel() == 0:
+            non_finite, out_of_range, n_deferred = status.tolist()  # the one sync of a batch that fits
+            self._raise_point_errors(non_finite, out_of_range)
+            if n_deferred == 0:
                 break
+            pending = torch.nonzero(deferred).flatten().to(torch.int32)
+            deferred.zero_()
+            status.zero_()
             self._grow()
             grew = True
         if grew:  # slots found before a rehash point into the old table
