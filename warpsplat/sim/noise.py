@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 _MASK = np.uint64(0xFFFFFFFF)
+BLOCK = 1 << 17  # points per block of fractal()
 _ANGLES = np.arange(256) * (2.0 * np.pi / 256.0)
 _GRADIENTS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=-1)  # [256, 2]
 
@@ -52,12 +53,18 @@ def octaves(max_wavelength: float, min_wavelength: float) -> np.ndarray:
 
 
 def fractal(x: np.ndarray, y: np.ndarray, seed: int, wavelengths, amplitudes) -> np.ndarray:
-    """Sum of Perlin octaves ``amplitude * perlin(p / wavelength)``, each octave seeded apart."""
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    out = np.zeros(np.broadcast(x, y).shape)
-    for k, (lam, amp) in enumerate(zip(wavelengths, amplitudes)):
-        # a per-octave offset keeps lattice points of different octaves from lining up
-        off = 0.37 * (k + 1)
-        out += amp * perlin(x / lam + off, y / lam - off, seed + 7919 * k)
-    return out
+    """Sum of Perlin octaves ``amplitude * perlin(p / wavelength)``, each octave seeded apart.
+
+    Evaluated in blocks of ``BLOCK`` points, so the temporaries stay small (large ones cost page faults).
+    """
+    shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
+    x = np.broadcast_to(np.asarray(x, dtype=np.float64), shape).ravel()
+    y = np.broadcast_to(np.asarray(y, dtype=np.float64), shape).ravel()
+    out = np.zeros(x.shape[0])
+    for start in range(0, x.shape[0], BLOCK):
+        xb, yb = x[start:start + BLOCK], y[start:start + BLOCK]
+        acc = out[start:start + BLOCK]
+        for k, (lam, amp) in enumerate(zip(wavelengths, amplitudes)):
+            off = 0.37 * (k + 1)  # a per-octave offset keeps the octaves' lattices from lining up
+            acc += amp * perlin(xb / lam + off, yb / lam - off, seed + 7919 * k)
+    return out.reshape(shape)

@@ -18,7 +18,7 @@ def _world(name: str) -> WorldConfig:
         terrain = TerrainConfig(tile_size=3.84, lod_spacings=(0.03, 0.12, 0.48), lod_radii=(5.0, 14.0),
                                 margin=30.0, crater_min_diameter=0.3, crater_max_diameter=12.0)
         return WorldConfig(terrain, RockConfig(min_diameter=0.05), ObjectsConfig())
-    return WorldConfig()
+    return WorldConfig(TerrainConfig(tile_size=2.56))
 
 
 def _check(name: str) -> None:

@@ -104,7 +104,8 @@ def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
         faces=faces.astype(np.int32),
         normals=np.concatenate(norms).astype(np.float32),
         face_class=np.full(F, REGOLITH, dtype=np.int32),
-        face_albedo=terrain_albedo(vertices[faces].mean(axis=1), levels, cfg, seed),
+        face_albedo=terrain_albedo((vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0,
+                                   levels, cfg, seed),
         face_limb=np.ones(F, dtype=np.float32),
         face_group=np.full(F, NATURAL, dtype=np.int32),
     ).check()
