@@ -175,14 +175,17 @@ def test_sequences_without_ground_truth_say_so(tmp_path):
         ds.gt_dem()
 
 
-def test_dem_sampling_is_bilinear_and_nan_outside():
+@pytest.mark.parametrize("device", ["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
+def test_dem_sampling_is_bilinear_and_nan_outside(device):
     rng = np.random.default_rng(2)
     heights = rng.normal(size=(6, 9)).astype(np.float32)
     dem = Dem(torch.from_numpy(heights), x0=-2.0, y0=1.0, spacing=0.25)
     xs, ys = -2.0 + 0.25 * np.arange(9), 1.0 + 0.25 * np.arange(6)
     ref = RegularGridInterpolator((ys, xs), heights.astype(np.float64))
     xy = np.stack([rng.uniform(xs[0], xs[-1], 200), rng.uniform(ys[0], ys[-1], 200)], -1)
-    np.testing.assert_allclose(dem.sample(torch.tensor(xy)).numpy(), ref(xy[:, ::-1]), atol=1e-5)
+    z = dem.sample(torch.tensor(xy, device=device))
+    assert z.device.type == device and z.dtype == torch.float32
+    np.testing.assert_allclose(z.cpu().numpy(), ref(xy[:, ::-1]), atol=1e-5)
     grid = dem.xy()
     np.testing.assert_allclose(dem.sample(grid.reshape(-1, 2)).numpy(), heights.ravel(), atol=1e-6)
     outside = dem.sample(torch.tensor([[xs[0] - 0.01, ys[0]], [xs[0], ys[-1] + 0.01]]))

@@ -124,12 +124,14 @@ class Dem:
         return torch.stack([x, y], -1)
 
     def sample(self, xy: torch.Tensor) -> torch.Tensor:
-        """Bilinear heights at points; NaN outside the grid or next to unknown cells.  # [N, 2] -> [N]"""
-        xy = torch.as_tensor(xy, dtype=torch.float64)
+        """Bilinear heights at points, on their device; NaN outside the grid or next to unknown cells.
+        # [N, 2] -> [N] float32"""
+        xy = torch.as_tensor(xy)
         if xy.dim() != 2 or xy.shape[1] != 2:
             raise ValueError(f"xy must have shape [N, 2], got {tuple(xy.shape)}")
+        xy = xy.to(torch.float64)
         ny, nx = self.shape
-        h = self.heights.to(torch.float64)
+        h = self.heights.to(device=xy.device, dtype=torch.float64)
         fx = (xy[:, 0] - self.x0) / self.spacing
         fy = (xy[:, 1] - self.y0) / self.spacing
         inside = (fx >= 0) & (fy >= 0) & (fx <= nx - 1) & (fy <= ny - 1)
