@@ -182,6 +182,7 @@ def test_bad_arguments():
         (dict(voxel_size=0.1, capacity=2.5), ValueError),
         (dict(voxel_size=0.1, max_load_factor=1.0), ValueError),
         (dict(voxel_size=0.1, device="tpu"), ValueError),
+        (dict(voxel_size=0.1, device="meta"), ValueError),
     ):
         name = next(k for k in kwargs if k != "voxel_size") if len(kwargs) > 1 else "voxel_size"
         with pytest.raises(err, match=name):

@@ -32,10 +32,13 @@ def resolve_device(device) -> torch.device:
         dev = torch.device(device)
     except (TypeError, RuntimeError) as exc:
         raise ValueError(f"device must name a torch device, got {device!r}") from exc
-    if dev.type == "cuda" and dev.index is None:
-        dev = torch.device("cuda", torch.cuda.current_device())
     if dev.type not in ("cpu", "cuda"):
         raise ValueError(f"device must be cpu or cuda, got {dev}")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device is {dev}, but CUDA is not available")
+        if dev.index is None:
+            dev = torch.device("cuda", torch.cuda.current_device())
     return dev
 
 
