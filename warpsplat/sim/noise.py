@@ -8,20 +8,22 @@ from __future__ import annotations
 
 import numpy as np
 
-_MASK = np.uint64(0xFFFFFFFF)
 BLOCK = 1 << 17  # points per block of fractal()
 _ANGLES = np.arange(256) * (2.0 * np.pi / 256.0)
-_GRADIENTS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], axis=-1)  # [256, 2]
+_GX, _GY = np.cos(_ANGLES), np.sin(_ANGLES)  # 256 unit gradients
 
 
 def _hash(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
-    """A well-mixed 8-bit hash of integer lattice coordinates.  # [...] int64 -> [...] int64 in [0, 256)"""
-    h = (ix.astype(np.uint64) * np.uint64(0x8DA6B343)) ^ (iy.astype(np.uint64) * np.uint64(0xD8163841))
-    h = (h ^ np.uint64((seed * 0xCB1AB31F) & 0xFFFFFFFF)) & _MASK
-    h = ((h ^ (h >> np.uint64(15))) * np.uint64(0x2C1B3C6D)) & _MASK
-    h = ((h ^ (h >> np.uint64(12))) * np.uint64(0x297A2D39)) & _MASK
-    h = h ^ (h >> np.uint64(15))
-    return (h & np.uint64(255)).astype(np.int64)
+    """A well-mixed 8-bit hash of integer lattice coordinates (uint32 arithmetic wraps).  # -> [...] in [0, 256)"""
+    h = ix.astype(np.uint32) * np.uint32(0x8DA6B343)
+    h ^= iy.astype(np.uint32) * np.uint32(0xD8163841)
+    h ^= np.uint32((seed * 0xCB1AB31F) & 0xFFFFFFFF)
+    h ^= h >> np.uint32(15)
+    h *= np.uint32(0x2C1B3C6D)
+    h ^= h >> np.uint32(12)
+    h *= np.uint32(0x297A2D39)
+    h ^= h >> np.uint32(15)
+    return h & np.uint32(255)
 
 
 def _fade(t: np.ndarray) -> np.ndarray:
@@ -37,8 +39,8 @@ def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     ix, iy = x0.astype(np.int64), y0.astype(np.int64)
 
     def corner(dx: int, dy: int) -> np.ndarray:
-        g = _GRADIENTS[_hash(ix + dx, iy + dy, seed)]
-        return g[..., 0] * (fx - dx) + g[..., 1] * (fy - dy)
+        h = _hash(ix + dx, iy + dy, seed)
+        return np.take(_GX, h) * (fx - dx) + np.take(_GY, h) * (fy - dy)
 
     u, v = _fade(fx), _fade(fy)
     bottom = corner(0, 0) + u * (corner(1, 0) - corner(0, 0))
