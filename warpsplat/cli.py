@@ -11,6 +11,8 @@ import importlib
 import sys
 
 SUBCOMMANDS = (
+    "warpsplat.demo",
+    "warpsplat.eval.cli",
     "warpsplat.mapping.cli",
     "warpsplat.sim.cli",
 )

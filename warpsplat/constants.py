@@ -67,3 +67,21 @@ KNN_NEIGHBOURS = 3  # neighbours whose mean distance sizes a new Gaussian (the 3
 # McEwen's (1996) lunar limb-darkening polynomial of the Lunar-Lambert function:
 # L(a) = 1 + c0 a + c1 a^2 + c2 a^3, a = phase angle in degrees, as (c0, c1, c2).
 LUNAR_LAMBERT_LIMB = (-0.019, 2.42e-4, -1.46e-6)
+
+# --- Experiments: run scoring, ablations, report and demo (warpsplat.eval, warpsplat.demo) -------
+# The ground-truth DEM describes the natural surface only: height errors and the LAC score leave out
+# the DEM nodes within DEM_MASK_RADIUS (x, y) of a ground-truth sample of another class (object
+# footprints), and the LAC score also those farther than it from every sample (unseen ground).
+NATURAL_CLASSES = (REGOLITH, ROCK)
+DEM_MASK_RADIUS = 0.15  # m (one LAC cell)
+FIGURE_TOP_DOWN_PIXELS = 700  # longest side (cells) of the top-down point-cloud pictures
+FIGURE_DEPTH_ERROR_MAX = 1.0  # m; colour-scale top of the per-pixel depth-error maps
+FIGURE_ERROR_FRAMES = 3  # frames shown in the depth-error figure
+# Settings of 'warpsplat demo' (a few minutes on a 2-core CPU for the demo preset: coarse voxels and
+# every 2nd pixel keep the map near 30 k Gaussians; one optimiser step per frame refines it).
+DEMO_VOXEL_SIZE = 0.1  # m
+DEMO_PIXEL_STRIDE = 2  # back-project every 2nd pixel in x and y
+DEMO_ITERATIONS_PER_FRAME = 1
+DEMO_FINAL_ITERATIONS = 10
+DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
+DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)

@@ -1,0 +1,251 @@
+"""The experiment pipeline: scoring a run, the ablation grid, the report, the figures and the
+``warpsplat demo`` / ``warpsplat eval`` commands.
+
+One module fixture runs the demo pipeline once, end to end, on the simulated ``tiny`` traverse
+(5 frames, 64x48): simulate, map every registered depth source with the 3DGS mapper and the point
+cloud (few iterations; frames 1 and 3 held out), score, draw, write the report. The helpers the
+scores rest on (z-buffer projection, DEM masks, 3-D semantic IoU) are checked against brute-force
+numpy on small random inputs and known cases."""
+
+from __future__ import annotations
+
+import re
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from warpsplat.camera import intrinsics, look_at, project, viewmat_from_c2w
+from warpsplat.cli import main
+from warpsplat.constants import CLASS_NAMES, LANDER, NEAR_PLANE, NUM_CLASSES, REGOLITH, ROCK, SKY
+from warpsplat.dataset import Dem, TraverseDataset
+from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
+from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
+from warpsplat.eval.evaluate import RESULTS_FILE, cloud_view, load_run, natural_dem, score_surface
+from warpsplat.eval.report import NA, write_report
+from warpsplat.frame import Frame
+from warpsplat.perception.depth import DEPTH_ESTIMATORS
+from warpsplat.perception.semantics import SEMANTIC_SOURCES
+
+HOLDOUT_EVERY = 2  # frames 1 and 3 are held out, 0, 2 and 4 mapped
+MAPPED_EVERY = 2  # the views of mapped frames 0 and 4 are scored
+CONFIG = demo_config(iterations_per_frame=1, final_iterations=2)  # few iterations, for test time
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """(output folder, report path) of one demo pipeline run on the tiny preset."""
+    out = tmp_path_factory.mktemp("demo")
+    report = run_demo(out, preset="tiny", device="cpu", config=CONFIG, holdout_every=HOLDOUT_EVERY,
+                      mapped_every=MAPPED_EVERY, progress=False)
+    return out, report
+
+
+def _entries(out):
+    import json
+
+    return json.loads((out / ABLATION_FILE).read_text())["cells"]
+
+
+# -- the pipeline end to end --------------------------------------------------------------------------
+
+def test_demo_maps_every_registered_depth_source_and_scores_both_methods(demo):
+    out, _ = demo
+    entries = _entries(out)
+    ran = [e for e in entries if e["available"]]
+    assert sorted(e["cell"]["depth_source"] for e in ran) == sorted(DEPTH_ESTIMATORS)
+    ds = TraverseDataset(out / DATASET_FOLDER)
+    for e in ran:
+        r = e["results"]
+        assert r["frames"] == {"held_out": [1, 3], "mapped": [0, 2, 4]}
+        assert r["scored_frames"] == {"held_out": [1, 3], "mapped": [0, 4]}
+        run = load_run(e["run_dir"])
+        assert r["methods"]["3dgs"]["count"] == len(run.mapper.map) > 0
+        assert r["methods"]["point_cloud"]["count"] == len(run.baseline.cloud) > 0
+        for m in ("3dgs", "point_cloud"):
+            views = r["methods"][m]["views"]
+            assert views["held_out"]["frames"] == 2 and views["mapped"]["frames"] == 2
+            # every valid ground-truth pixel of the scored frames is counted once
+            valid = sum(int(((ds[i].depth > 0) & (ds[i].depth <= r["max_range"])).sum()) for i in (1, 3))
+            assert views["held_out"]["depth"]["n_valid_gt"] == valid
+            assert r["methods"][m]["surface"]["overall"]["n_rec"] == r["methods"][m]["count"]
+            assert (out / "runs" / e["name"] / RESULTS_FILE).is_file()
+        # the 3DGS render covers every mapped pixel; a dense render gives segmentation everywhere
+        assert r["methods"]["3dgs"]["views"]["mapped"]["segmentation"]["n_pixels"] == 2 * ds.width * ds.height
+        perception = r["perception"]["depth"]
+        if perception["source"] == "gt":  # the ground truth scored against itself
+            assert perception["mae"] == 0 and perception["coverage"] == 1 and perception["delta1"] == 1
+        else:
+            assert 0 < perception["coverage"] < 1 and perception["mae"] > 0
+
+
+def test_point_cloud_from_ground_truth_depth_lies_on_the_surface(demo):
+    """Points back-projected from exact depth: near-zero height error on regolith, and their
+    projections into the mapped frames agree with the ground-truth depth (bounds: voxel filter and
+    one-pixel z-buffer bleed-through, both far below these)."""
+    r = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt")["results"]
+    pc = r["methods"]["point_cloud"]
+    assert pc["surface"]["per_class"]["regolith"]["height_error"] < 0.02
+    assert pc["surface"]["overall"]["precision"] > 0.9
+    assert pc["views"]["mapped"]["depth"]["delta1"] > 0.9
+    assert pc["semantics_3d"]["mean_iou"] > 0.8
+
+
+def test_report_has_the_tables_and_links_existing_figures(demo):
+    out, report = demo
+    assert report == out / REPORT_FILE
+    text = report.read_text()
+    for heading in ("Summary (the paper's Table 3)", "Per class (the paper's Table 6)", "bytes per attribute",
+                    "Perception inputs", "held-out vs mapped"):
+        assert heading in text
+    summary = text.split("## Summary")[1].split("\n## ")[0]
+    assert summary.count("| 3DGS |") == len(DEPTH_ESTIMATORS) and summary.count("| Point cloud |") == len(DEPTH_ESTIMATORS)
+    for attr in ("means", "quats", "log_scales", "opacity_logits", "colors", "semantic_logits", "labels"):
+        assert f"| {attr} |" in text
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert links and all((out / link).is_file() for link in links)
+    for e in (e for e in _entries(out) if e["available"]):
+        for name in ("top_down", "depth_errors"):
+            path = out / FIGURES_FOLDER / f"{e['name']}_{name}.png"
+            assert path.read_bytes()[:8] == PNG_MAGIC and f"{FIGURES_FOLDER}/{path.name}" in links
+
+
+def test_unavailable_cells_are_reported_without_numbers(demo):
+    out, _ = demo
+    entries = _entries(out)
+    missing = [e for e in entries if not e["available"]]
+    if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: both "estimated segmentation" cells
+        assert len(missing) == 2 and all("segmentation model" in e["reason"] for e in missing)
+    text = write_report(out / "check.md", entries).read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| both (n/a")]
+    assert len(rows) == len(missing)
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert all(c == NA for c in cells[3:])
+    with pytest.raises(ValueError, match="no available"):
+        write_report(out / "none.md", missing or [{"available": False, "cell": {}, "reason": "x", "name": "x"}])
+
+
+# -- the grid ---------------------------------------------------------------------------------------
+
+def test_grid_follows_the_registries():
+    cells = ablation_grid({"gt": None, "sgbm": None}, {"gt": None})
+    assert [(c.depth_kind, c.segmentation_kind) for c in cells] == [
+        ("estimated", "estimated"), ("estimated", "ground truth"), ("ground truth", "estimated"),
+        ("ground truth", "ground truth")]
+    assert [c.available for c in cells] == [False, True, False, True]
+    assert cells[1].depth_source == "sgbm" and cells[1].semantic_source == "gt"
+    assert all(not c.reason for c in cells if c.available)
+    assert all("segmentation model" in c.reason and c.semantic_source is None for c in cells if not c.available)
+    full = ablation_grid({"gt": None, "sgbm": None, "bm": None}, {"gt": None, "segnet": None})
+    assert all(c.available for c in full) and len(full) == 2 * 2 + 1 * 2  # two estimators x two seg kinds, + gt
+    assert {c.name for c in full} >= {"depth-bm_seg-segnet", "depth-gt_seg-gt", "depth-sgbm_seg-gt"}
+    none = ablation_grid({"gt": None}, {"gt": None})
+    assert [c.available for c in none] == [False, False, False, True]
+    assert "depth estimator" in none[0].reason and "segmentation model" in none[0].reason
+    assert not Cell("estimated", "ground truth", None, "gt").available
+
+
+# -- helpers against brute force ---------------------------------------------------------------------
+
+def _frame(c2w, K, W, H):
+    return Frame(index=0, rgb=torch.zeros(H, W, 3, dtype=torch.uint8), c2w=c2w, K=K)
+
+
+def test_cloud_view_is_a_nearest_point_z_buffer():
+    rng = np.random.default_rng(3)
+    W, H = 24, 18
+    K = intrinsics(20.0, 20.0, W / 2, H / 2)
+    c2w = look_at(torch.tensor([0.0, -3.0, 1.0]), torch.tensor([0.0, 0.0, 0.0]))
+    pts = torch.from_numpy(rng.uniform(-2, 2, (3000, 3))).float()
+    labels = torch.from_numpy(rng.integers(0, NUM_CLASSES, 3000)).to(torch.uint8)
+    depth, lab = cloud_view(pts, labels, _frame(c2w, K, W, H))
+    # brute force: every point in turn, keep the nearest per pixel
+    uv, z = project(pts.double(), viewmat_from_c2w(c2w.double()), K.double())
+    ref_d = np.full((H, W), np.inf)
+    ref_l = np.full((H, W), SKY)
+    for (u, v), zi, li in zip(uv.numpy(), z.numpy(), labels.numpy()):
+        i, j = int(np.floor(v)), int(np.floor(u))
+        if zi > NEAR_PLANE and 0 <= i < H and 0 <= j < W and zi < ref_d[i, j]:
+            ref_d[i, j], ref_l[i, j] = zi, li
+    np.testing.assert_allclose(depth, ref_d, rtol=1e-12)
+    np.testing.assert_array_equal(lab, ref_l)
+    assert np.isfinite(depth).sum() > 100 and np.isinf(depth).sum() > 10  # both cases occur
+
+
+def test_natural_dem_masks_object_footprints_and_unseen_nodes():
+    rng = np.random.default_rng(4)
+    heights = torch.from_numpy(rng.uniform(0, 1, (20, 30)).astype(np.float32))
+    dem = Dem(heights, x0=-1.0, y0=2.0, spacing=0.1)
+    gt = np.column_stack([rng.uniform(-1, 0.5, 400), rng.uniform(2, 3, 400), rng.uniform(0, 1, 400)])
+    labels = rng.choice([REGOLITH, ROCK, LANDER], 400, p=[0.6, 0.3, 0.1]).astype(np.uint8)
+    r = 0.12
+    nodes = dem.xy().reshape(-1, 2).numpy()
+    d = np.linalg.norm(nodes[:, None, :] - gt[None, :, :2], axis=2)  # [nodes, samples]
+    near_object = (d[:, labels == LANDER] <= r).any(axis=1)
+    unseen = ~(d <= r).any(axis=1)
+    flat = heights.numpy().reshape(-1).astype(np.float64)
+    got = natural_dem(dem, gt, labels, radius=r).heights.reshape(-1)
+    np.testing.assert_array_equal(np.isnan(got), near_object)
+    np.testing.assert_array_equal(got[~near_object], flat[~near_object])
+    seen = natural_dem(dem, gt, labels, radius=r, seen_only=True).heights.reshape(-1)
+    np.testing.assert_array_equal(np.isnan(seen), near_object | unseen)
+    assert near_object.sum() > 5 and unseen.sum() > 5 and (~near_object & ~unseen).sum() > 50
+
+
+def test_score_surface_known_cases_and_brute_force_semantics():
+    rng = np.random.default_rng(5)
+    gt = rng.uniform(0, 1, (500, 3))
+    gt_labels = rng.integers(0, NUM_CLASSES - 1, 500).astype(np.uint8)
+    dem = Dem(torch.zeros(11, 11), 0.0, 0.0, 0.1)
+    grid = natural_dem(dem, gt, np.zeros(500, np.uint8))  # nothing masked
+    same = score_surface(gt, gt_labels, gt, gt_labels, grid, grid)
+    assert same["surface"]["overall"]["accuracy"] == 0 and same["surface"]["overall"]["fscore"] == 1
+    assert same["semantics_3d"]["mean_iou"] == 1 and same["semantics_3d"]["pixel_accuracy"] == 1
+    # random reconstruction and labels: the 3-D IoU from brute-force nearest neighbours
+    rec = rng.uniform(0, 1, (300, 3))
+    rec_labels = rng.integers(0, NUM_CLASSES, 300).astype(np.uint8)
+    out = score_surface(rec, rec_labels, gt, gt_labels, grid, grid)["semantics_3d"]
+    nn = np.argmin(((rec[:, None] - gt[None]) ** 2).sum(-1), axis=1)
+    conf = np.zeros((NUM_CLASSES, NUM_CLASSES), np.int64)
+    np.add.at(conf, (gt_labels[nn], rec_labels), 1)
+    np.testing.assert_array_equal(np.asarray(out["confusion"]), conf)
+    for c, name in enumerate(CLASS_NAMES):
+        union = conf[c].sum() + conf[:, c].sum() - conf[c, c]
+        expected = conf[c, c] / union if union else float("nan")
+        assert out["iou"][name] == pytest.approx(expected, nan_ok=True)
+    empty = score_surface(np.zeros((0, 3)), np.zeros(0, np.uint8), gt, gt_labels, grid, grid)
+    assert empty["semantics_3d"]["n_pixels"] == 0 and empty["surface"]["overall"]["n_rec"] == 0
+
+
+# -- the commands --------------------------------------------------------------------------------------
+
+def test_demo_command_on_the_tiny_preset(demo, tmp_path, capsys):
+    out = tmp_path / "demo"
+    shutil.copytree(demo[0] / DATASET_FOLDER, out / DATASET_FOLDER)  # reused, not simulated again
+    code = main(["demo", "--preset", "tiny", "--out", str(out), "--device", "cpu", "--depth", "gt", "--no-progress"])
+    assert code == 0
+    assert (out / REPORT_FILE).is_file() and str(out / REPORT_FILE) in capsys.readouterr().out
+    assert [e["name"] for e in _entries(out) if e["available"]] == ["depth-gt_seg-gt"]
+    # a data set of another preset in the folder is refused, not overwritten
+    assert main(["demo", "--preset", "demo", "--out", str(out), "--no-progress"]) == 1
+    assert "holds preset 'tiny'" in capsys.readouterr().err
+
+
+def test_eval_command_scores_a_run_and_fails_clearly_without_one(demo, tmp_path, capsys):
+    run_dir = demo[0] / "runs" / "depth-gt_seg-gt"
+    out = tmp_path / "scored"
+    assert main(["eval", str(run_dir), "--out", str(out), "--device", "cpu", "--no-progress"]) == 0
+    assert (out / RESULTS_FILE).is_file() and (out / "report.md").is_file()
+    assert (out / "figures" / "top_down.png").read_bytes()[:8] == PNG_MAGIC
+    capsys.readouterr()
+    missing = tmp_path / "no_such_run"
+    assert main(["eval", str(missing)]) != 0
+    err = capsys.readouterr().err
+    assert "warpsplat eval: error" in err and str(missing) in err and "no run folder" in err
+    empty = tmp_path / "empty_run"
+    empty.mkdir()
+    assert main(["eval", str(empty)]) != 0
+    assert "checkpoint.pt: missing" in capsys.readouterr().err

@@ -1,0 +1,157 @@
+"""``warpsplat demo``: the README's main job, end to end on the built-in synthetic lunar traverse.
+
+1. simulate the traverse into ``OUT/dataset`` (kept and reused when it is already there);
+2. map it with the 3DGS mapper and the point-cloud baseline, once per available cell of the
+   {estimated, ground-truth} depth x segmentation grid (``OUT/runs/<cell>/``);
+3. score every run (``eval.json``), draw the figures (``OUT/figures/``);
+4. write ``OUT/report.md`` with the tables and figures, and say where it is.
+
+The mapper settings (``demo_config``) are chosen so that ``--preset demo`` finishes in a few minutes
+on a 2-core CPU; the report says which they are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+from typing import Optional
+
+from .constants import (DEM_MASK_RADIUS, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
+                        DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE)
+from .mapping.config import MapperConfig
+
+DATASET_FOLDER = "dataset"
+FIGURES_FOLDER = "figures"
+REPORT_FILE = "report.md"
+DEMO_PRESETS = ("demo", "tiny")
+
+
+def demo_config(**overrides) -> MapperConfig:
+    """The demo's mapper settings (coarse voxels, every 2nd pixel, few optimiser steps), with any field
+    overridden."""
+    base = MapperConfig(voxel_size=DEMO_VOXEL_SIZE, pixel_stride=DEMO_PIXEL_STRIDE,
+                        iterations_per_frame=DEMO_ITERATIONS_PER_FRAME, final_iterations=DEMO_FINAL_ITERATIONS)
+    return dataclasses.replace(base, **overrides)
+
+
+def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
+    """Open the data set at ``root``, simulating it first unless a complete one of ``preset`` is there."""
+    from .dataset import DatasetError, TraverseDataset
+    from .sim.simulate import simulate
+
+    if (root / "meta.json").is_file():
+        try:
+            ds = TraverseDataset(root)
+        except DatasetError as exc:  # an interrupted simulation: write it again
+            print(f"[demo] {exc}; simulating again", flush=True)
+        else:
+            if ds.meta.get("preset") != preset or ds.meta.get("seed") != seed:
+                raise ValueError(f"out: {root} holds preset {ds.meta.get('preset')!r} seed {ds.meta.get('seed')!r}, "
+                                 f"not {preset!r} seed {seed}; use another --out")
+            if progress:
+                print(f"[demo] reusing the data set in {root}", flush=True)
+            return ds, 0.0
+    start = time.perf_counter()
+    simulate(preset, root, seed=seed, progress=progress, device=device, overwrite=root.exists())
+    return TraverseDataset(root), time.perf_counter() - start
+
+
+def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
+             depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
+             holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: int = DEMO_SCORE_MAPPED_EVERY,
+             progress: bool = True) -> Path:
+    """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
+    grid to those depth sources (default: every registered one)."""
+    from .eval.ablation import ablation_grid, run_ablation
+    from .eval.evaluate import load_run
+    from .eval.figures import run_figures
+    from .eval.report import write_report
+
+    if preset not in DEMO_PRESETS:
+        raise ValueError(f"preset must be one of {DEMO_PRESETS}, got {preset!r}")
+    start = time.perf_counter()
+    out = Path(out)
+    ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
+    config = config or demo_config()
+    cells = ablation_grid()
+    if depth_sources is not None:
+        unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
+        if unknown:
+            raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
+        cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
+    summary = run_ablation(ds.root, out, config, device, holdout_every, progress, cells, mapped_every)
+    figures = {}
+    for e in (e for e in summary["cells"] if e["available"]):
+        run = load_run(e["run_dir"], device)
+        figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_", title=e["name"])
+    wall = time.perf_counter() - start
+    report = write_report(out / REPORT_FILE, summary["cells"], title=f"warpsplat demo: the '{preset}' lunar traverse",
+                          intro=_intro(ds, preset, seed, device), figures=figures,
+                          notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall))
+    if progress:
+        print(f"[demo] done in {wall:.0f} s", flush=True)
+    return report
+
+
+def _intro(ds, preset: str, seed: int, device: str) -> str:
+    gt = ds.meta.get("gt_points", {})
+    return (f"Synthetic traverse `{ds.root}`: preset `{preset}`, seed {seed}, {len(ds)} stereo frames at "
+            f"{ds.width}x{ds.height}, {ds.meta.get('length_m', '?')} m long; ground truth: "
+            f"{gt.get('count', 0):,} surface samples at {gt.get('spacing', float('nan')) * 100:g} cm spacing "
+            f"within {gt.get('max_depth', '?')} m of the cameras. Mapped on `{device}`.")
+
+
+def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_seconds: float,
+           wall: float) -> list[str]:
+    spacing = ds.meta.get("gt_points", {}).get("spacing", float("nan"))
+    notes = [
+        f"Demo mapper settings, chosen so that `warpsplat demo --preset demo` finishes in a few minutes "
+        f"on a 2-core CPU: voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
+        f"stride {config.pixel_stride} (every n-th pixel in x and y back-projected), "
+        f"{config.iterations_per_frame} optimiser iteration(s) per frame and {config.final_iterations} after "
+        f"the traverse, {config.mode} mode; every {holdout_every}th frame held out (not mapped) and scored as "
+        f"a novel view; of the mapped frames, the views of every {mapped_every}-th are scored. The 3DGS map "
+        "is therefore barely optimised: its numbers show the pipeline, not the method's ceiling (the paper "
+        "preset with the default settings is the job for a GPU).",
+        f"Wall time of this demo: {wall:.0f} s in all, of which {sim_seconds:.0f} s simulating the data set "
+        "(0: reused).",
+        f"The ground-truth surface is sampled every {spacing * 100:g} cm, so even a perfect reconstruction has "
+        f"a mean nearest-sample distance (accuracy) of about 0.4 times that; coarse voxels "
+        f"({config.voxel_size * 100:g} cm) bound recall and completeness at the 5 cm threshold.",
+        "Height errors and the LAC score use the ground-truth DEM of the natural surface (terrain and rocks); "
+        f"DEM nodes within {DEM_MASK_RADIUS * 100:g} cm of a lander / rover / astronaut sample are left out "
+        "(the per-class tables give height errors for regolith and rock only). The LAC score counts the "
+        "seen natural cells only.",
+        "3-D mIoU: each Gaussian's / point's class against the class of its nearest ground-truth sample (the "
+        "same rule for both maps). View mIoU: rendered (3DGS) or projected (point cloud) labels against the "
+        "label images; the ground-truth semantic source makes the inputs perfect, so these measure the map.",
+        "Views/s: rendering (3DGS) or z-buffer projection (point cloud) of one view on this device. The "
+        "run times the 3DGS mapper only (front-end + optimiser); the point cloud shares the front-end and has "
+        "no optimiser, so no separate mapping FPS is given for it.",
+    ]
+    return notes
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("demo", help="simulate, map (3DGS + point cloud), evaluate and write report.md",
+                       description=__doc__.replace("``", "'"), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/demo", help="output folder (default: %(default)s)")
+    p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
+                   help="demo: 320x240, a few minutes on a 2-core CPU; tiny: 64x48, seconds (default: %(default)s)")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
+    p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation (default: 0)")
+    p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
+                   help="map only with these depth sources (default: every registered one)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from .mapping.cli import default_device
+
+    report = run_demo(args.out, args.preset, args.device or default_device(), args.seed, args.depth,
+                      progress=not args.no_progress)
+    print(f"report: {report}")
+    return 0

@@ -1,0 +1,111 @@
+"""The seed paper's ablation: {estimated, ground-truth} depth x {estimated, ground-truth} segmentation,
+each mapped once with the 3DGS mapper and the point-cloud baseline side by side (one run gives both).
+
+The grid is built from what is registered: "ground truth" is the ``"gt"`` source, "estimated" every
+other registered source (:data:`~warpsplat.perception.depth.DEPTH_ESTIMATORS`,
+:data:`~warpsplat.perception.semantics.SEMANTIC_SOURCES`). A cell with no registered estimator is
+kept in the grid as *not available*, with the reason, and is never run or filled in.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+from ..mapping.config import MapperConfig
+from ..mapping.outputs import write_json
+from ..mapping.run import RunOptions, run_mapping
+from ..perception.depth import DEPTH_ESTIMATORS
+from ..perception.semantics import SEMANTIC_SOURCES
+from .evaluate import RESULTS_FILE, evaluate, load_run, open_dataset
+
+GROUND_TRUTH = "gt"
+KINDS = ("estimated", "ground truth")
+ABLATION_FILE = "ablation.json"
+RUNS_FOLDER = "runs"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the grid: the kind and registered name of each source (None: none registered)."""
+
+    depth_kind: str  # "estimated" or "ground truth"
+    segmentation_kind: str
+    depth_source: Optional[str]
+    semantic_source: Optional[str]
+    reason: str = ""  # why the cell is not available ("" when it is)
+
+    @property
+    def available(self) -> bool:
+        return self.depth_source is not None and self.semantic_source is not None
+
+    @property
+    def name(self) -> str:
+        """Folder name of the cell's run, e.g. ``depth-sgbm_seg-gt``."""
+        return f"depth-{self.depth_source or 'none'}_seg-{self.semantic_source or 'none'}"
+
+
+def _sources(kind: str, registry: dict) -> list[str]:
+    """Registered names of one kind: "gt" for ground truth, every other name for estimated."""
+    if kind == "ground truth":
+        return [GROUND_TRUTH] if GROUND_TRUTH in registry else []
+    return sorted(n for n in registry if n != GROUND_TRUTH)
+
+
+def ablation_grid(depth_sources: dict = DEPTH_ESTIMATORS, semantic_sources: dict = SEMANTIC_SOURCES) -> list[Cell]:
+    """Every cell of {estimated, ground truth} depth x segmentation over the registered sources; one
+    cell per estimator where several are registered, one unavailable cell where none is."""
+    def options(kind: str, registry: dict, what: str, where: str) -> list[tuple[Optional[str], str]]:
+        names = _sources(kind, registry)
+        if names:
+            return [(n, "") for n in names]
+        return [(None, f"no {what} is registered in {where} (registered: {', '.join(sorted(registry)) or 'none'})")]
+
+    cells = []
+    for dk in KINDS:
+        for sk in KINDS:
+            for d, d_reason in options(dk, depth_sources, "depth estimator",
+                                       "warpsplat.perception.depth.DEPTH_ESTIMATORS"):
+                for s, s_reason in options(sk, semantic_sources, "segmentation model",
+                                           "warpsplat.perception.semantics.SEMANTIC_SOURCES"):
+                    cells.append(Cell(dk, sk, d, s, "; ".join(r for r in (d_reason, s_reason) if r)))
+    return cells
+
+
+def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
+                 holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
+                 mapped_every: int = 1) -> dict:
+    """Map and score every available cell into ``out_dir/runs/<cell>/`` (each with its ``eval.json``);
+    returns and writes ``out_dir/ablation.json``: ``{"cells": [{"cell", "available", "reason",
+    "run_dir", "wall_seconds", "results"}]}`` (``results`` is :func:`~.evaluate.evaluate`'s dict, with
+    the views of every ``mapped_every``-th mapped frame scored)."""
+    out_dir = Path(out_dir)
+    cells = ablation_grid() if cells is None else cells
+    if not all(isinstance(c, Cell) for c in cells):
+        raise TypeError("cells must be a list of ablation Cell")
+    entries = []
+    for cell in cells:
+        entry = {"cell": asdict(cell), "name": cell.name, "available": cell.available, "reason": cell.reason}
+        if cell.available:
+            run_dir = out_dir / RUNS_FOLDER / cell.name
+            if progress:
+                print(f"[ablation] {cell.depth_kind} depth ({cell.depth_source}) x {cell.segmentation_kind} "
+                      f"segmentation ({cell.semantic_source}) -> {run_dir}", flush=True)
+            start = time.perf_counter()
+            run_mapping(dataset_dir, run_dir, RunOptions(depth_source=cell.depth_source,
+                                                         semantic_source=cell.semantic_source, device=device,
+                                                         holdout_every=holdout_every, progress=progress,
+                                                         config=config or MapperConfig()))
+            map_seconds = time.perf_counter() - start
+            run = load_run(run_dir, device)
+            results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every)
+            write_json(run_dir / RESULTS_FILE, results)
+            entry.update({"run_dir": str(run_dir), "map_seconds": map_seconds,
+                          "wall_seconds": time.perf_counter() - start, "results": results})
+        entries.append(entry)
+    summary = {"dataset": str(dataset_dir), "cells": entries}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / ABLATION_FILE, summary)
+    return summary

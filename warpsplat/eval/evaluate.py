@@ -1,0 +1,311 @@
+"""Score one mapping run (``warpsplat map`` output) against its data set's ground truth.
+
+For both methods of the run, the 3DGS map and the point-cloud baseline (mapped from the same frames):
+
+- **views**: depth and segmentation metrics (:mod:`.depth_metrics`, :mod:`.segmentation_metrics`)
+  of the method's view of every frame, pooled separately over the *held-out* frames (never mapped:
+  novel views) and the *mapped* frames. The 3DGS view is its render: depth ``depth / alpha`` and the
+  argmax class where ``alpha > 0.5``, no depth and "sky" elsewhere (all pixels are scored for
+  segmentation). The point-cloud view projects every point to the pixel that contains it and keeps
+  the nearest (a z-buffer, one pixel a point): it is sparse, so its depth ``coverage`` is low, and
+  its segmentation is scored on the pixels it covers only (scoring the empty ones as sky would
+  measure the holes, which ``coverage`` already does).
+- **surface**: :func:`~.surface_metrics.surface_scores` of the Gaussian means / the points against
+  the data set's ground-truth surface samples, overall and per class, with heights against the
+  ground-truth DEM of the natural surface (object footprints masked: see :func:`natural_dem`).
+- **semantics_3d**: IoU of each Gaussian's / point's class against the class of its nearest
+  ground-truth sample (the same for both methods, unlike the view metrics).
+- **lac**: the LAC map score over the seen natural area (:func:`natural_dem` with ``seen_only``).
+- **memory**, element counts, and FPS: mapping frames per second (``timings.json``), and the views
+  per second measured here.
+
+``perception`` scores the run's depth and semantic sources themselves on every frame (what the
+mapper was given), with their FPS. Results are a JSON-ready dict (NaN as ``None`` once written).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from ..camera import project, viewmat_from_c2w
+from ..checkpoint import load as load_checkpoint
+from ..constants import (DEPTH_EVAL_MAX_RANGE, DEM_MASK_RADIUS, NATURAL_CLASSES, NEAR_PLANE,
+                         NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD)
+from ..dataset import Dem, TraverseDataset
+from ..frame import Frame
+from ..mapping.baseline import PointCloudMapper
+from ..mapping.mapper import Mapper
+from ..mapping.outputs import render_pictures, write_json
+from ..mapping.run import CHECKPOINT
+from ..perception.depth import make_depth_estimator
+from ..perception.semantics import make_semantic_source
+from .depth_metrics import DepthAccumulator, FpsTimer
+from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
+from .surface_metrics import DemGrid, lac_map_score, nearest_distances, surface_scores
+
+RESULTS_FILE = "eval.json"
+METHODS = ("3dgs", "point_cloud")
+RUN_FILES = (CHECKPOINT, "run.json", "timings.json")
+
+
+@dataclass
+class LoadedRun:
+    """A finished run folder: its settings, timings, memory report and both maps."""
+
+    run_dir: Path
+    settings: dict  # run.json
+    timings: dict  # timings.json
+    memory: dict  # memory.json ({} if missing)
+    mapper: Mapper
+    baseline: PointCloudMapper
+
+
+def load_run(run_dir, device="cpu") -> LoadedRun:
+    """Read a run folder; ``FileNotFoundError`` naming what is missing, ``ValueError`` if unreadable."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no run folder there (make one with 'warpsplat map DATASET --out RUN')")
+    for name in RUN_FILES:
+        if not (run_dir / name).is_file():
+            raise FileNotFoundError(f"{run_dir / name}: missing (is {run_dir} a finished 'warpsplat map' run?)")
+    state = load_checkpoint(run_dir / CHECKPOINT)
+    if "mapper" not in state or "baseline" not in state:
+        raise ValueError(f"{run_dir / CHECKPOINT}: needs 'mapper' and 'baseline' states (a 'warpsplat map' checkpoint)")
+    mapper = Mapper.from_state_dict(state["mapper"], device=device)
+    baseline = PointCloudMapper(mapper.config, device=device, num_classes=mapper.num_classes)
+    baseline.load_state_dict(state["baseline"])
+    memory_path = run_dir / "memory.json"
+    return LoadedRun(run_dir, _read_json(run_dir / "run.json"), _read_json(run_dir / "timings.json"),
+                     _read_json(memory_path) if memory_path.is_file() else {}, mapper, baseline)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: must hold a JSON object")
+    return data
+
+
+# -- the two methods' views of a frame ------------------------------------------------------------------
+
+def map_view(mapper: Mapper, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """The 3DGS map's depth (inf: none) and class ids (sky where empty) at a frame's pose.  # [H, W] x2"""
+    out = mapper.render(mapper.camera_for(frame.c2w, frame.K, frame.width, frame.height))
+    _, depth, labels = render_pictures(out)
+    return depth, labels
+
+
+def cloud_view(points: torch.Tensor, labels: torch.Tensor, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffer projection of a point cloud, one pixel a point: depth (inf: no point) and class ids
+    (sky: no point) at a frame's pose.  # points [N, 3], labels [N] -> [H, W] x2"""
+    H, W = frame.height, frame.width
+    pts = points.detach().to("cpu", torch.float64)
+    viewmat = viewmat_from_c2w(frame.c2w.to(torch.float64))
+    uv, z = project(pts, viewmat, frame.K.to(torch.float64))
+    u, v = torch.floor(uv[:, 0]), torch.floor(uv[:, 1])  # pixel (u, v) spans [u, u + 1) x [v, v + 1)
+    inside = (z > NEAR_PLANE) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    pix = (v[inside] * W + u[inside]).long()
+    z = z[inside]
+    zbuf = torch.full((H * W,), math.inf, dtype=torch.float64).scatter_reduce(0, pix, z, "amin")
+    nearest = z == zbuf[pix]
+    lab = torch.full((H * W,), SKY, dtype=torch.uint8)
+    lab[pix[nearest]] = labels.detach().cpu()[inside][nearest].to(torch.uint8)
+    return zbuf.reshape(H, W).numpy(), lab.reshape(H, W).numpy()
+
+
+# -- ground-truth height grids -------------------------------------------------------------------------
+
+def _within(points_xy: np.ndarray, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
+    """[Q] bool: a point of ``points_xy [P, 2]`` lies within ``radius`` of each node ``[Q, 2]``."""
+    if len(points_xy) == 0:
+        return np.zeros(len(nodes_xy), dtype=bool)
+    dist, _ = cKDTree(points_xy).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
+    return np.isfinite(dist)
+
+
+def natural_dem(dem: Dem, gt_xyz: np.ndarray, gt_labels: np.ndarray, radius: float = DEM_MASK_RADIUS,
+                natural=NATURAL_CLASSES, seen_only: bool = False) -> DemGrid:
+    """The ground-truth DEM (natural surface) with object footprints unknown: nodes within ``radius``
+    (x, y) of a ground-truth sample whose class is not ``natural`` (the lander, rover, astronaut) are
+    NaN. With ``seen_only`` the nodes farther than ``radius`` from every sample are NaN too (the area
+    the cameras saw, over which the LAC score is counted)."""
+    nodes = dem.xy().reshape(-1, 2).numpy()
+    gt_xy = gt_xyz[:, :2]
+    unknown = _within(gt_xy[~np.isin(gt_labels, natural)], nodes, radius)
+    if seen_only:
+        unknown |= ~_within(gt_xy, nodes, radius)
+    heights = dem.heights.numpy().astype(np.float64).reshape(-1)
+    heights[unknown] = np.nan
+    return DemGrid(heights.reshape(dem.shape), (dem.x0, dem.y0), dem.spacing)
+
+
+# -- scoring -------------------------------------------------------------------------------------------
+
+def segmentation_dict(scores: SegmentationScores, n_pixels: Optional[int] = None) -> dict:
+    """JSON-ready segmentation scores."""
+    out = {"iou": scores.per_class(), "mean_iou": scores.mean_iou, "pixel_accuracy": scores.pixel_accuracy,
+           "confusion": scores.confusion.tolist()}
+    if n_pixels is not None:
+        out["n_pixels"] = int(n_pixels)
+    return out
+
+
+class _ViewScores:
+    """Depth and segmentation accumulators of one method over one frame set."""
+
+    def __init__(self, max_range: float, sparse: bool):
+        self.depth = DepthAccumulator(max_range)
+        self.seg = SegmentationAccumulator(NUM_CLASSES)
+        self.sparse = sparse  # segmentation only where the view has a value
+        self.frames = 0
+
+    def update(self, depth: np.ndarray, labels: np.ndarray, frame: Frame) -> None:
+        self.depth.update(depth, frame.depth)
+        pred, gt = labels.astype(np.int64), frame.labels.numpy().astype(np.int64)
+        if self.sparse:
+            has = np.isfinite(depth)
+            pred, gt = pred[has], gt[has]
+        self.seg.update(pred, gt)
+        self.frames += 1
+
+    def result(self) -> dict:
+        return {"frames": self.frames, "depth": self.depth.compute().as_dict(),
+                "segmentation": segmentation_dict(self.seg.compute(), int(self.seg.confusion.sum()))}
+
+
+def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]],
+                max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = False) -> dict:
+    """Per method and frame set (e.g. ``{"held_out": [...], "mapped": [...]}``) the pooled view scores,
+    and each method's views per second."""
+    points, labels = run.baseline.cloud.points, run.baseline.cloud.labels
+    views = {"3dgs": lambda f: map_view(run.mapper, f), "point_cloud": lambda f: cloud_view(points, labels, f)}
+    timers = {m: FpsTimer(run.mapper.device) for m in METHODS}
+    acc = {m: {name: _ViewScores(max_range, sparse=m == "point_cloud") for name in frames} for m in METHODS}
+    todo = [(name, i) for name, idx in frames.items() for i in idx]
+    for name, i in _bar(todo, progress, "scoring views"):
+        frame = ds[i]
+        for m in METHODS:
+            with timers[m].measure(1):
+                depth, lab = views[m](frame)
+            acc[m][name].update(depth, lab, frame)
+    return {m: {"views": {name: a.result() for name, a in acc[m].items()}, "views_per_second": timers[m].fps}
+            for m in METHODS}
+
+
+def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz: np.ndarray, gt_labels: np.ndarray,
+                  height_dem: DemGrid, lac_dem: DemGrid, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
+    """Surface metrics (overall, per class), 3-D semantic IoU and LAC score of one reconstruction.
+
+    ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]``."""
+    report = surface_scores(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
+    out = {"surface": report.as_dict(), "lac": asdict(lac_map_score(rec_xyz, lac_dem))}
+    if len(rec_xyz):
+        _, nn = nearest_distances(rec_xyz, gt_xyz)
+        conf = confusion_matrix(torch.from_numpy(rec_labels.astype(np.int64)),
+                                torch.from_numpy(gt_labels[nn].astype(np.int64)), NUM_CLASSES)
+        out["semantics_3d"] = segmentation_dict(scores_from_confusion(conf), len(rec_xyz))
+    else:
+        out["semantics_3d"] = segmentation_dict(scores_from_confusion(np.zeros((NUM_CLASSES,) * 2, np.int64)), 0)
+    return out
+
+
+def score_perception(ds: TraverseDataset, depth_source: str, semantic_source: str, frames: list[int],
+                     max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = False) -> dict:
+    """The run's depth and semantic sources against the ground truth of ``frames``, with their FPS."""
+    depth_of, semantics_of = make_depth_estimator(depth_source), make_semantic_source(semantic_source)
+    d_acc, s_acc = DepthAccumulator(max_range), SegmentationAccumulator(NUM_CLASSES)
+    d_timer, s_timer = FpsTimer(), FpsTimer()
+    for i in _bar(frames, progress, f"scoring {depth_source} depth"):
+        frame = ds[i]
+        with d_timer.measure(1):
+            depth = depth_of(frame)
+        with s_timer.measure(1):
+            sem = semantics_of(frame)
+        d_acc.update(depth, frame.depth)
+        s_acc.update(sem.labels, frame.labels)
+    return {"depth": {"source": depth_source, **d_acc.compute().as_dict(), "fps": d_timer.fps},
+            "segmentation": {"source": semantic_source, **segmentation_dict(s_acc.compute()), "fps": s_timer.fps}}
+
+
+def open_dataset(run: LoadedRun, dataset_dir=None) -> TraverseDataset:
+    """The run's data set (``dataset_dir``, else the one named in its ``run.json``), with ground truth."""
+    if dataset_dir is None:
+        if "dataset" not in run.settings:
+            raise ValueError(f"{run.run_dir / 'run.json'}: names no data set; give the data set folder")
+        dataset_dir = run.settings["dataset"]
+    ds = TraverseDataset(dataset_dir)
+    if not ds.has_ground_truth:
+        raise ValueError(f"{ds.root}: this data set has no scene ground truth to score against")
+    return ds
+
+
+def run_frames(run: LoadedRun, ds: TraverseDataset) -> dict[str, list[int]]:
+    """``{"held_out": [...], "mapped": [...]}`` frame indices of a run."""
+    frames = {"held_out": sorted(int(i) for i in run.timings.get("held_out_frames", [])),
+              "mapped": sorted({int(r["frame"]) for r in run.mapper.frame_log})}
+    if any(i >= len(ds) for v in frames.values() for i in v):
+        raise ValueError(f"{run.run_dir}: names frames beyond the {len(ds)} of {ds.root} (another data set?)")
+    return frames
+
+
+def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_MAX_RANGE,
+             progress: bool = False, mapped_every: int = 1) -> dict:
+    """Every score of a loaded run against its data set (see the module docstring). The views of the
+    mapped frames are scored on every ``mapped_every``-th of them (all held-out frames always)."""
+    if isinstance(mapped_every, bool) or not isinstance(mapped_every, int) or mapped_every < 1:
+        raise ValueError(f"mapped_every must be an int >= 1, got {mapped_every!r}")
+    frames = run_frames(run, ds)
+    scored = {"held_out": frames["held_out"], "mapped": frames["mapped"][::mapped_every]}
+    results = {"run": str(run.run_dir), "dataset": str(ds.root), "depth_source": run.settings.get("depth_source"),
+               "semantic_source": run.settings.get("semantic_source"), "config": run.settings.get("config", {}),
+               "frames": frames, "scored_frames": scored, "max_range": max_range, "threshold": SURFACE_DISTANCE_THRESHOLD,
+               "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
+               "memory_vs_frames": run.timings.get("memory_vs_frames", []),
+               "methods": score_views(run, ds, scored, max_range, progress)}
+    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
+    dem = ds.gt_dem()
+    height_dem, lac_dem = natural_dem(dem, gt_xyz, gt_labels), natural_dem(dem, gt_xyz, gt_labels, seen_only=True)
+    recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
+            "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}
+    memory = {"3dgs": run.memory.get("gaussians") or run.mapper.memory_report(),
+              "point_cloud": run.memory.get("baseline") or run.baseline.memory_report()}
+    for m, (xyz, lab) in recs.items():
+        xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
+        results["methods"][m].update(score_surface(xyz, lab, gt_xyz, gt_labels, height_dem, lac_dem))
+        results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
+    results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
+    depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
+    if depth_source and semantic_source:
+        results["perception"] = score_perception(ds, depth_source, semantic_source,
+                                                 sorted(frames["held_out"] + frames["mapped"]), max_range, progress)
+    return results
+
+
+def evaluate_run(run_dir, dataset_dir=None, device="cpu", max_range: float = DEPTH_EVAL_MAX_RANGE,
+                 progress: bool = False, out=None, mapped_every: int = 1) -> dict:
+    """Score a run folder and write the results to ``out`` (default ``RUN/eval.json``; False: don't)."""
+    run = load_run(run_dir, device)
+    results = evaluate(run, open_dataset(run, dataset_dir), max_range, progress, mapped_every)
+    if out is not False:
+        write_json(Path(out) if out else run.run_dir / RESULTS_FILE, results)
+    return results
+
+
+def _bar(items: list, enabled: bool, desc: str):
+    if not enabled:
+        return items
+    from tqdm.auto import tqdm
+
+    return tqdm(items, desc=desc, unit="frame", leave=False)
+

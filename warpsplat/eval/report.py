@@ -1,0 +1,251 @@
+"""The experiment report as Markdown: the seed paper's Table 3 (summary) and Table 6 (per class)
+analogues over the ablation cells, the view metrics, the perception inputs, the memory table (bytes
+per attribute) and the figures.
+
+``write_report(path, entries, ...)`` takes the ablation entries of
+:func:`~warpsplat.eval.ablation.run_ablation` (or :func:`entry_for` around one run's results);
+unavailable cells appear as rows marked "n/a" with their reason, never with numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Optional
+
+from ..constants import CLASS_NAMES, NATURAL_CLASSES, SKY
+
+METHOD_NAMES = {"point_cloud": "Point cloud", "3dgs": "3DGS"}
+NA = "n/a"
+
+
+def entry_for(results: dict, name: Optional[str] = None, wall_seconds: Optional[float] = None) -> dict:
+    """An ablation-style entry around one run's :func:`~warpsplat.eval.evaluate.evaluate` results."""
+    d, s = results.get("depth_source"), results.get("semantic_source")
+    return {"cell": {"depth_kind": _kind(d), "segmentation_kind": _kind(s), "depth_source": d, "semantic_source": s},
+            "name": name or Path(results.get("run", "run")).name, "available": True, "reason": "",
+            "run_dir": results.get("run"), "wall_seconds": wall_seconds, "results": results}
+
+
+def _kind(source: Optional[str]) -> str:
+    return "ground truth" if source == "gt" else "estimated"
+
+
+# -- number formatting -----------------------------------------------------------------------------
+
+def _ok(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def fmt(x, scale: float = 1.0, digits: int = 1) -> str:
+    """``x * scale`` with ``digits`` decimals; "—" for None / NaN (a metric with nothing to score)."""
+    return f"{x * scale:.{digits}f}" if _ok(x) else "—"
+
+
+def _count(x) -> str:
+    return f"{int(x):,}" if _ok(x) else "—"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _cell_label(entry: dict) -> tuple[str, str]:
+    c = entry["cell"]
+    depth = f"{c['depth_kind']} ({c['depth_source']})" if c.get("depth_source") else c["depth_kind"]
+    seg = f"{c['segmentation_kind']} ({c['semantic_source']})" if c.get("semantic_source") else c["segmentation_kind"]
+    return depth, seg
+
+
+# -- tables ----------------------------------------------------------------------------------------
+
+SUMMARY_HEADER = ["Method", "Depth", "Segmentation", "Acc. [cm]", "Comp. [cm]", "Prec. [%]", "Recall [%]",
+                  "F-score [%]", "Height err. [cm]", "LAC score [%]", "3-D mIoU [%]", "View mIoU [%]",
+                  "View depth MAE [m]", "Depth coverage [%]", "Elements", "Memory [MB]", "Views/s"]
+
+
+def summary_table(entries: list[dict], view_set: str = "held_out") -> str:
+    """Table 3 analogue: one row per method and ablation cell."""
+    rows, notes = [], []
+    for e in entries:
+        depth, seg = _cell_label(e)
+        if not e["available"]:
+            if e["reason"] not in notes:
+                notes.append(e["reason"])
+            k = notes.index(e["reason"]) + 1
+            rows.append([f"both ({NA}: note {k})", depth, seg] + [NA] * (len(SUMMARY_HEADER) - 3))
+            continue
+        for m in ("point_cloud", "3dgs"):
+            r = e["results"]["methods"][m]
+            s, v = r["surface"]["overall"], _views(r, view_set)
+            rows.append([METHOD_NAMES[m], depth, seg, fmt(s["accuracy"], 100), fmt(s["completeness"], 100),
+                         fmt(s["precision"], 100), fmt(s["recall"], 100), fmt(s["fscore"], 100),
+                         fmt(s["height_error"], 100, 2), fmt(r["lac"]["score"], 100),
+                         fmt(r["semantics_3d"]["mean_iou"], 100), fmt(v["segmentation"]["mean_iou"], 100),
+                         fmt(v["depth"]["mae"], 1, 3), fmt(v["depth"]["coverage"], 100), _count(r["count"]),
+                         fmt(r["memory"].get("total_bytes"), 1e-6, 2), fmt(r.get("views_per_second"), 1, 1)])
+    text = _table(SUMMARY_HEADER, rows)
+    if notes:
+        text += "\n\n" + "\n".join(f"{k}. Not available: {n}. No number is given for this cell."
+                                   for k, n in enumerate(notes, 1))
+    return text
+
+
+def _views(method: dict, view_set: str) -> dict:
+    """The view scores of ``view_set``, falling back to the mapped frames when none were held out."""
+    views = method["views"]
+    v = views.get(view_set)
+    return v if v and v.get("frames") else views.get("mapped", v)
+
+
+def view_table(entries: list[dict]) -> str:
+    """Depth and segmentation of each method's view, on held-out and on mapped frames."""
+    header = ["Method", "Depth", "Segmentation", "Frames", "MAE [m]", "AbsRel", "δ<1.25 [%]", "Coverage [%]",
+              "mIoU [%]", "Pixel acc. [%]", "Views/s"]
+    rows = []
+    for e in (e for e in entries if e["available"]):
+        depth, seg = _cell_label(e)
+        for m in ("point_cloud", "3dgs"):
+            r = e["results"]["methods"][m]
+            for name in ("held_out", "mapped"):
+                v = r["views"].get(name)
+                if not v or not v.get("frames"):
+                    continue
+                d, sg = v["depth"], v["segmentation"]
+                rows.append([METHOD_NAMES[m], depth, seg, f"{name.replace('_', '-')} ({v['frames']})",
+                             fmt(d["mae"], 1, 3), fmt(d["abs_rel"], 1, 3), fmt(d["delta1"], 100),
+                             fmt(d["coverage"], 100), fmt(sg["mean_iou"], 100), fmt(sg["pixel_accuracy"], 100),
+                             fmt(r.get("views_per_second"), 1, 1)])
+    return _table(header, rows)
+
+
+def perception_table(entries: list[dict]) -> str:
+    """The sources the mapper was given, scored on every frame (the paper's depth / segmentation tables)."""
+    header = ["Source", "MAE [m]", "AbsRel", "δ<1.25 [%]", "Coverage [%]", "mIoU [%]", "Pixel acc. [%]", "FPS"]
+    rows, seen = [], set()
+    for e in (e for e in entries if e["available"] and "perception" in e["results"]):
+        p = e["results"]["perception"]
+        d, s = p["depth"], p["segmentation"]
+        if ("depth", d["source"]) not in seen:
+            seen.add(("depth", d["source"]))
+            rows.append([f"depth: {d['source']}", fmt(d["mae"], 1, 3), fmt(d["abs_rel"], 1, 3), fmt(d["delta1"], 100),
+                         fmt(d["coverage"], 100), "", "", fmt(d["fps"], 1, 1)])
+        if ("seg", s["source"]) not in seen:
+            seen.add(("seg", s["source"]))
+            rows.append([f"segmentation: {s['source']}", "", "", "", "", fmt(s["mean_iou"], 100),
+                         fmt(s["pixel_accuracy"], 100), fmt(s["fps"], 1, 1)])
+    return _table(header, rows)
+
+
+def per_class_table(entry: dict, view_set: str = "held_out") -> str:
+    """Table 6 analogue for one cell: per ground-truth class, each method's surface metrics and IoUs
+    (height errors for the natural classes only: the ground-truth DEM has no objects)."""
+    methods = ("point_cloud", "3dgs")
+    cols = ["Acc. [cm]", "Comp. [cm]", "F-score [%]", "Height err. [cm]", "3-D IoU [%]", "View IoU [%]"]
+    natural = {CLASS_NAMES[c] for c in NATURAL_CLASSES}  # the ground-truth DEM describes these only
+    header = ["Class", "GT samples"] + [f"{METHOD_NAMES[m]} {c}" for m in methods for c in cols]
+    rows = []
+    res = entry["results"]["methods"]
+    for name in CLASS_NAMES:
+        per = {m: res[m]["surface"]["per_class"].get(name) for m in methods}
+        view_iou = {m: _views(res[m], view_set)["segmentation"]["iou"].get(name) for m in methods}
+        if all(p is None for p in per.values()) and name != CLASS_NAMES[SKY]:
+            continue
+        n_gt = next((p["n_gt"] for p in per.values() if p), 0)
+        row = [name, _count(n_gt)]
+        for m in methods:
+            p = per[m] or {}
+            row += [fmt(p.get("accuracy"), 100), fmt(p.get("completeness"), 100), fmt(p.get("fscore"), 100),
+                    fmt(p.get("height_error") if name in natural else None, 100, 2), fmt(res[m]["semantics_3d"]["iou"].get(name), 100),
+                    fmt(view_iou[m], 100)]
+        rows.append(row)
+    return _table(header, rows)
+
+
+def memory_table(entry: dict) -> str:
+    """Bytes per attribute of the 3DGS map and the point cloud (the paper's memory table)."""
+    mem = {m: entry["results"]["methods"][m]["memory"] for m in ("3dgs", "point_cloud")}
+    header = ["Map", "Attribute", "Values per element", "dtype", "Bytes per element", "Total [MB]"]
+    rows = []
+    for m, rep in mem.items():
+        n = rep.get("num_gaussians", rep.get("num_points", 0))
+        for attr, a in rep.get("attributes", {}).items():
+            per = math.prod(a["shape"][1:]) if len(a["shape"]) > 1 else 1
+            rows.append([METHOD_NAMES[m], attr, str(per), a["dtype"], fmt(a["bytes"] / n if n else None, 1, 0),
+                         fmt(a["bytes"], 1e-6, 3)])
+        per_el = rep.get("bytes_per_gaussian", rep.get("bytes_per_point"))
+        rows.append([METHOD_NAMES[m], f"**all ({_count(n)} elements)**", "", "", f"**{fmt(per_el, 1, 0)}**",
+                     f"**{fmt(rep.get('total_bytes'), 1e-6, 3)}**"])
+        if "voxel_hash_bytes" in rep:
+            rows.append([METHOD_NAMES[m], "voxel hash (front-end, not the map)", "", "", "",
+                         fmt(rep["voxel_hash_bytes"], 1e-6, 3)])
+    return _table(header, rows)
+
+
+def timing_table(entries: list[dict]) -> str:
+    header = ["Depth", "Segmentation", "Frames mapped", "Gaussians", "Optimiser iterations", "Mapping FPS (3DGS)",
+              "Iterations/s", "Run wall time [s]"]
+    rows = []
+    for e in (e for e in entries if e["available"]):
+        t = e["results"]["timings"]
+        depth, seg = _cell_label(e)
+        rows.append([depth, seg, _count(t.get("frames_mapped")), _count(t.get("gaussians")),
+                     _count(t.get("iterations")), fmt(t.get("frames_per_second"), 1, 2),
+                     fmt(t.get("iterations_per_second"), 1, 2), fmt(e.get("wall_seconds"), 1, 0)])
+    return _table(header, rows)
+
+
+# -- the document ----------------------------------------------------------------------------------
+
+def _rel(path, base: Path) -> str:
+    return Path(os.path.relpath(Path(path).resolve(), base.resolve())).as_posix()
+
+
+def write_report(path, entries: list[dict], title: str = "warpsplat report", intro: str = "",
+                 figures: Optional[dict] = None, notes: Optional[list[str]] = None) -> Path:
+    """Write the Markdown report; ``figures`` maps an entry name to ``{figure name: png path}``
+    (linked relative to the report), ``notes`` are extra bullet points (settings, caveats)."""
+    path = Path(path)
+    if not isinstance(entries, list) or not entries:
+        raise ValueError("entries must be a non-empty list of ablation entries")
+    available = [e for e in entries if e["available"]]
+    if not available:
+        raise ValueError("entries holds no available (scored) cell to report")
+    main = next((e for e in available if e["cell"].get("depth_source") == "gt"
+                 and e["cell"].get("semantic_source") == "gt"), available[0])
+    r0 = main["results"]
+    parts = [f"# {title}", intro.strip(),
+             "## Summary (the paper's Table 3)",
+             f"Surface metrics against the ground-truth surface samples at a {r0['threshold'] * 100:g} cm "
+             "threshold; height error against the ground-truth DEM of the natural surface; LAC score: 15 cm "
+             "cells with height error under 5 cm, over the seen natural area. View metrics on the "
+             f"{'held-out (novel)' if r0['frames']['held_out'] else 'mapped'} frames, depth up to "
+             f"{r0['max_range']:g} m. Point-cloud views are one pixel a point, scored for segmentation on "
+             "the pixels they cover (see the coverage column); 3DGS views are dense renders.",
+             summary_table(entries),
+             "## Views: depth and segmentation of each map, held-out vs mapped frames", view_table(entries),
+             "## Perception inputs (what the mapper was given, every frame)", perception_table(entries),
+             "## Timing", timing_table(entries)]
+    for e in available:
+        depth, seg = _cell_label(e)
+        parts += [f"## Per class (the paper's Table 6): {depth} depth, {seg} segmentation", per_class_table(e)]
+    parts += ["## Memory: bytes per attribute "
+              f"({_cell_label(main)[0]} depth, {_cell_label(main)[1]} segmentation)", memory_table(main)]
+    if figures:
+        base = path.parent
+        parts.append("## Figures")
+        for e in available:
+            figs = figures.get(e["name"], {})
+            if not figs:
+                continue
+            depth, seg = _cell_label(e)
+            parts.append(f"### {depth} depth, {seg} segmentation")
+            parts += [f"**{k.replace('_', ' ')}**\n\n![{k}]({_rel(p, base)})" for k, p in figs.items()]
+    if notes:
+        parts += ["## Notes"] + ["\n".join(f"- {n}" for n in notes)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n\n".join(p for p in parts if p) + "\n")
+    return path
