@@ -223,8 +223,9 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
              "threshold; height error against the ground-truth DEM of the natural surface; LAC score: 15 cm "
              "cells with height error under 5 cm, over the seen natural area. View metrics on the "
              f"{'held-out (novel)' if r0['frames']['held_out'] else 'mapped'} frames, depth up to "
-             f"{r0['max_range']:g} m. Point-cloud views are one pixel a point, scored for segmentation on "
-             "the pixels they cover (see the coverage column); 3DGS views are dense renders.",
+             f"{r0['max_range']:g} m. Point-cloud views are one pixel a point (nearest point per pixel, so "
+             "occluded points show through the gaps between near ones), scored for segmentation on the pixels "
+             "they cover (see the coverage column); 3DGS views are dense renders.",
              summary_table(entries),
              "## Views: depth and segmentation of each map, held-out vs mapped frames", view_table(entries),
              "## Perception inputs (what the mapper was given, every frame)", perception_table(entries),
