@@ -99,7 +99,7 @@ def test_prune_against_the_prior_elevation_model(device):
         m.map.means[:10, 2] -= 0.5  # under the ground
         m.map.means[10:15, 2] += 2.0  # floating high above it
         m.map.opacity_logits[15:20] = -10.0  # faint
-    m.prior_height = lambda xy: torch.where(xy[:, 0] < 100, torch.zeros(len(xy)), torch.full((len(xy),), math.nan))
+    m.prior_height = lambda xy: torch.where(xy[:, 0] < 100, torch.zeros_like(xy[:, 0]), math.nan)
     assert m.prune() == 20 and len(m.map) == n - 20
 
 

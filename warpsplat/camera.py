@@ -90,8 +90,8 @@ def pixel_rays(K: torch.Tensor, width: int, height: int) -> torch.Tensor:
     """Camera-frame directions with z = 1 through every pixel centre.  # [H, W, 3]"""
     K = K.to(torch.float64)
     v, u = torch.meshgrid(
-        torch.arange(height, dtype=torch.float64) + 0.5,
-        torch.arange(width, dtype=torch.float64) + 0.5,
+        torch.arange(height, dtype=torch.float64, device=K.device) + 0.5,
+        torch.arange(width, dtype=torch.float64, device=K.device) + 0.5,
         indexing="ij",
     )
     x = (u - K[0, 2]) / K[0, 0]
@@ -102,7 +102,7 @@ def pixel_rays(K: torch.Tensor, width: int, height: int) -> torch.Tensor:
 def backproject(depth: torch.Tensor, K: torch.Tensor, c2w: torch.Tensor) -> torch.Tensor:
     """World points of every pixel from metric z-depth.  # depth [H, W] -> [H, W, 3]"""
     H, W = depth.shape
-    rays = pixel_rays(K, W, H).to(device=depth.device)
+    rays = pixel_rays(K.to(depth.device), W, H)
     pts_cam = rays * depth.to(torch.float64)[..., None]
     c2w = c2w.to(device=depth.device, dtype=torch.float64)
     pts = pts_cam @ c2w[:3, :3].T + c2w[:3, 3]
