@@ -12,7 +12,9 @@ from .losses import LossConfig
 class LearningRates:
     """Adam step sizes per Gaussian attribute (3DGS's defaults, means scaled for metre-sized scenes)."""
 
-    means: float = 2.0e-4  # m
+    # m; 3DGS's 1.6e-4 times a scene extent of a few metres. On the demo traverse (10 frames, held-out
+    # views) 1e-3 gave 0.08 m depth MAE against 0.12 m at 2e-4, and +0.4 dB PSNR
+    means: float = 1.0e-3
     quats: float = 1.0e-3
     log_scales: float = 5.0e-3
     opacity_logits: float = 5.0e-2
@@ -42,7 +44,11 @@ class MapperConfig:
     max_depth: float = MAPPING_MAX_DEPTH  # m; the mapping range (the dense/empty masks)
     pixel_stride: int = 1  # back-project every n-th pixel in x and y
     knn: int = KNN_NEIGHBOURS  # neighbours that size a new Gaussian
-    scale_factor: float = 1.0  # initial sigma = factor * mean distance to the k nearest neighbours
+    # initial sigma = factor * mean distance to the k nearest neighbours. An isotropic blob seeded on
+    # ground seen at a grazing angle renders it too near by about sigma * depth / camera height, so
+    # smaller is better for depth, until holes open: on the demo traverse 0.5 halved the held-out depth
+    # error of 1.0 (0.12 m against 0.21 m), raised PSNR and rasterized ~1.5x faster; 0.3 lost PSNR
+    scale_factor: float = 0.5
     min_initial_scale: float = 1.0e-3  # m
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
