@@ -14,7 +14,7 @@ same products as the forward (no divisions). The pixel walks exactly the entries
 import warp as wp
 
 from .constants import ALPHA_MAX, ALPHA_MIN
-from .rasterize_common import pixel_tile, splat_alpha, splat_power
+from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_power
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
@@ -22,15 +22,7 @@ _ALPHA_MAX = wp.constant(ALPHA_MAX)
 
 @wp.kernel
 def rasterize_bwd(
-    tile_ranges: wp.array2d(dtype=int),
-    gaussian_ids: wp.array(dtype=int),
-    means2d: wp.array(dtype=wp.vec2),
-    conics: wp.array(dtype=wp.vec3),
-    opacities: wp.array(dtype=float),
-    features: wp.array2d(dtype=float),  # [N, C]
-    depths: wp.array(dtype=float),
-    width: int,
-    tiles_x: int,
+    s: SplatList,
     out_features: wp.array2d(dtype=float),  # [H*W, C] forward outputs
     out_depth: wp.array(dtype=float),
     out_alpha: wp.array(dtype=float),
@@ -46,15 +38,15 @@ def rasterize_bwd(
     v_depths: wp.array(dtype=float),
 ):
     py, px = wp.tid()
-    pix = py * width + px
+    pix = py * s.width + px
     n = n_walked[pix]
     if n == 0:
         return
-    tile = pixel_tile(px, py, tiles_x)
-    start = tile_ranges[tile, 0]
+    tile = pixel_tile(px, py, s.tiles_x)
+    start = s.tile_ranges[tile, 0]
     fx = float(px) + 0.5
     fy = float(py) + 0.5
-    C = features.shape[1]
+    C = s.features.shape[1]
 
     vd = v_out_depth[pix]
     va = v_out_alpha[pix]
@@ -65,24 +57,24 @@ def rasterize_bwd(
     T = float(1.0)
     P = float(0.0)
     for k in range(start, start + n):
-        g = gaussian_ids[k]
-        m = means2d[g]
+        g = s.gaussian_ids[k]
+        m = s.means2d[g]
         dx = fx - m[0]
         dy = fy - m[1]
-        cn = conics[g]
+        cn = s.conics[g]
         power = splat_power(cn, dx, dy)
         if power < 0.0:
             continue
-        o = opacities[g]
+        o = s.opacities[g]
         G = wp.exp(-power)
         alpha = splat_alpha(o, power)
         if alpha < _ALPHA_MIN:
             continue
         w = alpha * T
-        vf = vd * depths[g] + va
+        vf = vd * s.depths[g] + va
         for c in range(C):
             vc = v_out_features[pix, c]
-            vf += vc * features[g, c]
+            vf += vc * s.features[g, c]
             wp.atomic_add(v_features, g, c, w * vc)
         wp.atomic_add(v_depths, g, w * vd)
         P += w * vf

@@ -8,6 +8,21 @@ _ALPHA_MAX = wp.constant(ALPHA_MAX)
 TILE = wp.constant(TILE_SIZE)
 
 
+@wp.struct
+class SplatList:
+    """The depth-sorted splats of every tile: what the forward and the backward blending both read."""
+
+    tile_ranges: wp.array2d(dtype=int)  # [T, 2] [start, end) into gaussian_ids
+    gaussian_ids: wp.array(dtype=int)  # [M] Gaussians of each tile, front to back
+    means2d: wp.array(dtype=wp.vec2)  # [N]
+    conics: wp.array(dtype=wp.vec3)  # [N]
+    opacities: wp.array(dtype=float)  # [N]
+    features: wp.array2d(dtype=float)  # [N, C]
+    depths: wp.array(dtype=float)  # [N]
+    width: int
+    tiles_x: int
+
+
 @wp.func
 def splat_power(conic: wp.vec3, dx: float, dy: float):
     """0.5 d^T C^-1 d for the offset d = pixel centre - 2D mean."""

@@ -10,7 +10,7 @@ the number of list entries the pixel walked.
 import warp as wp
 
 from .constants import ALPHA_MIN, TRANSMITTANCE_MIN
-from .rasterize_common import pixel_tile, splat_alpha, splat_power
+from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_power
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
@@ -18,16 +18,8 @@ _T_MIN = wp.constant(TRANSMITTANCE_MIN)
 
 @wp.kernel
 def rasterize_fwd(
-    tile_ranges: wp.array2d(dtype=int),
-    gaussian_ids: wp.array(dtype=int),
-    means2d: wp.array(dtype=wp.vec2),
-    conics: wp.array(dtype=wp.vec3),
-    opacities: wp.array(dtype=float),
-    features: wp.array2d(dtype=float),  # [N, C]
-    depths: wp.array(dtype=float),
+    s: SplatList,
     background: wp.array(dtype=float),  # [C]
-    width: int,
-    tiles_x: int,
     # outputs (zero-initialised)
     out_features: wp.array2d(dtype=float),  # [H*W, C]
     out_depth: wp.array(dtype=float),  # [H*W]
@@ -36,24 +28,24 @@ def rasterize_fwd(
     n_walked: wp.array(dtype=int),  # [H*W]
 ):
     py, px = wp.tid()
-    pix = py * width + px
-    tile = pixel_tile(px, py, tiles_x)
-    start = tile_ranges[tile, 0]
-    end = tile_ranges[tile, 1]
+    pix = py * s.width + px
+    tile = pixel_tile(px, py, s.tiles_x)
+    start = s.tile_ranges[tile, 0]
+    end = s.tile_ranges[tile, 1]
     fx = float(px) + 0.5
     fy = float(py) + 0.5
-    C = features.shape[1]
+    C = s.features.shape[1]
 
     T = float(1.0)
     depth = float(0.0)
     walked = int(0)
     for k in range(start, end):
-        g = gaussian_ids[k]
-        m = means2d[g]
-        power = splat_power(conics[g], fx - m[0], fy - m[1])
+        g = s.gaussian_ids[k]
+        m = s.means2d[g]
+        power = splat_power(s.conics[g], fx - m[0], fy - m[1])
         if power < 0.0:
             continue
-        alpha = splat_alpha(opacities[g], power)
+        alpha = splat_alpha(s.opacities[g], power)
         if alpha < _ALPHA_MIN:
             continue
         next_T = T * (1.0 - alpha)
@@ -61,8 +53,8 @@ def rasterize_fwd(
             break
         w = alpha * T
         for c in range(C):
-            out_features[pix, c] = out_features[pix, c] + w * features[g, c]
-        depth += w * depths[g]
+            out_features[pix, c] = out_features[pix, c] + w * s.features[g, c]
+        depth += w * s.depths[g]
         T = next_T
         walked = k - start + 1
 

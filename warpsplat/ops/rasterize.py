@@ -8,7 +8,18 @@ import warp as wp
 from .._warp import device_of, on_torch_stream, to_wp
 from ..kernels import rasterize_backward as krb
 from ..kernels import rasterize_forward as krf
+from ..kernels.rasterize_common import SplatList
 from .binning import tile_grid
+
+
+def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width: int) -> SplatList:
+    """The kernels' view of the sorted splats (zero-copy)."""
+    s = SplatList()
+    s.tile_ranges, s.gaussian_ids = to_wp(tile_ranges), to_wp(gaussian_ids)
+    s.means2d, s.conics = to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3)
+    s.opacities, s.features, s.depths = to_wp(opacities), to_wp(features), to_wp(depths)
+    s.width, s.tiles_x = width, tile_grid(width, 1)[0]
+    return s
 
 
 class RasterizeGaussians(torch.autograd.Function):
@@ -24,7 +35,6 @@ class RasterizeGaussians(torch.autograd.Function):
                 width, height):
         dev = means2d.device
         C = features.shape[1]
-        tiles_x, _ = tile_grid(width, height)
         P = width * height
         out_features = torch.zeros(P, C, device=dev)
         out_depth = torch.zeros(P, device=dev)
@@ -35,8 +45,8 @@ class RasterizeGaussians(torch.autograd.Function):
             wp.launch(
                 krf.rasterize_fwd,
                 dim=(height, width),
-                inputs=[to_wp(tile_ranges), to_wp(gaussian_ids), to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3),
-                        to_wp(opacities), to_wp(features), to_wp(depths), to_wp(background), width, tiles_x],
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width),
+                        to_wp(background)],
                 outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
                 device=device_of(means2d),
             )
@@ -50,7 +60,6 @@ class RasterizeGaussians(torch.autograd.Function):
         (means2d, conics, opacities, features, depths, tile_ranges, gaussian_ids,
          out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
         width, height = ctx.size
-        tiles_x, _ = tile_grid(width, height)
         P, C = out_features.shape
         v_features_out = v_features_out.reshape(P, C).contiguous()
         v_depth_out = v_depth_out.reshape(P).contiguous()
@@ -64,8 +73,7 @@ class RasterizeGaussians(torch.autograd.Function):
             wp.launch(
                 krb.rasterize_bwd,
                 dim=(height, width),
-                inputs=[to_wp(tile_ranges), to_wp(gaussian_ids), to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3),
-                        to_wp(opacities), to_wp(features), to_wp(depths), width, tiles_x,
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width),
                         to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
                         to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
                 outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
