@@ -1,0 +1,22 @@
+"""The package installs non-editable too, with kernels/ inside it as warpsplat.kernels."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(ROOT)], check=True, capture_output=True, timeout=600)
+    assert (target / "warpsplat" / "kernels" / "projection.py").is_file()
+    assert not (target / "kernels").exists(), "a top-level 'kernels' package must not be installed"
+    code = ("import warpsplat, warpsplat.kernels.projection as k; "
+            "print(warpsplat.__file__); print(k.__file__)")
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True,
+                         text=True, timeout=300).stdout.split()
+    assert all(path.startswith(str(target)) for path in out), out
