@@ -10,11 +10,10 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from scipy.interpolate import RegularGridInterpolator
 
 from warpsplat.camera import look_at
 from warpsplat.constants import CLASS_NAMES
-from warpsplat.dataset import Dem, DatasetError, SpiralsDataset, TraverseDataset
+from warpsplat.dataset import DatasetError, SpiralsDataset, TraverseDataset
 from warpsplat.ply import write_ply
 
 W, H, N = 16, 12, 3
@@ -162,6 +161,10 @@ def test_bad_ground_truth_files_are_named(folder):
     expect_error(root, "gt_points.ply", "column 'z'", read=lambda ds: ds.gt_points())
     np.save(root / "gt_dem.npy", np.zeros((4, 7), np.float32))
     expect_error(root, "gt_dem.npy", "shape", read=lambda ds: ds.gt_dem())
+    meta = json.loads((root / "meta.json").read_text())
+    meta["prior_dem"]["spacing"] = 0.0
+    (root / "meta.json").write_text(json.dumps(meta))
+    expect_error(root, "meta.json", "'prior_dem'.*spacing", read=lambda ds: ds.prior_dem())
     (root / "prior_dem.npy").unlink()
     expect_error(root, "prior_dem.npy", "missing file", read=lambda ds: ds.prior_dem())
 
@@ -173,25 +176,6 @@ def test_sequences_without_ground_truth_say_so(tmp_path):
     assert not ds.has_ground_truth
     with pytest.raises(DatasetError, match="no 'gt_dem'"):
         ds.gt_dem()
-
-
-@pytest.mark.parametrize("device", ["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
-def test_dem_sampling_is_bilinear_and_nan_outside(device):
-    rng = np.random.default_rng(2)
-    heights = rng.normal(size=(6, 9)).astype(np.float32)
-    dem = Dem(torch.from_numpy(heights), x0=-2.0, y0=1.0, spacing=0.25)
-    xs, ys = -2.0 + 0.25 * np.arange(9), 1.0 + 0.25 * np.arange(6)
-    ref = RegularGridInterpolator((ys, xs), heights.astype(np.float64))
-    xy = np.stack([rng.uniform(xs[0], xs[-1], 200), rng.uniform(ys[0], ys[-1], 200)], -1)
-    z = dem.sample(torch.tensor(xy, device=device))
-    assert z.device.type == device and z.dtype == torch.float32
-    np.testing.assert_allclose(z.cpu().numpy(), ref(xy[:, ::-1]), atol=1e-5)
-    grid = dem.xy()
-    np.testing.assert_allclose(dem.sample(grid.reshape(-1, 2)).numpy(), heights.ravel(), atol=1e-6)
-    outside = dem.sample(torch.tensor([[xs[0] - 0.01, ys[0]], [xs[0], ys[-1] + 0.01]]))
-    assert torch.isnan(outside).all()
-    with pytest.raises(ValueError, match="xy"):
-        dem.sample(torch.zeros(3))
 
 
 def test_spirals_split_reads_its_scenes_in_turn(tmp_path):

@@ -19,7 +19,8 @@ import torch
 from warpsplat.camera import intrinsics, look_at, project, viewmat_from_c2w
 from warpsplat.cli import main
 from warpsplat.constants import CLASS_NAMES, LANDER, NEAR_PLANE, NUM_CLASSES, REGOLITH, ROCK, SKY
-from warpsplat.dataset import Dem, TraverseDataset
+from warpsplat.dataset import TraverseDataset
+from warpsplat.dem import Dem
 from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
 from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
 from warpsplat.eval.evaluate import RESULTS_FILE, cloud_view, load_run, natural_dem, score_surface
@@ -187,10 +188,10 @@ def test_natural_dem_masks_object_footprints_and_unseen_nodes():
     near_object = (d[:, labels == LANDER] <= r).any(axis=1)
     unseen = ~(d <= r).any(axis=1)
     flat = heights.numpy().reshape(-1).astype(np.float64)
-    got = natural_dem(dem, gt, labels, radius=r).heights.reshape(-1)
+    got = natural_dem(dem, gt, labels, radius=r).heights.numpy().reshape(-1)
     np.testing.assert_array_equal(np.isnan(got), near_object)
     np.testing.assert_array_equal(got[~near_object], flat[~near_object])
-    seen = natural_dem(dem, gt, labels, radius=r, seen_only=True).heights.reshape(-1)
+    seen = natural_dem(dem, gt, labels, radius=r, seen_only=True).heights.numpy().reshape(-1)
     np.testing.assert_array_equal(np.isnan(seen), near_object | unseen)
     assert near_object.sum() > 5 and unseen.sum() > 5 and (~near_object & ~unseen).sum() > 50
 

@@ -1,4 +1,5 @@
-"""Surface metrics and the LAC map score against brute-force numpy/scipy, and known shifted-copy cases."""
+"""Surface metrics and the LAC map score against brute-force numpy/scipy, and known shifted-copy cases
+(the Dem's own sampling is tested in test_dem.py)."""
 
 from __future__ import annotations
 
@@ -7,46 +8,18 @@ import math
 import numpy as np
 import pytest
 import torch
-from scipy.interpolate import RegularGridInterpolator
 from scipy.spatial.distance import cdist
 
 from warpsplat.constants import CLASS_NAMES
-from warpsplat.eval.surface_metrics import DemGrid, lac_map_score, nearest_distances, surface_scores
+from warpsplat.dem import Dem
+from warpsplat.eval.surface_metrics import lac_map_score, nearest_distances, surface_scores
 
-
-def random_dem(rng, rows=9, cols=12, res=0.1, origin=(-0.4, 0.3)):
-    return DemGrid(rng.uniform(-0.2, 0.2, (rows, cols)), origin, res)
-
-
-def reference_heights(dem, xy):
-    """scipy's linear interpolator on the documented convention (rows = y, cols = x)."""
-    rows, cols = dem.heights.shape
-    ys = dem.origin[1] + dem.resolution * np.arange(rows)
-    xs = dem.origin[0] + dem.resolution * np.arange(cols)
-    f = RegularGridInterpolator((ys, xs), dem.heights, method="linear", bounds_error=False, fill_value=np.nan)
-    return f(np.stack([xy[:, 1], xy[:, 0]], axis=1))
+from test_dem import random_dem, reference_heights
 
 
 def plane_cloud(rng, n, z=0.2, size=1.0):
     """Points on the horizontal plane z = ``z`` over [0, size]^2."""
     return np.column_stack([rng.uniform(0, size, (n, 2)), np.full(n, z)])
-
-
-def test_bilinear_height_matches_scipy_and_is_nan_outside():
-    rng = np.random.default_rng(0)
-    dem = random_dem(rng)
-    xmin, ymin, xmax, ymax = dem.extent
-    xy = np.column_stack([rng.uniform(xmin - 0.2, xmax + 0.2, 500), rng.uniform(ymin - 0.2, ymax + 0.2, 500)])
-    xy = np.vstack([xy, [[xmin, ymin], [xmax, ymax], [xmax, ymin]]])  # exact corners are inside
-    got = dem.height_at(xy)
-    ref = reference_heights(dem, xy)
-    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
-    np.testing.assert_allclose(got[~np.isnan(got)], ref[~np.isnan(ref)], rtol=0, atol=1e-12)
-    assert np.isnan(got).sum() > 50 and (~np.isnan(got)).sum() > 200
-    # node [i, j] sits at (x0 + j res, y0 + i res)
-    assert dem.height_at(np.array([[xmin + 3 * dem.resolution, ymin + 2 * dem.resolution]]))[0] == pytest.approx(
-        dem.heights[2, 3]
-    )
 
 
 def test_brute_force_distances_fscore_and_per_class():
@@ -93,7 +66,7 @@ def test_height_error_against_brute_force():
 def test_identical_clouds_score_perfectly():
     rng = np.random.default_rng(3)
     gt = plane_cloud(rng, 400)
-    dem = DemGrid(np.full((5, 5), 0.2), (0.0, 0.0), 0.25)
+    dem = Dem(np.full((5, 5), 0.2), 0.0, 0.0, 0.25)
     o = surface_scores(gt.copy(), gt, dem=dem).overall
     assert (o.accuracy, o.completeness, o.height_error) == (0.0, 0.0, pytest.approx(0.0, abs=1e-15))
     assert (o.precision, o.recall, o.fscore) == (1.0, 1.0, 1.0)
@@ -102,7 +75,7 @@ def test_identical_clouds_score_perfectly():
 def test_copy_shifted_3cm_up():
     rng = np.random.default_rng(4)
     gt = plane_cloud(rng, 400)
-    dem = DemGrid(np.full((5, 5), 0.2), (0.0, 0.0), 0.25)
+    dem = Dem(np.full((5, 5), 0.2), 0.0, 0.0, 0.25)
     rec = gt + [0.0, 0.0, 0.03]
     at5 = surface_scores(rec, gt, dem=dem, threshold=0.05).overall
     assert at5.accuracy == pytest.approx(0.03) and at5.completeness == pytest.approx(0.03)
@@ -116,7 +89,7 @@ def test_height_error_on_a_tilted_plane_is_exact():
     # bilinear interpolation reproduces a plane, so a 3 cm lift gives exactly 3 cm everywhere
     a, b, c = 0.3, -0.2, 0.1
     ys, xs = np.mgrid[0:6, 0:8] * 0.2
-    dem = DemGrid(a * xs + b * ys + c, (0.0, 0.0), 0.2)
+    dem = Dem(a * xs + b * ys + c, 0.0, 0.0, 0.2)
     rng = np.random.default_rng(5)
     xy = rng.uniform(0, 1.0, (300, 2))
     rec = np.column_stack([xy, a * xy[:, 0] + b * xy[:, 1] + c + 0.03])
@@ -166,7 +139,7 @@ def test_lac_map_score_matches_brute_force():
     rng = np.random.default_rng(7)
     heights = rng.uniform(-0.05, 0.05, (10, 13))
     heights[:3, :4] = np.nan  # a corner outside the ground-truth area
-    dem = DemGrid(heights, (1.0, -2.0), 0.05)  # 0.60 x 0.45 m: 4 x 3 cells of 15 cm
+    dem = Dem(heights, 1.0, -2.0, 0.05)  # 0.60 x 0.45 m: 4 x 3 cells of 15 cm
     xmin, ymin, xmax, ymax = dem.extent
     n = 60
     rec = np.column_stack(
@@ -181,7 +154,7 @@ def test_lac_map_score_matches_brute_force():
 
 def test_lac_map_score_known_cases():
     rng = np.random.default_rng(8)
-    dem = DemGrid(np.full((7, 7), 0.2), (0.0, 0.0), 0.15)  # 0.9 m square: 6 x 6 cells
+    dem = Dem(np.full((7, 7), 0.2), 0.0, 0.0, 0.15)  # 0.9 m square: 6 x 6 cells
     dense = plane_cloud(rng, 4000, z=0.2, size=0.9)
     assert lac_map_score(dense + [0, 0, 0.03], dem).score == 1.0
     assert lac_map_score(dense + [0, 0, 0.06], dem).score == 0.0
@@ -199,11 +172,7 @@ def test_bad_inputs_raise():
         surface_scores(np.ones((3, 3)), np.ones((3, 3)), np.array([0, 1]))
     with pytest.raises(ValueError, match="gt_classes"):
         surface_scores(np.ones((3, 3)), np.ones((3, 3)), np.array([0, 1, 9]))
-    with pytest.raises(ValueError, match="heights"):
-        DemGrid(np.ones(4), (0, 0), 0.1)
-    with pytest.raises(ValueError, match="resolution"):
-        DemGrid(np.ones((3, 3)), (0, 0), 0.0)
     with pytest.raises(ValueError, match="cell_size"):
-        lac_map_score(np.ones((3, 3)), DemGrid(np.ones((3, 3)), (0, 0), 0.01))
+        lac_map_score(np.ones((3, 3)), Dem(np.ones((3, 3)), 0, 0, 0.01))
     with pytest.raises(TypeError, match="dem"):
         lac_map_score(np.ones((3, 3)), np.ones((3, 3)))

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -27,6 +26,7 @@ import torch
 
 from .camera import check_rigid
 from .constants import CLASS_NAMES, NUM_CLASSES
+from .dem import Dem
 from .frame import Frame
 from .ply import read_ply
 
@@ -100,47 +100,6 @@ def read_array(path: Path, shape: tuple, what: str) -> np.ndarray:
     if a.shape != tuple(shape):
         _fail(path, f"{what} has shape {a.shape}, expected {tuple(shape)}")
     return a
-
-
-@dataclass
-class Dem:
-    """An elevation grid: ``heights[i, j]`` is the height (m) at ``(x0 + j spacing, y0 + i spacing)``;
-    NaN where unknown."""
-
-    heights: torch.Tensor  # [ny, nx] float32
-    x0: float
-    y0: float
-    spacing: float
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.heights.shape)
-
-    def xy(self) -> torch.Tensor:
-        """Coordinates of every grid point.  # [ny, nx, 2]"""
-        ny, nx = self.shape
-        y, x = torch.meshgrid(self.y0 + self.spacing * torch.arange(ny, dtype=torch.float64),
-                              self.x0 + self.spacing * torch.arange(nx, dtype=torch.float64), indexing="ij")
-        return torch.stack([x, y], -1)
-
-    def sample(self, xy: torch.Tensor) -> torch.Tensor:
-        """Bilinear heights at points, on their device; NaN outside the grid or next to unknown cells.
-        # [N, 2] -> [N] float32"""
-        xy = torch.as_tensor(xy)
-        if xy.dim() != 2 or xy.shape[1] != 2:
-            raise ValueError(f"xy must have shape [N, 2], got {tuple(xy.shape)}")
-        xy = xy.to(torch.float64)
-        ny, nx = self.shape
-        h = self.heights.to(device=xy.device, dtype=torch.float64)
-        fx = (xy[:, 0] - self.x0) / self.spacing
-        fy = (xy[:, 1] - self.y0) / self.spacing
-        inside = (fx >= 0) & (fy >= 0) & (fx <= nx - 1) & (fy <= ny - 1)
-        j0 = fx.clamp(0, max(nx - 2, 0)).floor().long()
-        i0 = fy.clamp(0, max(ny - 2, 0)).floor().long()
-        j1, i1 = (j0 + 1).clamp(max=nx - 1), (i0 + 1).clamp(max=ny - 1)
-        tx, ty = (fx - j0).clamp(0, 1), (fy - i0).clamp(0, 1)
-        z = ((1 - ty) * ((1 - tx) * h[i0, j0] + tx * h[i0, j1]) + ty * ((1 - tx) * h[i1, j0] + tx * h[i1, j1]))
-        return torch.where(inside, z, torch.full_like(z, float("nan"))).to(torch.float32)
 
 
 def _require(path: Path, meta: dict, key: str, kind, what: str):
@@ -307,10 +266,13 @@ class TraverseDataset(Sequence):
             x0, y0, spacing = float(entry["x0"]), float(entry["y0"]), float(entry["spacing"])
         except (KeyError, TypeError, ValueError):
             _fail(meta_path, f"{key!r} needs shape, x0, y0 and spacing")
-        if len(shape) != 2 or spacing <= 0:
-            _fail(meta_path, f"{key!r} needs a 2-D shape and a positive spacing")
+        if len(shape) != 2:
+            _fail(meta_path, f"{key!r} needs a 2-D shape, got {list(shape)}")
         heights = read_array(self.root / entry["file"], shape, key)
-        return Dem(torch.from_numpy(heights), x0, y0, spacing)
+        try:
+            return Dem(torch.from_numpy(heights), x0, y0, spacing)
+        except ValueError as exc:  # fewer than 2x2 nodes, non-finite origin, spacing not positive
+            _fail(meta_path, f"{key!r}: {exc}")
 
     def gt_dem(self) -> Dem:
         """Ground-truth elevation of the natural surface (terrain and rocks) over the traversed area."""

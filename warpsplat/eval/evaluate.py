@@ -39,7 +39,8 @@ from ..camera import project, viewmat_from_c2w
 from ..checkpoint import load as load_checkpoint
 from ..constants import (DEPTH_EVAL_MAX_RANGE, DEM_MASK_RADIUS, NATURAL_CLASSES, NEAR_PLANE,
                          NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD)
-from ..dataset import Dem, TraverseDataset
+from ..dataset import TraverseDataset
+from ..dem import Dem
 from ..frame import Frame
 from ..mapping.baseline import PointCloudMapper
 from ..mapping.mapper import Mapper
@@ -49,7 +50,7 @@ from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
 from .depth_metrics import DepthAccumulator, FpsTimer
 from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
-from .surface_metrics import DemGrid, lac_map_score, nearest_distances, surface_scores
+from .surface_metrics import lac_map_score, nearest_distances, surface_scores
 
 RESULTS_FILE = "eval.json"
 METHODS = ("3dgs", "point_cloud")
@@ -135,7 +136,7 @@ def _within(points_xy: np.ndarray, nodes_xy: np.ndarray, radius: float) -> np.nd
 
 
 def natural_dem(dem: Dem, gt_xyz: np.ndarray, gt_labels: np.ndarray, radius: float = DEM_MASK_RADIUS,
-                natural=NATURAL_CLASSES, seen_only: bool = False) -> DemGrid:
+                natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
     """The ground-truth DEM (natural surface) with object footprints unknown: nodes within ``radius``
     (x, y) of a ground-truth sample whose class is not ``natural`` (the lander, rover, astronaut) are
     NaN. With ``seen_only`` the nodes farther than ``radius`` from every sample are NaN too (the area
@@ -145,9 +146,9 @@ def natural_dem(dem: Dem, gt_xyz: np.ndarray, gt_labels: np.ndarray, radius: flo
     unknown = _within(gt_xy[~np.isin(gt_labels, natural)], nodes, radius)
     if seen_only:
         unknown |= ~_within(gt_xy, nodes, radius)
-    heights = dem.heights.numpy().astype(np.float64).reshape(-1)
+    heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
     heights[unknown] = np.nan
-    return DemGrid(heights.reshape(dem.shape), (dem.x0, dem.y0), dem.spacing)
+    return Dem(heights.reshape(dem.shape), dem.x0, dem.y0, dem.spacing)
 
 
 # -- scoring -------------------------------------------------------------------------------------------
@@ -204,7 +205,7 @@ def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]
 
 
 def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz: np.ndarray, gt_labels: np.ndarray,
-                  height_dem: DemGrid, lac_dem: DemGrid, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
+                  height_dem: Dem, lac_dem: Dem, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
     """Surface metrics (overall, per class), 3-D semantic IoU and LAC score of one reconstruction.
 
     ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]``."""

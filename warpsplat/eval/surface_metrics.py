@@ -10,7 +10,7 @@ threshold, 5 cm by default):
 - ``recall``       = (1/M) #{g : d(g, R) < t}                   (fraction in [0, 1])
 - ``fscore``       = 2 P R / (P + R), 0 when P = R = 0
 - ``height_error`` = mean over r of |z_r - z_gt(x_r, y_r)|, with ``z_gt`` the ground-truth
-  :class:`DemGrid` interpolated bilinearly; points outside the grid (or over a NaN node) are left
+  :class:`~warpsplat.dem.Dem` interpolated bilinearly; points outside the grid (or over a NaN node) are left
   out of this mean only (``n_height`` counts the points that entered it).
 
 Per ground-truth class: a reconstructed point takes the class of its nearest ground-truth point, so
@@ -34,61 +34,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from ..constants import CLASS_NAMES, LAC_CELL_SIZE, LAC_HEIGHT_TOLERANCE, SURFACE_DISTANCE_THRESHOLD
-
-
-@dataclass(frozen=True)
-class DemGrid:
-    """A node-registered height grid (digital elevation model) in the world frame (x east, y north, z up).
-
-    ``heights[i, j]`` is the ground height z [m] at the world point ``(x0 + j * resolution,
-    y0 + i * resolution)``: rows run along +y (north), columns along +x (east), and ``origin = (x0, y0)``
-    is the position of node ``[0, 0]``. The grid covers ``[x0, x0 + (cols - 1) * resolution] x
-    [y0, y0 + (rows - 1) * resolution]``; NaN nodes mean "unknown".
-    """
-
-    heights: np.ndarray  # [rows (y), cols (x)] metres
-    origin: tuple[float, float]  # (x0, y0) m, world position of node [0, 0]
-    resolution: float  # m between neighbouring nodes
-
-    def __post_init__(self):
-        h = np.asarray(self.heights.cpu() if isinstance(self.heights, torch.Tensor) else self.heights)
-        if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
-            raise ValueError(f"heights must be a [rows, cols] grid with at least 2x2 nodes, got shape {h.shape}")
-        if not np.issubdtype(h.dtype, np.number):
-            raise TypeError(f"heights must be numeric, got {h.dtype}")
-        if len(self.origin) != 2 or not all(math.isfinite(float(v)) for v in self.origin):
-            raise ValueError(f"origin must be a finite (x0, y0) pair, got {self.origin!r}")
-        if not (math.isfinite(float(self.resolution)) and float(self.resolution) > 0):
-            raise ValueError(f"resolution must be a finite positive number, got {self.resolution!r}")
-        object.__setattr__(self, "heights", h.astype(np.float64))
-        object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
-        object.__setattr__(self, "resolution", float(self.resolution))
-
-    @property
-    def extent(self) -> tuple[float, float, float, float]:
-        """``(xmin, ymin, xmax, ymax)`` of the grid nodes [m]."""
-        rows, cols = self.heights.shape
-        x0, y0 = self.origin
-        return x0, y0, x0 + (cols - 1) * self.resolution, y0 + (rows - 1) * self.resolution
-
-    def height_at(self, xy) -> np.ndarray:
-        """Bilinear height under world points, NaN outside the grid.  # [N, 2] (or [N, >=2]) -> [N]"""
-        xy = _as_array(xy, "xy", min_cols=2)
-        rows, cols = self.heights.shape
-        fx = (xy[:, 0] - self.origin[0]) / self.resolution  # column coordinate
-        fy = (xy[:, 1] - self.origin[1]) / self.resolution  # row coordinate
-        inside = (fx >= 0) & (fx <= cols - 1) & (fy >= 0) & (fy <= rows - 1)
-        j0 = np.clip(np.floor(np.where(inside, fx, 0)).astype(np.int64), 0, cols - 2)
-        i0 = np.clip(np.floor(np.where(inside, fy, 0)).astype(np.int64), 0, rows - 2)
-        tx, ty = fx - j0, fy - i0
-        h = self.heights
-        z = (
-            h[i0, j0] * (1 - tx) * (1 - ty)
-            + h[i0, j0 + 1] * tx * (1 - ty)
-            + h[i0 + 1, j0] * (1 - tx) * ty
-            + h[i0 + 1, j0 + 1] * tx * ty
-        )
-        return np.where(inside, z, np.nan)
+from ..dem import Dem
 
 
 @dataclass(frozen=True)
@@ -118,13 +64,14 @@ class SurfaceReport:
         return asdict(self)
 
 
-def _as_array(x, name: str, min_cols: int = 3) -> np.ndarray:
+def _as_array(x, name: str) -> np.ndarray:
+    """A finite float64 point array.  # [N, 3]"""
     if isinstance(x, torch.Tensor):
         x = x.detach().cpu().numpy()
     if not isinstance(x, np.ndarray):
         raise TypeError(f"{name} must be a torch.Tensor or numpy.ndarray, got {type(x).__name__}")
-    if x.ndim != 2 or x.shape[1] < min_cols:
-        raise ValueError(f"{name} must have shape [N, {min_cols}], got {x.shape}")
+    if x.ndim != 2 or x.shape[1] < 3:
+        raise ValueError(f"{name} must have shape [N, 3], got {x.shape}")
     x = x.astype(np.float64, copy=False)
     if not np.isfinite(x).all():
         raise ValueError(f"{name} contains non-finite values")
@@ -176,7 +123,7 @@ def surface_scores(
     rec,
     gt,
     gt_classes=None,
-    dem: DemGrid | None = None,
+    dem: Dem | None = None,
     threshold: float = SURFACE_DISTANCE_THRESHOLD,
     class_names=CLASS_NAMES,
 ) -> SurfaceReport:
@@ -189,13 +136,15 @@ def surface_scores(
     """
     rec = _as_array(rec, "rec")
     gt = _as_array(gt, "gt")
+    if dem is not None and not isinstance(dem, Dem):
+        raise TypeError(f"dem must be a Dem or None, got {type(dem).__name__}")
     if len(gt) == 0:
         raise ValueError("gt must hold at least one point")
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be a finite positive distance, got {threshold}")
     d_rec, nn = nearest_distances(rec, gt)  # [N]
     d_gt, _ = nearest_distances(gt, rec)  # [M]
-    h_err = np.abs(rec[:, 2] - dem.height_at(rec)) if dem is not None else np.full(len(rec), np.nan)
+    h_err = np.abs(rec[:, 2] - dem.sample(rec[:, :2])) if dem is not None else np.full(len(rec), np.nan)
     report = SurfaceReport(overall=_scores(d_rec, d_gt, h_err, threshold), threshold=float(threshold))
     if gt_classes is None:
         return report
@@ -222,7 +171,7 @@ class LacMapScore:
 
 
 def lac_map_score(
-    rec, dem: DemGrid, cell_size: float = LAC_CELL_SIZE, tolerance: float = LAC_HEIGHT_TOLERANCE
+    rec, dem: Dem, cell_size: float = LAC_CELL_SIZE, tolerance: float = LAC_HEIGHT_TOLERANCE
 ) -> LacMapScore:
     """Fraction of map cells whose reconstructed height is within ``tolerance`` of the ground truth.
 
@@ -235,8 +184,8 @@ def lac_map_score(
     Reconstructed points outside the cells are ignored.
     """
     rec = _as_array(rec, "rec")
-    if not isinstance(dem, DemGrid):
-        raise TypeError(f"dem must be a DemGrid, got {type(dem).__name__}")
+    if not isinstance(dem, Dem):
+        raise TypeError(f"dem must be a Dem, got {type(dem).__name__}")
     if not (math.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell_size must be a finite positive length, got {cell_size}")
     if not (math.isfinite(tolerance) and tolerance > 0):
@@ -248,7 +197,7 @@ def lac_map_score(
         raise ValueError(f"cell_size {cell_size} m is larger than the DEM extent {dem.extent}")
     jc, ic = np.meshgrid(np.arange(ncx), np.arange(ncy))  # [ncy, ncx]
     centres = np.stack([xmin + (jc.ravel() + 0.5) * cell_size, ymin + (ic.ravel() + 0.5) * cell_size], axis=1)
-    h_gt = dem.height_at(centres)  # [ncy * ncx]
+    h_gt = dem.sample(centres)  # [ncy * ncx]
     j = np.floor((rec[:, 0] - xmin) / cell_size).astype(np.int64)
     i = np.floor((rec[:, 1] - ymin) / cell_size).astype(np.int64)
     inside = (j >= 0) & (j < ncx) & (i >= 0) & (i < ncy)
