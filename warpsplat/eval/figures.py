@@ -12,12 +12,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
 
-from ..constants import (CLASS_COLORS, CLASS_NAMES, FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES,  # noqa: E402
-                         FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH)
+from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_TOP_DOWN_PIXELS,  # noqa: E402
+                         MAPPING_MAX_DEPTH)
 from ..dataset import TraverseDataset  # noqa: E402
-from ..sim.preview import colour_labels  # noqa: E402
+from ..viz import class_legend, colour_labels, depth_colormap  # noqa: E402
 from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
 
 BACKGROUND = 0.08  # grey level of cells holding no point
@@ -43,11 +42,6 @@ def top_down_raster(xyz: np.ndarray, labels: np.ndarray, extent: tuple, cell: fl
     shade = 0.45 + 0.55 * np.clip((z[last] - lo) / max(hi - lo, 1e-9), 0, 1)
     image[idx[last]] = colour_labels(lab[last]).astype(np.float64) / 255.0 * shade[:, None]
     return image.reshape(ny, nx, 3)
-
-
-def _legend(fig) -> None:
-    handles = [Patch(color=np.asarray(c) / 255.0, label=n) for n, c in zip(CLASS_NAMES, CLASS_COLORS)]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False, fontsize=8)
 
 
 def top_down_figure(path, gt: tuple, reconstructions: list, camera_xy: np.ndarray,
@@ -76,7 +70,7 @@ def top_down_figure(path, gt: tuple, reconstructions: list, camera_xy: np.ndarra
         ax.set_ylabel("y north (m)")
     axes[0][0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title + " (colour: class; brightness: height)", fontsize=10)
-    _legend(fig)
+    class_legend(fig)
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -89,7 +83,7 @@ def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, t
     methods = list(rows[0][2]) if rows else []
     ncol = 1 + 2 * len(methods)
     fig, axes = plt.subplots(len(rows), ncol, figsize=(2.9 * ncol, 2.4 * len(rows) + 0.8), squeeze=False)
-    depth_cmap = plt.get_cmap("turbo").with_extremes(bad="0.6")
+    depth_cmap = depth_colormap(bad="0.6")
     err_cmap = plt.get_cmap("magma").with_extremes(bad="0.6")
     for ax_row, (caption, gt, preds) in zip(axes, rows):
         gt = np.where(np.isfinite(gt) & (gt > 0) & (gt <= max_depth), gt, np.nan)

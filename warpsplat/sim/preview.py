@@ -1,4 +1,5 @@
-"""Pictures for people: a contact sheet (RGB, depth, labels of a few frames) and a top-down map."""
+"""The simulator's own pictures: a shaded top-down relief of the world with the trajectories drawn.
+The contact sheet of a few frames, class colours and legend are shared ones, in :mod:`warpsplat.viz`."""
 
 from __future__ import annotations
 
@@ -9,43 +10,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
 
-from ..constants import CLASS_COLORS, CLASS_NAMES, MAPPING_MAX_DEPTH, REGOLITH  # noqa: E402
+from ..constants import REGOLITH  # noqa: E402
+from ..viz import colour_labels  # noqa: E402
+from ..viz import contact_sheet  # noqa: E402,F401  (warpsplat.mapping.run imports it from here for now)
 
 MAP_MAX_PIXELS = 900  # longest side of the top-down map's height grid
-SHEET_FRAMES = 4
-
-
-def colour_labels(labels: np.ndarray) -> np.ndarray:
-    """Class ids to display colours.  # [H, W] -> [H, W, 3] uint8"""
-    return np.asarray(CLASS_COLORS, dtype=np.uint8)[np.clip(labels, 0, len(CLASS_COLORS) - 1)]
-
-
-def _legend(fig) -> None:
-    handles = [Patch(color=np.asarray(c) / 255.0, label=n) for n, c in zip(CLASS_NAMES, CLASS_COLORS)]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False, fontsize=8)
-
-
-def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING_MAX_DEPTH) -> Path:
-    """Save a grid of (caption, rgb [H, W, 3], depth [H, W], labels [H, W]) rows as a PNG."""
-    fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.7 * len(rows) + 0.6), squeeze=False)
-    for ax_row, (caption, rgb, depth, labels) in zip(axes, rows):
-        shown = np.where(np.isfinite(depth), depth, np.nan)
-        ax_row[0].imshow(rgb)
-        cmap = plt.get_cmap("turbo").with_extremes(bad="black")
-        im = ax_row[1].imshow(shown, cmap=cmap, vmin=0.0, vmax=max_depth)
-        ax_row[2].imshow(colour_labels(labels))
-        for ax, what in zip(ax_row, ("left RGB", "depth (m, black: sky)", "labels")):
-            ax.set_title(f"{caption}: {what}", fontsize=8)
-            ax.axis("off")
-        fig.colorbar(im, ax=ax_row[1], fraction=0.035, pad=0.02)
-    fig.suptitle(title, fontsize=10)
-    _legend(fig)
-    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+SHEET_FRAMES = 4  # frames on a data set's contact sheet
 
 
 def hillshade(height: np.ndarray, label: np.ndarray, normal: np.ndarray, sun: np.ndarray) -> np.ndarray:

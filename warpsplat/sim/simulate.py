@@ -18,6 +18,7 @@ from ..camera import intrinsics_from_fov
 from ..constants import CLASS_COLORS, CLASS_NAMES
 from ..dataset import CONTACT_SHEET_FILE, FORMAT, GT_DEM_FILE, GT_POINTS_FILE, MAP_FILE, PRIOR_DEM_FILE, VERSION
 from ..ply import write_ply
+from ..viz import contact_sheet
 from . import preview
 from .config import CameraConfig, RenderConfig, SimConfig, to_dict
 from .groundtruth import GridSpec, cast_from_above, natural_dem, prior_dem, seen_surface
@@ -127,9 +128,9 @@ def simulate(preset_or_config: Union[str, SimConfig] = "tiny", out_dir="runs/sim
         "config": to_dict(cfg),
     })
     writer.finish(meta)
-    preview.contact_sheet(root / CONTACT_SHEET_FILE, [(f"frame {i}", *r) for i, *r in rows],
-                          f"warpsplat traverse '{cfg.name}' (seed {seed}): {n} frames, {cam.width}x{cam.height}",
-                          gt.max_depth)
+    contact_sheet(root / CONTACT_SHEET_FILE, [(f"frame {i}", *r) for i, *r in rows],
+                  f"warpsplat traverse '{cfg.name}' (seed {seed}): {n} frames, {cam.width}x{cam.height}",
+                  gt.max_depth)
     write_map(root / MAP_FILE, scene, world.bounds, renderer.sun, [("traverse", left[:, :2, 3])],
               f"'{cfg.name}' world, seed {seed}", area)
     return root

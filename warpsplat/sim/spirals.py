@@ -17,6 +17,7 @@ from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from ..dataset import CONTACT_SHEET_FILE, META_FILE, SPIRALS_FORMAT, SPLITS, VERSION
+from ..viz import contact_sheet
 from . import preview
 from .config import SpiralsConfig, to_dict
 from .objects import Placement
@@ -101,7 +102,7 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     write_json(root / META_FILE, {"format": SPIRALS_FORMAT, "version": VERSION, "seed": int(seed),
                                   "preset": cfg.name, "splits": splits, "targets": list(TARGETS),
                                   "config": to_dict(cfg)})
-    preview.contact_sheet(root / CONTACT_SHEET_FILE, rows[:preview.SHEET_FRAMES],
-                          f"warpsplat spirals '{cfg.name}' (seed {seed}): {len(order)} scenes")
+    contact_sheet(root / CONTACT_SHEET_FILE, rows[:preview.SHEET_FRAMES],
+                  f"warpsplat spirals '{cfg.name}' (seed {seed}): {len(order)} scenes")
     return root
 

@@ -1,0 +1,44 @@
+"""Shared pictures: class colours against a per-pixel lookup of CLASS_COLORS, the depth colour map's
+no-depth colour, and a contact sheet read back from its PNG."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from matplotlib.colors import to_rgba
+
+from warpsplat.constants import CLASS_COLORS, REGOLITH, ROCK
+from warpsplat.viz import colour_labels, contact_sheet, depth_colormap
+
+
+def test_colour_labels_looks_up_each_class_and_clips_unknown_ids():
+    rng = np.random.default_rng(0)
+    labels = rng.integers(-3, len(CLASS_COLORS) + 3, (7, 9))
+    out = colour_labels(labels)
+    assert out.shape == (7, 9, 3) and out.dtype == np.uint8
+    for (i, j), c in np.ndenumerate(labels):
+        assert tuple(out[i, j]) == tuple(CLASS_COLORS[min(max(c, 0), len(CLASS_COLORS) - 1)])
+    assert (labels < 0).any() and (labels >= len(CLASS_COLORS)).any()  # both clipped sides occur
+
+
+def test_depth_colormap_paints_missing_depth_in_the_given_colour_only():
+    black, grey = depth_colormap(), depth_colormap(bad="0.6")
+    assert black(np.nan) == to_rgba("black") and grey(np.nan) == to_rgba("0.6")
+    values = np.linspace(0.0, 1.0, 11)
+    np.testing.assert_array_equal(black(values), grey(values))  # finite depths do not depend on it
+    assert len({tuple(c) for c in black(values)}) == 11  # and they are told apart
+
+
+def test_contact_sheet_writes_a_png_with_the_label_colours(tmp_path):
+    rng = np.random.default_rng(1)
+    h, w = 24, 32
+    rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    depth = rng.uniform(0.5, 10.0, (h, w))
+    depth[:4] = np.inf  # sky
+    labels = np.full((h, w), ROCK)
+    path = contact_sheet(tmp_path / "sheet.png", [("frame 0", rgb, depth, labels)], "title", max_depth=10.0)
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)[..., ::-1]  # RGB
+    assert image.shape[:2] == (round((2.7 + 0.6) * 110), round(10.5 * 110))  # figsize x dpi
+    count = {c: int((image == np.asarray(CLASS_COLORS[c], np.uint8)).all(axis=-1).sum()) for c in (ROCK, REGOLITH)}
+    # the label panel is all rock; the legend holds one small patch of each class
+    assert count[ROCK] > 2000 and count[ROCK] > 10 * count[REGOLITH]
