@@ -189,6 +189,12 @@ def test_spirals_split_reads_its_scenes_in_turn(tmp_path):
     assert len(train) == 2 * N and len(SpiralsDataset(tmp_path, "test")) == 0
     assert train.locate(N + 1) == (1, 1)
     np.testing.assert_array_equal(train[N + 1].rgb.numpy(), train.sequences[1][1].rgb.numpy())
+    assert [f.index for f in train[N - 1:N + 1]] == [N - 1, 0]  # a slice across the scene boundary
+    np.testing.assert_array_equal(train[-1].rgb.numpy(), train.sequences[1][N - 1].rgb.numpy())
+    with pytest.raises(IndexError):
+        train[2 * N]
+    with pytest.raises(TypeError, match="index"):
+        train["0"]
     (tmp_path / "val/scene_002/labels/000000.png").unlink()
     with pytest.raises(DatasetError, match="labels/000000.png"):
         SpiralsDataset(tmp_path, "val")

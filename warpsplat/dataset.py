@@ -120,7 +120,27 @@ def _matrix(path: Path, value, shape: tuple, what: str) -> np.ndarray:
     return m
 
 
-class TraverseDataset(Sequence):
+class _Frames(Sequence):
+    """A sequence of :class:`Frame`: integer indices (negative from the end) or slices (a list)."""
+
+    def _index(self, index: int) -> int:
+        """``index`` as a position in ``[0, len)``, raising TypeError / IndexError naming it."""
+        if not isinstance(index, (int, np.integer)):
+            raise TypeError(f"index must be an integer, got {type(index).__name__}")
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} frames")
+        return int(index) % len(self)
+
+    def _frame(self, i: int) -> Frame:
+        raise NotImplementedError
+
+    def __getitem__(self, index) -> Frame:
+        if isinstance(index, slice):
+            return [self._frame(i) for i in range(*index.indices(len(self)))]
+        return self._frame(self._index(index))
+
+
+class TraverseDataset(_Frames):
     """One sequence folder (a traverse or a spirals scene) as a sequence of :class:`Frame` with
     ground-truth depth and labels; scene-level ground truth through :meth:`gt_points`, :meth:`gt_dem`
     and :meth:`prior_dem`. Opening checks meta.json, poses.json and that every frame file exists;
@@ -179,13 +199,6 @@ class TraverseDataset(Sequence):
     def __len__(self) -> int:
         return int(self.c2w.shape[0])
 
-    def _index(self, index: int) -> int:
-        if not isinstance(index, (int, np.integer)):
-            raise TypeError(f"index must be an integer, got {type(index).__name__}")
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for {len(self)} frames")
-        return int(index) % len(self)
-
     def rgb(self, index: int, side: str = "left") -> torch.Tensor:
         """Left or right image.  # [H, W, 3] uint8"""
         if side not in ("left", "right"):
@@ -209,10 +222,7 @@ class TraverseDataset(Sequence):
             _fail(path, f"labels must be class ids < {NUM_CLASSES}, found {int(lab.max())}")
         return torch.from_numpy(lab)
 
-    def __getitem__(self, index) -> Frame:
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        i = self._index(index)
+    def _frame(self, i: int) -> Frame:
         return Frame(index=i, rgb=self.rgb(i), c2w=self.c2w[i].clone(), K=self.K.clone(),
                      timestamp=float(self.timestamps[i]), right=self.rgb(i, "right"), baseline=self.baseline,
                      depth=self.depth(i), labels=self.labels(i)).validate()
@@ -283,7 +293,7 @@ class TraverseDataset(Sequence):
         return self._dem("prior_dem")
 
 
-class SpiralsDataset(Sequence):
+class SpiralsDataset(_Frames):
     """One split (train / val / test) of a spirals data set: the frames of all its scenes in turn."""
 
     def __init__(self, root, split: str, check_files: bool = True):
@@ -306,16 +316,10 @@ class SpiralsDataset(Sequence):
 
     def locate(self, index: int) -> tuple[int, int]:
         """(scene, frame) of a flat frame index."""
-        if not isinstance(index, (int, np.integer)):
-            raise TypeError(f"index must be an integer, got {type(index).__name__}")
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for {len(self)} frames")
-        index = int(index) % len(self)
+        index = self._index(index)
         scene = int(np.searchsorted(self._starts, index, side="right") - 1)
         return scene, index - int(self._starts[scene])
 
-    def __getitem__(self, index) -> Frame:
-        if isinstance(index, slice):
-            return [self[i] for i in range(*index.indices(len(self)))]
-        scene, i = self.locate(index)
-        return self.sequences[scene][i]
+    def _frame(self, i: int) -> Frame:
+        scene, j = self.locate(i)
+        return self.sequences[scene][j]
