@@ -1,9 +1,10 @@
 """Shared pictures: class colours against a per-pixel lookup of CLASS_COLORS, the depth colour map's
-no-depth colour, and a contact sheet read back from its PNG."""
+no-depth colour, and a contact sheet read back from its PNG (size from figsize x dpi, label colours)."""
 
 from __future__ import annotations
 
 import cv2
+import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import to_rgba
 
@@ -36,7 +37,9 @@ def test_contact_sheet_writes_a_png_with_the_label_colours(tmp_path):
     depth = rng.uniform(0.5, 10.0, (h, w))
     depth[:4] = np.inf  # sky
     labels = np.full((h, w), ROCK)
+    open_figures = len(plt.get_fignums())
     path = contact_sheet(tmp_path / "sheet.png", [("frame 0", rgb, depth, labels)], "title", max_depth=10.0)
+    assert len(plt.get_fignums()) == open_figures  # saved and closed
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)[..., ::-1]  # RGB
     assert image.shape[:2] == (round((2.7 + 0.6) * 110), round(10.5 * 110))  # figsize x dpi
     count = {c: int((image == np.asarray(CLASS_COLORS[c], np.uint8)).all(axis=-1).sum()) for c in (ROCK, REGOLITH)}

@@ -16,6 +16,14 @@ from matplotlib.patches import Patch  # noqa: E402
 from .constants import CLASS_COLORS, CLASS_NAMES, MAPPING_MAX_DEPTH  # noqa: E402
 
 DEPTH_COLORMAP = "turbo"
+FIGURE_DPI = 110
+
+
+def save_figure(fig, path, dpi: int = FIGURE_DPI) -> Path:
+    """Write ``fig`` as a PNG at ``path`` and close it."""
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
 
 
 def colour_labels(labels: np.ndarray) -> np.ndarray:
@@ -50,6 +58,4 @@ def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING
     fig.suptitle(title, fontsize=10)
     class_legend(fig)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_TOP_DOWN_PIXELS,  # noqa: E402
                          MAPPING_MAX_DEPTH)
 from ..dataset import TraverseDataset  # noqa: E402
-from ..viz import class_legend, colour_labels, depth_colormap  # noqa: E402
+from ..viz import class_legend, colour_labels, depth_colormap, save_figure  # noqa: E402
 from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
 
 BACKGROUND = 0.08  # grey level of cells holding no point
@@ -72,9 +72,7 @@ def top_down_figure(path, gt: tuple, reconstructions: list, camera_xy: np.ndarra
     fig.suptitle(title + " (colour: class; brightness: height)", fontsize=10)
     class_legend(fig)
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path)
 
 
 def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, title: str = "") -> Path:
@@ -103,9 +101,7 @@ def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, t
         fig.colorbar(im, ax=axes[:, -1].tolist(), fraction=0.03, pad=0.01, label="|depth error| (m)")
     fig.suptitle(f"{title} (depth 0-{max_depth:g} m; error 0-{FIGURE_DEPTH_ERROR_MAX:g} m; grey: no value)",
                  fontsize=10)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100)
 
 
 def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", title: str = "") -> dict[str, Path]:

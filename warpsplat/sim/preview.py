@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..constants import REGOLITH  # noqa: E402
-from ..viz import colour_labels  # noqa: E402
+from ..viz import colour_labels, save_figure  # noqa: E402
 from ..viz import contact_sheet  # noqa: E402,F401  (warpsplat.mapping.run imports it from here for now)
 
 MAP_MAX_PIXELS = 900  # longest side of the top-down map's height grid
@@ -48,6 +48,4 @@ def top_down_map(path: Path, relief: np.ndarray, extent: tuple, trajectories: li
     ax.set_title(title, fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
