@@ -18,7 +18,7 @@ from ..checkpoint import save_atomic
 from ..dataset import TraverseDataset
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
-from ..sim.preview import contact_sheet
+from ..viz import contact_sheet
 from .background import BackgroundOptimizer
 from .baseline import PointCloudMapper
 from .config import MapperConfig

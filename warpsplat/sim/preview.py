@@ -13,7 +13,6 @@ import numpy as np  # noqa: E402
 
 from ..constants import REGOLITH  # noqa: E402
 from ..viz import colour_labels, save_figure  # noqa: E402
-from ..viz import contact_sheet  # noqa: E402,F401  (warpsplat.mapping.run imports it from here for now)
 
 MAP_MAX_PIXELS = 900  # longest side of the top-down map's height grid
 SHEET_FRAMES = 4  # frames on a data set's contact sheet
