@@ -103,6 +103,7 @@ def test_cli_names_a_missing_data_set_folder(tmp_path, capsys):
     code = main(["map", str(missing), "--out", str(tmp_path / "run"), "--no-progress", "--device", "cpu"])
     assert code != 0
     assert str(missing) in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
 
 
 def test_held_out_depth_and_semantics_match_the_ground_truth(tiny):

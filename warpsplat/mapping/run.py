@@ -9,6 +9,7 @@ Outputs in the run folder: ``map.ply`` (3DGS), ``map_points.ply``, ``baseline_po
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -83,8 +84,8 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
     """Map a traverse; returns the summary also written to ``timings.json``."""
     opts = options or RunOptions()
     run_dir = Path(run_dir)
+    ds = TraverseDataset(dataset_dir)  # first: a bad data set leaves no run folder behind
     run_dir.mkdir(parents=True, exist_ok=True)
-    ds = TraverseDataset(dataset_dir)
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
     depth_of = make_depth_estimator(opts.depth_source)
     semantics_of = make_semantic_source(opts.semantic_source)
@@ -92,6 +93,9 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
     if opts.resume and ckpt.is_file():
         state = load_checkpoint(ckpt)
         mapper = Mapper.from_state_dict(state["mapper"], device=opts.device, prior_height=prior)
+        if mapper.config != opts.config:
+            warnings.warn(f"{ckpt}: resuming with the checkpoint's mapper settings; the settings given now "
+                          "are ignored", stacklevel=2)
         baseline = PointCloudMapper(mapper.config, device=opts.device)
         baseline.load_state_dict(state["baseline"])
     else:
@@ -102,9 +106,10 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
                                       "config": mapper.config.to_dict()})
 
     n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
-    todo = [i for i in range(mapper.last_frame_index + 1, n) if not is_held_out(i, opts.holdout_every)]
+    to_map = [i for i in range(n) if not is_held_out(i, opts.holdout_every)]
+    todo = [i for i in to_map if i > mapper.last_frame_index]
     holdout = [i for i in range(n) if is_held_out(i, opts.holdout_every)]
-    partial_at = todo[len(todo) // 2] if todo and mapper.last_frame_index < 0 else None
+    partial_at = to_map[len(to_map) // 2] if to_map else None  # the same frame on a resumed run
     worker = BackgroundOptimizer(mapper) if mapper.config.mode == "background" else None
     bar = _progress(len(todo), opts.progress)
     t_start = time.perf_counter()
