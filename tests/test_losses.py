@@ -163,7 +163,7 @@ def test_total_loss_is_the_weighted_sum_of_the_terms(device):
 
     dense, empty = L.dense_and_empty_masks(depth, labels, 20.0)
     terms = {
-        "rgb": L.reconstruction_loss(out.rgb, rgb.float() / 255.0, 0.2),
+        "rgb": L.reconstruction_loss(out.rgb, rgb.float() / 255.0, cfg.dssim_lambda),
         "depth": L.depth_l1_loss(out.depth, depth, dense),
         "empty": L.empty_space_loss(out.alpha, empty, 2.0),
         "dense": L.dense_loss(out.alpha, dense, 2.0),

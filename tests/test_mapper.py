@@ -80,6 +80,28 @@ def test_bad_input_names_the_field(device):
     assert len(m.map) == 0
 
 
+def test_a_rejected_frame_changes_nothing(device):
+    m = _mapper(device, iterations_per_frame=0)
+    f = ground_frame(0, 0.0)
+    bad = f.labels.long()
+    bad[0, 0] = 17  # not a class
+    with pytest.raises(ValueError, match="labels"):
+        m.add_frame(f, labels=bad)
+    assert len(m.map) == 0 and len(m.voxels) == 0 and len(m.keyframes) == 0 and m.frames_added == 0
+    # integer class ids of another dtype are accepted as they are
+    assert m.add_frame(f, labels=f.labels.long())["added"] > 0 and len(m.keyframes) == 1
+
+
+def test_finish_runs_once_even_after_a_checkpoint_round_trip(device):
+    m = _mapper(device, iterations_per_frame=1, final_iterations=4)
+    m.add_frame(ground_frame(0, 0.0))
+    m.finish()
+    done = m.iteration
+    again = Mapper.from_state_dict(m.state_dict(), device=device)
+    again.finish()
+    assert again.iteration == done and again.finished
+
+
 def test_optimisation_lowers_the_loss_on_the_keyframes(device):
     m = _mapper(device, iterations_per_frame=0)
     for f in ground_traverse(3):
@@ -145,9 +167,8 @@ def test_background_worker_runs_while_frames_arrive(device):
     assert len(m.map) == added
     for group in m.optimizer.param_groups:
         p = group["params"][0]
-        st = m.optimizer.state.get(p, {})
-        if "exp_avg" in st:
-            assert st["exp_avg"].shape == p.shape
+        assert p is getattr(m.map, group["name"]), group["name"]  # the optimiser follows the grown map
+        assert m.optimizer.state[p]["exp_avg"].shape == p.shape, group["name"]
     frames_at_iteration = [r["frames_added"] for r in m.loss_log]
     assert frames_at_iteration == sorted(frames_at_iteration) and len(set(frames_at_iteration)) > 1
 

@@ -10,7 +10,7 @@ import torch
 from ..constants import NUM_CLASSES
 from ..frame import Frame
 from .config import MapperConfig
-from .frontend import frame_points
+from .frontend import frame_samples, new_voxel_points, prepare_inputs
 from .pointcloud import SemanticPointCloud
 from .voxel_hash import VoxelHashSet
 
@@ -32,15 +32,11 @@ class PointCloudMapper:
     def add_frame(self, frame: Frame, depth: Optional[torch.Tensor] = None,
                   labels: Optional[torch.Tensor] = None) -> int:
         """Insert a frame's new-voxel points; returns how many were added."""
-        frame.validate()
-        depth = frame.depth if depth is None else depth
-        labels = frame.labels if labels is None else labels
-        if depth is None:
-            raise ValueError(f"frame {frame.index}: depth is required (give depth= or set frame.depth)")
-        depth = torch.where(torch.isfinite(depth), depth, torch.zeros_like(depth))
+        inputs = prepare_inputs(frame, depth, labels, self.num_classes)
+        samples = frame_samples(inputs, self.device, self.config.max_depth, self.num_classes,
+                                self.config.semantic_init_logit, self.config.pixel_stride)
         with self.lock:
-            new = frame_points(frame, depth, labels, self.voxels, self.config.max_depth, self.num_classes,
-                               self.config.semantic_init_logit, self.config.pixel_stride)
+            new = new_voxel_points(samples, self.voxels)
             self.cloud.add(new.points, new.colors, new.semantic_logits.argmax(dim=1))
             self.last_frame_index = frame.index
         return len(new)

@@ -251,6 +251,7 @@ def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = No
     if config.scale_ratio_weight > 0 and log_scales is not None:
         terms["scale_ratio"] = scale_ratio_loss(log_scales, config.max_scale_ratio)
         total = total + config.scale_ratio_weight * terms["scale_ratio"]
-    logged = {name: float(value.detach()) for name, value in terms.items()}
-    logged["total"] = float(total.detach())
+    names = [*terms, "total"]
+    values = torch.stack([v.detach().float() for v in terms.values()] + [total.detach().float()]).tolist()
+    logged = dict(zip(names, values))  # one host sync for all the terms
     return total, logged

@@ -6,9 +6,9 @@
     mapper.finish()                         # final optimisation pass and prune
     out = mapper.render(camera)             # RGB, depth, alpha, semantics of any view
 
-Threading: one re-entrant lock guards the map, the optimiser and the keyframes. ``add_frame`` does
-its per-frame work (masks, back-projection) outside it and takes it only to insert voxels and
-Gaussians; every optimiser iteration holds it from render to step. So with the background worker
+Threading: one re-entrant lock guards the map, the voxel set and the optimiser (the keyframe buffer
+locks itself). ``add_frame`` checks its inputs and back-projects outside it and takes it only to
+insert voxels and Gaussians; every optimiser iteration holds it from render to step. So with the background worker
 (:class:`~warpsplat.mapping.background.BackgroundOptimizer`) running, insertions land between
 iterations and no Gaussian, gradient or Adam moment is lost or misaligned.
 """
@@ -30,10 +30,10 @@ from ..constants import NUM_CLASSES
 from ..frame import Frame
 from ..render import RenderOutput, render
 from .config import MapperConfig
-from .frontend import frame_points
+from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .keyframes import KeyframeBuffer
-from .losses import LossTarget, total_loss
+from .losses import LossTarget, scale_ratio_loss, total_loss
 from .neighbours import knn_mean_distance
 from .pruning import keep_mask
 from .voxel_hash import VoxelHashSet
@@ -49,6 +49,15 @@ def render_map(gmap: GaussianMap, camera: Camera, background: Optional[torch.Ten
     return render(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.colors, cam.viewmat,
                   cam.K, cam.width, cam.height, semantic_logits=gmap.semantic_logits, background=background,
                   validate=validate)
+
+
+def keyframe_of(inputs: FrameInputs) -> Frame:
+    """The keyframe a prepared frame becomes: depth with 0 for no value, labels as uint8 class ids."""
+    f, labels = inputs.frame, inputs.labels
+    if labels is not None and labels.dtype.is_floating_point:
+        labels = labels.argmax(-1).to(torch.uint8)
+    return Frame(index=f.index, rgb=f.rgb, c2w=f.c2w, K=f.K, timestamp=f.timestamp, depth=inputs.depth,
+                 labels=labels).validate()
 
 
 class Mapper:
@@ -76,6 +85,7 @@ class Mapper:
         self.iteration = 0
         self.frames_added = 0
         self.last_frame_index = -1
+        self.finished = False  # the final pass has run
         self.loss_log: list[dict] = []  # one row per iteration
         self.frame_log: list[dict] = []  # one row per frame
         self.timings = {"frontend_s": 0.0, "optimise_s": 0.0, "iterations": 0, "frames": 0}
@@ -95,29 +105,19 @@ class Mapper:
                   labels: Optional[torch.Tensor] = None, optimise: bool = True) -> dict:
         """Insert one frame: new voxels become Gaussians, the frame becomes a keyframe, and in "sync"
         mode ``iterations_per_frame`` optimiser steps follow. ``depth [H, W]`` and ``labels`` (ids
-        ``[H, W]`` or probabilities ``[H, W, K]``) default to the frame's own. Returns the frame's
-        log row (Gaussians added, totals, seconds)."""
-        if not isinstance(frame, Frame):
-            raise TypeError(f"frame must be a warpsplat Frame, got {type(frame).__name__}")
-        frame.validate()
-        depth = frame.depth if depth is None else depth
-        labels = frame.labels if labels is None else labels
-        if depth is None:
-            raise ValueError(f"frame {frame.index}: depth is required (give depth= or set frame.depth)")
-        if not isinstance(depth, torch.Tensor) or not depth.dtype.is_floating_point:
-            raise TypeError(f"frame {frame.index}: depth must be a floating-point tensor")
-        depth = torch.where(torch.isfinite(depth), depth, torch.zeros_like(depth))  # non-finite: no value
+        ``[H, W]`` or probabilities ``[H, W, K]``) default to the frame's own. Every input is checked
+        before anything changes. Returns the frame's log row (Gaussians added, totals, seconds)."""
+        inputs = prepare_inputs(frame, depth, labels, self.num_classes)
+        keyframe = keyframe_of(inputs)
         t0 = time.perf_counter()
+        samples = frame_samples(inputs, self.device, self.config.max_depth, self.num_classes,
+                                self.config.semantic_init_logit, self.config.pixel_stride)
         with self.lock:
-            new = frame_points(frame, depth, labels, self.voxels, self.config.max_depth, self.num_classes,
-                               self.config.semantic_init_logit, self.config.pixel_stride)
+            new = new_voxel_points(samples, self.voxels)
             added = self._add_gaussians(new)
-            keyframe = Frame(index=frame.index, rgb=frame.rgb, c2w=frame.c2w, K=frame.K, timestamp=frame.timestamp,
-                             depth=depth.float(), labels=labels if labels is None or not labels.dtype.is_floating_point
-                             else labels.argmax(-1).to(torch.uint8))
-            self.keyframes.add(keyframe)
             self.frames_added += 1
             self.last_frame_index = frame.index
+        self.keyframes.add(keyframe)  # the buffer locks itself
         t1 = time.perf_counter()
         self.timings["frontend_s"] += t1 - t0
         self.timings["frames"] += 1
@@ -139,7 +139,8 @@ class Mapper:
             hi = new.points.max(0).values + 4 * self.config.voxel_size
             near = ((means >= lo) & (means <= hi)).all(dim=1)
             reference = means[near]
-        dist = knn_mean_distance(new.points, self.config.knn, reference=reference, fallback=self.config.voxel_size)
+        dist = knn_mean_distance(new.points, self.config.knn, reference=reference, radius=2 * self.config.voxel_size,
+                                 fallback=self.config.voxel_size)
         sigma = (self.config.scale_factor * dist).clamp_min(self.config.min_initial_scale)
         log_scales = torch.log(sigma)[:, None].expand(n, 3)
         p = self.config.initial_opacity
@@ -152,40 +153,45 @@ class Mapper:
         """Run ``iterations`` optimiser steps over sampled keyframes; returns their loss rows."""
         rows = []
         for _ in range(int(iterations)):
-            t0 = time.perf_counter()
             with self.lock:
+                t0 = time.perf_counter()
                 if len(self.map) == 0 or len(self.keyframes) == 0:
                     break
                 row = self._step()
                 if self.config.prune.every and self.iteration % self.config.prune.every == 0:
                     row["pruned"] = self.prune()
-            dt = time.perf_counter() - t0
-            self.timings["optimise_s"] += dt
-            self.timings["iterations"] += 1
-            row["seconds"] = dt
+                row["seconds"] = time.perf_counter() - t0
+                self.timings["optimise_s"] += row["seconds"]
+                self.timings["iterations"] += 1
+                self.loss_log.append(row)
             rows.append(row)
         return rows
 
     def _step(self) -> dict:
+        """One Adam step on ``views_per_iteration`` sampled keyframes (the caller holds the lock)."""
         views = self.keyframes.sample(self.config.views_per_iteration, self.generator, device=self.device)
-        self.optimizer.zero_grad(set_to_none=True)
-        total, logged = None, {}
+        total, terms = None, []
         for view in views:
             out = render_map(self.map, Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width,
                                               view.height), validate=False)
-            loss, terms = total_loss(out, LossTarget(view.rgb, view.depth, view.labels), self.config.loss,
-                                     log_scales=self.map.log_scales)
+            loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, view.labels), self.config.loss)
             total = loss if total is None else total + loss
-            for k, v in terms.items():
-                logged[k] = logged.get(k, 0.0) + v / len(views)
+            terms.append(logged)
+        if self.config.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view
+            ratio = scale_ratio_loss(self.map.log_scales, self.config.loss.max_scale_ratio)
+            total = total + len(views) * self.config.loss.scale_ratio_weight * ratio
+            for logged in terms:
+                logged["scale_ratio"] = ratio.detach()
+                logged["total"] = logged["total"] + self.config.loss.scale_ratio_weight * ratio.detach()
         total.backward()
         self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
         self.map.clamp_colors_()
         self.iteration += 1
-        row = {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
-               "views": [v.index for v in views], **logged}
-        self.loss_log.append(row)
-        return row
+        names = list(terms[0])
+        means = [sum(float(t[k]) for t in terms) / len(terms) for k in names]
+        return {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
+                "views": [v.index for v in views], **dict(zip(names, means))}
 
     def prune(self) -> int:
         """Remove faint, huge and DEM-inconsistent Gaussians; returns how many went."""
@@ -195,9 +201,13 @@ class Mapper:
             return self.map.prune(keep)
 
     def finish(self) -> None:
-        """The final optimisation pass after the traverse, then a prune."""
+        """The final optimisation pass after the traverse, then a prune (once: a resumed finished
+        mapper does nothing)."""
+        if self.finished:
+            return
         self.optimize(self.config.final_iterations)
         self.prune()
+        self.finished = True
 
     # -- views ----------------------------------------------------------------------------------
 
@@ -226,43 +236,47 @@ class Mapper:
                 "keyframes": self.keyframes.state_dict(), "optimizer": self.optimizer.state_dict(),
                 "generator": self.generator.get_state(), "iteration": self.iteration,
                 "frames_added": self.frames_added, "last_frame_index": self.last_frame_index,
-                "loss_log": list(self.loss_log), "frame_log": list(self.frame_log), "timings": dict(self.timings),
+                "finished": self.finished, "loss_log": [dict(r) for r in self.loss_log],
+                "frame_log": [dict(r) for r in self.frame_log], "timings": dict(self.timings),
             }
 
     def load_state_dict(self, state: dict) -> None:
+        """Become the checkpointed mapper. All or nothing: the state is loaded into a fresh mapper
+        first, so a bad checkpoint leaves this one unchanged."""
         if not isinstance(state, dict) or state.get("format") != _CHECKPOINT_FORMAT:
             raise ValueError(f"not a {_CHECKPOINT_FORMAT} checkpoint")
         if state.get("version") != _CHECKPOINT_VERSION:
             raise ValueError(f"checkpoint version {state.get('version')!r}, this code reads {_CHECKPOINT_VERSION}")
+        fresh = Mapper(MapperConfig.from_dict(state["config"]), self.device, self.prior_height,
+                       int(state["num_classes"]))
+        fresh.map.load_state_dict(state["map"])
+        fresh.voxels.load_state_dict(state["voxels"])
+        fresh.keyframes.load_state_dict(state["keyframes"])
+        fresh.optimizer.load_state_dict(state["optimizer"])
+        fresh.generator.set_state(state["generator"])
+        fresh.iteration = int(state["iteration"])
+        fresh.frames_added = int(state["frames_added"])
+        fresh.last_frame_index = int(state["last_frame_index"])
+        fresh.finished = bool(state.get("finished", False))
+        fresh.loss_log = [dict(r) for r in state["loss_log"]]
+        fresh.frame_log = [dict(r) for r in state["frame_log"]]
+        fresh.timings = dict(state["timings"])
         with self.lock:
-            self.config = MapperConfig.from_dict(state["config"])
-            self.num_classes = int(state["num_classes"])
-            self.map.load_state_dict(state["map"])
-            self.voxels.load_state_dict(state["voxels"])
-            self.keyframes.load_state_dict(state["keyframes"])
             self._optimizer_handle.remove()
-            self.optimizer = self._make_optimizer()
-            self.optimizer.load_state_dict(state["optimizer"])
-            self.generator.set_state(state["generator"])
-            self.iteration = int(state["iteration"])
-            self.frames_added = int(state["frames_added"])
-            self.last_frame_index = int(state["last_frame_index"])
-            self.loss_log = list(state["loss_log"])
-            self.frame_log = list(state["frame_log"])
-            self.timings = dict(state["timings"])
-
-    def save_checkpoint(self, path) -> Path:
-        """Write the whole mapper state atomically (a crash mid-write leaves the old checkpoint)."""
-        return save_atomic(self.state_dict(), path)
+            self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
 
     @classmethod
     def from_state_dict(cls, state: dict, device="cpu", prior_height=None) -> "Mapper":
-        if not isinstance(state, dict) or state.get("format") != _CHECKPOINT_FORMAT:
+        if not isinstance(state, dict) or "config" not in state:
             raise ValueError(f"not a {_CHECKPOINT_FORMAT} checkpoint")
         mapper = cls(MapperConfig.from_dict(state["config"]), device=device, prior_height=prior_height,
                      num_classes=int(state.get("num_classes", NUM_CLASSES)))
         mapper.load_state_dict(state)
         return mapper
+
+    def save_checkpoint(self, path) -> Path:
+        """Write the whole mapper state atomically (a crash mid-write leaves the old checkpoint)."""
+        return save_atomic(self.state_dict(), path)
 
     @classmethod
     def from_checkpoint(cls, path, device="cpu", prior_height=None) -> "Mapper":
