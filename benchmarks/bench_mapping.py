@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import platform
 import time
 from pathlib import Path
 from typing import Optional
 
 import torch
 
+from warpsplat.benchmarking import write_results
 from warpsplat.dataset import META_FILE, TraverseDataset
 from warpsplat.mapping.baseline import PointCloudMapper
 from warpsplat.mapping.config import MapperConfig
@@ -161,19 +160,7 @@ def main(argv=None) -> int:
         ds = ensure_traverse("paper", args.cuda_data, "cuda")
         runs.append(dict(device="cuda", preset="paper", width=ds.width, height=ds.height, dataset_frames=len(ds),
                          rows=bench_traverse(ds, "cuda", config, args.cuda_max_frames, args.report_every)))
-    meta = dict(torch=torch.__version__, python=platform.python_version(), machine=platform.machine(),
-                gpu=torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-                torch_threads=torch.get_num_threads(), config=config.to_dict(),
-                date=time.strftime("%Y-%m-%d"))
-    try:
-        import warp
-
-        meta["warp"] = warp.__version__
-    except ImportError:
-        pass
-    with open(args.out, "w") as f:
-        json.dump(dict(meta=meta, runs=runs), f, indent=2)
-    print(f"wrote {args.out}")
+    write_results(args.out, config=config.to_dict(), runs=runs)
     return 0
 
 

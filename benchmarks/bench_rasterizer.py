@@ -10,15 +10,14 @@ Prints a table and writes JSON (``--out``). Times are medians over ``--repeats``
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import platform
 import statistics
 import time
 
 import torch
 
 import warpsplat as ws
+from warpsplat.benchmarking import write_results
 from warpsplat.camera import intrinsics
 from warpsplat.reference import render_reference
 
@@ -165,18 +164,7 @@ def main(argv=None) -> int:
         gsplat_fits = lambda pixels, n: True  # noqa: E731
         rows += run_suite("cuda", [(1024, 768)], args.cuda_counts, args.repeats,
                           {"gsplat": (gsplat_runner, gsplat_fits)})
-    meta = dict(torch=torch.__version__, python=platform.python_version(), machine=platform.machine(),
-                gpu=torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-                cpu_threads=torch.get_num_threads())
-    try:
-        import warp
-
-        meta["warp"] = warp.__version__
-    except Exception:
-        pass
-    with open(args.out, "w") as f:
-        json.dump(dict(meta=meta, rows=rows), f, indent=2)
-    print(f"wrote {args.out}")
+    write_results(args.out, rows=rows)
     return 0
 
 
