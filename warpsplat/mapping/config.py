@@ -10,13 +10,19 @@ from .losses import LossConfig
 
 @dataclass
 class LearningRates:
-    """Adam step sizes per Gaussian attribute (3DGS's defaults, means scaled for metre-sized scenes)."""
+    """Adam step sizes per Gaussian attribute: 3DGS's defaults, but larger steps for means and scales,
+    because an incremental mapper gives each Gaussian far fewer iterations than 3DGS's 30k.
 
-    # m; 3DGS's 1.6e-4 times a scene extent of a few metres. On the demo traverse (10 frames, held-out
-    # views) 1e-3 gave 0.08 m depth MAE against 0.12 m at 2e-4, and +0.4 dB PSNR
-    means: float = 1.0e-3
+    Tuned on the demo traverse (first 10 frames, every 2nd held out, 10 iterations a frame + 50 final;
+    held-out depth MAE / PSNR): means 2e-4 -> 1e-3 -> 4e-3 (8e-3 no better) and log-scales 5e-3 -> 2e-2
+    took 0.12 m / 20.5 dB to 0.063 m / 22.3 dB; larger opacity, colour or semantic steps did not help.
+    On the whole traverse (16 frames mapped, 15 held out, 260 iterations) these rates with
+    ``scale_factor`` 0.5 reach 0.065 m / 21.9 dB, against 0.160 m / 21.2 dB before the tuning.
+    """
+
+    means: float = 4.0e-3  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
     quats: float = 1.0e-3
-    log_scales: float = 5.0e-3
+    log_scales: float = 2.0e-2
     opacity_logits: float = 5.0e-2
     colors: float = 2.5e-3
     semantic_logits: float = 1.0e-2
@@ -46,8 +52,9 @@ class MapperConfig:
     knn: int = KNN_NEIGHBOURS  # neighbours that size a new Gaussian
     # initial sigma = factor * mean distance to the k nearest neighbours. An isotropic blob seeded on
     # ground seen at a grazing angle renders it too near by about sigma * depth / camera height, so
-    # smaller is better for depth, until holes open: on the demo traverse 0.5 halved the held-out depth
-    # error of 1.0 (0.12 m against 0.21 m), raised PSNR and rasterized ~1.5x faster; 0.3 lost PSNR
+    # smaller is better for depth, until holes open: on the demo traverse 0.5 nearly halved the held-out
+    # depth error of 1.0 (0.12 m against 0.21 m), raised PSNR and made an iteration ~10% faster; 0.3
+    # lost PSNR and coverage
     scale_factor: float = 0.5
     min_initial_scale: float = 1.0e-3  # m
     initial_opacity: float = 0.5
