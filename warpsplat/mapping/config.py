@@ -18,9 +18,14 @@ class LearningRates:
     took 0.12 m / 20.5 dB to 0.063 m / 22.3 dB; larger opacity, colour or semantic steps did not help.
     On the whole traverse (16 frames mapped, 15 held out, 260 iterations) these rates with
     ``scale_factor`` 0.5 reach 0.065 m / 21.9 dB, against 0.160 m / 21.2 dB before the tuning.
+
+    The means step is held at 1e-3, not 4e-3: the larger step buys novel-view depth (demo job: 0.185 m
+    against 0.254 m held-out MAE) by moving the means off the surface (accuracy 4.6 cm against 2.2 cm,
+    F-score at 5 cm 22% against 45% with ground-truth depth; with SGBM depth the F-score fell below the
+    point cloud's), and the map's geometry is what it is scored on first.
     """
 
-    means: float = 4.0e-3  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
+    means: float = 1.0e-3  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
     quats: float = 1.0e-3
     log_scales: float = 2.0e-2
     opacity_logits: float = 5.0e-2
