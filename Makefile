@@ -4,8 +4,9 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 # Warp's compiled kernels are cached here, so only the first run compiles them.
 export WARP_CACHE_PATH ?= $(CURDIR)/.cache/warp
-# torch 2.13.0: the CPU build lies on the project's machines; elsewhere pip fetches it from PyPI.
-TORCH ?= torch==2.13.0
+# torch 2.14.1 + torchvision 0.29.1 lie on the project's machines (segmentation-models-pytorch needs
+# torchvision, and PyPI's torchvision does not import beside the 2.13.0 CPU file); elsewhere pip fetches them.
+TORCH ?= torch==2.14.1 torchvision==0.29.1
 
 .PHONY: setup demo test bench clean
 
@@ -14,7 +15,7 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q "$(TORCH)"
+	$(BIN)/python -m pip install -q $(TORCH)
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $@
 
