@@ -85,3 +85,15 @@ DEMO_ITERATIONS_PER_FRAME = 1
 DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
+
+# --- Map products: elevation model, slope, roughness, hazards (warpsplat.products) ----------------
+DEM_CELL_SIZE = 0.05  # m; default cell side of the exported elevation model
+DEM_BLUR = 0.3  # cells^2 added to each Gaussian's footprint variance (3DGS's 0.3 px^2 anti-alias blur)
+DEM_MIN_COVERAGE = 0.5  # a cell is known where the top-down composited opacity reaches this
+DEM_MAX_PAIRS = 60_000_000  # Gaussian-cell pairs one rasterisation may touch (memory bound, ~5 GB)
+DEM_PAD = 0.25  # m; the default DEM extent is the means' xy box grown by this
+ROUGHNESS_WINDOW = 0.25  # m; side of the window of the local plane fit whose RMS residual is roughness
+GROUND_WINDOW = 1.0  # m; diameter of the disk whose morphological opening is the local ground
+ROCK_HAZARD_HEIGHT = 0.15  # m; a cell this far above the local ground is an obstacle (rover clearance)
+SLOPE_HAZARD_DEG = 20.0  # degrees; steeper cells are hazards
+KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut

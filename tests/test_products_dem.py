@@ -1,0 +1,256 @@
+"""Map products: the density DEM against a dense float64 brute force, and against the analytic heights,
+slope, roughness and hazards of a plane, a slope and a box (a rock); keep-out; GeoTIFF and .npy round
+trips; bad inputs named in the errors."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from warpsplat.constants import LANDER, REGOLITH, ROCK
+from warpsplat.mapping.gaussian_map import GaussianMap
+from warpsplat.products import Grid, HazardConfig, map_products, rasterize_gaussians, rasterize_points
+from warpsplat.products.terrain import HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN
+from warpsplat.products.writers import read_geotiff, write_geotiff, write_products
+from warpsplat.reference import quat_to_rotmat
+
+SPACING = 0.04  # m between the synthetic Gaussians
+OPACITY = 0.95
+
+
+def surface_gaussians(xy: np.ndarray, z: np.ndarray, tilt_x: float = 0.0, label: int = REGOLITH) -> dict:
+    """Flat Gaussians (disks) lying in the plane of slope ``tilt_x = dz/dx`` through ``(xy, z)``."""
+    n = len(xy)
+    phi = -math.atan(tilt_x)  # rotation about y taking the local z axis to the plane's normal
+    quats = torch.tensor([[math.cos(phi / 2), 0.0, math.sin(phi / 2), 0.0]] * n, dtype=torch.float64)
+    sx = SPACING * math.sqrt(1 + tilt_x**2)  # the same footprint along x once projected
+    return {"means": torch.from_numpy(np.column_stack([xy, z])), "quats": quats,
+            "log_scales": torch.log(torch.tensor([[sx, SPACING, 1e-3]] * n, dtype=torch.float64)),
+            "opacity_logits": torch.full((n,), math.log(OPACITY / (1 - OPACITY)), dtype=torch.float64),
+            "labels": torch.full((n,), label)}
+
+
+def lattice(x0, x1, y0, y1, step=SPACING):
+    x, y = np.meshgrid(np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step))
+    return np.column_stack([x.ravel(), y.ravel()])
+
+
+def to_map(*parts) -> GaussianMap:
+    cat = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+    gmap = GaussianMap(device="cpu", dtype=torch.float64)
+    logits = torch.nn.functional.one_hot(cat["labels"], gmap.num_classes).to(torch.float64) * 5.0
+    gmap.add(cat["means"], torch.full((len(logits), 3), 0.5, dtype=torch.float64), cat["log_scales"], logits,
+             cat["opacity_logits"], cat["quats"])
+    return gmap
+
+
+def interior(grid: Grid, margin: float) -> np.ndarray:
+    """Cells at least ``margin`` metres inside the grid.  # [ny, nx] bool"""
+    c = grid.centres()
+    x0, y0, x1, y1 = grid.extent
+    return (c[..., 0] > x0 + margin) & (c[..., 0] < x1 - margin) & (c[..., 1] > y0 + margin) & (c[..., 1] < y1 - margin)
+
+
+# -- against a dense brute force ---------------------------------------------------------------------
+
+def brute_force(g: dict, grid: Grid, num_classes: int, min_coverage: float):
+    """Every cell against every Gaussian in float64 Python: the module docstring's definition."""
+    mu, op = g["means"].numpy(), 1 / (1 + np.exp(-g["opacity_logits"].numpy()))
+    R = quat_to_rotmat(g["quats"]).numpy()
+    S = R * np.exp(g["log_scales"].numpy())[:, None, :]
+    S = S @ S.transpose(0, 2, 1)
+    c = grid.cell_size
+    height = np.full(grid.shape, np.nan)
+    classes = np.full(grid.shape, 255)
+    for i in range(grid.ny):
+        for j in range(grid.nx):
+            p = np.array([grid.x0 + (j + 0.5) * c, grid.y0 + (i + 0.5) * c])
+            hits = []
+            for k in range(len(mu)):
+                d = p - mu[k, :2]
+                sxy = S[k, :2, :2] + 1e-6 * c * c * np.eye(2)
+                cov = S[k, :2, :2] + 0.3 * c * c * np.eye(2)
+                alpha = min(0.99, op[k] * math.exp(-0.5 * d @ np.linalg.solve(cov, d)))
+                if alpha < 1 / 255:
+                    continue
+                # the regularised conditional, as documented (eps added to the diagonal)
+                off = S[k, 2, :2] @ np.linalg.solve(sxy, d)
+                pmax = 2 * math.log(max(op[k] * 255, 1.0))
+                bound = (1.5 * math.sqrt(pmax) + 1) * math.sqrt(S[k, 2, 2])
+                hits.append((mu[k, 2] + np.clip(off, -bound, bound), alpha, int(g["labels"][k])))
+            hits.sort(key=lambda h: -h[0])
+            T, wz, w, votes = 1.0, 0.0, 0.0, np.zeros(num_classes)
+            for z, a, lab in hits:
+                wz, w = wz + T * a * z, w + T * a
+                votes[lab] += T * a
+                T *= 1 - a
+            if w >= min_coverage:
+                height[i, j], classes[i, j] = wz / w, votes.argmax()
+    return height, classes
+
+
+def test_density_surface_matches_a_dense_brute_force():
+    rng = np.random.default_rng(3)
+    n = 40
+    axis = rng.normal(size=(n, 4))
+    g = {"means": torch.from_numpy(np.column_stack([rng.uniform(0, 0.6, (n, 2)), rng.uniform(-0.1, 0.2, n)])),
+         "quats": torch.from_numpy(axis), "log_scales": torch.from_numpy(np.log(rng.uniform(0.01, 0.08, (n, 3)))),
+         "opacity_logits": torch.from_numpy(rng.normal(1.0, 1.5, n)), "labels": torch.from_numpy(rng.integers(0, 6, n))}
+    grid = Grid(-0.05, -0.05, 0.05, 14, 13)
+    got = rasterize_gaussians(g["means"], g["quats"], g["log_scales"], g["opacity_logits"], g["labels"], grid, 6, 0.3)
+    ref_h, ref_c = brute_force(g, grid, 6, 0.3)
+    assert np.isfinite(ref_h).sum() > 40 and np.isnan(ref_h).sum() > 5  # both kinds of cells are tested
+    np.testing.assert_array_equal(np.isnan(got.height), np.isnan(ref_h))
+    np.testing.assert_allclose(got.height, ref_h, rtol=0, atol=1e-10, equal_nan=True)
+    np.testing.assert_array_equal(got.classes, ref_c)
+
+
+# -- analytic scenes -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("z0", [0.0, 0.37])
+def test_plane_gives_its_height_zero_slope_roughness_and_no_hazard(z0):
+    xy = lattice(-1, 1, -1, 1)
+    gmap = to_map(surface_gaussians(xy, np.full(len(xy), z0)))
+    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8))
+    assert p.grid.shape == (32, 32)
+    assert np.isfinite(p.elevation).all()
+    np.testing.assert_allclose(p.elevation, z0, atol=1e-12)
+    np.testing.assert_allclose(p.slope, 0, atol=1e-6)
+    inner = interior(p.grid, 0.15)
+    np.testing.assert_allclose(p.roughness[inner], 0, atol=1e-6)
+    np.testing.assert_allclose(p.obstacle, 0, atol=1e-12)
+    assert (p.hazard == 0).all() and p.traversable.all()
+    assert (p.classes == REGOLITH).all()
+
+
+@pytest.mark.parametrize("degrees,steep", [(10.0, False), (30.0, True)])
+def test_slope_gives_the_analytic_heights_and_angle(degrees, steep):
+    t = math.tan(math.radians(degrees))
+    xy = lattice(-1, 1, -1, 1)
+    gmap = to_map(surface_gaussians(xy, t * xy[:, 0] + 0.1, tilt_x=t))
+    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8))
+    centres = p.grid.centres()
+    np.testing.assert_allclose(p.elevation, t * centres[..., 0] + 0.1, atol=2e-4)
+    np.testing.assert_allclose(p.slope, degrees, atol=0.3)
+    inner = interior(p.grid, 0.15)
+    assert np.nanmax(p.roughness[inner]) < 2e-4
+    far = interior(p.grid, 0.55)  # the opening is exact for a plane once its disk lies in the grid
+    assert np.abs(p.obstacle[far]).max() < 2e-3
+    assert ((p.hazard[far] & HAZARD_STEEP) > 0).all() == steep
+    assert not (p.hazard[far] & HAZARD_ROCK).any()
+
+
+def test_box_is_a_rock_hazard_with_its_height():
+    h = 0.3
+    ground = lattice(-1.2, 1.2, -1.2, 1.2)
+    top = lattice(-0.24, 0.24, -0.24, 0.24)
+    gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
+                  surface_gaussians(top, np.full(len(top), h), label=ROCK))
+    p = map_products(gmap, cell_size=0.05, extent=(-1.0, -1.0, 1.0, 1.0), config=HazardConfig(rock_height=0.1))
+    c = p.grid.centres()
+    r = np.abs(c).max(-1)  # Chebyshev distance from the box centre
+    on_top, off = r < 0.15, r > 0.45
+    np.testing.assert_allclose(p.elevation[on_top], h, atol=1e-6)
+    np.testing.assert_allclose(p.elevation[off], 0.0, atol=1e-6)
+    np.testing.assert_allclose(p.obstacle[on_top], h, atol=1e-6)
+    assert (p.hazard[on_top] & HAZARD_ROCK).all() and (p.classes[on_top] == ROCK).all()
+    assert not p.hazard[off].any() and (p.classes[off] == REGOLITH).all()
+    np.testing.assert_allclose(p.slope[on_top], 0, atol=1e-3)
+    edge = (r > 0.2) & (r < 0.3)
+    assert (p.hazard[edge] & HAZARD_STEEP).any()  # the box's sides are steep
+
+
+def test_keep_out_surrounds_the_lander_and_unknown_cells_are_flagged():
+    ground = lattice(-1.5, 1.5, -1.5, 1.5)
+    lander = lattice(0.5, 0.6, 0.5, 0.6)
+    gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
+                  surface_gaussians(lander, np.full(len(lander), 0.05), label=LANDER))
+    p = map_products(gmap, cell_size=0.05, extent=(-1.5, -1.5, 2.0, 2.0), config=HazardConfig(keep_out_radius=0.5))
+    c = p.grid.centres()
+    lander_cells = p.classes == LANDER
+    assert lander_cells.any()
+    lc = c[lander_cells]
+    dist = np.sqrt(((c[:, :, None, :] - lc[None, None]) ** 2).sum(-1)).min(-1)
+    keep = (p.hazard & HAZARD_KEEP_OUT) > 0
+    np.testing.assert_array_equal(keep[dist < 0.5 - 0.05], True)
+    np.testing.assert_array_equal(keep[dist > 0.5 + 0.05], False)
+    unknown = np.isnan(p.elevation)
+    assert unknown.any()  # the extent reaches past the map
+    np.testing.assert_array_equal((p.hazard & HAZARD_UNKNOWN) > 0, unknown)
+
+
+def test_point_raster_is_the_mean_height_per_cell():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 1, (500, 3))
+    labels = rng.integers(0, 6, 500)
+    grid = Grid(0.0, 0.0, 0.25, 4, 4)
+    r = rasterize_points(xyz, labels, grid, 6)
+    for i in range(4):
+        for j in range(4):
+            inside = (np.floor(xyz[:, 0] / 0.25) == j) & (np.floor(xyz[:, 1] / 0.25) == i)
+            assert r.height[i, j] == pytest.approx(xyz[inside, 2].mean(), rel=1e-12)
+            assert r.classes[i, j] == np.bincount(labels[inside], minlength=6).argmax()
+
+
+# -- files -----------------------------------------------------------------------------------------
+
+def test_geotiff_round_trip_and_georeference(tmp_path):
+    rng = np.random.default_rng(1)
+    grid = Grid(-3.25, 12.5, 0.05, 7, 5)
+    layer = rng.normal(size=grid.shape).astype(np.float32)
+    layer[1, 2] = np.nan
+    write_geotiff(tmp_path / "a.tif", layer, grid)
+    back, g2 = read_geotiff(tmp_path / "a.tif")
+    assert back.dtype == np.float32 and g2 == grid
+    np.testing.assert_array_equal(back, layer)
+    import tifffile
+
+    with tifffile.TiffFile(tmp_path / "a.tif") as tif:  # north up: the first GeoTIFF row is the last grid row
+        np.testing.assert_array_equal(tif.pages[0].asarray()[0], layer[-1])
+        assert tif.pages[0].tags[33922].value[4] == pytest.approx(12.5 + 5 * 0.05)
+    flags = rng.integers(0, 16, grid.shape).astype(np.uint8)
+    write_geotiff(tmp_path / "b.tif", flags, grid)
+    np.testing.assert_array_equal(read_geotiff(tmp_path / "b.tif")[0], flags)
+
+
+def test_write_products_writes_every_layer_and_the_sidecar(tmp_path):
+    xy = lattice(-0.5, 0.5, -0.5, 0.5)
+    p = map_products(to_map(surface_gaussians(xy, np.full(len(xy), 0.2))), cell_size=0.1)
+    written = write_products(tmp_path, p, source="test")
+    meta = json.loads((tmp_path / "dem.json").read_text())
+    assert Grid.from_dict(meta["grid"]) == p.grid
+    for name, layer in p.layers().items():
+        a = np.load(tmp_path / f"{name}.npy")
+        assert a.dtype == (np.float32 if meta["layers"][name]["dtype"] == "float32" else np.uint8)
+        np.testing.assert_array_equal(a, layer.astype(a.dtype))
+        np.testing.assert_array_equal(read_geotiff(tmp_path / f"{name}.tif")[0], a)
+    import matplotlib.image
+
+    from warpsplat.products.pictures import layer_images
+
+    for name, img in layer_images(p).items():  # one pixel a cell, north up
+        back = (matplotlib.image.imread(written[f"{name}.png"])[..., :3] * 255).round().astype(np.uint8)
+        np.testing.assert_array_equal(back, img[::-1])
+    assert matplotlib.image.imread(written["overview.png"]).shape[1] > 1000
+
+
+# -- bad inputs --------------------------------------------------------------------------------------
+
+def test_bad_inputs_name_the_argument():
+    xy = lattice(-0.2, 0.2, -0.2, 0.2)
+    gmap = to_map(surface_gaussians(xy, np.zeros(len(xy))))
+    for bad in (0, -0.05, float("nan")):
+        with pytest.raises(ValueError, match="cell_size"):
+            map_products(gmap, cell_size=bad)
+    with pytest.raises(TypeError, match="cell_size"):
+        map_products(gmap, cell_size="5cm")
+    with pytest.raises(ValueError, match="empty"):
+        map_products(GaussianMap(), cell_size=0.05)
+    with pytest.raises(ValueError, match="rock_height"):
+        HazardConfig(rock_height=0)
+    with pytest.raises(ValueError, match="extent"):
+        map_products(gmap, extent=(1.0, 0.0, 0.0, 1.0))
