@@ -8,7 +8,7 @@ export WARP_CACHE_PATH ?= $(CURDIR)/.cache/warp
 # torchvision, and PyPI's torchvision does not import beside the 2.13.0 CPU file); elsewhere pip fetches them.
 TORCH ?= torch==2.14.1 torchvision==0.29.1
 
-.PHONY: setup demo test bench clean
+.PHONY: setup browser demo test bench clean
 
 setup: $(VENV)/.installed
 
@@ -22,7 +22,13 @@ $(VENV)/.installed: pyproject.toml
 demo: setup
 	$(BIN)/warpsplat demo --out runs/demo
 
-test: setup
+# The viewer test drives Debian's headless Chromium; install it when missing and we may (root + apt-get).
+browser:
+	@if [ ! -x /usr/bin/chromium ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		(apt-get update -q && apt-get install -y -q chromium) || echo "chromium did not install: the browser test will be skipped"; \
+	fi
+
+test: setup browser
 	$(BIN)/python -m pytest -q
 
 bench: setup

@@ -14,7 +14,9 @@ SUBCOMMANDS = (
     "warpsplat.demo",
     "warpsplat.eval.cli",
     "warpsplat.mapping.cli",
+    "warpsplat.products.cli",
     "warpsplat.sim.cli",
+    "warpsplat.viewer.cli",
 )
 
 

@@ -97,3 +97,6 @@ GROUND_WINDOW = 1.0  # m; diameter of the disk whose morphological opening is th
 ROCK_HAZARD_HEIGHT = 0.15  # m; a cell this far above the local ground is an obstacle (rover clearance)
 SLOPE_HAZARD_DEG = 20.0  # degrees; steeper cells are hazards
 KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
+
+# --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
+VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot

@@ -46,6 +46,8 @@ def add_parser(sub) -> None:
     p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints")
     p.add_argument("--holdout-every", type=int, default=0, help="hold out every n-th frame for evaluation")
     p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--live-every", type=int, default=0, metavar="N",
+                   help="write RUN/live.npz every N frames for 'warpsplat view RUN --live' (default %(default)s: off)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_mapper_options(p)
     p.set_defaults(func=run)
@@ -57,7 +59,8 @@ def run(args) -> int:
     opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics,
                       device=args.device or default_device(), resume=args.resume,
                       checkpoint_every=args.checkpoint_every, holdout_every=args.holdout_every,
-                      max_frames=args.max_frames, progress=not args.no_progress, config=config_from_args(args))
+                      max_frames=args.max_frames, progress=not args.no_progress, config=config_from_args(args),
+                      live_every=args.live_every)
     summary = run_mapping(args.dataset, args.out, opts)
     print(f"mapped {summary['frames_mapped']} frames: {summary['gaussians']} Gaussians "
           f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}")

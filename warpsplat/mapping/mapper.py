@@ -32,6 +32,7 @@ from ..render import RenderOutput, render
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
+from .insertions import InsertionLog
 from .keyframes import KeyframeBuffer
 from .losses import LossTarget, scale_ratio_loss, total_loss
 from .neighbours import knn_mean_distance
@@ -76,6 +77,7 @@ class Mapper:
         self.prior_height = prior_height
         self.lock = threading.RLock()
         self.map = GaussianMap(num_classes, device=self.device)
+        self.insertions = InsertionLog(self.map)  # insertion frame of each Gaussian (viewer time slider)
         self.voxels = VoxelHashSet(self.config.voxel_size, device=self.device)
         c = self.config
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
@@ -114,6 +116,7 @@ class Mapper:
                                 self.config.semantic_init_logit, self.config.pixel_stride)
         with self.lock:
             new = new_voxel_points(samples, self.voxels)
+            self.insertions.current = frame.index
             added = self._add_gaussians(new)
             self.frames_added += 1
             self.last_frame_index = frame.index
@@ -220,6 +223,15 @@ class Mapper:
         check_rigid(c2w, "c2w")
         return Camera(viewmat_from_c2w(c2w.float()), K.float(), int(width), int(height))
 
+    def export_ply(self, path) -> None:
+        """The map's 3DGS PLY (:meth:`GaussianMap.export_ply`) plus each Gaussian's insertion ``frame``."""
+        from ..ply import write_ply
+
+        with self.lock:
+            columns = self.map.ply_columns()
+            columns["frame"] = self.insertions.frames.numpy().astype("int32")
+        write_ply(path, columns)
+
     def memory_report(self) -> dict:
         report = self.map.memory_report()
         report["voxel_hash_bytes"] = self.voxels.nbytes()
@@ -238,6 +250,7 @@ class Mapper:
                 "frames_added": self.frames_added, "last_frame_index": self.last_frame_index,
                 "finished": self.finished, "loss_log": [dict(r) for r in self.loss_log],
                 "frame_log": [dict(r) for r in self.frame_log], "timings": dict(self.timings),
+                "insertion_frames": self.insertions.frames.clone(),
             }
 
     def load_state_dict(self, state: dict) -> None:
@@ -251,6 +264,8 @@ class Mapper:
                        int(state["num_classes"]))
         fresh.map.load_state_dict(state["map"])
         fresh.voxels.load_state_dict(state["voxels"])
+        if "insertion_frames" in state:  # absent in older checkpoints: frames stay unknown
+            fresh.insertions.load(state["insertion_frames"])
         fresh.keyframes.load_state_dict(state["keyframes"])
         fresh.optimizer.load_state_dict(state["optimizer"])
         fresh.generator.set_state(state["generator"])

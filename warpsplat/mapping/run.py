@@ -42,6 +42,7 @@ class RunOptions:
     max_frames: Optional[int] = None
     progress: bool = True
     stop_after: Optional[int] = None  # stop (as if killed) after mapping this many frames; for tests
+    live_every: int = 0  # frames between live snapshots (RUN/live.npz) for 'warpsplat view --live'; 0: none
     config: MapperConfig = field(default_factory=MapperConfig)
 
 
@@ -127,6 +128,10 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
             mapped += 1
             if i == partial_at:
                 _render_views(run_dir, "partial", mapper, ds, i)
+            if opts.live_every and mapped % opts.live_every == 0:
+                from ..viewer.live import LIVE_FILE, write_snapshot
+
+                write_snapshot(run_dir / LIVE_FILE, mapper)
             if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
                 _save_checkpoint(ckpt, mapper, baseline)
             if bar is not None:
@@ -149,7 +154,7 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
 
 
 def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped) -> dict:
-    mapper.map.export_ply(run_dir / "map.ply")
+    mapper.export_ply(run_dir / "map.ply")  # 3DGS columns + each Gaussian's insertion frame
     mapper.map.export_points_ply(run_dir / "map_points.ply")
     baseline.cloud.export_points_ply(run_dir / "baseline_points.ply")
     write_loss_csv(run_dir / "losses.csv", mapper.loss_log)

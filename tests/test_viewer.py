@@ -1,0 +1,134 @@
+"""The browser viewer for real: the server on a free loopback port, the page in headless Chromium
+(Debian's package; skipped only where none is installed), waiting until the splats are drawn; the
+screenshot must show the map's colours where a blank scene shows none. Plus loading any 3DGS PLY, bad
+files failing before a server starts, and the insertion log of the mapper."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from warpsplat.constants import LANDER, ROCK, SH_C0
+from warpsplat.ply import write_ply
+from warpsplat.viewer.browser import Chromium, find_chromium, free_port
+from warpsplat.viewer.drawn import map_pixel_fraction
+from warpsplat.viewer.scene import load_run_scene, load_splats
+
+RED, GREEN = np.array([230, 30, 30], np.uint8), np.array([30, 200, 40], np.uint8)
+
+
+def foreign_ply(path, n_side=24, extra=False):
+    """A standard 3DGS PLY as other tools write it (no sem_*, no label, extra SH rest columns): a red and
+    a green square of splats side by side on z = 0. ``extra`` adds warpsplat's ``label`` (red: rock,
+    green: lander) and insertion ``frame`` (red 0, green 3) columns."""
+    x, y = np.meshgrid(np.linspace(-1, 1, n_side), np.linspace(-0.5, 0.5, n_side // 2))
+    x, y = x.ravel(), y.ravel()
+    n = len(x)
+    rgb = np.where((x < 0)[:, None], RED / 255.0, GREEN / 255.0)
+    cols = {"x": x, "y": y, "z": np.zeros(n), "nx": np.zeros(n), "ny": np.zeros(n), "nz": np.zeros(n)}
+    cols.update({f"f_dc_{i}": (rgb[:, i] - 0.5) / SH_C0 for i in range(3)})
+    cols.update({f"f_rest_{i}": np.zeros(n) for i in range(9)})
+    cols["opacity"] = np.full(n, 4.0)
+    cols.update({f"scale_{i}": np.full(n, math.log(s)) for i, s in enumerate((0.06, 0.06, 0.005))})
+    cols.update({"rot_0": np.ones(n), "rot_1": np.zeros(n), "rot_2": np.zeros(n), "rot_3": np.zeros(n)})
+    cols = {k: np.asarray(v, np.float32) for k, v in cols.items()}
+    if extra:
+        cols["label"] = np.where(x < 0, ROCK, LANDER).astype(np.uint8)
+        cols["frame"] = np.where(x < 0, 0, 3).astype(np.int32)
+    write_ply(path, cols)
+    return rgb
+
+
+def test_any_3dgs_ply_loads_with_its_colours_and_covariances(tmp_path):
+    rgb = foreign_ply(tmp_path / "other.ply")
+    s = load_splats(tmp_path / "other.ply")
+    np.testing.assert_allclose(s.rgb, rgb, atol=1e-6)
+    np.testing.assert_allclose(s.covariances[0], np.diag([0.06**2, 0.06**2, 0.005**2]), rtol=1e-5)
+    np.testing.assert_allclose(s.opacity, 1 / (1 + math.exp(-4.0)), rtol=1e-6)
+    assert (s.labels == -1).all() and (s.frames == -1).all()
+
+
+def test_bad_files_fail_with_the_file_named_and_no_server(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nothing.ply"):
+        load_run_scene(tmp_path / "nothing.ply")
+    with pytest.raises(FileNotFoundError, match="map.ply"):
+        load_run_scene(tmp_path)  # a folder without a map
+    write_ply(tmp_path / "points.ply", {"x": np.zeros(3, np.float32), "y": np.zeros(3, np.float32),
+                                        "z": np.zeros(3, np.float32)})
+    with pytest.raises(ValueError, match=r"points.ply: not a 3DGS PLY, missing properties \['f_dc_0'"):
+        load_run_scene(tmp_path / "points.ply")
+    (tmp_path / "junk.ply").write_bytes(b"not a ply at all")
+    with pytest.raises(ValueError, match="junk.ply"):
+        load_run_scene(tmp_path / "junk.ply")
+    write_ply(tmp_path / "empty.ply", {k: np.zeros(0, np.float32) for k in
+                                       ("x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1",
+                                        "scale_2", "rot_0", "rot_1", "rot_2", "rot_3")})
+    with pytest.raises(ValueError, match="empty"):
+        load_run_scene(tmp_path / "empty.ply")
+    port = free_port()  # the command line exits 1 and never listens
+    proc = subprocess.run([sys.executable, "-m", "warpsplat", "view", str(tmp_path / "points.ply"), "--port", str(port)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "not a 3DGS PLY" in proc.stderr and "http://" not in proc.stdout
+
+
+def _red_green(img):
+    return map_pixel_fraction(img, RED[None]), map_pixel_fraction(img, GREEN[None])
+
+
+def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
+    from warpsplat.viewer.app import MapViewer
+
+    foreign_ply(tmp_path / "map.ply", extra=True)
+    viewer = MapViewer(load_run_scene(tmp_path / "map.ply"), port=free_port(), out_dir=tmp_path)
+    try:
+        s = viewer._splats
+        assert (viewer.time.min, viewer.time.max, viewer.time.value) == (0, 3, 3)
+        assert viewer.visible_mask().all()
+        viewer.class_toggles[ROCK].value = False
+        np.testing.assert_array_equal(viewer.visible_mask(), s.labels != ROCK)
+        viewer.class_toggles[ROCK].value = True
+        viewer.time.value = 2
+        np.testing.assert_array_equal(viewer.visible_mask(), s.frames <= 2)
+        assert viewer.info.content.startswith(f"{int((s.frames <= 2).sum()):,} of")
+        for mode in ("rgb", "class", "height"):
+            viewer.color_mode.value = mode  # every colouring is sent without error
+        np.testing.assert_allclose(s.colors("class")[s.labels == LANDER][0], np.array([60, 200, 90]) / 255, atol=1e-6)
+    finally:
+        viewer.stop()
+
+
+@pytest.mark.skipif(find_chromium() is None, reason="no Chromium: 'make browser' installs Debian's package (as root)")
+def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
+    from warpsplat.viewer.app import MapViewer
+
+    foreign_ply(tmp_path / "map.ply", extra=True)
+    scene = load_run_scene(tmp_path / "map.ply")
+    port = free_port()
+    viewer = MapViewer(scene, port=port, out_dir=tmp_path)
+    try:
+        with Chromium(width=900, height=600) as browser:
+            img, drawn = browser.screenshot(f"http://127.0.0.1:{port}",
+                                            lambda im: min(_red_green(im)) > 0.02, timeout=240)
+            red, green = _red_green(img)
+            assert drawn, f"splats not drawn in time: red {red:.3f}, green {green:.3f} of the canvas"
+            assert img.std() > 10  # not blank
+            # the save button's path: the browser renders its view for the server, which writes a PNG
+            client = next(iter(viewer.server.get_clients().values()))
+            saved = viewer.save_view(client)
+            from PIL import Image
+
+            shot = np.asarray(Image.open(saved).convert("RGB"))
+            assert min(map_pixel_fraction(shot, c[None]) for c in (RED, GREEN)) > 0.01
+            # the time slider: frame <= 0 leaves the red half only
+            viewer.time.value = 0
+            img2, ok = browser.screenshot(f"http://127.0.0.1:{port}",
+                                          lambda im: _red_green(im)[0] > 0.02 and _red_green(im)[1] < 0.002,
+                                          timeout=120)
+            assert ok, f"after the time slider: red, green = {_red_green(img2)}"
+    finally:
+        viewer.stop()

@@ -1,0 +1,33 @@
+"""Where a Gaussian map lives on disk: a run folder (its ``map.ply``) or any standard 3DGS PLY file
+(``x, y, z, f_dc_*, opacity, scale_*, rot_*``; warpsplat's own adds ``sem_*`` and ``label``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+MAP_FILE = "map.ply"
+
+
+def resolve_map(path) -> Path:
+    """The PLY of ``path`` (a run folder or a .ply file); ``FileNotFoundError`` naming what is missing."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / MAP_FILE
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: missing (is {path} a finished 'warpsplat map' run folder?)")
+        return p
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no such run folder or PLY file")
+    return p
+
+
+def load_map(path, device="cpu"):
+    """The :class:`~warpsplat.mapping.gaussian_map.GaussianMap` of ``path`` (see :func:`resolve_map`);
+    ``ValueError`` naming the file if it is no 3DGS PLY."""
+    from .mapping.gaussian_map import GaussianMap
+
+    ply = resolve_map(path)
+    try:
+        return GaussianMap.load_ply(ply, device=device)
+    except (UnicodeDecodeError, KeyError, IndexError) as exc:
+        raise ValueError(f"{ply}: not a readable 3DGS PLY ({exc})") from exc

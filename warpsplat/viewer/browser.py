@@ -1,0 +1,118 @@
+"""Headless Chromium driven over the DevTools protocol (a small websocket client): open a page, wait
+until a predicate holds on its screenshots, return the last one. Used by the viewer test and by
+``warpsplat view --screenshot``. No downloads: the browser is the system's (Debian's ``chromium``).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import shutil
+import socket
+import subprocess
+import tempfile
+import time
+import urllib.request
+from typing import Callable, Optional
+
+import numpy as np
+
+CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome")
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
+                  "--hide-scrollbars", "--mute-audio")
+
+
+def find_chromium() -> Optional[str]:
+    """The path of a Chromium binary, or None."""
+    env = os.environ.get("WARPSPLAT_CHROMIUM")
+    for cand in ((env,) if env else ()) + CHROMIUM_CANDIDATES:
+        if cand and os.path.isfile(cand) and os.access(cand, os.X_OK):
+            return cand
+    return shutil.which("chromium")
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nobody listens on now."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+class Chromium:
+    """A headless Chromium with a fresh, empty profile; ``with Chromium() as b: b.screenshot(url, ...)``."""
+
+    def __init__(self, width: int = 1280, height: int = 800, binary: Optional[str] = None):
+        self.binary = binary or find_chromium()
+        if self.binary is None:
+            raise FileNotFoundError("no Chromium found (install Debian's 'chromium' package: make browser)")
+        self.width, self.height = width, height
+
+    def __enter__(self):
+        self.profile = tempfile.mkdtemp(prefix="warpsplat-chromium-")
+        self.port = free_port()
+        self.proc = subprocess.Popen(
+            [self.binary, *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}", f"--remote-debugging-port={self.port}",
+             f"--window-size={self.width},{self.height}", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self._ws_url = self._page_socket()
+        return self
+
+    def __exit__(self, *exc):
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+    def _page_socket(self, timeout: float = 30.0) -> str:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{self.port}/json/list", timeout=2) as r:
+                    pages = [p for p in json.load(r) if p.get("type") == "page"]
+                if pages:
+                    return pages[0]["webSocketDebuggerUrl"]
+            except OSError:
+                pass
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"chromium exited with code {self.proc.returncode}")
+            time.sleep(0.2)
+        raise TimeoutError("chromium did not open its DevTools port")
+
+    def screenshot(self, url: str, until: Callable[[np.ndarray], bool], timeout: float = 120.0,
+                   interval: float = 1.0) -> tuple[np.ndarray, bool]:
+        """Open ``url`` and take screenshots every ``interval`` s until ``until(rgb [H, W, 3] uint8)`` holds
+        or ``timeout`` passes; returns the last screenshot and whether ``until`` held."""
+        from PIL import Image
+        from websockets.sync.client import connect
+
+        with connect(self._ws_url, max_size=None, open_timeout=30) as ws:
+            ids = iter(range(1, 1 << 30))
+
+            def call(method, **params):
+                i = next(ids)
+                ws.send(json.dumps({"id": i, "method": method, "params": params}))
+                while True:
+                    msg = json.loads(ws.recv(timeout=60))
+                    if msg.get("id") == i:
+                        if "error" in msg:
+                            raise RuntimeError(f"{method}: {msg['error']}")
+                        return msg.get("result", {})
+
+            call("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height, deviceScaleFactor=1,
+                 mobile=False)
+            call("Page.navigate", url=url)
+            deadline = time.time() + timeout
+            while True:
+                time.sleep(interval)
+                data = call("Page.captureScreenshot", format="png")["data"]
+                img = np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
+                if until(img):
+                    return img, True
+                if time.time() > deadline:
+                    return img, False
