@@ -93,7 +93,7 @@ def brute_force(g: dict, grid: Grid, num_classes: int, min_coverage: float):
     return height, classes
 
 
-def test_density_surface_matches_a_dense_brute_force():
+def test_density_surface_matches_a_dense_brute_force(monkeypatch):
     rng = np.random.default_rng(3)
     n = 40
     axis = rng.normal(size=(n, 4))
@@ -107,6 +107,12 @@ def test_density_surface_matches_a_dense_brute_force():
     np.testing.assert_array_equal(np.isnan(got.height), np.isnan(ref_h))
     np.testing.assert_allclose(got.height, ref_h, rtol=0, atol=1e-10, equal_nan=True)
     np.testing.assert_array_equal(got.classes, ref_c)
+    from warpsplat.products import surface
+
+    monkeypatch.setattr(surface, "DEM_CHUNK_PAIRS", 60)  # many row bands: the same raster
+    banded = rasterize_gaussians(g["means"], g["quats"], g["log_scales"], g["opacity_logits"], g["labels"], grid, 6, 0.3)
+    np.testing.assert_allclose(banded.height, got.height, rtol=0, atol=1e-12)  # cumulative sums restart per band
+    np.testing.assert_array_equal(banded.classes, got.classes)
 
 
 # -- analytic scenes -----------------------------------------------------------------------------------
@@ -254,3 +260,27 @@ def test_bad_inputs_name_the_argument():
         HazardConfig(rock_height=0)
     with pytest.raises(ValueError, match="extent"):
         map_products(gmap, extent=(1.0, 0.0, 0.0, 1.0))
+
+
+# -- the evaluation's DEM path ---------------------------------------------------------------------
+
+def test_eval_dem_error_and_lac_use_the_product_rasters():
+    from warpsplat.dem import Dem
+    from warpsplat.eval.surface_metrics import dem_error, lac_grid, lac_map_score, lac_score_of_raster
+
+    ys, xs = np.mgrid[0:21, 0:31] * 0.1
+    dem = Dem(0.2 * xs - 0.1 * ys, 0.0, 0.0, 0.1)  # a tilted plane, exact under bilinear sampling
+    grid = Grid(0.5, 0.4, 0.05, 20, 12)
+    c = grid.centres()
+    height = 0.2 * c[..., 0] - 0.1 * c[..., 1] + 0.02
+    height[3, 4] = np.nan
+    err, summary = dem_error(height, grid, dem)
+    assert np.isnan(err[3, 4]) and summary["n_cells"] == grid.nx * grid.ny - 1
+    assert summary["mean_abs_error"] == pytest.approx(0.02, abs=1e-12) and summary["rmse"] == pytest.approx(0.02, abs=1e-12)
+    rng = np.random.default_rng(5)
+    rec = np.column_stack([rng.uniform(0, 3, 4000), rng.uniform(0, 2, 4000), np.zeros(4000)])
+    rec[:, 2] = 0.2 * rec[:, 0] - 0.1 * rec[:, 1] + rng.normal(0, 0.15, 4000)
+    cells = lac_grid(dem)
+    by_points = lac_map_score(rec, dem)
+    by_raster = lac_score_of_raster(rasterize_points(rec, np.zeros(4000, int), cells, 1).height, cells, dem)
+    assert by_points == by_raster and 0 < by_points.score < 1

@@ -15,7 +15,10 @@ For both methods of the run, the 3DGS map and the point-cloud baseline (mapped f
   ground-truth DEM of the natural surface (object footprints masked: see :func:`natural_dem`).
 - **semantics_3d**: IoU of each Gaussian's / point's class against the class of its nearest
   ground-truth sample (the same for both methods, unlike the view metrics).
-- **lac**: the LAC map score over the seen natural area (:func:`natural_dem` with ``seen_only``).
+- **lac**: the LAC map score over the seen natural area (:func:`natural_dem` with ``seen_only``), of the
+  method's elevation raster (:mod:`.dem_eval`: the 3DGS density surface, the points' mean height per
+  cell); ``lac_means`` of the 3DGS is the score of its means per cell.
+- **dem**: each method's elevation raster (5 cm) against the natural ground-truth DEM (:mod:`.dem_eval`).
 - **memory**, element counts, and FPS: mapping frames per second (``timings.json``), and the views
   per second measured here.
 
@@ -285,6 +288,11 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
         results["methods"][m].update(score_surface(xyz, lab, gt_xyz, gt_labels, height_dem, lac_dem))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
+    from .dem_eval import score_dems  # DEM error and LAC score from the map products' rasters
+
+    results["methods"]["3dgs"]["lac_means"] = results["methods"]["3dgs"]["lac"]  # the means per cell, for comparison
+    for m, scores in score_dems(run, height_dem, lac_dem).items():
+        results["methods"][m].update(scores)
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
     depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
     if depth_source and semantic_source:

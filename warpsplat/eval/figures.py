@@ -131,6 +131,9 @@ def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", 
                      {"3DGS": map_view(run.mapper, f)[0], "point cloud": cloud_view(points, labels, f)[0]}))
     figs["depth_errors"] = depth_error_figure(out_dir / f"{prefix}depth_errors.png", rows,
                                               run.mapper.config.max_depth, f"{title} per-pixel depth error")
+    from .dem_eval import dem_figures
+
+    figs.update(dem_figures(run, ds, out_dir, prefix, title))  # DEM error map and hazard map
     own = {"losses": run.run_dir / "losses.png"}
     own.update({p.stem: p for p in sorted((run.run_dir / "renders").glob("*.png"))})
     figs.update({k: p for k, p in own.items() if p.is_file()})

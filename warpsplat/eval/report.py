@@ -185,6 +185,19 @@ def memory_table(entry: dict) -> str:
     return _table(header, rows)
 
 
+def dem_table(entries: list[dict]) -> str:
+    """Each method's elevation model (the map products' raster) against the natural ground-truth DEM."""
+    header = ["Method", "Depth", "Segmentation", "Cell [cm]", "DEM MAE [cm]", "DEM RMSE [cm]", "Median [cm]",
+              "Cells scored [%]", "LAC score [%]", "LAC of the means [%]"]
+    methods = [(_cell_label(e), m, e["results"]["methods"][m]) for e in entries if e["available"]
+               for m in ("point_cloud", "3dgs")]
+    rows = [[METHOD_NAMES[m], depth, seg, fmt(r["dem"]["cell_size"], 100, 0), fmt(r["dem"]["mean_abs_error"], 100, 2),
+             fmt(r["dem"]["rmse"], 100, 2), fmt(r["dem"]["median_abs_error"], 100, 2), fmt(r["dem"]["coverage"], 100),
+             fmt(r["lac"]["score"], 100), fmt(r.get("lac_means", r["lac"])["score"], 100)]
+            for (depth, seg), m, r in methods if r.get("dem")]
+    return _table(header, rows) if rows else ""
+
+
 def timing_table(entries: list[dict]) -> str:
     header = ["Depth", "Segmentation", "Frames mapped", "Gaussians", "Optimiser iterations", "Mapping FPS (3DGS)",
               "Iterations/s", "Run wall time [s]"]
@@ -229,6 +242,8 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
              summary_table(entries),
              "## Views: depth and segmentation of each map, held-out vs mapped frames", view_table(entries),
              "## Perception inputs (what the mapper was given, every frame)", perception_table(entries),
+             "## Elevation models (the exported DEM raster of each map against the ground-truth DEM)",
+             dem_table(entries),
              "## Timing", timing_table(entries)]
     for e in available:
         depth, seg = _cell_label(e)

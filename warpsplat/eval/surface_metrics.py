@@ -170,48 +170,73 @@ class LacMapScore:
     n_correct: int  # of those, cells whose height error is under the tolerance
 
 
-def lac_map_score(
-    rec, dem: Dem, cell_size: float = LAC_CELL_SIZE, tolerance: float = LAC_HEIGHT_TOLERANCE
-) -> LacMapScore:
-    """Fraction of map cells whose reconstructed height is within ``tolerance`` of the ground truth.
+def lac_grid(dem: Dem, cell_size: float = LAC_CELL_SIZE):
+    """The LAC cells: side ``cell_size`` anchored at the DEM origin, the whole cells inside its extent."""
+    from ..products.grid import Grid, check_positive
 
-    Cells: a square grid of side ``cell_size`` anchored at the DEM origin; cell ``(i, j)`` covers
-    ``x in [x0 + j c, x0 + (j+1) c)``, ``y in [y0 + i c, y0 + (i+1) c)``, for the whole cells inside the
-    DEM extent. Its ground-truth height is the DEM interpolated at the cell centre; cells where that
-    is NaN are outside the ground-truth area and not counted. Its reconstructed height is the mean z
-    of the reconstructed points ``rec [N, 3]`` that fall in it. A cell is correct when
-    ``|h_rec - h_gt| < tolerance``; a cell without reconstructed points counts as a failure.
-    Reconstructed points outside the cells are ignored.
-    """
-    rec = _as_array(rec, "rec")
-    if not isinstance(dem, Dem):
-        raise TypeError(f"dem must be a Dem, got {type(dem).__name__}")
-    if not (math.isfinite(cell_size) and cell_size > 0):
-        raise ValueError(f"cell_size must be a finite positive length, got {cell_size}")
-    if not (math.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance must be a finite positive height, got {tolerance}")
+    cell_size = check_positive("cell_size", cell_size)
     xmin, ymin, xmax, ymax = dem.extent
     ncx = math.floor((xmax - xmin) / cell_size + 1e-9)
     ncy = math.floor((ymax - ymin) / cell_size + 1e-9)
     if ncx < 1 or ncy < 1:
         raise ValueError(f"cell_size {cell_size} m is larger than the DEM extent {dem.extent}")
-    jc, ic = np.meshgrid(np.arange(ncx), np.arange(ncy))  # [ncy, ncx]
-    centres = np.stack([xmin + (jc.ravel() + 0.5) * cell_size, ymin + (ic.ravel() + 0.5) * cell_size], axis=1)
-    h_gt = dem.sample(centres)  # [ncy * ncx]
-    j = np.floor((rec[:, 0] - xmin) / cell_size).astype(np.int64)
-    i = np.floor((rec[:, 1] - ymin) / cell_size).astype(np.int64)
-    inside = (j >= 0) & (j < ncx) & (i >= 0) & (i < ncy)
-    cell = i[inside] * ncx + j[inside]
-    count = np.bincount(cell, minlength=ncx * ncy)
-    z_sum = np.bincount(cell, weights=rec[inside, 2], minlength=ncx * ncy)
+    return Grid(xmin, ymin, cell_size, ncx, ncy)
+
+
+def lac_score_of_raster(height: np.ndarray, grid, dem: Dem, tolerance: float = LAC_HEIGHT_TOLERANCE) -> LacMapScore:
+    """The LAC score of a height raster ``[ny, nx]`` on ``grid`` (NaN: no height, a failure) against
+    ``dem`` at the cell centres (cells where it is NaN are not counted)."""
+    if not isinstance(dem, Dem):
+        raise TypeError(f"dem must be a Dem, got {type(dem).__name__}")
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be a finite positive height, got {tolerance}")
+    if height.shape != grid.shape:
+        raise ValueError(f"height must have the grid's shape {grid.shape}, got {height.shape}")
+    h_gt = dem.sample(grid.centres().reshape(-1, 2))
+    h_rec = np.asarray(height, np.float64).reshape(-1)
     area = np.isfinite(h_gt)
-    observed = area & (count > 0)
-    h_rec = z_sum[observed] / count[observed]
-    n_correct = int((np.abs(h_rec - h_gt[observed]) < tolerance).sum())
+    observed = area & np.isfinite(h_rec)
+    n_correct = int((np.abs(h_rec[observed] - h_gt[observed]) < tolerance).sum())
     n_cells = int(area.sum())
-    return LacMapScore(
-        score=n_correct / n_cells if n_cells else float("nan"),
-        n_cells=n_cells,
-        n_observed=int(observed.sum()),
-        n_correct=n_correct,
-    )
+    return LacMapScore(score=n_correct / n_cells if n_cells else float("nan"), n_cells=n_cells,
+                       n_observed=int(observed.sum()), n_correct=n_correct)
+
+
+def lac_map_score(
+    rec, dem: Dem, cell_size: float = LAC_CELL_SIZE, tolerance: float = LAC_HEIGHT_TOLERANCE
+) -> LacMapScore:
+    """Fraction of map cells whose reconstructed height is within ``tolerance`` of the ground truth.
+
+    Cells: :func:`lac_grid` (side ``cell_size`` anchored at the DEM origin; cell ``(i, j)`` covers
+    ``x in [x0 + j c, x0 + (j+1) c)``, ``y in [y0 + i c, y0 + (i+1) c)``, the whole cells inside the
+    DEM extent). Its ground-truth height is the DEM interpolated at the cell centre; cells where that
+    is NaN are outside the ground-truth area and not counted. Its reconstructed height is the mean z
+    of the reconstructed points ``rec [N, 3]`` that fall in it (the point raster of
+    :func:`warpsplat.products.rasterize_points`, the DEM code path of the map products). A cell is
+    correct when ``|h_rec - h_gt| < tolerance``; a cell without reconstructed points counts as a
+    failure. Reconstructed points outside the cells are ignored.
+    """
+    from ..products.surface import rasterize_points
+
+    rec = _as_array(rec, "rec")
+    if not isinstance(dem, Dem):
+        raise TypeError(f"dem must be a Dem, got {type(dem).__name__}")
+    grid = lac_grid(dem, cell_size)
+    raster = rasterize_points(rec[:, :3], np.zeros(len(rec), np.int64), grid, 1)
+    return lac_score_of_raster(raster.height, grid, dem, tolerance)
+
+
+def dem_error(height: np.ndarray, grid, dem: Dem) -> tuple[np.ndarray, dict]:
+    """The DEM error map (``height`` minus ``dem`` at the cell centres, NaN where either is unknown) and
+    its summary: mean |error|, RMSE, median |error| [m] and the cells scored / with ground truth."""
+    if not isinstance(dem, Dem):
+        raise TypeError(f"dem must be a Dem, got {type(dem).__name__}")
+    h_gt = dem.sample(grid.centres().reshape(-1, 2)).reshape(grid.shape)
+    err = np.asarray(height, np.float64) - h_gt
+    e = np.abs(err[np.isfinite(err)])
+    n_gt = int(np.isfinite(h_gt).sum())
+    return err, {"mean_abs_error": float(e.mean()) if e.size else float("nan"),
+                 "rmse": float(np.sqrt((e**2).mean())) if e.size else float("nan"),
+                 "median_abs_error": float(np.median(e)) if e.size else float("nan"),
+                 "n_cells": int(e.size), "n_gt_cells": n_gt,
+                 "coverage": e.size / n_gt if n_gt else float("nan")}

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_MAX_PAIRS, DEM_MIN_COVERAGE
+from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE
 from ..reference import quat_to_rotmat
 from .grid import Grid
 
@@ -86,25 +86,47 @@ def rasterize_gaussians(means: torch.Tensor, quats: torch.Tensor, log_scales: to
     j1 = torch.floor((mu[:, 0] + rx - grid.x0) / c - 0.5).clamp(-1, grid.nx - 1).long() + 1
     i0 = torch.floor((mu[:, 1] - ry - grid.y0) / c - 0.5).clamp(0, grid.ny - 1).long()
     i1 = torch.floor((mu[:, 1] + ry - grid.y0) / c - 0.5).clamp(-1, grid.ny - 1).long() + 1
-    w_cells, h_cells = (j1 - j0).clamp(min=0), (i1 - i0).clamp(min=0)
-    count = torch.where(keep, w_cells * h_cells, 0)
-    total = int(count.sum())
-    if total > DEM_MAX_PAIRS:
-        raise ValueError(f"grid cell_size {c} m is too fine for this map ({total:,} Gaussian-cell pairs, at most "
-                         f"{DEM_MAX_PAIRS:,}): choose a larger cell size or a smaller extent")
-    g = torch.repeat_interleave(torch.arange(len(mu), device=dev), count)  # [P]
-    local = torch.arange(total, device=dev) - torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
-    width = w_cells[g].clamp(min=1)
-    jj, ii = j0[g] + local % width, i0[g] + local // width
-    dx = grid.x0 + (jj.to(f64) + 0.5) * c - mu[g, 0]
-    dy = grid.y0 + (ii.to(f64) + 0.5) * c - mu[g, 1]
-    power = 0.5 * (conic[g, 0] * dx * dx + 2 * conic[g, 1] * dx * dy + conic[g, 2] * dy * dy)
-    alpha = (opacity[g] * torch.exp(-power)).clamp(max=ALPHA_MAX)
-    bound = (1.5 * m2_max[g].sqrt() + 1.0) * sigma_z[g]  # beyond any footprint point's conditional mean
-    z = mu[g, 2] + torch.maximum(torch.minimum(gx[g] * dx + gy[g] * dy, bound), -bound)
-    hit = alpha >= ALPHA_MIN
-    g, z, alpha, cell = g[hit], z[hit], alpha[hit], (ii * grid.nx + jj)[hit]
-    # top-down order: by cell, then height descending
+    w_cells = (j1 - j0).clamp(min=0)
+    total = int(torch.where(keep, w_cells * (i1 - i0).clamp(min=0), 0).sum())
+    n_cells = grid.nx * grid.ny
+    cover = torch.zeros(n_cells, dtype=f64, device=dev)
+    zsum = torch.zeros(n_cells, dtype=f64, device=dev)
+    votes = torch.zeros(n_cells * num_classes, dtype=f64, device=dev)
+    labels = labels.detach().to(dev).long()
+    band = max(1, grid.ny * DEM_CHUNK_PAIRS // max(total, 1))  # rows per pass: bounded memory
+    for b0 in range(0, grid.ny, band):
+        bi0, bi1 = i0.clamp(min=b0), i1.clamp(max=b0 + band)
+        count = torch.where(keep, w_cells * (bi1 - bi0).clamp(min=0), 0)
+        n_pairs = int(count.sum())
+        if n_pairs == 0:
+            continue
+        g = torch.repeat_interleave(torch.arange(len(mu), device=dev), count)  # [P]
+        local = torch.arange(n_pairs, device=dev) - torch.repeat_interleave(torch.cumsum(count, 0) - count, count)
+        width = w_cells[g].clamp(min=1)
+        jj, ii = j0[g] + local % width, bi0[g] + local // width
+        dx = grid.x0 + (jj.to(f64) + 0.5) * c - mu[g, 0]
+        dy = grid.y0 + (ii.to(f64) + 0.5) * c - mu[g, 1]
+        power = 0.5 * (conic[g, 0] * dx * dx + 2 * conic[g, 1] * dx * dy + conic[g, 2] * dy * dy)
+        alpha = (opacity[g] * torch.exp(-power)).clamp(max=ALPHA_MAX)
+        bound = (1.5 * m2_max[g].sqrt() + 1.0) * sigma_z[g]  # beyond any footprint point's conditional mean
+        z = mu[g, 2] + torch.maximum(torch.minimum(gx[g] * dx + gy[g] * dy, bound), -bound)
+        hit = alpha >= ALPHA_MIN
+        g, z, alpha, cell = g[hit], z[hit], alpha[hit], (ii * grid.nx + jj)[hit]
+        weight, cell, g, z = _composite_top_down(z, alpha, cell, g)
+        cover.index_add_(0, cell, weight)
+        zsum.index_add_(0, cell, weight * z)
+        votes.index_add_(0, cell * num_classes + labels[g], weight)
+    known = cover >= min_coverage
+    height = torch.where(known, zsum / cover.clamp(min=1e-300), math.nan)
+    classes = torch.where(known, votes.view(n_cells, num_classes).argmax(1), UNKNOWN_CLASS)
+    shape = grid.shape
+    return HeightRaster(grid, height.cpu().numpy().reshape(shape), cover.cpu().numpy().reshape(shape),
+                        classes.cpu().numpy().astype(np.uint8).reshape(shape))
+
+
+def _composite_top_down(z, alpha, cell, g):
+    """Per pair (cell, Gaussian) its compositing weight ``T alpha`` in each cell's top-down order; returns
+    (weight, cell, g, z) in that order.  # [P] each"""
     order = torch.argsort(-z, stable=True)
     order = order[torch.argsort(cell[order], stable=True)]
     g, z, alpha, cell = g[order], z[order], alpha[order], cell[order]
@@ -112,20 +134,9 @@ def rasterize_gaussians(means: torch.Tensor, quats: torch.Tensor, log_scales: to
     csum = torch.cumsum(log_t, 0)
     first = torch.ones_like(cell, dtype=torch.bool)
     first[1:] = cell[1:] != cell[:-1]
-    start_idx = torch.cummax(torch.where(first, torch.arange(len(cell), device=dev), 0), 0).values
-    before = csum[start_idx] - log_t[start_idx]  # cumulative sum before the cell's first Gaussian
-    weight = torch.exp(csum - log_t - before) * alpha  # T before g times alpha
-    n_cells = grid.nx * grid.ny
-    cover = torch.zeros(n_cells, dtype=f64, device=dev).index_add_(0, cell, weight)
-    zsum = torch.zeros(n_cells, dtype=f64, device=dev).index_add_(0, cell, weight * z)
-    votes = torch.zeros(n_cells * num_classes, dtype=f64, device=dev)
-    votes.index_add_(0, cell * num_classes + labels.detach().to(dev).long()[g], weight)
-    known = cover >= min_coverage
-    height = torch.where(known, zsum / cover.clamp(min=1e-300), math.nan)
-    classes = torch.where(known, votes.view(n_cells, num_classes).argmax(1), UNKNOWN_CLASS)
-    shape = grid.shape
-    return HeightRaster(grid, height.cpu().numpy().reshape(shape), cover.cpu().numpy().reshape(shape),
-                        classes.cpu().numpy().astype(np.uint8).reshape(shape))
+    start = torch.cummax(torch.where(first, torch.arange(len(cell), device=cell.device), 0), 0).values
+    before = csum[start] - log_t[start]  # the log transmittance above the cell's first Gaussian
+    return torch.exp(csum - log_t - before) * alpha, cell, g, z
 
 
 def rasterize_points(xyz: np.ndarray, labels: np.ndarray, grid: Grid, num_classes: int) -> HeightRaster:

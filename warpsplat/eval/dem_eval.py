@@ -1,0 +1,65 @@
+"""Elevation-model scores of a run, on the rasters of the map products (one DEM code path): each
+method's DEM (3DGS: the density surface of :func:`warpsplat.products.rasterize_map`; point cloud: the
+mean height per cell) against the ground-truth DEM of the natural surface, and the LAC score of the
+same rasters on the LAC cells. The report shows the 3DGS DEM error map and its hazard map."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ..constants import DEM_CELL_SIZE, NUM_CLASSES
+from ..dem import Dem
+from ..products.grid import Grid
+from ..products.products import products_from_raster
+from ..products.surface import map_extent, rasterize_map, rasterize_points
+from .surface_metrics import dem_error, lac_grid, lac_score_of_raster
+
+
+def eval_grid(run, dem: Dem, cell_size: float = DEM_CELL_SIZE) -> Grid:
+    """``cell_size`` cells over the part of the ground-truth DEM the 3DGS map covers."""
+    mx0, my0, mx1, my1 = map_extent(run.mapper.map.means)
+    dx0, dy0, dx1, dy1 = dem.extent
+    x0, y0, x1, y1 = max(mx0, dx0), max(my0, dy0), min(mx1, dx1), min(my1, dy1)
+    if x1 <= x0 or y1 <= y0:
+        raise ValueError(f"the map (xy box {mx0:.2f}..{mx1:.2f}, {my0:.2f}..{my1:.2f}) lies outside the "
+                         f"ground-truth DEM {dem.extent}")
+    return Grid.covering((x0, y0, x1, y1), cell_size)
+
+
+def method_rasters(run, grid: Grid) -> dict:
+    """``{"3dgs": HeightRaster, "point_cloud": HeightRaster}`` on ``grid``."""
+    cloud = run.baseline.cloud
+    return {"3dgs": rasterize_map(run.mapper.map, grid),
+            "point_cloud": rasterize_points(cloud.points.cpu().numpy(), cloud.labels.cpu().numpy(), grid, NUM_CLASSES)}
+
+
+def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
+    """Per method ``{"dem": dem_error summary + cell size, "lac": LAC score of its raster}``."""
+    grid = eval_grid(run, height_dem)
+    lac_cells = lac_grid(lac_dem)
+    on_lac = method_rasters(run, lac_cells)
+    out = {}
+    for m, raster in method_rasters(run, grid).items():
+        _, summary = dem_error(raster.height, grid, height_dem)
+        out[m] = {"dem": {**summary, "cell_size": grid.cell_size},
+                  "lac": asdict(lac_score_of_raster(on_lac[m].height, lac_cells, lac_dem))}
+    return out
+
+
+def dem_figures(run, ds, out_dir, prefix: str = "", title: str = "") -> dict:
+    """``{"dem_error_and_hazards": png}``: the 3DGS DEM minus the ground-truth DEM, beside its hazard map."""
+    from ..products.pictures import dem_error_figure, hazard_image
+    from .evaluate import natural_dem
+
+    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
+    height_dem = natural_dem(ds.gt_dem(), gt_xyz, gt_labels)
+    grid = eval_grid(run, height_dem)
+    raster = method_rasters(run, grid)["3dgs"]
+    err, _ = dem_error(raster.height, grid, height_dem)
+    hazards = hazard_image(products_from_raster(raster).hazard)
+    path = Path(out_dir) / f"{prefix}dem_error_and_hazards.png"
+    return {"dem_error_and_hazards": dem_error_figure(path, err, hazards, grid,
+                                                      f"{title} 3DGS elevation model ({grid.cell_size * 100:g} cm cells)")}
