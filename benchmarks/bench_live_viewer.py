@@ -1,9 +1,11 @@
-"""Does the live viewer slow the mapper? The same mapping run side by side, alternating: plain, and with
-live snapshots every N frames (``RunOptions.live_every``, what ``warpsplat map --live-every N`` does)
-while a ``warpsplat view RUN --live`` process follows them (reloading each snapshot and sending it to
-its viser server). Time: the wall time of the traverse loop (snapshot writes included; the final
+"""Does the live viewer slow the mapper? The same mapping run side by side, alternating three modes:
+plain; with live snapshots every N frames (``RunOptions.live_every``, what ``warpsplat map --live-every N``
+does); and with those snapshots while a ``warpsplat view RUN --live`` process follows them (reloading each
+snapshot and sending it to its viser server; started, imports done, before the mapper starts). Time: the wall time of the traverse loop (snapshot writes included; the final
 optimisation pass and the outputs are not part of it). The table gives each repeat and the median ratio
-live / plain; the issue's budget is a slowdown of at most 10 %.
+to plain, and the share of the loop spent writing snapshots (timed around each write: robust against a
+busy machine, where the side-by-side ratios move by +-15 % between repeats); the issue's budget is a
+slowdown of at most 10 %.
 
     python benchmarks/bench_live_viewer.py --dataset DATA --max-frames 12 --repeats 3 --out bench_live.json
 
@@ -18,6 +20,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -25,22 +28,46 @@ from warpsplat.benchmarking import write_results
 from warpsplat.dataset import META_FILE
 from warpsplat.demo import demo_config
 from warpsplat.mapping.run import RunOptions, run_mapping
+from warpsplat.viewer import live
 from warpsplat.viewer.browser import free_port
 
 
-def map_once(data: Path, out: Path, max_frames: int, live_every: int) -> float:
-    """Seconds of the traverse loop of one fresh run (with a following viewer when ``live_every``)."""
-    viewer = None
+MODES = ("plain", "snapshots", "snapshots + viewer")
+
+
+def start_viewer(out: Path) -> subprocess.Popen:
+    """``warpsplat view OUT --live``, returned once it has started (imports done, polling)."""
+    viewer = subprocess.Popen([sys.executable, "-m", "warpsplat", "view", str(out), "--live", "--port",
+                               str(free_port())], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    for line in viewer.stdout:
+        if line.startswith("waiting for"):
+            break
+    threading.Thread(target=viewer.stdout.read, daemon=True).start()  # keep draining
+    return viewer
+
+
+def map_once(data: Path, out: Path, max_frames: int, live_every: int, mode: str) -> tuple[float, float]:
+    """Seconds of the traverse loop of one fresh run in ``mode``, and of it the seconds spent writing
+    snapshots (timed around each write: a direct measure the machine's noise hardly touches)."""
     out.mkdir(parents=True, exist_ok=True)
-    if live_every:
-        viewer = subprocess.Popen([sys.executable, "-m", "warpsplat", "view", str(out), "--live", "--port",
-                                   str(free_port())], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    viewer = start_viewer(out) if mode == "snapshots + viewer" else None
+    spent = [0.0]
+    original = live.write_snapshot
+
+    def timed(*a, **k):
+        t = time.perf_counter()
+        try:
+            return original(*a, **k)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    live.write_snapshot = timed  # the run imports it from the module at each snapshot
     try:
-        opts = RunOptions(max_frames=max_frames, progress=False, live_every=live_every, checkpoint_every=0,
-                          config=dataclasses.replace(demo_config(), final_iterations=0))
-        summary = run_mapping(data, out, opts)
-        return summary["traverse_seconds"]
+        opts = RunOptions(max_frames=max_frames, progress=False, live_every=live_every if mode != "plain" else 0,
+                          checkpoint_every=0, config=dataclasses.replace(demo_config(), final_iterations=0))
+        return run_mapping(data, out, opts)["traverse_seconds"], spent[0]
     finally:
+        live.write_snapshot = original
         if viewer is not None:
             viewer.terminate()
             viewer.wait(30)
@@ -52,7 +79,7 @@ def main(argv=None) -> int:
     p.add_argument("--preset", default="demo", help="preset to simulate when --dataset is empty (default %(default)s)")
     p.add_argument("--max-frames", type=int, default=12, help="frames per run (default %(default)s)")
     p.add_argument("--live-every", type=int, default=1, help="frames between snapshots (default %(default)s)")
-    p.add_argument("--repeats", type=int, default=3, help="plain/live pairs (default %(default)s)")
+    p.add_argument("--repeats", type=int, default=3, help="rounds of the three modes (default %(default)s)")
     p.add_argument("--out", default="bench_live_viewer.json", help="JSON results (default %(default)s)")
     args = p.parse_args(argv)
     data = Path(args.dataset)
@@ -62,17 +89,25 @@ def main(argv=None) -> int:
         simulate(args.preset, data, seed=0, progress=True, overwrite=data.exists())
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(args.repeats):
-            plain = map_once(data, Path(tmp) / f"plain{r}", args.max_frames, 0)
-            live = map_once(data, Path(tmp) / f"live{r}", args.max_frames, args.live_every)
-            rows.append({"repeat": r, "plain_s": plain, "live_s": live, "ratio": live / plain})
-            print(f"repeat {r}: plain {plain:7.2f} s   live {live:7.2f} s   ratio {live / plain:.3f}", flush=True)
-    ratio = statistics.median(row["ratio"] for row in rows)
-    print(f"\n| frames | live every | repeats | median plain [s] | median live [s] | median ratio live/plain |")
-    print("|---|---|---|---|---|---|")
-    print(f"| {args.max_frames} | {args.live_every} | {args.repeats} | {statistics.median(r['plain_s'] for r in rows):.2f} "
-          f"| {statistics.median(r['live_s'] for r in rows):.2f} | {ratio:.3f} |")
-    write_results(args.out, rows=rows, median_ratio=ratio, max_frames=args.max_frames, live_every=args.live_every,
+        for r in range(args.repeats):  # the modes alternate, so slow drifts of the machine hit each alike
+            row = {"repeat": r}
+            for k, mode in enumerate(MODES):
+                row[mode], row[f"{mode}: writing snapshots"] = map_once(data, Path(tmp) / f"{r}_{k}", args.max_frames,
+                                                                        args.live_every, mode)
+            rows.append(row)
+            print(f"repeat {r}: " + "   ".join(f"{m} {row[m]:7.2f} s ({row[m] / row['plain']:.3f})" for m in MODES),
+                  flush=True)
+    med = {m: statistics.median(row[m] for row in rows) for m in MODES}
+    ratio = {m: statistics.median(row[m] / row["plain"] for row in rows) for m in MODES}
+    print(f"\n{args.max_frames} frames, a snapshot every {args.live_every}, {args.repeats} repeats")
+    print("| mode | median traverse [s] | median ratio to plain |")
+    print("|---|---|---|")
+    for m in MODES:
+        print(f"| {m} | {med[m]:.2f} | {ratio[m]:.3f} |")
+    share = statistics.median(row["snapshots: writing snapshots"] / row["snapshots"] for row in rows)
+    print(f"writing the snapshots took {share * 100:.2f} % of the traverse loop (median, timed around each write)")
+    write_results(args.out, rows=rows, median_seconds=med, median_ratio=ratio, snapshot_share=share, max_frames=args.max_frames,
+                  live_every=args.live_every,
                   dataset=str(data), date=time.strftime("%Y-%m-%d %H:%M"))
     return 0
 

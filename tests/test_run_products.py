@@ -107,3 +107,26 @@ def test_view_screenshot_of_a_run(run, tmp_path):
 
     img = np.asarray(Image.open(out).convert("RGB"))
     assert img.shape == (800, 1280, 3) and img.std() > 10
+
+
+def test_serve_mapper_follows_the_mapper_in_process(run):
+    import time
+
+    from warpsplat.mapping.mapper import Mapper
+    from warpsplat.viewer import serve_mapper
+
+    mapper = Mapper.from_state_dict(load_checkpoint(run / "checkpoint.pt")["mapper"])
+    viewer = serve_mapper(mapper, port=free_port(), interval=0.2)
+    try:
+        assert len(viewer._splats) == len(mapper.map)
+        np.testing.assert_array_equal(viewer._splats.frames, mapper.insertions.frames.numpy())
+        with mapper.lock:
+            mapper.map.prune(torch.arange(len(mapper.map)) % 3 != 0)
+        mapper.optimize(1)  # the worker sees a new iteration and sends the smaller map
+        deadline = time.time() + 60
+        while len(viewer._splats) != len(mapper.map) and time.time() < deadline:
+            time.sleep(0.1)
+        assert len(viewer._splats) == len(mapper.map)
+        np.testing.assert_allclose(viewer._splats.centers, mapper.map.means.detach().numpy(), atol=1e-6)
+    finally:
+        viewer.stop()

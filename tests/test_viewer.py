@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -76,6 +77,11 @@ def test_bad_files_fail_with_the_file_named_and_no_server(tmp_path):
     assert proc.returncode == 1 and "not a 3DGS PLY" in proc.stderr and "http://" not in proc.stdout
 
 
+def _near(img, colour, tol=40):
+    """Fraction of all pixels within ``tol`` of ``colour``."""
+    return float((np.abs(img.astype(int) - colour.astype(int)).max(-1) <= tol).mean())
+
+
 def _red_green(img):
     return map_pixel_fraction(img, RED[None]), map_pixel_fraction(img, GREEN[None])
 
@@ -105,30 +111,38 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
 @pytest.mark.skipif(find_chromium() is None, reason="no Chromium: 'make browser' installs Debian's package (as root)")
 def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
     from warpsplat.viewer.app import MapViewer
+    from warpsplat.viewer.render import map_renderer
 
     foreign_ply(tmp_path / "map.ply", extra=True)
     scene = load_run_scene(tmp_path / "map.ply")
     port = free_port()
-    viewer = MapViewer(scene, port=port, out_dir=tmp_path)
+    viewer = MapViewer(scene, port=port, out_dir=tmp_path, render_map=map_renderer())
     try:
-        with Chromium(width=900, height=600) as browser:
-            img, drawn = browser.screenshot(f"http://127.0.0.1:{port}",
-                                            lambda im: min(_red_green(im)) > 0.02, timeout=240)
+        with Chromium(width=900, height=600) as browser, browser.page(f"http://127.0.0.1:{port}") as page:
+            img, drawn = page.screenshot_until(lambda im: min(_red_green(im)) > 0.02, timeout=240)
             red, green = _red_green(img)
             assert drawn, f"splats not drawn in time: red {red:.3f}, green {green:.3f} of the canvas"
             assert img.std() > 10  # not blank
-            # the save button's path: the browser renders its view for the server, which writes a PNG
+            # the save button, clicked in the page: the browser renders its view, the server writes a PNG
+            page.click_button("save view as PNG")
+            deadline = time.time() + 120
+            while not viewer.saved and time.time() < deadline:
+                time.sleep(0.5)
+            assert viewer.saved, "no PNG saved after the click"
             client = next(iter(viewer.server.get_clients().values()))
-            saved = viewer.save_view(client)
             from PIL import Image
 
-            shot = np.asarray(Image.open(saved).convert("RGB"))
+            shot = np.asarray(Image.open(viewer.saved[0]).convert("RGB"))
             assert min(map_pixel_fraction(shot, c[None]) for c in (RED, GREEN)) > 0.01
-            # the time slider: frame <= 0 leaves the red half only
+            # the warpsplat render of the browser's camera shows both halves too
+            viewer._render_panel(client)
+            panel = viewer.render_image.image
+            rgb_part = panel[:, : panel.shape[1] // 3]
+            assert min(_near(rgb_part, RED), _near(rgb_part, GREEN)) > 0.01
+            # the time slider, moved on the server: the open page follows (frame <= 0: the red half only)
             viewer.time.value = 0
-            img2, ok = browser.screenshot(f"http://127.0.0.1:{port}",
-                                          lambda im: _red_green(im)[0] > 0.02 and _red_green(im)[1] < 0.002,
-                                          timeout=120)
+            img2, ok = page.screenshot_until(lambda im: _red_green(im)[0] > 0.02 and _red_green(im)[1] < 0.002,
+                                             timeout=120)
             assert ok, f"after the time slider: red, green = {_red_green(img2)}"
     finally:
         viewer.stop()

@@ -44,7 +44,7 @@ class MapViewer:
         self.server.scene.set_up_direction("+z")
         self.scene = scene
         self.out_dir = Path(out_dir) if out_dir else Path(".")
-        self.render_map = render_map  # callable(c2w [4,4], K [3,3], w, h) -> (rgb, depth, labels) or None
+        self.render_map = render_map  # callable(splats, c2w [4,4], K [3,3], w, h) -> (rgb, depth, labels) or None
         self._lock = threading.RLock()
         self._quiet = False  # GUI callbacks do nothing while set_splats moves the slider
         self._splats: Optional[Splats] = None
@@ -77,7 +77,7 @@ class MapViewer:
                                  f'</span>{n}</span>' for n, c in zip(CLASS_NAMES, CLASS_COLORS)))
         with gui.add_folder("layers"):
             self.layer_toggles = {}
-            for name in (n for n, h in self._layer_handles.items() if h):
+            for name in self._layer_handles:
                 box = gui.add_checkbox(name, name in ("camera path", "keyframes"))
                 box.on_update(lambda _, n=name: self._set_layer_visible(n))
                 self.layer_toggles[name] = box
@@ -103,22 +103,35 @@ class MapViewer:
     # -- layers -------------------------------------------------------------------------------------
 
     def _add_static_layers(self) -> None:
-        scene, handles = self.server.scene, {}
-        if self.scene.path is not None and len(self.scene.path) > 1:
-            p = self.scene.path.astype(np.float32)
-            handles["camera path"] = [scene.add_line_segments("/path", np.stack([p[:-1], p[1:]], 1), PATH_COLOR,
-                                                              thickness=0.02)]
-        frusta = []
-        for k in self.scene.keyframes:
-            fov = 2 * math.atan(k.height / (2 * k.K[1, 1]))
-            frusta.append(scene.add_camera_frustum(f"/keyframes/{k.index:06d}", fov, k.width / k.height,
-                                                   scale=FRUSTUM_SCALE, image=k.rgb, wxyz=_quat_wxyz(k.c2w[:3, :3]),
-                                                   position=k.c2w[:3, 3], color=(255, 200, 0)))
-        handles["keyframes"] = frusta
+        self._layer_handles = {"camera path": [], "keyframes": []}
+        self.set_cameras(self.scene.path, self.scene.keyframes)
         for name, pts in self.scene.layers.items():
-            handles[name] = [scene.add_point_cloud(f"/layers/{name.replace(' ', '_')}", pts.xyz, pts.rgb,
-                                                   point_size=POINT_SIZE, visible=False)]
-        self._layer_handles = handles
+            self._layer_handles[name] = [self.server.scene.add_point_cloud(
+                f"/layers/{name.replace(' ', '_')}", pts.xyz, pts.rgb, point_size=POINT_SIZE, visible=False)]
+
+    def set_cameras(self, path: Optional[np.ndarray], keyframes: list) -> None:
+        """Show a camera path ``[F, 3]`` and keyframe frusta (replacing those shown)."""
+        scene, handles = self.server.scene, self._layer_handles
+        for h in handles["camera path"] + handles["keyframes"]:
+            h.remove()
+        toggles = getattr(self, "layer_toggles", {})
+        shown = {n: toggles[n].value if n in toggles else True for n in ("camera path", "keyframes")}
+        handles["camera path"], handles["keyframes"] = [], []
+        if path is not None and len(path) > 1:
+            p = np.asarray(path, np.float32)
+            handles["camera path"].append(scene.add_line_segments("/path", np.stack([p[:-1], p[1:]], 1), PATH_COLOR,
+                                                                  thickness=0.02, visible=shown["camera path"]))
+        for k in keyframes:
+            fov = 2 * math.atan(k.height / (2 * k.K[1, 1]))
+            handles["keyframes"].append(scene.add_camera_frustum(
+                f"/keyframes/{k.index:06d}", fov, k.width / k.height, scale=FRUSTUM_SCALE, image=k.rgb,
+                wxyz=_quat_wxyz(k.c2w[:3, :3]), position=k.c2w[:3, 3], color=(255, 200, 0),
+                visible=shown["keyframes"]))
+
+    def set_scene(self, scene: RunScene) -> None:
+        """Show a new state of the map and its cameras (the live mode's update)."""
+        self.set_cameras(scene.path, scene.keyframes)
+        self.set_splats(scene.splats)
 
     def _set_layer_visible(self, name: str) -> None:
         for h in self._layer_handles.get(name, []):
@@ -180,7 +193,7 @@ class MapViewer:
         return c2w, np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]]), width, height
 
     def _render_panel(self, client) -> None:
-        rgb, depth, labels = self.render_map(*self._client_camera(client))
+        rgb, depth, labels = self.render_map(self._splats, *self._client_camera(client))
         import matplotlib
 
         d = np.where(np.isfinite(depth), depth, np.nan)

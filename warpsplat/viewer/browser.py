@@ -88,31 +88,74 @@ class Chromium:
                    interval: float = 1.0) -> tuple[np.ndarray, bool]:
         """Open ``url`` and take screenshots every ``interval`` s until ``until(rgb [H, W, 3] uint8)`` holds
         or ``timeout`` passes; returns the last screenshot and whether ``until`` held."""
-        from PIL import Image
+        with self.page(url) as page:
+            return page.screenshot_until(until, timeout, interval)
+
+    def page(self, url: str) -> "Page":
+        """A DevTools session on the browser's page, navigated to ``url`` (a context manager)."""
+        return Page(self._ws_url, url, self.width, self.height)
+
+
+class Page:
+    """One DevTools websocket session: screenshots, JavaScript evaluation."""
+
+    def __init__(self, ws_url: str, url: str, width: int, height: int):
+        self.ws_url, self.url, self.width, self.height = ws_url, url, width, height
+        self._next_id = 0
+
+    def __enter__(self):
         from websockets.sync.client import connect
 
-        with connect(self._ws_url, max_size=None, open_timeout=30) as ws:
-            ids = iter(range(1, 1 << 30))
+        self.ws = connect(self.ws_url, max_size=None, open_timeout=30)
+        self.call("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height, deviceScaleFactor=1,
+                  mobile=False)
+        self.call("Page.navigate", url=self.url)
+        return self
 
-            def call(method, **params):
-                i = next(ids)
-                ws.send(json.dumps({"id": i, "method": method, "params": params}))
-                while True:
-                    msg = json.loads(ws.recv(timeout=60))
-                    if msg.get("id") == i:
-                        if "error" in msg:
-                            raise RuntimeError(f"{method}: {msg['error']}")
-                        return msg.get("result", {})
+    def __exit__(self, *exc):
+        self.ws.close()
 
-            call("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height, deviceScaleFactor=1,
-                 mobile=False)
-            call("Page.navigate", url=url)
-            deadline = time.time() + timeout
-            while True:
-                time.sleep(interval)
-                data = call("Page.captureScreenshot", format="png")["data"]
-                img = np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
-                if until(img):
-                    return img, True
-                if time.time() > deadline:
-                    return img, False
+    def call(self, method: str, **params) -> dict:
+        """One DevTools command; its result (events in between are dropped)."""
+        self._next_id += 1
+        i = self._next_id
+        self.ws.send(json.dumps({"id": i, "method": method, "params": params}))
+        while True:
+            msg = json.loads(self.ws.recv(timeout=60))
+            if msg.get("id") == i:
+                if "error" in msg:
+                    raise RuntimeError(f"{method}: {msg['error']}")
+                return msg.get("result", {})
+
+    def evaluate(self, expression: str):
+        """The value of a JavaScript expression in the page."""
+        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        if "exceptionDetails" in result:
+            raise RuntimeError(f"javascript failed: {result['exceptionDetails'].get('text')}")
+        return result.get("result", {}).get("value")
+
+    def capture(self) -> np.ndarray:
+        """A screenshot of the page.  # -> [H, W, 3] uint8"""
+        from PIL import Image
+
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        return np.asarray(Image.open(io.BytesIO(base64.b64decode(data))).convert("RGB"))
+
+    def screenshot_until(self, until: Callable[[np.ndarray], bool], timeout: float = 120.0,
+                         interval: float = 1.0) -> tuple[np.ndarray, bool]:
+        """Screenshots every ``interval`` s until ``until`` holds on one or ``timeout`` passes."""
+        deadline = time.time() + timeout
+        while True:
+            time.sleep(interval)
+            img = self.capture()
+            if until(img):
+                return img, True
+            if time.time() > deadline:
+                return img, False
+
+    def click_button(self, text: str) -> None:
+        """Click the first button whose text contains ``text`` (``ValueError`` if there is none)."""
+        found = self.evaluate("(() => { const b = [...document.querySelectorAll('button')]"
+                              f".find(b => b.textContent.includes({json.dumps(text)})); if (b) b.click(); return !!b; }})()")
+        if not found:
+            raise ValueError(f"text: no button with {text!r} on the page")

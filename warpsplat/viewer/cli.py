@@ -37,6 +37,7 @@ def run(args) -> int:
         if not path.is_dir():
             raise FileNotFoundError(f"{path}: --live needs the run folder of a running 'warpsplat map'")
         follower = SnapshotFollower(path / LIVE_FILE)
+        print(f"waiting for {follower.path}", flush=True)
         scene = follower.wait_for_scene(timeout=args.seconds)
     else:
         follower = None
@@ -62,7 +63,7 @@ def _start(scene, args, path: Path):
     from .render import map_renderer
 
     return MapViewer(scene, host=args.host, port=args.port, out_dir=path if path.is_dir() else path.parent,
-                     render_map=map_renderer(scene.splats, args.device))
+                     render_map=map_renderer(args.device))
 
 
 def _screenshot(viewer, args) -> int:

@@ -99,7 +99,7 @@ class SnapshotFollower:
         scene = self.read()
         if scene is None:
             return False
-        viewer.set_splats(scene.splats)
+        viewer.set_scene(scene)
         return True
 
 
@@ -108,7 +108,10 @@ def serve_mapper(mapper, port: int = 8080, host: str = "127.0.0.1", interval: fl
     returns the :class:`~.app.MapViewer` (``viewer.stop()`` ends both). Needs a non-empty map."""
     from .app import MapViewer
 
-    viewer = MapViewer(scene_from_arrays(mapper_arrays(mapper), "live mapper"), host=host, port=port)
+    from .render import map_renderer
+
+    viewer = MapViewer(scene_from_arrays(mapper_arrays(mapper), "live mapper"), host=host, port=port,
+                       render_map=map_renderer(mapper.device))
     stop = threading.Event()
     seen = [mapper.frames_added, mapper.iteration]
 
@@ -117,7 +120,7 @@ def serve_mapper(mapper, port: int = 8080, host: str = "127.0.0.1", interval: fl
             now = [mapper.frames_added, mapper.iteration]
             if now != seen:
                 seen[:] = now
-                viewer.set_splats(scene_from_arrays(mapper_arrays(mapper), "live mapper").splats)
+                viewer.set_scene(scene_from_arrays(mapper_arrays(mapper), "live mapper"))
 
     threading.Thread(target=follow, name="warpsplat-viewer-follow", daemon=True).start()
     original_stop = viewer.stop

@@ -13,14 +13,14 @@ from .scene import Splats
 LABEL_LOGIT = 10.0  # one-hot logit of a splat's class for the semantic render
 
 
-def map_renderer(splats: Splats, device="cpu"):
-    """``f(c2w [4, 4], K [3, 3], width, height) -> (rgb [H, W, 3] float, depth [H, W] m (inf: none),
-    labels [H, W] uint8)`` rendering ``splats`` with :func:`warpsplat.render`."""
-    raw = {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in splats.raw.items()}
-    labels = torch.from_numpy(np.where(splats.labels >= 0, splats.labels, SKY)).clamp(0, NUM_CLASSES - 1)
-    logits = torch.nn.functional.one_hot(labels, NUM_CLASSES).float().to(device) * LABEL_LOGIT
+def map_renderer(device="cpu"):
+    """``f(splats, c2w [4, 4], K [3, 3], width, height) -> (rgb [H, W, 3] float, depth [H, W] m (inf: none),
+    labels [H, W] uint8)`` rendering :class:`Splats` with :func:`warpsplat.render` on ``device``."""
 
-    def draw(c2w, K, width, height):
+    def draw(splats: Splats, c2w, K, width, height):
+        raw = {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in splats.raw.items()}
+        labels = torch.from_numpy(np.where(splats.labels >= 0, splats.labels, SKY)).clamp(0, NUM_CLASSES - 1)
+        logits = torch.nn.functional.one_hot(labels, NUM_CLASSES).float().to(device) * LABEL_LOGIT
         viewmat = viewmat_from_c2w(torch.as_tensor(c2w, dtype=torch.float32)).to(device)
         with torch.no_grad():
             out = render(raw["means"], raw["quats"], raw["log_scales"], raw["opacity_logits"], raw["colors"], viewmat,
