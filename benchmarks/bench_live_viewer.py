@@ -1,11 +1,14 @@
 """Does the live viewer slow the mapper? The same mapping run side by side, alternating three modes:
-plain; with live snapshots every N frames (``RunOptions.live_every``, what ``warpsplat map --live-every N``
-does); and with those snapshots while a ``warpsplat view RUN --live`` process follows them (reloading each
-snapshot and sending it to its viser server; started, imports done, before the mapper starts). Time: the wall time of the traverse loop (snapshot writes included; the final
-optimisation pass and the outputs are not part of it). The table gives each repeat and the median ratio
-to plain, and the share of the loop spent writing snapshots (timed around each write: robust against a
-busy machine, where the side-by-side ratios move by +-15 % between repeats); the issue's budget is a
-slowdown of at most 10 %.
+plain; with live snapshots every N frames (``RunOptions.live_every``, what ``warpsplat map --live-every
+N`` does); and with those snapshots while a ``warpsplat view RUN --live`` process follows them
+(reloading each snapshot and sending it to its viser server; started, imports done, before the mapper
+starts). Time: the wall time of the traverse loop (snapshot writes included; the final optimisation
+pass and the outputs are not part of it; a short untimed warm-up run goes first, and the order of the
+modes rotates between repeats). The table gives the median ratio of each mode to plain, in wall time and
+in the mapping process's CPU time (what the mapper itself spends; on a machine with a free core the
+viewer process runs beside it), and the share
+of the loop spent writing snapshots (timed around each write: robust against a busy machine, where the
+side-by-side ratios move by +-15 % between repeats). The issue's budget is a slowdown of at most 10 %.
 
     python benchmarks/bench_live_viewer.py --dataset DATA --max-frames 12 --repeats 3 --out bench_live.json
 
@@ -46,9 +49,9 @@ def start_viewer(out: Path) -> subprocess.Popen:
     return viewer
 
 
-def map_once(data: Path, out: Path, max_frames: int, live_every: int, mode: str) -> tuple[float, float]:
-    """Seconds of the traverse loop of one fresh run in ``mode``, and of it the seconds spent writing
-    snapshots (timed around each write: a direct measure the machine's noise hardly touches)."""
+def map_once(data: Path, out: Path, max_frames: int, live_every: int, mode: str) -> tuple[float, float, float]:
+    """Wall seconds of the traverse loop of one fresh run in ``mode``, the mapping process's CPU seconds
+    for the whole run, and the wall seconds spent writing snapshots (timed around each write)."""
     out.mkdir(parents=True, exist_ok=True)
     viewer = start_viewer(out) if mode == "snapshots + viewer" else None
     spent = [0.0]
@@ -65,7 +68,9 @@ def map_once(data: Path, out: Path, max_frames: int, live_every: int, mode: str)
     try:
         opts = RunOptions(max_frames=max_frames, progress=False, live_every=live_every if mode != "plain" else 0,
                           checkpoint_every=0, config=dataclasses.replace(demo_config(), final_iterations=0))
-        return run_mapping(data, out, opts)["traverse_seconds"], spent[0]
+        cpu = time.process_time()
+        wall = run_mapping(data, out, opts)["traverse_seconds"]
+        return wall, time.process_time() - cpu, spent[0]
     finally:
         live.write_snapshot = original
         if viewer is not None:
@@ -89,24 +94,26 @@ def main(argv=None) -> int:
         simulate(args.preset, data, seed=0, progress=True, overwrite=data.exists())
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(args.repeats):  # the modes alternate, so slow drifts of the machine hit each alike
+        map_once(data, Path(tmp) / "warmup", min(args.max_frames, 3), 0, "plain")  # kernels, caches: not timed
+        for r in range(args.repeats):  # the modes alternate, their order rotating, so drifts hit each alike
             row = {"repeat": r}
-            for k, mode in enumerate(MODES):
-                row[mode], row[f"{mode}: writing snapshots"] = map_once(data, Path(tmp) / f"{r}_{k}", args.max_frames,
-                                                                        args.live_every, mode)
+            for k, mode in enumerate(MODES[r % 3:] + MODES[:r % 3]):
+                row[mode], row[f"{mode}: cpu"], row[f"{mode}: writing snapshots"] = map_once(
+                    data, Path(tmp) / f"{r}_{k}", args.max_frames, args.live_every, mode)
             rows.append(row)
             print(f"repeat {r}: " + "   ".join(f"{m} {row[m]:7.2f} s ({row[m] / row['plain']:.3f})" for m in MODES),
                   flush=True)
     med = {m: statistics.median(row[m] for row in rows) for m in MODES}
     ratio = {m: statistics.median(row[m] / row["plain"] for row in rows) for m in MODES}
+    cpu_ratio = {m: statistics.median(row[f"{m}: cpu"] / row["plain: cpu"] for row in rows) for m in MODES}
     print(f"\n{args.max_frames} frames, a snapshot every {args.live_every}, {args.repeats} repeats")
-    print("| mode | median traverse [s] | median ratio to plain |")
-    print("|---|---|---|")
+    print("| mode | median traverse wall [s] | median wall ratio to plain | median mapper CPU ratio to plain |")
+    print("|---|---|---|---|")
     for m in MODES:
-        print(f"| {m} | {med[m]:.2f} | {ratio[m]:.3f} |")
+        print(f"| {m} | {med[m]:.2f} | {ratio[m]:.3f} | {cpu_ratio[m]:.3f} |")
     share = statistics.median(row["snapshots: writing snapshots"] / row["snapshots"] for row in rows)
     print(f"writing the snapshots took {share * 100:.2f} % of the traverse loop (median, timed around each write)")
-    write_results(args.out, rows=rows, median_seconds=med, median_ratio=ratio, snapshot_share=share, max_frames=args.max_frames,
+    write_results(args.out, rows=rows, median_seconds=med, median_ratio=ratio, median_cpu_ratio=cpu_ratio, snapshot_share=share, max_frames=args.max_frames,
                   live_every=args.live_every,
                   dataset=str(data), date=time.strftime("%Y-%m-%d %H:%M"))
     return 0

@@ -14,6 +14,9 @@ def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
                     "--target", str(target), str(ROOT)], check=True, capture_output=True, timeout=600)
     assert (target / "warpsplat" / "kernels" / "projection.py").is_file()
     assert not (target / "kernels").exists(), "a top-level 'kernels' package must not be installed"
+    subpackages = [p.parent.name for p in (ROOT / "warpsplat").glob("*/__init__.py")]
+    missing = [name for name in subpackages if not (target / "warpsplat" / name / "__init__.py").is_file()]
+    assert not missing, f"subpackages not installed (list them in pyproject.toml): {missing}"
     code = ("import warpsplat, warpsplat.kernels.projection as k; "
             "print(warpsplat.__file__); print(k.__file__)")
     env = {**os.environ, "PYTHONPATH": str(target)}

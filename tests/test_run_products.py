@@ -130,3 +130,29 @@ def test_serve_mapper_follows_the_mapper_in_process(run):
         np.testing.assert_allclose(viewer._splats.centers, mapper.map.means.detach().numpy(), atol=1e-6)
     finally:
         viewer.stop()
+
+
+def test_snapshot_follower_sends_each_new_snapshot_once(run, tmp_path):
+    from warpsplat.mapping.mapper import Mapper
+    from warpsplat.viewer.live import SnapshotFollower, write_snapshot
+
+    class FakeViewer:
+        def __init__(self):
+            self.scenes = []
+
+        def set_scene(self, scene):
+            self.scenes.append(scene)
+
+    mapper = Mapper.from_state_dict(load_checkpoint(run / "checkpoint.pt")["mapper"])
+    follower, viewer = SnapshotFollower(tmp_path / "live.npz"), FakeViewer()
+    assert not follower.update(viewer)  # nothing written yet
+    write_snapshot(tmp_path / "live.npz", mapper)
+    assert follower.update(viewer) and not follower.update(viewer)
+    n0 = len(mapper.map)
+    with mapper.lock:
+        mapper.map.prune(torch.arange(len(mapper.map)) % 2 == 0)
+    write_snapshot(tmp_path / "live.npz", mapper)
+    assert follower.update(viewer)
+    assert [len(s.splats) for s in viewer.scenes] == [n0, len(mapper.map)] and len(mapper.map) < n0
+    np.testing.assert_allclose(viewer.scenes[1].splats.centers, mapper.map.means.detach().numpy(), atol=1e-6)
+    assert not list(tmp_path.glob("*.tmp"))  # written through a temporary file, renamed

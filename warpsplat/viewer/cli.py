@@ -46,8 +46,8 @@ def run(args) -> int:
     try:
         if args.screenshot:
             return _screenshot(viewer, args)
-        print(f"warpsplat viewer: http://{args.host}:{args.port}  ({len(scene.splats):,} Gaussians; Ctrl-C stops)",
-              flush=True)
+        print(f"warpsplat viewer: http://{args.host}:{viewer.server.get_port()}  ({len(scene.splats):,} Gaussians; "
+              "Ctrl-C stops)", flush=True)
         start = time.time()
         while args.seconds is None or time.time() - start < args.seconds:
             time.sleep(VIEWER_POLL_SECONDS)
@@ -73,7 +73,7 @@ def _screenshot(viewer, args) -> int:
     from .drawn import drawn_predicate
 
     with Chromium() as browser:
-        img, ok = browser.screenshot(f"http://127.0.0.1:{args.port}", drawn_predicate(viewer.scene.splats),
+        img, ok = browser.screenshot(f"http://127.0.0.1:{viewer.server.get_port()}", drawn_predicate(viewer.scene.splats),
                                      timeout=args.seconds or 180.0)
     Path(args.screenshot).parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(img).save(args.screenshot)

@@ -63,18 +63,19 @@ def scene_from_arrays(a: dict, source: str) -> RunScene:
 
 
 class SnapshotFollower:
-    """Reads ``live.npz`` again whenever its modification time changes."""
+    """Reads ``live.npz`` again whenever it changes (modification time, inode or size)."""
 
     def __init__(self, path):
         self.path = Path(path)
-        self.mtime: Optional[int] = None
+        self.mtime: Optional[tuple] = None
 
     def read(self) -> Optional[RunScene]:
         """The snapshot's scene if it changed since the last read, else None."""
         try:
-            mtime = self.path.stat().st_mtime_ns
+            st = self.path.stat()
         except FileNotFoundError:
             return None
+        mtime = (st.st_mtime_ns, st.st_ino, st.st_size)  # timestamps are coarse (a few ms): inode and size too
         if mtime == self.mtime:
             return None
         with np.load(self.path) as z:
