@@ -38,3 +38,27 @@ def knn_within_radius(
                     else:
                         break
                 best[q, j] = d
+
+
+@wp.kernel
+def nearest_within_radius(
+    grid: wp.uint64,  # HashGrid built over ``points`` with cell width >= radius
+    points: wp.array(dtype=wp.vec3),  # [M] search set
+    queries: wp.array(dtype=wp.vec3),  # [Q] query positions (a separate set)
+    pending: wp.array(dtype=wp.int32),  # [P] indices into ``queries`` still to search
+    radius: float,
+    best_dist: wp.array(dtype=float),  # [Q] in/out: nearest distance found so far (inf: none)
+    best_index: wp.array(dtype=wp.int32),  # [Q] in/out: its index in ``points`` (-1: none)
+):
+    q = pending[wp.tid()]
+    p = queries[q]
+    d_best = best_dist[q]
+    i_best = best_index[q]
+    for other in wp.hash_grid_query(grid, p, radius):
+        d = wp.length(points[other] - p)
+        # ties go to the lower index, so the answer does not depend on the visiting order
+        if d < d_best or (d == d_best and other < i_best):
+            d_best = d
+            i_best = other
+    best_dist[q] = d_best
+    best_index[q] = i_best

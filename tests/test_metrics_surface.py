@@ -176,3 +176,21 @@ def test_bad_inputs_raise():
         lac_map_score(np.ones((3, 3)), Dem(np.ones((3, 3)), 0, 0, 0.01))
     with pytest.raises(TypeError, match="dem"):
         lac_map_score(np.ones((3, 3)), np.ones((3, 3)))
+
+
+@pytest.mark.parametrize("backend", ["kdtree", "grid"])
+def test_nearest_distances_backends_agree_with_brute_force(backend):
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-5.0, 5.0, (2000, 3)) * [1.0, 1.0, 0.1]
+    query = rng.uniform(-6.0, 6.0, (500, 3)) * [1.0, 1.0, 0.1]
+    d, i = nearest_distances(query, points, backend=backend)
+    brute = np.linalg.norm(query[:, None, :] - points[None, :, :], axis=2)  # [Q, P]
+    np.testing.assert_allclose(d, brute.min(axis=1), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(brute[np.arange(len(query)), i], brute.min(axis=1), rtol=1e-5, atol=1e-5)
+    d0, i0 = nearest_distances(query, np.zeros((0, 3)), backend=backend)
+    assert np.isinf(d0).all() and (i0 == 0).all()
+
+
+def test_nearest_distances_rejects_an_unknown_backend():
+    with pytest.raises(ValueError, match="backend"):
+        nearest_distances(np.ones((2, 3)), np.ones((2, 3)), backend="faiss")

@@ -9,7 +9,7 @@ import pytest
 import torch
 from scipy.spatial import cKDTree
 
-from warpsplat.mapping.neighbours import estimated_spacing, knn_distances, knn_mean_distance
+from warpsplat.mapping.neighbours import estimated_spacing, knn_distances, knn_mean_distance, nearest_neighbour
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 # float32 distances against float64 ones: coordinates up to ~10 m, rounding ~1e-6 m
@@ -139,3 +139,50 @@ def test_bad_arguments():
             knn_distances(pts, radius=radius)
     with pytest.raises(TypeError, match="fallback"):
         knn_mean_distance(pts, fallback="auto")
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("kind", ["uniform", "clustered", "sheet"])
+def test_nearest_neighbour_against_cKDTree(device, kind):
+    points = cloud(kind, 3000, seed=21)
+    # queries near the cloud, far from it (outside its box) and exactly on its points
+    g = torch.Generator().manual_seed(22)
+    queries = torch.cat([cloud(kind, 700, seed=23) + 0.05 * torch.randn(700, 3, generator=g),
+                         torch.tensor([[40.0, -3.0, 2.0], [0.0, 0.0, -55.0]]), points[:50]])
+    dist, index = nearest_neighbour(queries.to(device), points.to(device))
+    want_d, want_i = cKDTree(points.double().numpy()).query(queries.double().numpy())
+    np.testing.assert_allclose(dist.cpu().numpy(), want_d, rtol=RTOL, atol=1e-5)
+    assert index.dtype == torch.int64
+    # the index found is a nearest one: its distance equals the nearest distance (ties may differ)
+    d_of_index = (points[index.cpu()] - queries).double().norm(dim=1).numpy()
+    np.testing.assert_allclose(d_of_index, want_d, rtol=RTOL, atol=1e-5)
+    agree = (index.cpu().numpy() == want_i).mean()
+    assert agree > 0.85  # the clouds hold 10 % exact duplicates, which tie
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("radius", [1e-4, 0.5, 100.0])
+def test_nearest_neighbour_starting_radius_and_ties(device, radius):
+    points = torch.tensor([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 3.0, 0.0]], device=device)
+    queries = torch.tensor([[1.0, 0.0, 0.0], [2.1, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 9.0, 0.0]], device=device)
+    dist, index = nearest_neighbour(queries, points, radius=radius)
+    torch.testing.assert_close(dist.cpu(), torch.tensor([1.0, 0.1, 1.0, 6.0]))
+    # equidistant: the lowest index wins (0 before 1 and 2; 1 before its duplicate 2)
+    assert index.cpu().tolist() == [0, 1, 3, 3]
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_nearest_neighbour_empty_sets(device):
+    d, i = nearest_neighbour(torch.zeros(0, 3, device=device), torch.ones(4, 3, device=device))
+    assert d.shape == (0,) and i.shape == (0,)
+    d, i = nearest_neighbour(torch.ones(2, 3, device=device), torch.zeros(0, 3, device=device))
+    assert torch.isinf(d).all() and (i == -1).all()
+
+
+def test_nearest_neighbour_bad_arguments():
+    with pytest.raises(ValueError, match="queries"):
+        nearest_neighbour(torch.rand(3, 2), torch.rand(3, 3))
+    with pytest.raises(ValueError, match="points"):
+        nearest_neighbour(torch.rand(3, 3), torch.tensor([[0.0, float("nan"), 0.0]]))
+    with pytest.raises(ValueError, match="radius"):
+        nearest_neighbour(torch.rand(3, 3), torch.rand(3, 3), radius=0.0)

@@ -18,8 +18,10 @@ accuracy, precision and height error of class c are means over the points of R n
 sample; completeness and recall of class c are means over the class-c samples of G. A class with no
 points on one side has NaN for the metrics of that side (and a NaN F-score).
 
-Nearest neighbours come from ``scipy.spatial.cKDTree`` queried on all cores: O((N + M) log) and fine
-for tens of millions of points.
+Nearest neighbours come from a Warp hash grid on the GPU when one is present
+(:func:`warpsplat.mapping.neighbours.nearest_neighbour`, float32, exact up to its rounding) and from
+``scipy.spatial.cKDTree`` on all CPU cores otherwise; both are O(N + M) to O((N + M) log) and fine for
+tens of millions of points.
 
 The Lunar Autonomy Challenge map score is in :func:`lac_map_score`.
 """
@@ -78,16 +80,31 @@ def _as_array(x, name: str) -> np.ndarray:
     return x
 
 
-def nearest_distances(query, points) -> tuple[np.ndarray, np.ndarray]:
+NEAREST_BACKENDS = ("auto", "kdtree", "grid")
+
+
+def nearest_distances(query, points, backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Distance from each query point to its nearest neighbour in ``points``, and that neighbour's index.
 
     ``query [Q, 3], points [P, 3] -> (distances [Q], indices [Q])``; with no points the distances are
-    inf (and the indices P).
+    inf (and the indices P). ``backend``: "kdtree" (scipy, float64, all cores), "grid" (Warp hash grid
+    on the GPU when present, else on the CPU; float32) or "auto" (the grid on a GPU, else the k-d tree).
     """
+    if backend not in NEAREST_BACKENDS:
+        raise ValueError(f"backend must be one of {NEAREST_BACKENDS}, got {backend!r}")
     q = _as_array(query, "query")
     p = _as_array(points, "points")
     if len(q) == 0:
         return np.zeros(0), np.zeros(0, dtype=np.int64)
+    if backend == "grid" or (backend == "auto" and torch.cuda.is_available()):
+        if len(p) == 0:
+            return np.full(len(q), np.inf), np.full(len(q), len(p), dtype=np.int64)
+        from ..mapping.neighbours import nearest_neighbour
+
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+        dist, idx = nearest_neighbour(torch.from_numpy(q).to(device, torch.float32),
+                                      torch.from_numpy(p).to(device, torch.float32))
+        return dist.double().cpu().numpy(), idx.cpu().numpy()
     tree = cKDTree(p, balanced_tree=False, compact_nodes=False)  # fast build for large clouds
     dist, idx = tree.query(q, k=1, workers=-1)
     return dist, idx.astype(np.int64)

@@ -65,43 +65,94 @@ def knn_distances(
     dev = points.device
     if reference is not None:
         check_tensor("reference", reference, (None, 3), dev)
-    if radius is not None:
-        if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0.0 < radius < math.inf:
-            raise ValueError(f"radius must be a positive finite number, got {radius!r}")
+    _check_radius(radius)
     check_finite({"points": points, "reference": reference})
     n = points.shape[0]
     parts = [points] if reference is None else [points, reference]
     search = torch.cat([t.detach().to(torch.float32) for t in parts]).contiguous()  # [M, 3]
-    m = search.shape[0]
     best = torch.full((n, k), math.inf, dtype=torch.float32, device=dev)
-    if n == 0 or m < 2:
+    if n == 0 or search.shape[0] < 2:
         return best
-    lo, hi = torch.aminmax(search, dim=0)
+    wp_search, wp_best = to_wp(search, wp.vec3), to_wp(best)
+
+    def launch(grid, pending, r):
+        wp.launch(kn.knn_within_radius, dim=pending.shape[0],
+                  inputs=[grid.id, wp_search, to_wp(pending), r, wp_best], device=device_of(search))
+        return best[pending.long(), k - 1]
+
+    _growing_radius_search(search, n, radius, launch)
+    return best
+
+
+def nearest_neighbour(queries: torch.Tensor, points: torch.Tensor,
+                      radius: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distance [Q] float32 from each of ``queries`` [Q, 3] to its nearest neighbour in ``points``
+    [M, 3], and that neighbour's index [Q] int64 (inf and -1 when ``points`` is empty).
+
+    Exact (float32 coordinates) whatever the starting ``radius`` (default: 1.5 estimated spacings of
+    ``points``); equidistant neighbours resolve to the lowest index. On CUDA this replaces a k-d tree
+    for the evaluation's tens of millions of points.
+    """
+    check_tensor("queries", queries, (None, 3))
+    check_tensor("points", points, (None, 3), queries.device)
+    _check_radius(radius)
+    check_finite({"queries": queries, "points": points})
+    dev = queries.device
+    q = queries.detach().to(torch.float32).contiguous()
+    search = points.detach().to(torch.float32).contiguous()
+    dist = torch.full((q.shape[0],), math.inf, dtype=torch.float32, device=dev)
+    index = torch.full((q.shape[0],), -1, dtype=torch.int32, device=dev)
+    if q.shape[0] == 0 or search.shape[0] == 0:
+        return dist, index.long()
+    wp_search, wp_q, wp_dist, wp_index = to_wp(search, wp.vec3), to_wp(q, wp.vec3), to_wp(dist), to_wp(index)
+
+    def launch(grid, pending, r):
+        wp.launch(kn.nearest_within_radius, dim=pending.shape[0],
+                  inputs=[grid.id, wp_search, wp_q, to_wp(pending), r, wp_dist, wp_index],
+                  device=device_of(search))
+        return dist[pending.long()]
+
+    # the queries' own box must lie inside the search's for the full radius to visit every point
+    _growing_radius_search(search, q.shape[0], radius, launch, extra=q)
+    return dist, index.long()
+
+
+def _check_radius(radius) -> None:
+    if radius is not None:
+        if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0.0 < radius < math.inf:
+            raise ValueError(f"radius must be a positive finite number, got {radius!r}")
+
+
+def _growing_radius_search(search: torch.Tensor, n_queries: int, radius, launch, extra=None) -> None:
+    """Run ``launch(grid, pending [P] int32, r) -> found distance [P]`` over a hash grid of ``search``
+    [M, 3] with a radius doubling from ``radius`` until every pending query's distance is within it
+    (then exact) or the radius spans the box of ``search`` (and of ``extra`` [Q, 3], the queries)."""
+    dev = search.device
+    box = search if extra is None else torch.cat([search, extra])
+    lo, hi = torch.aminmax(box, dim=0)
     extent = (hi - lo).tolist()
     ulp = _FLOAT32_EPS * max(abs(v) for v in lo.tolist() + hi.tolist())  # float32 rounding of coordinates
     # a radius that spans the bounding box (and its rounding), so the query visits every point
     full_radius = max(1.001 * math.sqrt(sum(e * e for e in extent)) + 4.0 * ulp, 1.0e-6)
-    r = min(radius if radius is not None else _SPACINGS_PER_RADIUS * estimated_spacing(extent, m), full_radius)
+    s_lo, s_hi = torch.aminmax(search, dim=0)
+    spacing = estimated_spacing((s_hi - s_lo).tolist(), search.shape[0])
+    r = min(radius if radius is not None else _SPACINGS_PER_RADIUS * spacing, full_radius)
     r = r if r > 0.0 else full_radius
-    dim = int(min(_MAX_GRID_DIM, max(1, math.ceil(m ** (1.0 / 3.0)))))
-    pending = torch.arange(n, dtype=torch.int32, device=dev)
-    wp_search, wp_best = to_wp(search, wp.vec3), to_wp(best)
+    dim = int(min(_MAX_GRID_DIM, max(1, math.ceil(search.shape[0] ** (1.0 / 3.0)))))
+    pending = torch.arange(n_queries, dtype=torch.int32, device=dev)
+    wp_search = to_wp(search, wp.vec3)
     with on_torch_stream(dev):
         grid = wp.HashGrid(dim, dim, dim, device=device_of(search))
         while pending.numel():
             grid.build(wp_search, r)
-            wp.launch(
-                kn.knn_within_radius, dim=pending.shape[0],
-                inputs=[grid.id, wp_search, to_wp(pending), r, wp_best], device=device_of(search),
-            )
+            found = launch(grid, pending, r)
             if r >= full_radius:
                 break
-            # exact where the k-th distance is within the radius, less the float32 rounding of the
+            # exact where the distance found is within the radius, less the float32 rounding of the
             # query box (p +- r) and of the distances
             accept = r - (4.0 * ulp + 1.0e-6 * r)
-            pending = pending[best[pending.long(), k - 1] > accept]
+            pending = pending[found > accept]
             r = min(2.0 * r, full_radius)
-    return best
 
 
 def knn_mean_distance(
