@@ -14,6 +14,7 @@ SUBCOMMANDS = (
     "warpsplat.demo",
     "warpsplat.eval.cli",
     "warpsplat.mapping.cli",
+    "warpsplat.perception.segmentation.cli",
     "warpsplat.sim.cli",
 )
 
@@ -35,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for records (model cards)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

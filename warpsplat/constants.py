@@ -85,3 +85,30 @@ DEMO_ITERATIONS_PER_FRAME = 1
 DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
+
+# --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
+SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them
+SEG_STD = (0.229, 0.224, 0.225)
+SEG_PAD_MULTIPLE = 32  # px; images are padded (reflect) to a multiple of this (the encoders' output stride)
+# The seed paper's recipe: AdamW, batch 8 x 4 accumulation, 5 linear warm-up epochs then cosine to 1e-7,
+# 0.2 cross-entropy + 0.4 Dice + 0.4 focal (gamma 3, alpha 0.25), 40 epochs.
+SEG_LR = 3.0e-4
+SEG_WEIGHT_DECAY = 5.0e-4
+SEG_BATCH_SIZE = 8
+SEG_ACCUMULATION = 4
+SEG_EPOCHS = 40
+SEG_WARMUP_EPOCHS = 5
+SEG_MIN_LR = 1.0e-7
+SEG_CE_WEIGHT = 0.2
+SEG_DICE_WEIGHT = 0.4
+SEG_FOCAL_WEIGHT = 0.4
+SEG_FOCAL_GAMMA = 3.0
+SEG_FOCAL_ALPHA = 0.25
+SEG_DICE_EPS = 1.0e-7  # Dice denominators are clamped to at least this
+# Augmentations that fit a rover camera (applied with these probabilities / ranges).
+SEG_AUG_BRIGHTNESS = 0.25  # brightness shift U(-b, b) of [0, 1] images
+SEG_AUG_GAMMA = (0.7, 1.5)  # exposure: gamma U(lo, hi)
+SEG_AUG_CROP_SCALE = (0.5, 1.0)  # random resized crop: area fraction kept
+SEG_AUG_FLIP_PROB = 0.5  # horizontal flip (no vertical flip: the sky stays up)
+SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where bench-seg times inference
+SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)

@@ -27,6 +27,7 @@ class Frame:
     baseline: Optional[float] = None  # m, right camera sits at +baseline along the left camera's x
     depth: Optional[torch.Tensor] = None  # [H, W] float32 metric z-depth (m)
     labels: Optional[torch.Tensor] = None  # [H, W] uint8 class ids (warpsplat.constants.CLASS_NAMES)
+    probs: Optional[torch.Tensor] = None  # [H, W, K] class probabilities: float, or uint8 quantised (p = q / 255)
 
     @property
     def height(self) -> int:
@@ -60,6 +61,11 @@ class Frame:
                 raise ValueError(f"frame {self.index}: labels must have shape {(H, W)}, got {_shape(self.labels)}")
             if self.labels.dtype != torch.uint8:
                 raise TypeError(f"frame {self.index}: labels must be uint8, got {self.labels.dtype}")
+        if self.probs is not None:
+            if self.probs.dim() != 3 or tuple(self.probs.shape[:2]) != (H, W):
+                raise ValueError(f"frame {self.index}: probs must have shape {(H, W)} + (K,), got {_shape(self.probs)}")
+            if self.probs.dtype != torch.uint8 and not self.probs.dtype.is_floating_point:
+                raise TypeError(f"frame {self.index}: probs must be uint8 (quantised) or floating point, got {self.probs.dtype}")
         return self
 
 

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 
 from ..perception.depth import DEPTH_ESTIMATORS
-from ..perception.semantics import SEMANTIC_SOURCES
+from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
 from .config import MapperConfig
 
 
@@ -41,7 +41,9 @@ def add_parser(sub) -> None:
     p.add_argument("dataset", help="a traverse folder written by 'warpsplat simulate'")
     p.add_argument("--out", required=True, help="run folder for the map, renders, logs and checkpoint")
     p.add_argument("--depth", choices=sorted(DEPTH_ESTIMATORS), default="gt", help="depth source")
-    p.add_argument("--semantics", choices=sorted(SEMANTIC_SOURCES), default="gt", help="semantic source")
+    p.add_argument("--semantics", type=check_semantic_source, default="gt", metavar="SOURCE",
+                   help=f"semantic source: one of {', '.join(sorted(SEMANTIC_SOURCES))}, or model:DIR for a "
+                        "segmentation model directory (default: gt)")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt if it exists")
     p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints")
     p.add_argument("--holdout-every", type=int, default=0, help="hold out every n-th frame for evaluation")

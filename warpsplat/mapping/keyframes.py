@@ -14,6 +14,10 @@ keyframes, else uniform over all of them, so recent frames come often and every 
 replayed with probability ``(1 - recent_prob) / len`` per draw. Draws come from a ``torch.Generator``.
 
 The buffer locks itself: a background optimiser may sample while the main thread adds frames.
+
+Class probabilities (a segmentation network's, ``Frame.probs``) are kept quantised to uint8
+(:func:`quantize_probs`, 1 byte per class and pixel) and turned back into probabilities that sum to
+1 for the semantic loss (:func:`dequantize_probs`).
 """
 
 from __future__ import annotations
@@ -23,11 +27,25 @@ from typing import Optional
 
 import torch
 
+from ..constants import SEG_PROB_LEVELS
 from ..frame import Frame
 
 _FORMAT = "warpsplat.KeyframeBuffer"
 _VERSION = 1
-_TENSOR_FIELDS = ("rgb", "c2w", "K", "depth", "labels")
+_TENSOR_FIELDS = ("rgb", "c2w", "K", "depth", "labels", "probs")
+
+
+def quantize_probs(probs: torch.Tensor) -> torch.Tensor:
+    """Probabilities as uint8 ``round(p * 255)``.  # [..., K] float in [0, 1] -> [..., K] uint8"""
+    return (probs.float().clamp(0.0, 1.0) * SEG_PROB_LEVELS).round().to(torch.uint8)
+
+
+def dequantize_probs(q: torch.Tensor) -> torch.Tensor:
+    """Quantised probabilities back to float32, renormalised to sum to 1 over K.  # [..., K] uint8 -> float32"""
+    if q.dtype != torch.uint8:
+        return q.float()
+    p = q.float()
+    return p / p.sum(dim=-1, keepdim=True).clamp_min(1.0)
 
 
 def rotation_angles(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
@@ -185,8 +203,8 @@ class KeyframeBuffer:
             raise ValueError(f"state holds {len(frames)} frames, more than its capacity {self.capacity}")
         restored = []
         for i, f in enumerate(frames):
-            frame = Frame(index=int(f["index"]), timestamp=float(f["timestamp"]),
-                          **{name: self._stored(f[name]) for name in _TENSOR_FIELDS})
+            frame = Frame(index=int(f["index"]), timestamp=float(f["timestamp"]),  # older states hold no probs
+                          **{name: self._stored(f.get(name)) for name in _TENSOR_FIELDS})
             try:
                 frame.validate()
             except (TypeError, ValueError) as err:

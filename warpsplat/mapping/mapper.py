@@ -32,7 +32,7 @@ from ..render import RenderOutput, render
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
-from .keyframes import KeyframeBuffer
+from .keyframes import KeyframeBuffer, dequantize_probs, quantize_probs
 from .losses import LossTarget, scale_ratio_loss, total_loss
 from .neighbours import knn_mean_distance
 from .pruning import keep_mask
@@ -52,12 +52,19 @@ def render_map(gmap: GaussianMap, camera: Camera, background: Optional[torch.Ten
 
 
 def keyframe_of(inputs: FrameInputs) -> Frame:
-    """The keyframe a prepared frame becomes: depth with 0 for no value, labels as uint8 class ids."""
-    f, labels = inputs.frame, inputs.labels
+    """The keyframe a prepared frame becomes: depth with 0 for no value, labels as uint8 class ids and,
+    when the labels are probabilities, those too (quantised to uint8)."""
+    f, labels, probs = inputs.frame, inputs.labels, None
     if labels is not None and labels.dtype.is_floating_point:
+        probs = quantize_probs(labels)
         labels = labels.argmax(-1).to(torch.uint8)
     return Frame(index=f.index, rgb=f.rgb, c2w=f.c2w, K=f.K, timestamp=f.timestamp, depth=inputs.depth,
-                 labels=labels).validate()
+                 labels=labels, probs=probs).validate()
+
+
+def semantic_target(view: Frame) -> Optional[torch.Tensor]:
+    """What a keyframe's semantic loss fits: its probabilities (soft targets) if kept, else its labels."""
+    return view.labels if view.probs is None else dequantize_probs(view.probs)
 
 
 class Mapper:
@@ -174,7 +181,7 @@ class Mapper:
         for view in views:
             out = render_map(self.map, Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width,
                                               view.height), validate=False)
-            loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, view.labels), self.config.loss)
+            loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, semantic_target(view)), self.config.loss)
             total = loss if total is None else total + loss
             terms.append(logged)
         if self.config.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view

@@ -121,7 +121,7 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
             frame = ds[i]
             depth = depth_of(frame)
             sem = semantics_of(frame)
-            mapper.add_frame(frame, depth=depth, labels=sem.labels)
+            mapper.add_frame(frame, depth=depth, labels=sem.probs if semantics_of.has_probabilities else sem.labels)
             if i > baseline.last_frame_index:
                 baseline.add_frame(frame, depth=depth, labels=sem.labels)
             mapped += 1

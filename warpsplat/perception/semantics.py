@@ -1,9 +1,11 @@
 """Semantic sources of the mapping front-end: ``source(frame) -> Semantics(labels [H, W], probs [H, W, K])``.
 
 - :class:`GroundTruthSemantics` (``"gt"``): the frame's label image, as labels and one-hot probabilities.
+- segmentation models (:mod:`warpsplat.perception.segmentation.source`): ``"model:DIR"`` for any model
+  directory, ``"manet"`` for the model that ships in the package (registered when its files are there).
 
-Segmentation networks plug in behind the same interface; :func:`make_semantic_source` builds one by
-name (the CLI's ``--semantics`` choices).
+:func:`make_semantic_source` builds one by name (the CLI's ``--semantics`` choices). A source whose
+``has_probabilities`` is True gives the mapper its probabilities (not only the argmax).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ class SemanticSource(abc.ABC):
     """Per-pixel semantics of a frame's left camera: ``__call__(frame) -> Semantics``."""
 
     name: str = ""
+    has_probabilities: bool = False  # the probabilities carry a confidence (not one-hot): the mapper keeps them
 
     def __init__(self, num_classes: int = NUM_CLASSES):
         if not isinstance(num_classes, int) or not 1 <= num_classes <= 256:
@@ -63,9 +66,25 @@ class GroundTruthSemantics(SemanticSource):
 
 SEMANTIC_SOURCES: dict[str, type[SemanticSource]] = {cls.name: cls for cls in (GroundTruthSemantics,)}
 
+from .segmentation.source import MODEL_PREFIX, ModelSemantics, ShippedSemantics, shipped_model_available  # noqa: E402
+
+if shipped_model_available():
+    SEMANTIC_SOURCES[ShippedSemantics.name] = ShippedSemantics
+
+
+def check_semantic_source(name) -> str:
+    """``name`` if it is a registered source or ``"model:DIR"``; ValueError naming ``name`` otherwise."""
+    if not isinstance(name, str) or not (name in SEMANTIC_SOURCES or (name.startswith(MODEL_PREFIX)
+                                                                       and len(name) > len(MODEL_PREFIX))):
+        raise ValueError(f"name must be one of {sorted(SEMANTIC_SOURCES)} or '{MODEL_PREFIX}DIR' "
+                         f"(a segmentation model directory), got {name!r}")
+    return name
+
 
 def make_semantic_source(name: str, **options) -> SemanticSource:
-    """The semantic source called ``name`` (one of :data:`SEMANTIC_SOURCES`), built with ``options``."""
-    if name not in SEMANTIC_SOURCES:
-        raise ValueError(f"name must be one of {sorted(SEMANTIC_SOURCES)}, got {name!r}")
-    return SEMANTIC_SOURCES[name](**options)
+    """The semantic source called ``name`` (one of :data:`SEMANTIC_SOURCES`, or ``"model:DIR"`` for the
+    segmentation model in directory DIR), built with ``options``."""
+    check_semantic_source(name)
+    if name in SEMANTIC_SOURCES:
+        return SEMANTIC_SOURCES[name](**options)
+    return ModelSemantics(name[len(MODEL_PREFIX):], **options)

@@ -9,6 +9,7 @@ reads them (frames only: no scene-level ground truth).
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Union
 
@@ -17,6 +18,7 @@ from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from ..dataset import CONTACT_SHEET_FILE, META_FILE, SPIRALS_FORMAT, SPLITS, VERSION
+from ..dataset import read_json as read_json_file
 from ..viz import contact_sheet
 from . import preview
 from .config import SpiralsConfig, to_dict
@@ -34,6 +36,7 @@ TARGET_HEIGHT = {"rover": 0.8, "lander": 2.2, "astronaut": 1.0}  # m above the g
 OTHER_DISTANCE = (4.0, 16.0)  # m from the target where the other objects may stand
 PLACEMENT_TRIES = 50
 CAMERA_CLEARANCE = 1.0  # m between a camera position and an object's footprint
+PROGRESS_FILE = "spirals_progress.json"  # settings of a spirals set being written (removed when complete)
 
 
 def _others(target: str, xy: np.ndarray, rng: np.random.Generator) -> list:
@@ -61,48 +64,113 @@ def _scene_render(cfg: SpiralsConfig, rng: np.random.Generator):
                                rover_light=cfg.light_power if lit else 0.0)
 
 
+@dataclasses.dataclass
+class ScenePlan:
+    """Everything about one scene but its pixels: world, camera poses, lighting."""
+
+    split: str
+    target: str
+    scene_seed: int
+    world: object
+    left: np.ndarray  # [N, 4, 4] camera-to-world of the left camera
+    right: np.ndarray
+    render: object
+
+
+def plan_scene(cfg: SpiralsConfig, seed: int, s: int, split: str) -> ScenePlan:
+    """Scene ``s`` of the data set ``(cfg, seed)``: a function of those alone, so any process can build it."""
+    rng = stream(seed, "spiral-scene", s)
+    target = TARGETS[s % len(TARGETS)]
+    xy = spiral_xy((0.0, 0.0), cfg.frames_per_scene, cfg.radius, cfg.turns, rng)
+    placements = _others(target, xy, rng)
+    scene_seed = int(rng.integers(0, 2**31 - 1))
+    world = build_world(cfg.world, scene_seed, np.concatenate([xy, [[0.0, 0.0]]]), placements, xy)
+    aim = world.placements[0].position  # the target, now on the ground
+    left = spiral_poses(world.heightfield, xy, np.array(aim) + [0, 0, TARGET_HEIGHT[target]],
+                        cfg.camera_height, rng)
+    right = right_from_left(left, cfg.camera.baseline)
+    return ScenePlan(split, target, scene_seed, world, left, right, _scene_render(cfg, rng))
+
+
+def scene_folder(split: str, s: int) -> str:
+    return f"{split}/scene_{s:03d}"
+
+
+def simulate_scene(cfg: SpiralsConfig, seed: int, s: int, split: str, root: Path, device, progress: bool) -> list:
+    """Build, render and write scene ``s`` into ``root``; returns its contact-sheet rows. A scene
+    folder whose ``meta.json`` exists (written last) is complete and is only read back."""
+    folder = scene_folder(split, s)
+    n = cfg.frames_per_scene
+    if (root / folder / META_FILE).is_file():
+        from ..dataset import TraverseDataset
+
+        seq = TraverseDataset(root / folder)
+        f = seq[n // 2]
+        return [(f"{folder} ({seq.meta['target']})", f.rgb.numpy(), f.depth.numpy(), f.labels.numpy())]
+    plan = plan_scene(cfg, seed, s, split)
+    cam = cfg.camera
+    K = camera_matrix(cam)
+    renderer = Renderer(SceneMesh(plan.world.part, device), K, cam.width, cam.height, plan.render)
+    writer = SequenceWriter(root / folder)
+    n = plan.left.shape[0]
+    kept = render_sequence(renderer, writer, plan.left, plan.right, np.arange(n, dtype=np.float64),
+                           sensor_seeds(plan.scene_seed, n), progress, folder, (n // 2,))
+    meta = sequence_meta("spirals-scene", cam, K, plan.render, renderer.sun, plan.scene_seed, 1.0)
+    meta.update({"split": split, "target": plan.target, "scene": s,
+                 "objects": [{"kind": p.kind, "position": [float(v) for v in p.position]}
+                             for p in plan.world.placements], "world": plan.world.summary()})
+    writer.finish(meta)
+    return [(f"{folder} ({plan.target})", *r[1:]) for r in kept]
+
+
+def _scene_rows(cfg: SpiralsConfig, seed: int, order: list, root: Path, device, progress: bool, workers: int):
+    """Every scene's contact-sheet rows, in order; with ``workers > 1`` the scenes are simulated in that
+    many processes (spawned: the parent may hold a CUDA context; each renders on ``device``)."""
+    if workers <= 1:
+        for s, split in enumerate(order):
+            yield simulate_scene(cfg, seed, s, split, root, device, progress)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(simulate_scene, cfg, seed, s, split, root, device, False)
+                   for s, split in enumerate(order)]
+        for f in futures:
+            yield f.result()
+
+
 def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_dir="runs/spirals", seed: int = 0,
-                     progress: bool = True, device: str = None, overwrite: bool = False) -> Path:
-    """Simulate the spirals data set into ``out_dir`` and return its path."""
+                     progress: bool = True, device: str = None, overwrite: bool = False, workers: int = 1,
+                     resume: bool = False) -> Path:
+    """Simulate the spirals data set into ``out_dir`` and return its path. ``workers`` processes
+    simulate scenes side by side (world, rendering, files); the data set is the same for any number.
+    ``resume`` goes on with an interrupted run into the same folder (complete scenes are kept)."""
     cfg = spirals_preset(preset_or_config) if isinstance(preset_or_config, str) else preset_or_config
     if not isinstance(cfg, SpiralsConfig):
         raise TypeError(f"preset_or_config must be a preset name or a SpiralsConfig, got {type(cfg).__name__}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     seed = check_seed(seed)
-    root = prepare_folder(out_dir, overwrite)
-    cam = cfg.camera
-    K = camera_matrix(cam)
+    root = Path(out_dir)
+    settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
+    if resume and (root / PROGRESS_FILE).is_file():
+        if read_json_file(root / PROGRESS_FILE) != settings:
+            raise ValueError(f"out: {root} holds an interrupted spirals set of other settings; use another --out")
+    else:
+        root = prepare_folder(out_dir, overwrite)
+        write_json(root / PROGRESS_FILE, settings)
     splits = {name: [] for name in SPLITS}
     order = [split for split, count in zip(SPLITS, cfg.scenes) for _ in range(count)]
     rows = []
-    for s, split in enumerate(tqdm(order, desc="spirals", unit="scene", disable=not progress)):
-        rng = stream(seed, "spiral-scene", s)
-        target = TARGETS[s % len(TARGETS)]
-        xy = spiral_xy((0.0, 0.0), cfg.frames_per_scene, cfg.radius, cfg.turns, rng)
-        placements = _others(target, xy, rng)
-        scene_seed = int(rng.integers(0, 2**31 - 1))
-        world = build_world(cfg.world, scene_seed, np.concatenate([xy, [[0.0, 0.0]]]), placements, xy)
-        aim = world.placements[0].position  # the target, now on the ground
-        left = spiral_poses(world.heightfield, xy, np.array(aim) + [0, 0, TARGET_HEIGHT[target]],
-                            cfg.camera_height, rng)
-        right = right_from_left(left, cam.baseline)
-        render = _scene_render(cfg, rng)
-        renderer = Renderer(SceneMesh(world.part, device), K, cam.width, cam.height, render)
-        folder = f"{split}/scene_{s:03d}"
-        writer = SequenceWriter(root / folder)
-        n = left.shape[0]
-        kept = render_sequence(renderer, writer, left, right, np.arange(n, dtype=np.float64),
-                               sensor_seeds(scene_seed, n), progress, folder, (n // 2,))
-        rows += [(f"{folder} ({target})", *r[1:]) for r in kept]
-        meta = sequence_meta("spirals-scene", cam, K, render, renderer.sun, scene_seed, 1.0)
-        meta.update({"split": split, "target": target, "scene": s,
-                     "objects": [{"kind": p.kind, "position": [float(v) for v in p.position]}
-                                 for p in world.placements], "world": world.summary()})
-        writer.finish(meta)
-        splits[split].append(folder)
+    scenes = _scene_rows(cfg, seed, order, root, device, progress, workers)
+    for s, scene_rows in enumerate(tqdm(scenes, total=len(order), desc="spirals", unit="scene", disable=not progress)):
+        rows += scene_rows
+        splits[order[s]].append(scene_folder(order[s], s))
     write_json(root / META_FILE, {"format": SPIRALS_FORMAT, "version": VERSION, "seed": int(seed),
                                   "preset": cfg.name, "splits": splits, "targets": list(TARGETS),
                                   "config": to_dict(cfg)})
+    (root / PROGRESS_FILE).unlink()
     contact_sheet(root / CONTACT_SHEET_FILE, rows[:preview.SHEET_FRAMES],
                   f"warpsplat spirals '{cfg.name}' (seed {seed}): {len(order)} scenes")
     return root
-

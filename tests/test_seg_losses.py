@@ -1,0 +1,94 @@
+"""The recipe's loss terms against hand computations, and its learning-rate schedule against the formula."""
+
+import math
+
+import pytest
+import torch
+
+from warpsplat.perception.segmentation.losses import (SegLossConfig, cross_entropy_loss, dice_loss, focal_loss,
+                                                      segmentation_loss)
+from warpsplat.perception.segmentation.schedule import learning_rate, make_scheduler
+
+# one image, 3 classes, 1 x 2 pixels: logits per pixel and the targets
+LOGITS = [[2.0, 0.0, -1.0], [0.5, 1.5, 0.0]]
+TARGET = [0, 2]
+
+
+def _case():
+    logits = torch.tensor(LOGITS).T.reshape(1, 3, 1, 2)  # [B, K, H, W]
+    return logits, torch.tensor(TARGET).reshape(1, 1, 2)
+
+
+def _softmax(row):
+    e = [math.exp(v) for v in row]
+    return [v / sum(e) for v in e]
+
+
+P = [_softmax(r) for r in LOGITS]
+
+
+def test_cross_entropy_by_hand():
+    expected = -(math.log(P[0][0]) + math.log(P[1][2])) / 2
+    assert cross_entropy_loss(*_case()).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_dice_by_hand_over_the_classes_present():
+    # class 0: target pixel 0; class 2: target pixel 1; class 1 absent from the target: left out
+    d0 = 1 - 2 * P[0][0] / (P[0][0] + P[1][0] + 1)
+    d2 = 1 - 2 * P[1][2] / (P[0][2] + P[1][2] + 1)
+    assert dice_loss(*_case()).item() == pytest.approx((d0 + d2) / 2, rel=1e-6)
+
+
+def test_focal_by_hand():
+    gamma, alpha = 3.0, 0.25
+    terms = [-alpha * (1 - p) ** gamma * math.log(p) for p in (P[0][0], P[1][2])]
+    assert focal_loss(*_case(), gamma=gamma, alpha=alpha).item() == pytest.approx(sum(terms) / 2, rel=1e-6)
+
+
+def test_total_is_the_weighted_sum_and_checks_its_inputs():
+    logits, target = _case()
+    total, terms = segmentation_loss(logits, target)
+    expected = 0.2 * terms["ce"] + 0.4 * terms["dice"] + 0.4 * terms["focal"]
+    assert total.item() == pytest.approx(expected.item(), rel=1e-6)
+    cfg = SegLossConfig(ce_weight=1.0, dice_weight=0.0, focal_weight=0.0)
+    assert segmentation_loss(logits, target, cfg)[0].item() == pytest.approx(terms["ce"].item(), rel=1e-6)
+    with pytest.raises(ValueError, match="target"):
+        cross_entropy_loss(logits, target[..., :1])
+    with pytest.raises(TypeError, match="target"):
+        dice_loss(logits, target.float())
+    with pytest.raises(ValueError, match="logits"):
+        focal_loss(logits[0], target)
+    with pytest.raises(ValueError, match="dice_weight"):
+        SegLossConfig(dice_weight=-1.0)
+
+
+def test_a_perfect_prediction_costs_almost_nothing():
+    target = torch.randint(0, 4, (2, 5, 7))
+    logits = 50.0 * torch.nn.functional.one_hot(target, 4).permute(0, 3, 1, 2).float()
+    total, _ = segmentation_loss(logits, target)
+    assert total.item() < 1e-6
+
+
+def _formula(step, base, low, warm, total):
+    if step < warm:
+        return base * (step + 1) / warm
+    return low + (base - low) * 0.5 * (1 + math.cos(math.pi * (step - warm) / (total - warm)))
+
+
+def test_learning_rate_at_chosen_steps_equals_the_formula():
+    base, low, warm, total = 3e-4, 1e-7, 10, 50
+    for step in (0, 4, 9, 10, 11, 30, 49):
+        assert learning_rate(step, base, low, warm, total) == pytest.approx(_formula(step, base, low, warm, total))
+    assert learning_rate(9, base, low, warm, total) == pytest.approx(base)  # warm-up ends at the peak
+    assert learning_rate(total, base, low, warm, total) == pytest.approx(low)  # cosine ends at the floor
+    p = torch.nn.Parameter(torch.zeros(1))
+    opt = torch.optim.AdamW([p], lr=base)
+    sched = make_scheduler(opt, base, low, warm, total)
+    seen = []
+    for _ in range(total):
+        seen.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert seen == pytest.approx([_formula(s, base, low, warm, total) for s in range(total)], rel=1e-9)
+    with pytest.raises(ValueError, match="total_steps"):
+        learning_rate(0, base, low, 1, 0)

@@ -1,0 +1,86 @@
+"""Training on the tiny spirals set: the loss falls, a run cut into pieces equals an uninterrupted one,
+and the CLI writes a loadable model directory with its card, curves and test scores."""
+
+import json
+
+import pytest
+import torch
+from seg_helpers import tiny_model_kwargs
+
+from warpsplat.cli import main
+from warpsplat.perception.segmentation.data import load_split
+from warpsplat.perception.segmentation.model import CARD_FILE, SegmentationModel
+from warpsplat.perception.segmentation.scoring import score_split
+from warpsplat.perception.segmentation.train import (CURVES_FILE, HISTORY_FILE, STATE_FILE, TrainConfig,
+                                                     train_segmentation)
+from warpsplat.checkpoint import load as load_checkpoint
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _config(**kw):
+    base = dict(tiny_model_kwargs("manet"), epochs=2, batch_size=2, accumulation=2, warmup_epochs=1, seed=3)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_a_few_steps_lower_the_loss(tiny_spirals, tmp_path):
+    train = load_split(tiny_spirals, "train")
+    assert train.images.shape == (6, 48, 64, 3) and train.labels.dtype == torch.uint8
+    cfg = _config(epochs=6, lr=2e-3, augment=False, batch_size=3, accumulation=1, warmup_epochs=0)
+    torch.manual_seed(cfg.seed)
+    before = score_split(SegmentationModel(**tiny_model_kwargs("manet")), train)["loss"]
+    r = train_segmentation(tiny_spirals, tmp_path / "run", cfg, progress=False)
+    state = load_checkpoint(tmp_path / "run" / STATE_FILE)
+    model = SegmentationModel(**tiny_model_kwargs("manet"))
+    model.net.network.load_state_dict(state["model"])
+    after = score_split(model, train)["loss"]
+    assert r["complete"] and r["step"] == 12
+    assert after < 0.9 * before, (before, after)
+    assert r["history"][-1]["train_loss"] < r["history"][0]["train_loss"]
+
+
+def test_a_resumed_run_equals_an_uninterrupted_one(tiny_spirals, tmp_path):
+    cfg = _config()
+    whole = train_segmentation(tiny_spirals, tmp_path / "whole", cfg, progress=False)
+    assert whole["complete"] and whole["step"] == 4
+    calls = 0
+    while True:  # every call stops after one optimiser step: resumed mid-epoch and at epoch ends
+        calls += 1
+        part = train_segmentation(tiny_spirals, tmp_path / "parts", cfg, max_minutes=1e-9, progress=False)
+        if part["complete"]:
+            break
+        assert part["step"] == calls
+    assert calls == 4
+    a, b = (load_checkpoint(tmp_path / d / STATE_FILE) for d in ("whole", "parts"))
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    assert a["history"] == [{**r, "seconds": r["seconds"]} for r in a["history"]]
+    strip = [{k: v for k, v in r.items() if k != "seconds"} for r in a["history"]]
+    assert strip == [{k: v for k, v in r.items() if k != "seconds"} for r in b["history"]]
+    assert torch.equal(a["rng"], b["rng"])
+    # a finished run does nothing more; other settings are refused, naming what differs
+    again = train_segmentation(tiny_spirals, tmp_path / "parts", cfg, progress=False)
+    assert again["complete"] and again["step"] == 4
+    with pytest.raises(ValueError, match="lr"):
+        train_segmentation(tiny_spirals, tmp_path / "parts", _config(lr=1e-3), progress=False)
+
+
+def test_train_seg_cli_writes_a_model_directory(tiny_spirals, tmp_path):
+    out = tmp_path / "model"
+    kw = tiny_model_kwargs("manet")
+    code = main(["train-seg", str(tiny_spirals), "--out", str(out), "--arch", "manet", "--encoder", kw["encoder"],
+                 "--decoder-channels", "16,16,8,8,8", "--epochs", "2", "--batch-size", "2", "--accumulation", "1",
+                 "--warmup-epochs", "1", "--size", "48x32", "--crop", "32x32", "--no-progress"])
+    assert code == 0
+    card = json.loads((out / CARD_FILE).read_text())
+    assert card["input_size"] == [48, 32] and card["training"]["preset"] == "tiny"
+    assert "train-seg" in card["training"]["command"] and card["training"]["recipe"]["crop"] == [32, 32]
+    assert 0 <= card["validation"]["mean_iou"] <= 1 and card["test"]["frames"] == 3 and card["test"]["size"] == [64, 48]
+    history = json.loads((out / HISTORY_FILE).read_text())
+    assert len(history["history"]) == 2 and history["best"]["epoch"] in (1, 2)
+    assert (out / CURVES_FILE).read_bytes()[:8] == PNG_MAGIC
+    model = SegmentationModel.load(out)
+    test = load_split(tiny_spirals, "test")
+    scores = score_split(model, test, native=True)
+    assert scores["mean_iou"] == pytest.approx(card["test"]["mean_iou"])
+    assert main(["train-seg", str(tiny_spirals), "--out", str(out), "--epochs", "0", "--no-progress"]) == 1

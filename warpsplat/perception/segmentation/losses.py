@@ -1,0 +1,81 @@
+"""The seed paper's segmentation loss: ``0.2 CE + 0.4 Dice + 0.4 focal`` on logits ``[B, K, H, W]``
+and class ids ``[B, H, W]``.
+
+- cross-entropy: mean over pixels of ``-log p_t`` (``p = softmax(logits)``, ``t`` the target class);
+- Dice (multi-class, soft): ``1 - 2 sum(p_k y_k) / max(sum p_k + sum y_k, eps)`` per class ``k``
+  (sums over the batch's pixels, ``y`` one-hot), averaged over the classes present in the target
+  (as smp's ``DiceLoss``: a class absent from the batch gives no signal);
+- focal: mean over pixels of ``-alpha (1 - p_t)^gamma log p_t`` (softmax focal loss).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from ...constants import (SEG_CE_WEIGHT, SEG_DICE_EPS, SEG_DICE_WEIGHT, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA,
+                          SEG_FOCAL_WEIGHT)
+
+
+def _check(logits: torch.Tensor, target: torch.Tensor) -> None:
+    if not isinstance(logits, torch.Tensor) or logits.dim() != 4:
+        raise ValueError(f"logits must be a [B, K, H, W] tensor, got {getattr(logits, 'shape', type(logits).__name__)}")
+    if not isinstance(target, torch.Tensor) or target.shape != (logits.shape[0], *logits.shape[2:]):
+        raise ValueError(f"target must be [B, H, W] = {(logits.shape[0], *logits.shape[2:])}, "
+                         f"got {getattr(target, 'shape', type(target).__name__)}")
+    if target.dtype.is_floating_point:
+        raise TypeError(f"target must hold integer class ids, got {target.dtype}")
+
+
+def cross_entropy_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean ``-log p_t`` over pixels.  # [B, K, H, W], [B, H, W] -> []"""
+    _check(logits, target)
+    return F.cross_entropy(logits.float(), target.long())
+
+
+def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = SEG_DICE_EPS) -> torch.Tensor:
+    """Soft multi-class Dice loss over the classes present in ``target``.  # [B, K, H, W], [B, H, W] -> []"""
+    _check(logits, target)
+    K = logits.shape[1]
+    p = logits.float().softmax(dim=1).transpose(0, 1).reshape(K, -1)  # [K, B*H*W]
+    y = F.one_hot(target.long().reshape(-1), K).T.to(p.dtype)  # [K, B*H*W]
+    inter = (p * y).sum(dim=1)
+    denom = (p.sum(dim=1) + y.sum(dim=1)).clamp_min(eps)
+    present = y.sum(dim=1) > 0
+    per_class = 1.0 - 2.0 * inter / denom
+    return (per_class * present).sum() / present.sum().clamp_min(1)
+
+
+def focal_loss(logits: torch.Tensor, target: torch.Tensor, gamma: float = SEG_FOCAL_GAMMA,
+               alpha: float = SEG_FOCAL_ALPHA) -> torch.Tensor:
+    """Mean ``-alpha (1 - p_t)^gamma log p_t`` over pixels.  # [B, K, H, W], [B, H, W] -> []"""
+    _check(logits, target)
+    log_pt = F.log_softmax(logits.float(), dim=1).gather(1, target.long()[:, None])[:, 0]
+    return (-alpha * (1.0 - log_pt.exp()).pow(gamma) * log_pt).mean()
+
+
+@dataclass
+class SegLossConfig:
+    """Weights of the three terms and the focal parameters (defaults: the seed paper's)."""
+
+    ce_weight: float = SEG_CE_WEIGHT
+    dice_weight: float = SEG_DICE_WEIGHT
+    focal_weight: float = SEG_FOCAL_WEIGHT
+    focal_gamma: float = SEG_FOCAL_GAMMA
+    focal_alpha: float = SEG_FOCAL_ALPHA
+
+    def __post_init__(self):
+        for name, value in vars(self).items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, config: SegLossConfig = SegLossConfig()
+                      ) -> tuple[torch.Tensor, dict]:
+    """``ce_weight CE + dice_weight Dice + focal_weight focal``; returns (total, {term: tensor})."""
+    terms = {"ce": cross_entropy_loss(logits, target), "dice": dice_loss(logits, target),
+             "focal": focal_loss(logits, target, config.focal_gamma, config.focal_alpha)}
+    total = config.ce_weight * terms["ce"] + config.dice_weight * terms["dice"] + config.focal_weight * terms["focal"]
+    return total, terms

@@ -1,0 +1,223 @@
+"""A segmentation model: a zoo network with its card, and the model directory it lives in.
+
+A model directory holds ``model.safetensors`` (the network's weights, fp16 or fp32) and ``card.json``:
+architecture, encoder, classes, input size, normalisation, the weights' dtype, size and SHA-256, and
+what the trainer adds (training data and seed, command, validation and test scores, device).
+:meth:`SegmentationModel.load` checks the card, the checksum and every tensor's name and shape, and
+raises ``ValueError`` / ``FileNotFoundError`` naming the file that is missing, corrupt, truncated or
+does not match.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Optional
+
+import torch
+import torch.nn.functional as F
+
+from ...constants import CLASS_NAMES, NUM_CLASSES, SEG_MEAN, SEG_STD
+from .zoo import build_network, check_arch, default_encoder
+
+CARD_FILE = "card.json"
+WEIGHTS_FILE = "model.safetensors"
+CARD_FORMAT = "warpsplat-segmentation-model"
+CARD_VERSION = 1
+_DTYPES = {"float16": torch.float16, "float32": torch.float32}
+
+
+def _check_size(input_size) -> Optional[tuple[int, int]]:
+    if input_size is None:
+        return None
+    if (not isinstance(input_size, (tuple, list)) or len(input_size) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in input_size)):
+        raise ValueError(f"input_size must be None or (width, height) in px, got {input_size!r}")
+    return int(input_size[0]), int(input_size[1])
+
+
+def as_image_batch(images, num_channels: int = 3) -> torch.Tensor:
+    """RGB images as a float ``[B, 3, H, W]`` batch in [0, 1], checked.  # [H, W, 3] / [B, H, W, 3] uint8 or float"""
+    if not isinstance(images, torch.Tensor):
+        raise TypeError(f"images must be a torch.Tensor, got {type(images).__name__}")
+    if images.dim() == 2 or (images.dim() in (3, 4) and images.shape[-1] == 1):
+        raise ValueError(f"images must be RGB ([H, W, 3] or [B, H, W, 3]), got a grey image {tuple(images.shape)}")
+    if images.dim() not in (3, 4) or images.shape[-1] != num_channels:
+        raise ValueError(f"images must be [H, W, 3] or [B, H, W, 3] (3 channels, last), got {tuple(images.shape)}")
+    if images.numel() == 0:
+        raise ValueError(f"images is empty {tuple(images.shape)}")
+    batch = images if images.dim() == 4 else images[None]
+    if batch.dtype == torch.uint8:
+        batch = batch.float() / 255.0
+    elif batch.dtype.is_floating_point:
+        if not bool(torch.isfinite(batch).all()):
+            raise ValueError("images holds NaN or inf values")
+        batch = batch.float()
+    else:
+        raise TypeError(f"images must be uint8 (0-255) or float (0-1), got {images.dtype}")
+    return batch.permute(0, 3, 1, 2).contiguous()
+
+
+class SegmentationModel(torch.nn.Module):
+    """A zoo network (``arch``, ``encoder``, ``num_classes``, ``arch_options``) with its card.
+
+    ``input_size`` (width, height), when given, is the size the model was trained at:
+    :meth:`probabilities` resizes images to it and the probabilities back.
+    """
+
+    def __init__(self, arch: str = "manet", encoder: Optional[str] = None, num_classes: int = NUM_CLASSES,
+                 encoder_weights: Optional[str] = None, arch_options: Optional[dict] = None,
+                 input_size=None, card: Optional[dict] = None):
+        super().__init__()
+        arch = check_arch(arch)
+        encoder = default_encoder(arch) if encoder is None else encoder
+        self.net = build_network(arch, encoder, num_classes, encoder_weights, arch_options)
+        self.config = {"arch": arch, "encoder": encoder, "num_classes": num_classes,
+                       "arch_options": dict(arch_options or {}), "input_size": _check_size(input_size)}
+        self.encoder_weights = encoder_weights
+        self.card = dict(card or {})
+
+    @property
+    def num_classes(self) -> int:
+        return self.config["num_classes"]
+
+    @property
+    def input_size(self) -> Optional[tuple[int, int]]:
+        return self.config["input_size"]
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """Logits.  # [B, 3, H, W] float in [0, 1] -> [B, K, H, W]"""
+        return self.net(images)
+
+    @torch.no_grad()
+    def probabilities(self, images) -> torch.Tensor:
+        """Softmax class probabilities of RGB images (uint8 or float in [0, 1], channels last), on the
+        model's device, at ``input_size`` when set.  # [B, H, W, 3] or [H, W, 3] -> [B, H, W, K] float32"""
+        device = next(self.parameters()).device
+        x = as_image_batch(images).to(device)
+        H, W = x.shape[-2:]
+        size = self.input_size
+        if size is not None and (W, H) != size:
+            x = F.interpolate(x, size=(size[1], size[0]), mode="bilinear", align_corners=False, antialias=True)
+        with torch.autocast(device.type, dtype=torch.float16, enabled=device.type == "cuda"):
+            logits = self(x).float()
+        if logits.shape[-2:] != (H, W):
+            logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
+        return logits.softmax(dim=1).permute(0, 2, 3, 1).contiguous()
+
+    # -- model directory ---------------------------------------------------------------------
+
+    def save(self, directory, dtype: torch.dtype = torch.float16, **card) -> Path:
+        """Write the weights (``dtype``) and the card (this model's, updated with ``card``) to ``directory``."""
+        from safetensors.torch import save_file
+
+        names = {v: k for k, v in _DTYPES.items()}
+        if dtype not in names:
+            raise ValueError(f"dtype must be torch.float16 or torch.float32, got {dtype}")
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().to("cpu", dtype if v.is_floating_point() else v.dtype).contiguous()
+                 for k, v in self.net.network.state_dict().items()}
+        weights = directory / WEIGHTS_FILE
+        tmp = weights.with_name(weights.name + ".tmp")
+        save_file(state, str(tmp))
+        os.replace(tmp, weights)
+        self.card.update(card)
+        doc = {"format": CARD_FORMAT, "version": CARD_VERSION, **self.config,
+               "encoder_weights_at_init": self.encoder_weights, "classes": list(CLASS_NAMES[:self.num_classes]),
+               "normalisation": {"input": "RGB in [0, 1]", "mean": list(SEG_MEAN), "std": list(SEG_STD),
+                                 "padding": f"replicate to a multiple of {self.net.pad_multiple} px "
+                                            f"(at least {self.net.min_size} px)"},
+               "weights": {"file": WEIGHTS_FILE, "dtype": names[dtype], "bytes": weights.stat().st_size,
+                           "sha256": _sha256(weights), "parameters": sum(p.numel() for p in self.parameters())},
+               **{k: v for k, v in self.card.items() if k not in ("format", "version", "weights")}}
+        tmp = directory / (CARD_FILE + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
+        os.replace(tmp, directory / CARD_FILE)
+        return directory
+
+    @classmethod
+    def load(cls, directory, device="cpu") -> "SegmentationModel":
+        """The model saved in ``directory`` (float32, eval mode, on ``device``); errors name the bad file."""
+        directory = Path(directory)
+        if not directory.is_dir():
+            raise FileNotFoundError(f"{directory}: no segmentation model directory there")
+        card = read_card(directory / CARD_FILE)
+        try:
+            model = cls(card["arch"], card["encoder"], card["num_classes"], None, card.get("arch_options"),
+                        card.get("input_size"), card=card)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{directory / CARD_FILE}: does not describe a buildable model ({exc})") from exc
+        state = read_weights(directory / card["weights"]["file"], card["weights"])
+        own = model.net.network.state_dict()
+        missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+        bad = [k for k in own if k in state and own[k].shape != state[k].shape]
+        if missing or unexpected or bad:
+            raise ValueError(f"{directory / card['weights']['file']}: weights do not match the card's "
+                             f"{card['arch']}/{card['encoder']} (missing {missing[:3]}, unexpected {unexpected[:3]}, "
+                             f"wrong shape {bad[:3]})")
+        model.net.network.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
+        return model.to(device).eval()
+
+
+def update_card(directory, **fields) -> dict:
+    """Add ``fields`` to the card of a saved model directory (weights untouched); returns the card."""
+    path = Path(directory) / CARD_FILE
+    card = read_card(path)
+    card.update(fields)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    os.replace(tmp, path)
+    return card
+
+
+def _json_default(x):
+    if isinstance(x, (tuple, Path)):
+        return list(x) if isinstance(x, tuple) else str(x)
+    if hasattr(x, "item"):
+        return x.item()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_card(path: Path) -> dict:
+    """The card of a model directory, checked; errors name the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no model card there")
+    try:
+        card = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON card ({exc})") from exc
+    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
+        raise ValueError(f"{path}: format must be {CARD_FORMAT!r}")
+    if card.get("version") != CARD_VERSION:
+        raise ValueError(f"{path}: version must be {CARD_VERSION}, got {card.get('version')!r}")
+    for key, kind in (("arch", str), ("encoder", str), ("num_classes", int), ("weights", dict)):
+        if not isinstance(card.get(key), kind):
+            raise ValueError(f"{path}: {key!r} must be a {kind.__name__}, got {card.get(key)!r}")
+    if not isinstance(card["weights"].get("file"), str) or not isinstance(card["weights"].get("sha256"), str):
+        raise ValueError(f"{path}: 'weights' must name its 'file' and 'sha256'")
+    return card
+
+
+def read_weights(path: Path, info: dict) -> dict:
+    """The tensors of a weights file whose SHA-256 matches ``info['sha256']``; errors name the file."""
+    from safetensors.torch import load_file
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no weights file there")
+    if _sha256(path) != info["sha256"]:
+        raise ValueError(f"{path}: corrupt or truncated (SHA-256 differs from the card's)")
+    try:
+        return load_file(str(path))
+    except Exception as exc:  # a file rewritten with a matching card but foreign content
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from exc
