@@ -47,6 +47,16 @@ SGBM_SPECKLE_WINDOW = 100  # px; disparity blobs smaller than this are removed a
 SGBM_SPECKLE_RANGE = 2  # px; disparity variation allowed within one speckle blob
 SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may differ by this
 SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value
+RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
+RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
+MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
+MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
+MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames
+MONO_RANSAC_ITERATIONS = 300  # two-point samples of the scale / offset RANSAC
+MONO_RANSAC_THRESHOLD = 0.05  # inlier when |theta D + gamma - D_s| <= this * |D_s|
+MONO_MIN_INLIERS = 12  # fewer inliers: the fit fails (NaN depth and a warning)
+MONO_MIN_DEPTH = 0.3  # m; triangulated keypoints nearer than this are left out of the fit
+BM_BLOCK_SIZE = 9  # px; StereoBM block side (odd, >= 5): no smoothness term, so larger than SGBM's
 
 # --- Mapping: Gaussian map, point-cloud baseline, losses, keyframes (warpsplat.mapping) ----------
 SH_C0 = 0.28209479177387814  # degree-0 real SH basis; 3DGS PLYs store colour as f_dc = (rgb - 0.5) / SH_C0
