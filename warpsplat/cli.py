@@ -15,6 +15,10 @@ SUBCOMMANDS = (
     "warpsplat.eval.cli",
     "warpsplat.mapping.cli",
     "warpsplat.sim.cli",
+    "warpsplat.perception.depth_data",
+    "warpsplat.perception.raft_stereo.cli",
+    "warpsplat.perception.mono.cli",
+    "warpsplat.perception.depth_bench",
 )
 
 

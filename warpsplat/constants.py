@@ -55,6 +55,7 @@ MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this c
 MONO_RANSAC_ITERATIONS = 300  # two-point samples of the scale / offset RANSAC
 MONO_RANSAC_THRESHOLD = 0.05  # inlier when |theta D + gamma - D_s| <= this * |D_s|
 MONO_MIN_INLIERS = 12  # fewer inliers: the fit fails (NaN depth and a warning)
+MONO_MIN_INLIER_FRACTION = 0.2  # ... or fewer than this fraction of the samples (random data reaches ~0.1)
 MONO_MIN_DEPTH = 0.3  # m; triangulated keypoints nearer than this are left out of the fit
 BM_BLOCK_SIZE = 9  # px; StereoBM block side (odd, >= 5): no smoothness term, so larger than SGBM's
 

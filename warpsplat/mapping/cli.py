@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from ..perception.depth import DEPTH_ESTIMATORS
+from ..perception.depth import depth_source
 from ..perception.semantics import SEMANTIC_SOURCES
 from .config import MapperConfig
 
@@ -40,7 +40,8 @@ def add_parser(sub) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument("dataset", help="a traverse folder written by 'warpsplat simulate'")
     p.add_argument("--out", required=True, help="run folder for the map, renders, logs and checkpoint")
-    p.add_argument("--depth", choices=sorted(DEPTH_ESTIMATORS), default="gt", help="depth source")
+    p.add_argument("--depth", type=depth_source, default="gt",
+                   help="depth source: gt, sgbm, bm, raft, raft:MODEL_DIR, mono:small or mono:MODEL_DIR (default: gt)")
     p.add_argument("--semantics", choices=sorted(SEMANTIC_SOURCES), default="gt", help="semantic source")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt if it exists")
     p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints")

@@ -1,0 +1,1 @@
+"""RAFT-Stereo: network, model folders, depth estimator, training."""

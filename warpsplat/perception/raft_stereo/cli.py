@@ -1,0 +1,56 @@
+"""``warpsplat train-stereo DATA --out MODEL_DIR``: train RAFT-Stereo on simulator stereo pairs (resumable)."""
+
+from __future__ import annotations
+
+from ..training import TrainSettings
+from .config import PRESETS
+
+
+def add_training_options(p, defaults: TrainSettings) -> None:
+    """Options of the resumable training loop, shared by train-stereo and train-mono."""
+    p.add_argument("data", nargs="+", help="spirals sets / traverses, or folders of them (make-depth-data)")
+    p.add_argument("--out", required=True, help="model folder (weights, card, losses.png, train_state.pt)")
+    p.add_argument("--steps", type=int, default=defaults.steps, help="total steps (default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=defaults.batch_size, help="(default: %(default)s)")
+    p.add_argument("--lr", type=float, default=defaults.lr, help="one-cycle peak (default: %(default)s)")
+    p.add_argument("--crop", type=int, nargs=2, default=list(defaults.crop), metavar=("H", "W"),
+                   help="random crop size (default: %(default)s)")
+    p.add_argument("--max-minutes", type=float, default=defaults.max_minutes,
+                   help="stop after this many minutes with a checkpoint; re-run to continue (default: %(default)s)")
+    p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every, help="(default: %(default)s)")
+    p.add_argument("--workers", type=int, default=defaults.num_workers, help="data loader workers (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="(default: %(default)s)")
+    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def settings_from_args(args) -> TrainSettings:
+    return TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, crop=tuple(args.crop),
+                         max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
+                         seed=args.seed, num_workers=args.workers)
+
+
+def report(summary: dict, out) -> int:
+    state = "finished" if summary["complete"] else "stopped for time (run the same command again to continue)"
+    print(f"{state}: {summary['steps_done']} steps, {summary['train_seconds']:.0f} s on {summary['device']} -> {out}")
+    if summary.get("validation"):
+        print("validation: " + ", ".join(f"{k} {v:.4g}" for k, v in summary["validation"].items()
+                                         if isinstance(v, float)))
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train-stereo", help="train the RAFT-Stereo depth model (resumable)",
+                       description=__doc__.splitlines()[0])
+    add_training_options(p, TrainSettings())
+    p.add_argument("--preset", choices=sorted(PRESETS), default="small", help="network size (default: %(default)s)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ...mapping.cli import default_device
+    from .train import train_stereo
+
+    summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args),
+                           args.device or default_device(), not args.no_progress)
+    return report(summary, args.out)
