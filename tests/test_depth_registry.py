@@ -1,0 +1,163 @@
+"""The depth sources end to end: registry names, RAFT's unsure-pixel logic with an oracle network on the
+synthetic pair of test_depth_sgbm, ``warpsplat bench-depth`` and ``warpsplat map --depth`` with every
+kind of estimator on the tiny traverse."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from test_depth_sgbm import BASELINE, BOX, BOX_DEPTH, FX, H, W, make_frame, synthetic_pair
+from warpsplat.cli import main
+from warpsplat.perception.block_matching import BMDepth
+from warpsplat.perception.depth import DEPTH_ESTIMATORS, depth_source, make_depth_estimator
+from warpsplat.perception.mono.small_model import build_small_model, save_small_model
+from warpsplat.perception.raft_stereo import io
+from warpsplat.perception.raft_stereo.config import TINY
+from warpsplat.perception.raft_stereo.estimator import RaftStereoDepth
+from warpsplat.perception.raft_stereo.model import RAFTStereo
+
+MAP_ARGS = ["--voxel-size", "0.2", "--iterations-per-frame", "1", "--final-iterations", "1", "--mode", "sync",
+            "--device", "cpu", "--max-frames", "3", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """Folders of an untrained tiny RAFT-Stereo and an untrained tiny monocular model."""
+    root = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    io.save(RAFTStereo(TINY), root / "raft")
+    save_small_model(build_small_model("tiny"), root / "mono", {})
+    return root / "raft", root / "mono"
+
+
+@pytest.fixture(scope="module")
+def tiny_traverse(tmp_path_factory):
+    from warpsplat.sim.simulate import simulate
+
+    return simulate("tiny", tmp_path_factory.mktemp("tiny") / "data", seed=0, progress=False)
+
+
+def test_names():
+    assert {"gt", "sgbm", "bm", "raft"} <= set(DEPTH_ESTIMATORS)
+    assert isinstance(make_depth_estimator("bm"), BMDepth)
+    for ok in ("gt", "bm", "raft:/some/dir", "mono:small", "mono:/x/y"):
+        assert depth_source(ok) == ok
+    for bad in ("lidar", "mono", "mono:", "bm:3", "raft:"):
+        with pytest.raises(ValueError, match="name"):
+            depth_source(bad)
+    with pytest.raises(FileNotFoundError, match="model_dir"):
+        make_depth_estimator("raft:/no/such/model")
+
+
+def _right_disparity(d_box):
+    """Disparity of what each right-image pixel sees in the synthetic scene.  # [H, W]"""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    d_bg = 12.0 + 8.0 * (v + 0.5) / H
+    x = u + d_box
+    in_box = (x >= BOX[0]) & (x < BOX[1]) & (v >= BOX[2]) & (v < BOX[3])
+    return np.where(in_box, d_box, d_bg).astype(np.float32)
+
+
+def test_raft_marks_occlusions_and_out_of_view_nan(models):
+    """With a network that returns the exact disparities of both views, the estimator's depth is exact
+    where the right camera sees the same point and NaN where it does not (occlusion, out of view)."""
+    left, right, d_gt, occluded, out_of_view, _ = synthetic_pair(noise=0.0)
+    est = RaftStereoDepth(models[0], device="cpu")
+    d_right = _right_disparity(FX * BASELINE / BOX_DEPTH)
+    calls = []
+
+    def oracle(lefts, rights, iters, amp):
+        calls.append(lefts.shape)
+        return torch.from_numpy(np.stack([d_gt, d_right[:, ::-1]]).astype(np.float32))
+
+    est.model.disparity = oracle
+    depth = est(make_frame(left, right)).numpy()
+    assert calls == [(2, 3, H, W)]  # one batch: the pair and its flipped, swapped twin
+    valid = np.isfinite(depth)
+    u = np.arange(W)[None, :]
+    outside = u + 0.5 - d_gt < 0  # the match's centre falls left of the right image (pixel centres at +0.5)
+    assert outside.sum() > 500 and (outside <= out_of_view).all()
+    assert not valid[occluded].any() and not valid[outside].any()
+    keep = ~occluded & ~out_of_view
+    assert valid[keep].mean() > 0.99  # only rounding at the box's edges may disagree
+    np.testing.assert_allclose(depth[valid], (FX * BASELINE / d_gt)[valid], rtol=1e-6)
+    est.lr_check = False
+    est.model.disparity = lambda lefts, rights, iters, amp: torch.from_numpy(d_gt[None].astype(np.float32))
+    no_check = np.isfinite(est(make_frame(left, right)).numpy())
+    assert no_check[occluded].all() and not no_check[outside].any()
+
+
+def test_raft_bad_inputs(models):
+    left, right, *_ = synthetic_pair(noise=0.0)
+    est = RaftStereoDepth(models[0], device="cpu")
+    with pytest.raises(ValueError, match="right"):
+        est(make_frame(left, None))
+    with pytest.raises(ValueError, match="right"):
+        est(make_frame(left, right[:-4]))
+    with pytest.raises(ValueError, match="iters"):
+        RaftStereoDepth(models[0], iters=0)
+    with pytest.raises(FileNotFoundError, match="model_dir"):
+        RaftStereoDepth(models[0].parent / "nothing")
+
+
+def test_bench_depth_table(tiny_traverse, models, tmp_path):
+    out = tmp_path / "table"
+    code = main(["bench-depth", str(tiny_traverse), "--methods", "gt", "bm", "sgbm", f"raft:{models[0]}",
+                 "--out", str(out), "--device", "cpu", "--no-progress"])
+    assert code == 0
+    rows = {r["method"]: r for r in json.loads(out.with_suffix(".json").read_text())["rows"]}
+    gt = rows["gt"]
+    assert gt["mae"] == 0 and gt["coverage"] == 1 and gt["delta1_all"] == 1 and gt["parameters"] == 0
+    assert 0 < rows["sgbm"]["coverage"] < 1 and rows["bm"]["fps"] > 0
+    raft = rows[f"raft:{models[0]}"]
+    assert raft["parameters"] == sum(p.numel() for p in RAFTStereo(TINY).parameters())
+    assert raft["delta1_all"] == pytest.approx(raft["delta1"] * raft["coverage"])
+    table = out.with_suffix(".md").read_text()
+    assert table.count("\n| ") == 2 + 4 and "δ<1.25 (all valid)" in table  # header, rule, 4 methods
+
+
+@pytest.mark.parametrize("kind", ["bm", "raft", "mono"])
+def test_map_runs_with_each_estimator(tiny_traverse, models, tmp_path, kind):
+    source = {"bm": "bm", "raft": f"raft:{models[0]}", "mono": f"mono:{models[1]}"}[kind]
+    with pytest.warns(RuntimeWarning) if kind == "mono" else _nothing():
+        code = main(["map", str(tiny_traverse), "--out", str(tmp_path / "run"), "--depth", source, *MAP_ARGS])
+    assert code == 0
+    assert json.loads((tmp_path / "run" / "run.json").read_text())["depth_source"] == source
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_make_depth_data_and_train_stereo_cli(tmp_path):
+    """Training data with a random baseline, kept on a re-run; two CLI training calls (the second resumes)."""
+    from warpsplat.dataset import SpiralsDataset
+    from warpsplat.perception.depth_data import BASELINE_RANGE
+
+    data = tmp_path / "data"
+    assert main(["make-depth-data", "--out", str(data), "--preset", "tiny", "--spirals", "1", "--no-progress",
+                 "--device", "cpu"]) == 0
+    seq = SpiralsDataset(data / "spirals_00", "train").sequences[0]
+    assert BASELINE_RANGE[0] <= seq.baseline <= BASELINE_RANGE[1] and seq.baseline != 0.3
+    stamp = (data / "spirals_00" / "meta.json").stat().st_mtime_ns
+    assert main(["make-depth-data", "--out", str(data), "--preset", "tiny", "--spirals", "1", "--no-progress"]) == 0
+    assert (data / "spirals_00" / "meta.json").stat().st_mtime_ns == stamp  # written sets are kept
+    args = ["train-stereo", str(data), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "3",
+            "--batch-size", "1", "--crop", "32", "48", "--workers", "0", "--device", "cpu", "--no-progress"]
+    assert main(args + ["--max-minutes", "1e-9"]) == 0  # the budget ends before the first step
+    card = json.loads((tmp_path / "m" / "card.json").read_text())
+    assert card["training"]["steps_done"] == 0 and not card["training"]["complete"]
+    assert main(args) == 0
+    card = json.loads((tmp_path / "m" / "card.json").read_text())
+    assert card["training"]["steps_done"] == 3 and card["training"]["complete"]
+    assert card["training"]["validation"]["frames"] > 0 and card["parameters"] > 0
+    est = make_depth_estimator(f"raft:{tmp_path / 'm'}", device="cpu")
+    assert est(seq[0]).shape == (seq.height, seq.width)
