@@ -57,6 +57,10 @@ MONO_RANSAC_THRESHOLD = 0.05  # inlier when |theta D + gamma - D_s| <= this * |D
 MONO_MIN_INLIERS = 12  # fewer inliers: the fit fails (NaN depth and a warning)
 MONO_MIN_INLIER_FRACTION = 0.2  # ... or fewer than this fraction of the samples (random data reaches ~0.1)
 MONO_MIN_DEPTH = 0.3  # m; triangulated keypoints nearer than this are left out of the fit
+STEREO_LOSS_GAMMA = 0.9  # RAFT-Stereo sequence loss: iteration i of N weighs gamma^(N - 1 - i)
+STEREO_MAX_DISPARITY = 512.0  # px; ground truth beyond this is left out of the stereo loss
+DEPTH_DATA_BASELINE_RANGE = (0.15, 0.5)  # m; make-depth-data draws each set's stereo baseline from U(lo, hi)
+DEPTH_DATA_SUN_ELEVATION = (5.0, 40.0)  # degrees; ... and its sun elevation (the spirals scenes' range)
 BM_BLOCK_SIZE = 9  # px; StereoBM block side (odd, >= 5): no smoothness term, so larger than SGBM's
 
 # --- Mapping: Gaussian map, point-cloud baseline, losses, keyframes (warpsplat.mapping) ----------

@@ -1,5 +1,5 @@
 """Training data for the learned depth models: several spirals sets (and optionally traverses), each
-from its own seed with a random stereo baseline, in one folder (``DIR/spirals_NN``, ``DIR/traverse_NN``).
+from its own seed with a random stereo baseline and sun, in one folder (``DIR/spirals_NN``, ``DIR/traverse_NN``).
 Sets already written are kept, so an interrupted run continues."""
 
 from __future__ import annotations
@@ -9,16 +9,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ..constants import DEPTH_DATA_BASELINE_RANGE as BASELINE_RANGE
+from ..constants import DEPTH_DATA_SUN_ELEVATION as SUN_ELEVATION_RANGE
 from ..dataset import META_FILE
 
-BASELINE_RANGE = (0.15, 0.5)  # m, U(lo, hi) per set
 
-
-def _camera(cfg, rng, size):
+def _randomised(cfg, rng, size):
+    """``cfg`` with a random baseline, a random sun (spirals scenes draw their own again) and ``size``."""
     cam = dataclasses.replace(cfg.camera, baseline=float(rng.uniform(*BASELINE_RANGE)))
     if size is not None:
         cam = dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
-    return dataclasses.replace(cfg, camera=cam)
+    render = dataclasses.replace(cfg.render, sun_azimuth_deg=float(rng.uniform(0.0, 360.0)),
+                                 sun_elevation_deg=float(rng.uniform(*SUN_ELEVATION_RANGE)))
+    return dataclasses.replace(cfg, camera=cam, render=render)
 
 
 def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int = 0, seed: int = 100,
@@ -43,7 +46,7 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
         if (folder / META_FILE).is_file():
             continue  # finished earlier (meta.json is written last)
         s = seed + n
-        cfg = _camera(make_cfg(preset), np.random.default_rng([s, 7]), size)
+        cfg = _randomised(make_cfg(preset), np.random.default_rng([s, 7]), size)
         job(cfg, folder, seed=s, progress=progress, device=device, overwrite=folder.exists())
     return folders
 

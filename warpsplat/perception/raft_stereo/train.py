@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import torch
 
+from ...constants import STEREO_LOSS_GAMMA as LOSS_GAMMA
+from ...constants import STEREO_MAX_DISPARITY as MAX_DISPARITY
 from ...eval.depth_metrics import DepthAccumulator
 from ..training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
@@ -13,8 +15,6 @@ from . import io
 from .config import PRESETS, RaftStereoConfig
 from .model import RAFTStereo
 
-LOSS_GAMMA = 0.9
-MAX_DISPARITY = 512.0  # px; ground truth beyond this is left out of the loss (the reference's max_flow idea)
 VAL_FRAMES = 40  # validation frames scored at the end (spread over the split)
 
 
