@@ -16,6 +16,10 @@ SUBCOMMANDS = (
     "warpsplat.mapping.cli",
     "warpsplat.perception.segmentation.cli",
     "warpsplat.sim.cli",
+    "warpsplat.perception.depth_data",
+    "warpsplat.perception.raft_stereo.cli",
+    "warpsplat.perception.mono.cli",
+    "warpsplat.perception.depth_bench",
 )
 
 
