@@ -161,3 +161,21 @@ def test_make_depth_data_and_train_stereo_cli(tmp_path):
     assert card["training"]["validation"]["frames"] > 0 and card["parameters"] > 0
     est = make_depth_estimator(f"raft:{tmp_path / 'm'}", device="cpu")
     assert est(seq[0]).shape == (seq.height, seq.width)
+
+
+def test_shipped_raft_model(tiny_traverse):
+    """The model in the package loads from its card, fits the size budget and marks unsure pixels NaN.
+    (Its accuracy is the card's validation; the estimator's logic is tested with the oracle above.)"""
+    from warpsplat.constants import RAFT_MODEL
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.perception.model_dir import packaged_model
+
+    folder = packaged_model(RAFT_MODEL)
+    card = json.loads((folder / "card.json").read_text())
+    assert card["kind"] == "raft-stereo" and card["training"]["complete"] and card["weights_dtype"] == "float16"
+    assert (folder / "weights.pt").stat().st_size <= 20e6
+    est = make_depth_estimator("raft", device="cpu")
+    assert est.num_parameters() == card["parameters"]
+    depth = est(TraverseDataset(tiny_traverse)[2])
+    valid = torch.isfinite(depth)
+    assert 0 < valid.float().mean() < 1 and (depth[valid] > 0).all()
