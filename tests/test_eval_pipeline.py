@@ -117,8 +117,8 @@ def test_unavailable_cells_are_reported_without_numbers(demo):
     out, _ = demo
     entries = _entries(out)
     missing = [e for e in entries if not e["available"]]
-    if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: both "estimated segmentation" cells
-        assert len(missing) == 2 and all("segmentation model" in e["reason"] for e in missing)
+    if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: every depth source's "estimated segmentation" cell
+        assert len(missing) == len(DEPTH_ESTIMATORS) and all("segmentation model" in e["reason"] for e in missing)
     text = write_report(out / "check.md", entries).read_text()
     rows = [line for line in text.splitlines() if line.startswith("| both (n/a")]
     assert len(rows) == len(missing)
