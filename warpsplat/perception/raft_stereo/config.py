@@ -20,8 +20,8 @@ class RaftStereoConfig:
     ``(2 corr_radius + 1)`` correlation values are looked up per pixel and iteration.
     """
 
-    hidden_dims: tuple = (64, 64, 64)
-    n_downsample: int = 2
+    hidden_dims: tuple = (96, 96, 96)
+    n_downsample: int = 3
     n_gru_layers: int = 2
     shared_backbone: bool = True
     context_norm: str = "batch"
@@ -75,7 +75,9 @@ REFERENCE = RaftStereoConfig(hidden_dims=(128, 128, 128), n_downsample=2, n_gru_
                              context_norm="batch", slow_fast_gru=False, train_iters=22, valid_iters=32)
 REFERENCE_REALTIME = RaftStereoConfig(hidden_dims=(128, 128, 128), n_downsample=3, n_gru_layers=2,
                                       shared_backbone=True, slow_fast_gru=True, valid_iters=7)
-SMALL = RaftStereoConfig()  # warpsplat's default: ~5 M parameters, fields at 1/4
+# warpsplat's default, the reference's realtime layout with narrower GRUs: 6.5 M parameters (13 MB in
+# fp16), fields at 1/8 (the full-resolution encoder stage runs at 1/2), 2 GRU levels, 7 iterations
+SMALL = RaftStereoConfig()
 FAST = RaftStereoConfig(hidden_dims=(48, 48, 48), n_downsample=3, n_gru_layers=2, train_iters=8,
                         valid_iters=6)  # fields at 1/8: the CPU-trained shipped model
 TINY = RaftStereoConfig(hidden_dims=(16, 16, 16), n_downsample=2, n_gru_layers=2, corr_levels=2, corr_radius=2,

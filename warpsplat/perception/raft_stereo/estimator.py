@@ -39,6 +39,8 @@ class RaftStereoDepth(DepthEstimator):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.model_dir = packaged_model(RAFT_MODEL) if model_dir is None else model_dir
         self.model, self.card = io.load(self.model_dir, self.device)
+        if self.device.type == "cuda":
+            torch.backends.cudnn.benchmark = True  # fixed image size: let cuDNN pick the fastest kernels
         self.iters = iters
         self.amp = bool(amp)
         self.lr_check = bool(lr_check)
