@@ -12,3 +12,9 @@ ALPHA_MAX = 0.99  # alpha = min(ALPHA_MAX, opacity * exp(-power))
 ALPHA_MIN = 1.0 / 255.0  # a Gaussian whose alpha is below this at a pixel is skipped there
 TRANSMITTANCE_MIN = 1.0e-4  # stop blending a pixel once its transmittance would fall below this
 FOV_CLAMP = 0.3  # the EWA Jacobian clamps x/z, y/z to the image extent plus this fraction of tan(fov/2)
+# Plane depth (depth_mode "plane"): each splat's depth at a pixel is where the pixel's ray meets the
+# Gaussian's local plane (through the mean, normal = its shortest axis). Inverse depth is linear in the
+# pixel offset, 1/z = 1/z_c + g . d, with g = n_xy / (f (n . p)); near-parallel planes fall back to
+# the centre depth smoothly by using (n . p) / ((n . p)^2 + eps^2 |p|^2) in place of 1 / (n . p).
+PLANE_DEPTH_EPS = 0.02  # eps: the fall-back angle's cosine (ray to the mean vs the plane normal)
+PLANE_DEPTH_RATIO = 2.0  # per-pixel depth stays within [z_c / ratio, z_c * ratio] of the centre's

@@ -7,13 +7,17 @@ opacity-aware screen extent: out to where ``opacity * exp(-power)`` falls below 
 pixel outside the extent can never receive a visible contribution. Culled Gaussians (behind the near
 plane, beyond far, degenerate covariance, too transparent, off-screen) get radius 0 and touch no tile.
 
-Backward, per Gaussian: from gradients of the 2D mean, the conic and the depth to the 3D mean, the
-quaternion, the log-scales and the world-to-camera matrix (rotation and translation).
+With ``plane_depth`` the forward also writes each Gaussian's inverse-depth slope ``g`` [px^-1 m^-1]
+(see ``kernels.constants``: the rasterizer draws depth 1 / (1/z_c + g . d) at a pixel offset d from
+the 2D mean, the ray's intersection with the Gaussian's plane); without it ``g`` = 0 (centre depth).
+
+Backward, per Gaussian: from gradients of the 2D mean, the conic, the depth and the slope to the 3D
+mean, the quaternion, the log-scales and the world-to-camera matrix (rotation and translation).
 """
 
 import warp as wp
 
-from .constants import ALPHA_MIN, BLUR_2D, FOV_CLAMP, TILE_SIZE
+from .constants import ALPHA_MIN, BLUR_2D, FOV_CLAMP, PLANE_DEPTH_EPS, TILE_SIZE
 
 mat23 = wp.types.matrix(shape=(2, 3), dtype=wp.float32)
 
@@ -21,6 +25,7 @@ _BLUR = wp.constant(BLUR_2D)
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _FOV_CLAMP = wp.constant(FOV_CLAMP)
 _TILE = wp.constant(TILE_SIZE)
+_PLANE_EPS2 = wp.constant(PLANE_DEPTH_EPS * PLANE_DEPTH_EPS)
 
 
 @wp.func
@@ -85,6 +90,51 @@ def ewa_jacobian(p: wp.vec3, fx: float, fy: float, tx: float, ty: float):
     return mat23(fx * rz, 0.0, -fx * tx * rz2, 0.0, fy * rz, -fy * ty * rz2)
 
 
+@wp.func
+def shortest_axis(log_scale: wp.vec3):
+    """One-hot e_k of the smallest scale (the first on ties): R e_k is the Gaussian's plane normal."""
+    if log_scale[0] <= log_scale[1] and log_scale[0] <= log_scale[2]:
+        return wp.vec3(1.0, 0.0, 0.0)
+    if log_scale[1] <= log_scale[2]:
+        return wp.vec3(0.0, 1.0, 0.0)
+    return wp.vec3(0.0, 0.0, 1.0)
+
+
+@wp.func
+def plane_inverse_slope(n: wp.vec3, p: wp.vec3):
+    """q ~ 1 / (n . p), smoothly 0 where the plane (normal n, through p, camera frame) holds the ray."""
+    d = wp.dot(n, p)
+    return d / (d * d + _PLANE_EPS2 * wp.dot(p, p))
+
+
+@wp.func
+def plane_depth_slope(n: wp.vec3, p: wp.vec3, fx: float, fy: float):
+    """g = n_xy q / f: d(1/z)/d(pixel) on the plane through p with normal n (camera frame)."""
+    q = plane_inverse_slope(n, p)
+    return wp.vec2(n[0] * q / fx, n[1] * q / fy)
+
+
+@wp.func
+def plane_depth_slope_vjp_n(n: wp.vec3, p: wp.vec3, fx: float, fy: float, v_g: wp.vec2):
+    """d loss / d n of :func:`plane_depth_slope`, given v_g = d loss / d g."""
+    d = wp.dot(n, p)
+    D = d * d + _PLANE_EPS2 * wp.dot(p, p)
+    q = d / D
+    v_q = v_g[0] * n[0] / fx + v_g[1] * n[1] / fy
+    v_d = v_q * (D - 2.0 * d * d) / (D * D)
+    return wp.vec3(v_g[0] * q / fx, v_g[1] * q / fy, 0.0) + v_d * p
+
+
+@wp.func
+def plane_depth_slope_vjp_p(n: wp.vec3, p: wp.vec3, fx: float, fy: float, v_g: wp.vec2):
+    """d loss / d p of :func:`plane_depth_slope`, given v_g = d loss / d g."""
+    d = wp.dot(n, p)
+    D = d * d + _PLANE_EPS2 * wp.dot(p, p)
+    v_q = v_g[0] * n[0] / fx + v_g[1] * n[1] / fy
+    v_d = v_q * (D - 2.0 * d * d) / (D * D)
+    return v_d * n - v_q * (2.0 * _PLANE_EPS2 * d / (D * D)) * p
+
+
 @wp.kernel
 def project_gaussians_fwd(
     means: wp.array(dtype=wp.vec3),
@@ -97,10 +147,12 @@ def project_gaussians_fwd(
     height: int,
     near: float,
     far: float,
+    plane_depth: int,
     # outputs
     means2d: wp.array(dtype=wp.vec2),
     conics: wp.array(dtype=wp.vec3),
     depths: wp.array(dtype=float),
+    depth_slopes: wp.array(dtype=wp.vec2),
     radii: wp.array(dtype=int),
     tile_min: wp.array(dtype=wp.vec2i),
     tile_max: wp.array(dtype=wp.vec2i),
@@ -114,6 +166,7 @@ def project_gaussians_fwd(
     means2d[i] = wp.vec2(0.0, 0.0)
     conics[i] = wp.vec3(0.0, 0.0, 0.0)
     depths[i] = 0.0
+    depth_slopes[i] = wp.vec2(0.0, 0.0)
 
     V = viewmat[0]
     W = view_rotation(V)
@@ -165,6 +218,9 @@ def project_gaussians_fwd(
     means2d[i] = wp.vec2(u, v)
     conics[i] = wp.vec3(c * inv_det, -b * inv_det, a * inv_det)
     depths[i] = z
+    if plane_depth != 0:
+        n_world = quat_to_rotmat(wp.normalize(quats[i])) @ shortest_axis(log_scales[i])
+        depth_slopes[i] = plane_depth_slope(W @ n_world, p, fx, fy)
     radii[i] = int(wp.ceil(wp.max(ext_x, ext_y)))
     tile_min[i] = wp.vec2i(x0, y0)
     tile_max[i] = wp.vec2i(x1, y1)
@@ -185,6 +241,8 @@ def project_gaussians_bwd(
     v_means2d: wp.array(dtype=wp.vec2),
     v_conics: wp.array(dtype=wp.vec3),
     v_depths: wp.array(dtype=float),
+    v_depth_slopes: wp.array(dtype=wp.vec2),
+    plane_depth: int,
     want_viewmat_grad: int,
     # outputs
     v_means: wp.array(dtype=wp.vec3),
@@ -265,12 +323,24 @@ def project_gaussians_bwd(
     # mean2d = (fx x/z + cx, fy y/z + cy); depth = z
     vm = v_means2d[i]
     v_p += wp.vec3(fx * rz * vm[0], fy * rz * vm[1], -(fx * x * vm[0] + fy * y * vm[1]) * rz2 + v_depths[i])
+    # plane depth: g = slope(n, p) with n = W r_k, r_k the shortest axis of R
+    v_W_plane = wp.mat33(0.0)
+    v_R_plane = wp.mat33(0.0)
+    if plane_depth != 0:
+        e_k = shortest_axis(ls)
+        r_k = R @ e_k
+        n = W @ r_k
+        v_g = v_depth_slopes[i]
+        v_p += plane_depth_slope_vjp_p(n, p, fx, fy, v_g)
+        v_n = plane_depth_slope_vjp_n(n, p, fx, fy, v_g)
+        v_W_plane = wp.outer(v_n, r_k)
+        v_R_plane = wp.outer(wp.transpose(W) @ v_n, e_k)
 
     # S = W Sigma W^T, p = W pw + t
     v_Sigma = wp.transpose(W) @ v_S @ W
     v_means[i] = wp.transpose(W) @ v_p
     if want_viewmat_grad != 0:
-        v_W = 2.0 * (v_S @ W @ Sigma) + wp.outer(v_p, pw)
+        v_W = 2.0 * (v_S @ W @ Sigma) + wp.outer(v_p, pw) + v_W_plane
         v_viewmats[i] = wp.mat44(
             v_W[0, 0], v_W[0, 1], v_W[0, 2], v_p[0],
             v_W[1, 0], v_W[1, 1], v_W[1, 2], v_p[1],
@@ -280,7 +350,7 @@ def project_gaussians_bwd(
 
     # Sigma = M M^T, M = R diag(s)
     v_M = 2.0 * (v_Sigma @ M)
-    v_R = v_M @ wp.diag(s)
+    v_R = v_M @ wp.diag(s) + v_R_plane
     v_s = wp.vec3(
         v_M[0, 0] * R[0, 0] + v_M[1, 0] * R[1, 0] + v_M[2, 0] * R[2, 0],
         v_M[0, 1] * R[0, 1] + v_M[1, 1] * R[1, 1] + v_M[2, 1] * R[2, 1],

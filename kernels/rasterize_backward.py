@@ -8,13 +8,15 @@ so with v the output gradients, the gradient of alpha_i needs only two scalars p
 projection Q = v . (features, depth, alpha) of the forward outputs and the running sum
 P_i = sum_{j<=i} w_j (v . f_j). No per-channel state, any channel count, and T is recomputed by the
 same products as the forward (no divisions). The pixel walks exactly the entries the forward walked
-(``n_walked``), with the same skip rules, so the stop at TRANSMITTANCE_MIN is reproduced.
+(``n_walked``), with the same skip rules, so the stop at TRANSMITTANCE_MIN is reproduced. A splat's
+per-pixel depth z_i(z_c, g, d) (``splat_depth``) passes its gradient to the centre depth, the slope
+and the 2D mean through ``splat_depth_vjp``.
 """
 
 import warp as wp
 
 from .constants import ALPHA_MAX, ALPHA_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_power
+from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_depth_vjp, splat_power
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
@@ -36,6 +38,7 @@ def rasterize_bwd(
     v_opacities: wp.array(dtype=float),
     v_features: wp.array2d(dtype=float),
     v_depths: wp.array(dtype=float),
+    v_depth_slopes: wp.array(dtype=wp.vec2),
 ):
     py, px = wp.tid()
     pix = py * s.width + px
@@ -71,12 +74,17 @@ def rasterize_bwd(
         if alpha < _ALPHA_MIN:
             continue
         w = alpha * T
-        vf = vd * s.depths[g] + va
+        z_c = s.depths[g]
+        slope = s.depth_slopes[g]
+        vf = vd * splat_depth(z_c, slope, dx, dy) + va
         for c in range(C):
             vc = v_out_features[pix, c]
             vf += vc * s.features[g, c]
             wp.atomic_add(v_features, g, c, w * vc)
-        wp.atomic_add(v_depths, g, w * vd)
+        vz = splat_depth_vjp(z_c, slope, dx, dy, w * vd)
+        wp.atomic_add(v_depths, g, vz[0])
+        wp.atomic_add(v_depth_slopes, g, wp.vec2(vz[1], vz[2]))
+        v_mean = wp.vec2(-vz[3], -vz[4])  # d = pixel - mean
         P += w * vf
         v_alpha = T * vf - (Q - P) / (1.0 - alpha)
         T = T * (1.0 - alpha)
@@ -84,5 +92,6 @@ def rasterize_bwd(
             wp.atomic_add(v_opacities, g, v_alpha * G)
             v_power = -v_alpha * alpha
             # power = 0.5 (a dx^2 + c dy^2) + b dx dy with d = pixel - mean
-            wp.atomic_add(v_means2d, g, wp.vec2(-(cn[0] * dx + cn[1] * dy) * v_power, -(cn[2] * dy + cn[1] * dx) * v_power))
+            v_mean += wp.vec2(-(cn[0] * dx + cn[1] * dy) * v_power, -(cn[2] * dy + cn[1] * dx) * v_power)
             wp.atomic_add(v_conics, g, wp.vec3(0.5 * dx * dx * v_power, dx * dy * v_power, 0.5 * dy * dy * v_power))
+        wp.atomic_add(v_means2d, g, v_mean)

@@ -2,10 +2,13 @@
 
 import warp as wp
 
-from .constants import ALPHA_MAX, TILE_SIZE
+from .constants import ALPHA_MAX, PLANE_DEPTH_RATIO, TILE_SIZE
 
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
 TILE = wp.constant(TILE_SIZE)
+_RATIO_MAX = wp.constant(PLANE_DEPTH_RATIO)
+_RATIO_MIN = wp.constant(1.0 / PLANE_DEPTH_RATIO)
+vec5 = wp.types.vector(length=5, dtype=wp.float32)
 
 
 @wp.struct
@@ -18,7 +21,8 @@ class SplatList:
     conics: wp.array(dtype=wp.vec3)  # [N]
     opacities: wp.array(dtype=float)  # [N]
     features: wp.array2d(dtype=float)  # [N, C]
-    depths: wp.array(dtype=float)  # [N]
+    depths: wp.array(dtype=float)  # [N] centre depths z_c (the sort key)
+    depth_slopes: wp.array(dtype=wp.vec2)  # [N] inverse-depth slopes g (0: the centre depth everywhere)
     width: int
     tiles_x: int
 
@@ -38,3 +42,26 @@ def splat_alpha(opacity: float, power: float):
 @wp.func
 def pixel_tile(px: int, py: int, tiles_x: int):
     return (py / TILE) * tiles_x + px / TILE
+
+
+@wp.func
+def splat_depth_factor(z_c: float, g: wp.vec2, dx: float, dy: float):
+    """z_c / z at the offset d: 1 + z_c g . d, clamped to [1 / ratio, ratio]."""
+    return wp.clamp(1.0 + z_c * (g[0] * dx + g[1] * dy), _RATIO_MIN, _RATIO_MAX)
+
+
+@wp.func
+def splat_depth(z_c: float, g: wp.vec2, dx: float, dy: float):
+    """The splat's depth at the offset d = pixel centre - 2D mean: 1 / (1/z_c + g . d), clamped."""
+    return z_c / splat_depth_factor(z_c, g, dx, dy)
+
+
+@wp.func
+def splat_depth_vjp(z_c: float, g: wp.vec2, dx: float, dy: float, v_z: float):
+    """(d/dz_c, d/dg_x, d/dg_y, d/ddx, d/ddy) of v_z * splat_depth, packed in a vec5."""
+    f = 1.0 + z_c * (g[0] * dx + g[1] * dy)
+    if f < _RATIO_MIN or f > _RATIO_MAX:  # clamped: z = z_c / const
+        return vec5(v_z * splat_depth(z_c, g, dx, dy) / z_c, 0.0, 0.0, 0.0, 0.0)
+    c = v_z / (f * f)
+    zc2 = z_c * z_c
+    return vec5(c, -c * zc2 * dx, -c * zc2 * dy, -c * zc2 * g[0], -c * zc2 * g[1])

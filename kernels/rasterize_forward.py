@@ -3,14 +3,15 @@
 Per pixel: alpha = min(ALPHA_MAX, o * exp(-power)); Gaussians with alpha < ALPHA_MIN are skipped; the
 loop stops before the Gaussian that would bring the transmittance T below TRANSMITTANCE_MIN. Blends a
 feature vector of any channel count (RGB, semantic probabilities, ...) plus the background, the
-expected depth sum(w_i z_i) and the alpha 1 - T, and keeps what the backward needs: the final T and
+expected depth sum(w_i z_i) (z_i the splat's depth at the pixel: its centre's, or its plane's where
+the projection gave depth slopes) and the alpha 1 - T, and keeps what the backward needs: the final T and
 the number of list entries the pixel walked.
 """
 
 import warp as wp
 
 from .constants import ALPHA_MIN, TRANSMITTANCE_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_power
+from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_power
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
@@ -42,7 +43,9 @@ def rasterize_fwd(
     for k in range(start, end):
         g = s.gaussian_ids[k]
         m = s.means2d[g]
-        power = splat_power(s.conics[g], fx - m[0], fy - m[1])
+        dx = fx - m[0]
+        dy = fy - m[1]
+        power = splat_power(s.conics[g], dx, dy)
         if power < 0.0:
             continue
         alpha = splat_alpha(s.opacities[g], power)
@@ -54,7 +57,7 @@ def rasterize_fwd(
         w = alpha * T
         for c in range(C):
             out_features[pix, c] = out_features[pix, c] + w * s.features[g, c]
-        depth += w * s.depths[g]
+        depth += w * splat_depth(s.depths[g], s.depth_slopes[g], dx, dy)
         T = next_T
         walked = k - start + 1
 

@@ -44,9 +44,11 @@ def test_new_gaussians_take_colour_and_label_from_the_frame(device):
     colour = f.rgb[px[:, 1], px[:, 0]].float() / 255
     assert torch.allclose(m.map.colors.detach().cpu(), colour, atol=1 / 255 + 1e-6)
     assert torch.equal(m.map.labels().cpu(), f.labels[px[:, 1], px[:, 0]].long())
-    # sized by the neighbours: sigma close to the spacing of the voxel-filtered points
+    # sized by the neighbours: in-plane sigma close to the spacing of the voxel-filtered points, the
+    # thin axis (along the depth normal, tests/test_normals.py) flat_ratio of it
     sigma = m.map.log_scales.detach().exp()
-    assert torch.allclose(sigma[:, 0], sigma[:, 2]) and 0.02 < sigma.median() < 0.5
+    assert torch.allclose(sigma[:, 0], sigma[:, 1]) and 0.02 < sigma[:, 0].median() < 0.5
+    assert torch.allclose(sigma[:, 2], (sigma[:, 0] * m.config.flat_ratio).clamp_min(m.config.min_initial_scale))
 
 
 def test_sky_only_frame_and_non_finite_depth(device):

@@ -11,6 +11,8 @@ from warpsplat.kernels.constants import (  # noqa: F401  (re-exported)
     FAR_PLANE,
     FOV_CLAMP,
     NEAR_PLANE,
+    PLANE_DEPTH_EPS,
+    PLANE_DEPTH_RATIO,
     TILE_SIZE,
     TRANSMITTANCE_MIN,
 )

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import torch
 
-from .constants import ALPHA_MAX, ALPHA_MIN, BLUR_2D, FAR_PLANE, FOV_CLAMP, NEAR_PLANE, TRANSMITTANCE_MIN
+from .constants import (ALPHA_MAX, ALPHA_MIN, BLUR_2D, FAR_PLANE, FOV_CLAMP, NEAR_PLANE, PLANE_DEPTH_EPS,
+                        PLANE_DEPTH_RATIO, TRANSMITTANCE_MIN)
 
 
 def quat_to_rotmat(quats: torch.Tensor) -> torch.Tensor:
@@ -49,13 +50,32 @@ def project_reference(means, quats, log_scales, viewmat, K, width, height, near=
     return means2d, conics, z, valid
 
 
-def blend_reference(means2d, conics, opacities, features, depths, valid, background, width, height):
-    """Front-to-back blending of every valid Gaussian at every pixel centre.
+def plane_depth_slopes_reference(means, quats, log_scales, viewmat, K):
+    """Inverse-depth slopes g [N, 2] of the Gaussians' planes (normal = the shortest axis): a splat's
+    depth at pixel offset d from its 2D mean is 1 / (1/z_c + g . d); g -> 0 where the plane holds
+    the ray to the mean (smoothly, through PLANE_DEPTH_EPS)."""
+    R, t = viewmat[:3, :3], viewmat[:3, 3]
+    p = means @ R.T + t
+    k = torch.argmin(log_scales.detach(), dim=1)  # first minimum on ties, as the kernel
+    axis = quat_to_rotmat(quats).gather(2, k[:, None, None].expand(-1, 3, 1))[..., 0]  # [N, 3]
+    n = axis @ R.T
+    d = (n * p).sum(-1)
+    q = d / (d * d + PLANE_DEPTH_EPS**2 * (p * p).sum(-1))
+    return torch.stack([n[:, 0] * q / K[0, 0], n[:, 1] * q / K[1, 1]], -1)
+
+
+def blend_reference(means2d, conics, opacities, features, depths, valid, background, width, height,
+                    depth_slopes=None):
+    """Front-to-back blending of every valid Gaussian at every pixel centre; ``depth_slopes`` [N, 2]
+    (None: centre depths) gives each splat the per-pixel depth z_c / clamp(1 + z_c g . d).
 
     Returns features [H, W, C] (background included), expected depth [H, W] and alpha [H, W]."""
     order = torch.argsort(torch.where(valid, depths, torch.full_like(depths, float("inf"))), stable=True)
     order = order[: int(valid.sum())]
+    if depth_slopes is None:
+        depth_slopes = torch.zeros_like(means2d)
     m, cn, o, f, z = means2d[order], conics[order], opacities[order], features[order], depths[order]
+    g = depth_slopes[order]
     dtype, device = means2d.dtype, means2d.device
     v, u = torch.meshgrid(
         torch.arange(height, dtype=dtype, device=device) + 0.5,
@@ -72,15 +92,21 @@ def blend_reference(means2d, conics, opacities, features, depths, valid, backgro
     w = alpha * T_before * keep
     T_final = torch.prod(1 - alpha * keep, dim=1)
     out = w @ f + T_final[:, None] * background
-    return out.reshape(height, width, -1), (w @ z).reshape(height, width), (1 - T_final).reshape(height, width)
+    factor = torch.clamp(1 + z * (g[:, 0] * dx + g[:, 1] * dy), 1 / PLANE_DEPTH_RATIO, PLANE_DEPTH_RATIO)
+    depth = (w * (z / factor)).sum(1)
+    return out.reshape(height, width, -1), depth.reshape(height, width), (1 - T_final).reshape(height, width)
 
 
 def render_reference(means, quats, log_scales, opacity_logits, features, viewmat, K, width, height,
-                     background=None, near=NEAR_PLANE, far=FAR_PLANE):
+                     background=None, near=NEAR_PLANE, far=FAR_PLANE, depth_mode="plane"):
     """Dense reference of :func:`warpsplat.rasterize_features`: features [H, W, C], depth [H, W],
-    alpha [H, W]. Differentiable by torch autograd in every input, the view matrix included."""
+    alpha [H, W]. Differentiable by torch autograd in every input, the view matrix included.
+    ``depth_mode`` "plane" (ray-plane depth per pixel) or "center" (centre depth)."""
+    if depth_mode not in ("plane", "center"):
+        raise ValueError(f"depth_mode must be 'plane' or 'center', got {depth_mode!r}")
     if background is None:
         background = torch.zeros(features.shape[1], dtype=features.dtype, device=features.device)
     means2d, conics, depths, valid = project_reference(means, quats, log_scales, viewmat, K, width, height, near, far)
+    slopes = plane_depth_slopes_reference(means, quats, log_scales, viewmat, K) if depth_mode == "plane" else None
     return blend_reference(means2d, conics, torch.sigmoid(opacity_logits), features, depths, valid,
-                           background, width, height)
+                           background, width, height, slopes)

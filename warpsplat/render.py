@@ -14,6 +14,14 @@ from .ops.projection import ProjectGaussians
 from .ops.rasterize import RasterizeGaussians
 
 _DEPTH_EPS = 1e-6  # alpha below which the alpha-normalised depth is 0 (no surface)
+DEPTH_MODES = ("plane", "center")
+
+
+def check_depth_mode(depth_mode) -> bool:
+    """True for "plane" (ray-plane depth per pixel), False for "center"; ValueError otherwise."""
+    if depth_mode not in DEPTH_MODES:
+        raise ValueError(f"depth_mode must be one of {DEPTH_MODES}, got {depth_mode!r}")
+    return depth_mode == "plane"
 
 
 @dataclass
@@ -21,7 +29,7 @@ class Rasterization:
     """Raw output of :func:`rasterize_features`."""
 
     features: torch.Tensor  # [H, W, C] blended features, background included
-    depth: torch.Tensor  # [H, W] expected depth sum_i w_i z_i
+    depth: torch.Tensor  # [H, W] expected depth sum_i w_i z_i (z_i per pixel, see depth_mode)
     alpha: torch.Tensor  # [H, W] 1 - final transmittance
     means2d: torch.Tensor  # [N, 2] projected centres (px), 0 for culled Gaussians
     depths: torch.Tensor  # [N] camera-frame z (m), 0 for culled Gaussians
@@ -50,8 +58,14 @@ class RenderOutput:
 
 
 def rasterize_features(means, quats, log_scales, opacity_logits, features, viewmat, K, width, height,
-                       background=None, near=NEAR_PLANE, far=FAR_PLANE, validate=True) -> Rasterization:
+                       background=None, near=NEAR_PLANE, far=FAR_PLANE, validate=True,
+                       depth_mode="plane") -> Rasterization:
     """Project, bin, sort and blend N Gaussians with a feature vector each (any channel count C).
+
+    ``depth_mode`` "plane": a splat's depth at a pixel is where the pixel's ray meets the Gaussian's
+    plane (through its mean, normal = its shortest axis; near-parallel planes fall back to the centre
+    depth, see ``kernels.constants``), as 2DGS / RaDe-GS / PGSR draw it; "center": its centre's depth
+    everywhere (3DGS; biased near on surfaces seen at grazing angles).
 
     means [N, 3], quats [N, 4] (w, x, y, z; normalised inside), log_scales [N, 3],
     opacity_logits [N], features [N, C], viewmat [4, 4] world-to-camera, K [3, 3], background [C]
@@ -59,6 +73,7 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     gradients in the inputs' dtypes. Differentiable in every floating input but K.
     """
     width, height = check_image_size(width, height)
+    plane_depth = check_depth_mode(depth_mode)
     dev = means.device if isinstance(means, torch.Tensor) else None
     check_tensor("means", means, (None, 3))
     n = means.shape[0]
@@ -83,25 +98,25 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     f32 = [t.float().contiguous() for t in (means, quats, log_scales, opacity_logits, features, viewmat, K, background)]
     means, quats, log_scales, opacity_logits, features, viewmat, K, background = f32
     opacities = torch.sigmoid(opacity_logits)
-    means2d, conics, depths, radii, tile_min, tile_max, tiles_touched = ProjectGaussians.apply(
-        means, quats, log_scales, viewmat, opacities.detach(), K, width, height, near, far
+    means2d, conics, depths, slopes, radii, tile_min, tile_max, tiles_touched = ProjectGaussians.apply(
+        means, quats, log_scales, viewmat, opacities.detach(), K, width, height, near, far, plane_depth
     )
     with torch.no_grad():
         tile_ranges, gaussian_ids = bin_gaussians(tile_min, tile_max, depths, tiles_touched, width, height)
     out, depth, alpha = RasterizeGaussians.apply(
-        means2d, conics, opacities, features, depths, background, tile_ranges, gaussian_ids, width, height
+        means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids, width, height
     )
     return Rasterization(out, depth, alpha, means2d, depths, radii, int(gaussian_ids.shape[0]))
 
 
 def render(means, quats, log_scales, opacity_logits, colors, viewmat, K, width, height, *,
            semantic_logits=None, extra_features=None, background=None, near=NEAR_PLANE, far=FAR_PLANE,
-           validate=True) -> RenderOutput:
+           validate=True, depth_mode="plane") -> RenderOutput:
     """Render colours, depth, alpha and semantic probabilities of N Gaussians in one pass.
 
     colors [N, 3] (linear RGB), semantic_logits [N, K] (softmax inside, blended as probabilities),
     extra_features [N, E]; background [3] is the RGB behind everything (default black; semantics and
-    extra features have a zero background). See :func:`rasterize_features` for the other inputs.
+    extra features have a zero background); ``depth_mode`` "plane" | "center". See :func:`rasterize_features` for the other inputs.
     """
     check_tensor("colors", colors, (None, 3))
     parts, sizes = [colors], [3]
@@ -119,7 +134,7 @@ def render(means, quats, log_scales, opacity_logits, colors, viewmat, K, width, 
         bg = torch.cat([background.float(), bg[3:]])
     feats = torch.cat([p.float() for p in parts], dim=1)
     r = rasterize_features(means, quats, log_scales, opacity_logits, feats, viewmat, K, width, height,
-                           background=bg, near=near, far=far, validate=validate)
+                           background=bg, near=near, far=far, validate=validate, depth_mode=depth_mode)
     chunks = list(torch.split(r.features, sizes, dim=-1))
     rgb = chunks.pop(0)
     semantics = chunks.pop(0) if semantic_logits is not None else None

@@ -62,6 +62,14 @@ class MapperConfig:
     # lost PSNR and coverage
     scale_factor: float = 0.5
     min_initial_scale: float = 1.0e-3  # m
+    # depth the renderer draws (and the losses and the evaluation read): "plane" = where each pixel's
+    # ray meets the Gaussian's plane (normal = its shortest axis), "center" = its centre's depth (3DGS)
+    depth_mode: str = "plane"
+    # new Gaussians are seeded as flat discs along the depth image's normal (normal_offset: the pixel
+    # distance of the neighbour differences, 0 = isotropic blobs), their thin axis flat_ratio times the
+    # in-plane sigma; pixels without a normal (image border, no neighbour) stay isotropic
+    normal_offset: int = 2
+    flat_ratio: float = 0.1
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
     mode: str = "sync"
@@ -94,6 +102,12 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        if self.depth_mode not in ("plane", "center"):
+            raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
+        if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:
+            raise ValueError(f"MapperConfig.normal_offset must be an int >= 0, got {self.normal_offset!r}")
+        if isinstance(self.flat_ratio, bool) or not isinstance(self.flat_ratio, (int, float)) or not 0 < self.flat_ratio <= 1:
+            raise ValueError(f"MapperConfig.flat_ratio must lie in (0, 1], got {self.flat_ratio!r}")
         if not 0 < self.initial_opacity < 1:
             raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")
         if self.loss.max_depth != self.max_depth:

@@ -20,6 +20,7 @@ import torch
 from ..camera import backproject
 from ..frame import Frame
 from .losses import dense_and_empty_masks
+from .normals import depth_normals
 from .voxel_hash import VoxelHashSet
 
 
@@ -40,6 +41,7 @@ class PointSamples:
     colors: torch.Tensor  # [M, 3] linear RGB in [0, 1]
     semantic_logits: torch.Tensor  # [M, K]
     num_dense: int  # dense pixels of the frame (before the voxel filter)
+    normals: Optional[torch.Tensor] = None  # [M, 3] world unit normals facing the camera, 0 = unknown
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -95,28 +97,37 @@ def semantic_logits_of(labels: Optional[torch.Tensor], num_classes: int, init_lo
 
 
 def frame_samples(inputs: FrameInputs, device, max_depth: float, num_classes: int, init_logit: float,
-                  stride: int = 1) -> PointSamples:
-    """Back-project the dense pixels of a prepared frame on ``device`` (touches no shared state)."""
+                  stride: int = 1, normal_offset: int = 0) -> PointSamples:
+    """Back-project the dense pixels of a prepared frame on ``device`` (touches no shared state);
+    ``normal_offset`` >= 1 also estimates their normals (:func:`depth_normals` with that offset)."""
     frame = inputs.frame
     dev = torch.device(device)
     depth = inputs.depth.to(dev)
     labels = None if inputs.labels is None else inputs.labels.to(dev)
     dense, _ = dense_and_empty_masks(depth, labels, max_depth)
+    all_dense = dense
     if stride > 1:
         sub = torch.zeros_like(dense)
         sub[::stride, ::stride] = True
-        dense &= sub
-    safe_depth = torch.where(dense, depth, torch.zeros_like(depth))
-    points = backproject(safe_depth, frame.K.to(dev), frame.c2w.to(dev))[dense]  # [P, 3]
+        dense = dense & sub
+    safe_depth = torch.where(all_dense, depth, torch.zeros_like(depth))
+    c2w = frame.c2w.to(dev)
+    image_points = backproject(safe_depth, frame.K.to(dev), c2w)  # [H, W, 3]
+    points = image_points[dense]  # [P, 3]
+    normals = None
+    if normal_offset:
+        normals = depth_normals(image_points, safe_depth, all_dense, c2w[:3, 3].to(image_points),
+                                normal_offset)[0][dense]
     colors = frame.rgb.to(dev)[dense].float() / 255.0
     logits = semantic_logits_of(None if labels is None else labels[dense], num_classes, init_logit)
     if logits is None:
         logits = torch.zeros(points.shape[0], num_classes, device=dev)
-    return PointSamples(points, colors, logits, int(points.shape[0]))
+    return PointSamples(points, colors, logits, int(points.shape[0]), normals)
 
 
 def new_voxel_points(samples: PointSamples, voxels: VoxelHashSet) -> PointSamples:
     """The samples that claimed a voxel never seen before (one per voxel); inserts them into ``voxels``."""
     is_new = voxels.insert(samples.points)
+    normals = None if samples.normals is None else samples.normals[is_new]
     return PointSamples(samples.points[is_new], samples.colors[is_new], samples.semantic_logits[is_new],
-                        samples.num_dense)
+                        samples.num_dense, normals)

@@ -35,6 +35,7 @@ from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .keyframes import KeyframeBuffer
 from .losses import LossTarget, scale_ratio_loss, total_loss
 from .neighbours import knn_mean_distance
+from .normals import flat_rotations
 from .pruning import keep_mask
 from .voxel_hash import VoxelHashSet
 
@@ -43,12 +44,12 @@ _CHECKPOINT_VERSION = 1
 
 
 def render_map(gmap: GaussianMap, camera: Camera, background: Optional[torch.Tensor] = None,
-               validate: bool = True) -> RenderOutput:
+               validate: bool = True, depth_mode: str = "plane") -> RenderOutput:
     """Render a Gaussian map from a camera (on the map's device)."""
     cam = camera.to(gmap.device)
     return render(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.colors, cam.viewmat,
                   cam.K, cam.width, cam.height, semantic_logits=gmap.semantic_logits, background=background,
-                  validate=validate)
+                  validate=validate, depth_mode=depth_mode)
 
 
 def keyframe_of(inputs: FrameInputs) -> Frame:
@@ -111,7 +112,7 @@ class Mapper:
         keyframe = keyframe_of(inputs)
         t0 = time.perf_counter()
         samples = frame_samples(inputs, self.device, self.config.max_depth, self.num_classes,
-                                self.config.semantic_init_logit, self.config.pixel_stride)
+                                self.config.semantic_init_logit, self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
             new = new_voxel_points(samples, self.voxels)
             added = self._add_gaussians(new)
@@ -142,9 +143,17 @@ class Mapper:
         dist = knn_mean_distance(new.points, self.config.knn, reference=reference, radius=2 * self.config.voxel_size,
                                  fallback=self.config.voxel_size)
         sigma = (self.config.scale_factor * dist).clamp_min(self.config.min_initial_scale)
-        log_scales = torch.log(sigma)[:, None].expand(n, 3)
+        log_scales = torch.log(sigma)[:, None].repeat(1, 3)
+        quats = None
+        if new.normals is not None:  # flat discs: local z = the normal, thin along it
+            has_normal = new.normals.abs().sum(1) > 0
+            quats = flat_rotations(torch.where(has_normal[:, None], new.normals,
+                                               torch.tensor([0.0, 0.0, 1.0], device=new.normals.device)))
+            thin = torch.log(torch.clamp_min(sigma * self.config.flat_ratio, self.config.min_initial_scale))
+            log_scales[:, 2] = torch.where(has_normal, thin, log_scales[:, 2])
         p = self.config.initial_opacity
-        self.map.add(new.points, new.colors, log_scales, new.semantic_logits, opacity_logits=math.log(p / (1 - p)))
+        self.map.add(new.points, new.colors, log_scales, new.semantic_logits, opacity_logits=math.log(p / (1 - p)),
+                     quats=quats)
         return n
 
     # -- optimisation ---------------------------------------------------------------------------
@@ -173,7 +182,7 @@ class Mapper:
         total, terms = None, []
         for view in views:
             out = render_map(self.map, Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width,
-                                              view.height), validate=False)
+                                              view.height), validate=False, depth_mode=self.config.depth_mode)
             loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, view.labels), self.config.loss)
             total = loss if total is None else total + loss
             terms.append(logged)
@@ -214,7 +223,7 @@ class Mapper:
     def render(self, camera: Camera, background: Optional[torch.Tensor] = None) -> RenderOutput:
         """Render the current map (no gradients)."""
         with self.lock, torch.no_grad():
-            return render_map(self.map, camera, background)
+            return render_map(self.map, camera, background, depth_mode=self.config.depth_mode)
 
     def camera_for(self, c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> Camera:
         check_rigid(c2w, "c2w")

@@ -12,12 +12,14 @@ from ..kernels.rasterize_common import SplatList
 from .binning import tile_grid
 
 
-def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width: int) -> SplatList:
+def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
+               width: int) -> SplatList:
     """The kernels' view of the sorted splats (zero-copy)."""
     s = SplatList()
     s.tile_ranges, s.gaussian_ids = to_wp(tile_ranges), to_wp(gaussian_ids)
     s.means2d, s.conics = to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3)
     s.opacities, s.features, s.depths = to_wp(opacities), to_wp(features), to_wp(depths)
+    s.depth_slopes = to_wp(slopes, wp.vec2)
     s.width, s.tiles_x = width, tile_grid(width, 1)[0]
     return s
 
@@ -25,13 +27,13 @@ def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, 
 class RasterizeGaussians(torch.autograd.Function):
     """Blend depth-sorted 2D Gaussians into an image.
 
-    Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N],
-    background [C] (differentiable), then the binning (tile_ranges [T, 2], gaussian_ids [M]) and the
+    Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
+    slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then the binning (tile_ranges [T, 2], gaussian_ids [M]) and the
     image size. Outputs: features [H, W, C], expected depth [H, W], alpha [H, W].
     """
 
     @staticmethod
-    def forward(ctx, means2d, conics, opacities, features, depths, background, tile_ranges, gaussian_ids,
+    def forward(ctx, means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
                 width, height):
         dev = means2d.device
         C = features.shape[1]
@@ -45,19 +47,19 @@ class RasterizeGaussians(torch.autograd.Function):
             wp.launch(
                 krf.rasterize_fwd,
                 dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width),
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width),
                         to_wp(background)],
                 outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
                 device=device_of(means2d),
             )
-        ctx.save_for_backward(means2d, conics, opacities, features, depths, tile_ranges, gaussian_ids,
+        ctx.save_for_backward(means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
                               out_features, out_depth, out_alpha, final_T, n_walked)
         ctx.size = (width, height)
         return out_features.view(height, width, C), out_depth.view(height, width), out_alpha.view(height, width)
 
     @staticmethod
     def backward(ctx, v_features_out, v_depth_out, v_alpha_out):
-        (means2d, conics, opacities, features, depths, tile_ranges, gaussian_ids,
+        (means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
          out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
         width, height = ctx.size
         P, C = out_features.shape
@@ -69,18 +71,20 @@ class RasterizeGaussians(torch.autograd.Function):
         v_opacities = torch.zeros_like(opacities)
         v_features = torch.zeros_like(features)
         v_depths = torch.zeros_like(depths)
+        v_slopes = torch.zeros_like(slopes)
         with on_torch_stream(means2d.device):
             wp.launch(
                 krb.rasterize_bwd,
                 dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, width),
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width),
                         to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
                         to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
                 outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
-                         to_wp(v_features), to_wp(v_depths)],
+                         to_wp(v_features), to_wp(v_depths), to_wp(v_slopes, wp.vec2)],
                 device=device_of(means2d),
             )
         v_background = None
-        if ctx.needs_input_grad[5]:
+        if ctx.needs_input_grad[6]:
             v_background = final_T @ v_features_out  # [C]: d out / d bg = T_final per pixel
-        return v_means2d, v_conics, v_opacities, v_features, v_depths, v_background, None, None, None, None
+        return (v_means2d, v_conics, v_opacities, v_features, v_depths, v_slopes, v_background,
+                None, None, None, None)
