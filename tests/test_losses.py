@@ -158,7 +158,8 @@ def test_total_loss_is_the_weighted_sum_of_the_terms(device):
     rgb = torch.randint(0, 256, (h, w, 3), generator=gen, dtype=torch.uint8).to(device)
     log_scales = torch.randn(50, 3, generator=gen).to(device).requires_grad_(True)
     cfg = L.LossConfig(rgb_weight=1.0, depth_weight=0.5, empty_weight=0.3, dense_weight=0.2, semantic_weight=0.7,
-                       scale_ratio_weight=0.1, max_scale_ratio=2.0, alpha_exponent=2.0, max_depth=20.0)
+                       scale_ratio_weight=0.1, max_scale_ratio=2.0, alpha_exponent=2.0, max_depth=20.0,
+                       use_normalized_depth=False)
     total, logged = L.total_loss(out, L.LossTarget(rgb=rgb, depth=depth, labels=labels), cfg, log_scales=log_scales)
 
     dense, empty = L.dense_and_empty_masks(depth, labels, 20.0)

@@ -101,3 +101,19 @@ def test_mapper_seeds_flat_discs_on_the_ground(normal_offset):
     ratio_ok = ((s[flat, 2] - s[flat, 0]) - math.log(0.1)).abs() < 1e-4
     at_floor = (s[flat, 2] - math.log(config.min_initial_scale)).abs() < 1e-5
     assert (ratio_ok | at_floor).all()
+
+
+def test_density_surface_of_a_mapped_ground_plane_lies_on_it():
+    from warpsplat.eval.density_surface import density_surface
+
+    frames = [ground_frame(i, 0.3 * i) for i in range(2)]
+    mapper = Mapper(MapperConfig(voxel_size=0.1, iterations_per_frame=0))
+    for f in frames:
+        mapper.add_frame(f)
+    xyz, labels = density_surface(mapper, frames, stride=1)
+    assert len(xyz) > 50 and labels.shape == (len(xyz),)
+    # one point per voxel, on the ground (z = 0) to within the seeding's blur
+    assert torch.unique(torch.floor(xyz / 0.1).long(), dim=0).shape[0] == len(xyz)
+    assert xyz[:, 2].abs().median() < 0.02
+    with pytest.raises(ValueError, match="stride"):
+        density_surface(mapper, frames, stride=0)

@@ -40,6 +40,8 @@ DEPTH_DELTA_THRESHOLD = 1.25  # "delta < 1.25" accuracy: max(pred / gt, gt / pre
 SURFACE_DISTANCE_THRESHOLD = 0.05  # m; precision / recall / F-score threshold on NN distances
 LAC_CELL_SIZE = 0.15  # m; side of a Lunar Autonomy Challenge map cell
 LAC_HEIGHT_TOLERANCE = 0.05  # m; a LAC cell counts as correct when its height error is under this
+DENSITY_SURFACE_STRIDE = 2  # px; the density surface back-projects every n-th rendered pixel in x and y
+DENSITY_SURFACE_MIN_ALPHA = 0.5  # the density surface keeps rendered pixels more opaque than this
 
 # --- Stereo depth (warpsplat.perception.depth) ---------------------------------------------------
 SGBM_MIN_DEPTH = 0.5  # m; nearest depth the SGBM disparity search covers (sets numDisparities)

@@ -13,6 +13,8 @@ For both methods of the run, the 3DGS map and the point-cloud baseline (mapped f
 - **surface**: :func:`~.surface_metrics.surface_scores` of the Gaussian means / the points against
   the data set's ground-truth surface samples, overall and per class, with heights against the
   ground-truth DEM of the natural surface (object footprints masked: see :func:`natural_dem`).
+  The 3DGS map is also scored by the surface its density renders at the mapped poses
+  (``methods["3dgs"]["density_surface"]``, :mod:`.density_surface`).
 - **semantics_3d**: IoU of each Gaussian's / point's class against the class of its nearest
   ground-truth sample (the same for both methods, unlike the view metrics).
 - **lac**: the LAC map score over the seen natural area (:func:`natural_dem` with ``seen_only``).
@@ -48,6 +50,7 @@ from ..mapping.outputs import render_pictures, write_json
 from ..mapping.run import CHECKPOINT
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
+from .density_surface import density_surface
 from .depth_metrics import DepthAccumulator, FpsTimer
 from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
 from .surface_metrics import lac_map_score, nearest_distances, surface_scores
@@ -285,6 +288,9 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
         results["methods"][m].update(score_surface(xyz, lab, gt_xyz, gt_labels, height_dem, lac_dem))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
+    xyz, lab = density_surface(run.mapper, [ds[i] for i in frames["mapped"]])
+    density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), gt_xyz, gt_labels, height_dem, lac_dem)
+    results["methods"]["3dgs"]["density_surface"] = {"surface": density["surface"], "count": int(len(xyz))}
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
     depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
     if depth_source and semantic_source:

@@ -25,7 +25,7 @@ class LearningRates:
     point cloud's), and the map's geometry is what it is scored on first.
     """
 
-    means: float = 1.0e-3  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
+    means: float = 3.0e-4  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
     quats: float = 1.0e-3
     log_scales: float = 2.0e-2
     opacity_logits: float = 5.0e-2

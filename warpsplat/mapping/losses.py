@@ -26,7 +26,7 @@ class LossConfig:
     rgb_weight: float = 1.0  # L1 + D-SSIM reconstruction
     dssim_lambda: float = DSSIM_LAMBDA  # (1 - lambda) L1 + lambda (1 - SSIM) / 2
     depth_weight: float = 1.0  # depth L1 / max depth on the dense mask
-    use_normalized_depth: bool = False  # compare depth / alpha instead of the expected depth sum w_i z_i
+    use_normalized_depth: bool = True  # compare depth / alpha (what the evaluation reads), not sum w_i z_i
     empty_weight: float = 0.1  # mean(alpha^a) on the empty mask
     dense_weight: float = 0.1  # mean((1 - alpha)^a) on the dense mask
     alpha_exponent: float = 2.0  # a
