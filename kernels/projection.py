@@ -9,7 +9,9 @@ plane, beyond far, degenerate covariance, too transparent, off-screen) get radiu
 
 With ``plane_depth`` the forward also writes each Gaussian's inverse-depth slope ``g`` [px^-1 m^-1]
 (see ``kernels.constants``: the rasterizer draws depth 1 / (1/z_c + g . d) at a pixel offset d from
-the 2D mean, the ray's intersection with the Gaussian's plane); without it ``g`` = 0 (centre depth).
+the 2D mean, the ray's intersection with the Gaussian's plane), scaled by the flatness
+a = 1 - (s_min / s_mid)^2, so a Gaussian with no distinct shortest axis falls back to its centre
+depth continuously; without it ``g`` = 0 (centre depth).
 
 Backward, per Gaussian: from gradients of the 2D mean, the conic, the depth and the slope to the 3D
 mean, the quaternion, the log-scales and the world-to-camera matrix (rotation and translation).
@@ -98,6 +100,30 @@ def shortest_axis(log_scale: wp.vec3):
     if log_scale[1] <= log_scale[2]:
         return wp.vec3(0.0, 1.0, 0.0)
     return wp.vec3(0.0, 0.0, 1.0)
+
+
+@wp.func
+def middle_axis(log_scale: wp.vec3):
+    """One-hot of the middle scale: the smaller of the two that are not :func:`shortest_axis`."""
+    e = shortest_axis(log_scale)
+    if e[0] > 0.5:
+        if log_scale[1] <= log_scale[2]:
+            return wp.vec3(0.0, 1.0, 0.0)
+        return wp.vec3(0.0, 0.0, 1.0)
+    if e[1] > 0.5:
+        if log_scale[0] <= log_scale[2]:
+            return wp.vec3(1.0, 0.0, 0.0)
+        return wp.vec3(0.0, 0.0, 1.0)
+    if log_scale[0] <= log_scale[1]:
+        return wp.vec3(1.0, 0.0, 0.0)
+    return wp.vec3(0.0, 1.0, 0.0)
+
+
+@wp.func
+def flatness(log_scale: wp.vec3):
+    """a = 1 - (s_min / s_mid)^2 in [0, 1): how well the shortest axis defines a plane (0: isotropic
+    in it, where the splat falls back to its centre depth; 0.99 for a disc 10x thinner than wide)."""
+    return 1.0 - wp.exp(2.0 * (wp.dot(shortest_axis(log_scale), log_scale) - wp.dot(middle_axis(log_scale), log_scale)))
 
 
 @wp.func
@@ -219,8 +245,9 @@ def project_gaussians_fwd(
     conics[i] = wp.vec3(c * inv_det, -b * inv_det, a * inv_det)
     depths[i] = z
     if plane_depth != 0:
-        n_world = quat_to_rotmat(wp.normalize(quats[i])) @ shortest_axis(log_scales[i])
-        depth_slopes[i] = plane_depth_slope(W @ n_world, p, fx, fy)
+        ls_i = log_scales[i]
+        n_world = quat_to_rotmat(wp.normalize(quats[i])) @ shortest_axis(ls_i)
+        depth_slopes[i] = flatness(ls_i) * plane_depth_slope(W @ n_world, p, fx, fy)
     radii[i] = int(wp.ceil(wp.max(ext_x, ext_y)))
     tile_min[i] = wp.vec2i(x0, y0)
     tile_max[i] = wp.vec2i(x1, y1)
@@ -324,13 +351,19 @@ def project_gaussians_bwd(
     vm = v_means2d[i]
     v_p += wp.vec3(fx * rz * vm[0], fy * rz * vm[1], -(fx * x * vm[0] + fy * y * vm[1]) * rz2 + v_depths[i])
     # plane depth: g = slope(n, p) with n = W r_k, r_k the shortest axis of R
+    # g = a(ls) slope(n, p) with a the flatness
     v_W_plane = wp.mat33(0.0)
     v_R_plane = wp.mat33(0.0)
+    v_ls_plane = wp.vec3(0.0)
     if plane_depth != 0:
         e_k = shortest_axis(ls)
+        e_mid = middle_axis(ls)
         r_k = R @ e_k
         n = W @ r_k
-        v_g = v_depth_slopes[i]
+        a = flatness(ls)
+        v_a = wp.dot(v_depth_slopes[i], plane_depth_slope(n, p, fx, fy))
+        v_ls_plane = (2.0 * (a - 1.0) * v_a) * (e_k - e_mid)  # da/dl_min = -2 (1 - a), da/dl_mid = +2 (1 - a)
+        v_g = a * v_depth_slopes[i]
         v_p += plane_depth_slope_vjp_p(n, p, fx, fy, v_g)
         v_n = plane_depth_slope_vjp_n(n, p, fx, fy, v_g)
         v_W_plane = wp.outer(v_n, r_k)
@@ -356,7 +389,7 @@ def project_gaussians_bwd(
         v_M[0, 1] * R[0, 1] + v_M[1, 1] * R[1, 1] + v_M[2, 1] * R[2, 1],
         v_M[0, 2] * R[0, 2] + v_M[1, 2] * R[1, 2] + v_M[2, 2] * R[2, 2],
     )
-    v_log_scales[i] = wp.cw_mul(v_s, s)
+    v_log_scales[i] = wp.cw_mul(v_s, s) + v_ls_plane
     v_q = rotmat_to_quat_grad(q, v_R)
     # q = q_raw / |q_raw|
     v_quats[i] = (v_q - q * wp.dot(q, v_q)) / q_norm

@@ -105,3 +105,20 @@ def test_depth_mode_is_checked():
         ws.rasterize_features(*[s[k] for k in ARG_ORDER], depth_mode="mean")
     with pytest.raises(ValueError, match="depth_mode"):
         render_reference(*[s[k] for k in ARG_ORDER], depth_mode="mean")
+
+
+def test_depth_gradients_through_the_plane_match_reference(device):
+    # a depth-only loss on Gaussians of every flatness: the slope's paths to quats (the normal) and
+    # log-scales (the flatness 1 - (s_min / s_mid)^2) are not hidden behind the colour's gradients
+    size = (29, 23)
+    scene = random_scene(5, n=70, width=size[0], height=size[1], channels=3, log_scale=-1.8)
+    weight = torch.randn(size[1], size[0], generator=torch.Generator().manual_seed(9))
+    grads = []
+    for warp, dtype, dev in ((True, torch.float32, device), (False, torch.float64, "cpu")):
+        a = _args(scene, dtype, dev, grad=True)
+        plane = _outputs(a, "plane", warp)[1]
+        (plane * weight.to(plane)).sum().backward()
+        grads.append({k: a[k].grad for k in ("means", "quats", "log_scales", "viewmat")})
+    for k in grads[1]:
+        assert grads[1][k].abs().max() > 0
+        _close(grads[0][k], grads[1][k], 1e-4, f"d depth / d {k}")

@@ -53,7 +53,8 @@ def project_reference(means, quats, log_scales, viewmat, K, width, height, near=
 def plane_depth_slopes_reference(means, quats, log_scales, viewmat, K):
     """Inverse-depth slopes g [N, 2] of the Gaussians' planes (normal = the shortest axis): a splat's
     depth at pixel offset d from its 2D mean is 1 / (1/z_c + g . d); g -> 0 where the plane holds
-    the ray to the mean (smoothly, through PLANE_DEPTH_EPS)."""
+    the ray to the mean (smoothly, through PLANE_DEPTH_EPS), and g is scaled by the flatness
+    1 - (s_min / s_mid)^2 (0: no distinct shortest axis, the centre depth)."""
     R, t = viewmat[:3, :3], viewmat[:3, 3]
     p = means @ R.T + t
     k = torch.argmin(log_scales.detach(), dim=1)  # first minimum on ties, as the kernel
@@ -61,7 +62,9 @@ def plane_depth_slopes_reference(means, quats, log_scales, viewmat, K):
     n = axis @ R.T
     d = (n * p).sum(-1)
     q = d / (d * d + PLANE_DEPTH_EPS**2 * (p * p).sum(-1))
-    return torch.stack([n[:, 0] * q / K[0, 0], n[:, 1] * q / K[1, 1]], -1)
+    ordered = torch.sort(log_scales, dim=1, stable=True).values
+    flatness = 1 - torch.exp(2 * (ordered[:, 0] - ordered[:, 1]))  # 1 - (s_min / s_mid)^2
+    return flatness[:, None] * torch.stack([n[:, 0] * q / K[0, 0], n[:, 1] * q / K[1, 1]], -1)
 
 
 def blend_reference(means2d, conics, opacities, features, depths, valid, background, width, height,

@@ -70,6 +70,9 @@ class MapperConfig:
     # in-plane sigma; pixels without a normal (image border, no neighbour) stay isotropic
     normal_offset: int = 2
     flat_ratio: float = 0.1
+    # new Gaussians are seeded only from pixels nearer than this (m; the losses still use max_depth);
+    # a voxel first seen from farther is seeded later from nearer, where stereo depth is more precise
+    seed_max_depth: float = MAPPING_MAX_DEPTH
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
     mode: str = "sync"
@@ -89,7 +92,8 @@ class MapperConfig:
     def __post_init__(self):
         if self.mode not in ("sync", "background"):
             raise ValueError(f"MapperConfig.mode must be 'sync' or 'background', got {self.mode!r}")
-        for name in ("voxel_size", "max_depth", "scale_factor", "min_initial_scale", "background_interval"):
+        for name in ("voxel_size", "max_depth", "seed_max_depth", "scale_factor", "min_initial_scale",
+                     "background_interval"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
                 raise ValueError(f"MapperConfig.{name} must be a positive finite number, got {v!r}")

@@ -111,8 +111,9 @@ class Mapper:
         inputs = prepare_inputs(frame, depth, labels, self.num_classes)
         keyframe = keyframe_of(inputs)
         t0 = time.perf_counter()
-        samples = frame_samples(inputs, self.device, self.config.max_depth, self.num_classes,
-                                self.config.semantic_init_logit, self.config.pixel_stride, self.config.normal_offset)
+        seed_depth = min(self.config.max_depth, self.config.seed_max_depth)
+        samples = frame_samples(inputs, self.device, seed_depth, self.num_classes, self.config.semantic_init_logit,
+                                self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
             new = new_voxel_points(samples, self.voxels)
             added = self._add_gaussians(new)
