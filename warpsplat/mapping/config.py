@@ -19,10 +19,13 @@ class LearningRates:
     On the whole traverse (16 frames mapped, 15 held out, 260 iterations) these rates with
     ``scale_factor`` 0.5 reach 0.065 m / 21.9 dB, against 0.160 m / 21.2 dB before the tuning.
 
-    The means step is held at 1e-3, not 4e-3: the larger step buys novel-view depth (demo job: 0.185 m
-    against 0.254 m held-out MAE) by moving the means off the surface (accuracy 4.6 cm against 2.2 cm,
-    F-score at 5 cm 22% against 45% with ground-truth depth; with SGBM depth the F-score fell below the
-    point cloud's), and the map's geometry is what it is scored on first.
+    The means step was held at 1e-3, not 4e-3: the larger step bought novel-view depth by moving the
+    means off the surface (F-score at 5 cm 22% against 45% with ground-truth depth). Now 3e-4 (issue
+    10): Adam moves a mean about one step per iteration whatever the gradient's size, so the step sets
+    the drift off the surface. ``tiny`` traverse, ground-truth depth, CLI defaults, every 2nd frame held
+    out, plane depth and flat seeding: precision at 5 cm of the means 81.0% (1e-3), 98.7% (3e-4), 99.2%
+    (1e-4), held-out depth MAE 0.157 / 0.156 / 0.159 m. Demo traverse (``warpsplat demo`` settings),
+    SGBM depth: F-score 24.0% (3e-4) against 23.9% (1e-4), accuracy 10.60 / 10.62 cm; 3e-4 wins both.
     """
 
     means: float = 3.0e-4  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
@@ -63,15 +66,23 @@ class MapperConfig:
     scale_factor: float = 0.5
     min_initial_scale: float = 1.0e-3  # m
     # depth the renderer draws (and the losses and the evaluation read): "plane" = where each pixel's
-    # ray meets the Gaussian's plane (normal = its shortest axis), "center" = its centre's depth (3DGS)
+    # ray meets the Gaussian's plane (normal = its shortest axis), "center" = its centre's depth (3DGS).
+    # The centre depth draws ground seen at a grazing angle too near (-25 cm at 4-6 m on ``tiny`` right
+    # after seeding) and the depth loss then pulls the means under the ground. Measured together with
+    # flat seeding (below; plane depth needs a shortest axis, flat seeding needs plane depth to draw
+    # a disc's depth right), with the means step at 1e-3: ``tiny``, ground truth, precision of the
+    # means 56.9% -> 81.0%, accuracy 4.89 -> 3.67 cm, held-out depth MAE 0.203 -> 0.157 m
     depth_mode: str = "plane"
     # new Gaussians are seeded as flat discs along the depth image's normal (normal_offset: the pixel
     # distance of the neighbour differences, 0 = isotropic blobs), their thin axis flat_ratio times the
-    # in-plane sigma; pixels without a normal (image border, no neighbour) stay isotropic
+    # in-plane sigma (0.1: at the scale-ratio loss's bound of 10); pixels without a normal (all
+    # neighbours without depth) stay isotropic, and an isotropic Gaussian draws its centre depth
     normal_offset: int = 2
     flat_ratio: float = 0.1
-    # new Gaussians are seeded only from pixels nearer than this (m; the losses still use max_depth);
-    # a voxel first seen from farther is seeded later from nearer, where stereo depth is more precise
+    # new Gaussians are seeded only from pixels nearer than this (m; the losses still use max_depth),
+    # so that a voxel first seen from afar is seeded later from nearer, where stereo depth is more
+    # precise. Off (= max_depth): on the demo traverse 10 m raised SGBM precision (44.3% -> 48.6%) but
+    # lost recall (16.5% -> 12.9%, F-score 24.0% -> 20.4%; with ground truth F 47.6% -> 29.6%)
     seed_max_depth: float = MAPPING_MAX_DEPTH
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)

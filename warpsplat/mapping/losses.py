@@ -26,7 +26,11 @@ class LossConfig:
     rgb_weight: float = 1.0  # L1 + D-SSIM reconstruction
     dssim_lambda: float = DSSIM_LAMBDA  # (1 - lambda) L1 + lambda (1 - SSIM) / 2
     depth_weight: float = 1.0  # depth L1 / max depth on the dense mask
-    use_normalized_depth: bool = True  # compare depth / alpha (what the evaluation reads), not sum w_i z_i
+    # compare depth / alpha (what the evaluation reads), not the expected sum w_i z_i, which is short
+    # of the surface wherever alpha < 1 and so pulls the means away from the camera: ``tiny``, ground
+    # truth, plane depth, means step 1e-3: precision of the means 81.0% -> 83.8%, held-out depth MAE
+    # 0.157 -> 0.135 m
+    use_normalized_depth: bool = True
     empty_weight: float = 0.1  # mean(alpha^a) on the empty mask
     dense_weight: float = 0.1  # mean((1 - alpha)^a) on the dense mask
     alpha_exponent: float = 2.0  # a
