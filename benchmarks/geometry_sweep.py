@@ -66,7 +66,9 @@ def make_config(base: str, overrides: dict) -> MapperConfig:
 
 def row_of(results: dict, method: str) -> dict:
     m = results["methods"][method]
-    held = m["views"].get("held_out") or m["views"]["mapped"]
+    held = m["views"].get("held_out")
+    if not held or not held["frames"]:  # nothing held out: the mapped views
+        held = m["views"]["mapped"]
     row = {k: m["surface"]["overall"][k] for k in COLUMNS}
     row.update(count=m["count"], view_depth_mae=held["depth"].get("mae"),
                view_miou=held["segmentation"]["mean_iou"])

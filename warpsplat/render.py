@@ -116,7 +116,8 @@ def render(means, quats, log_scales, opacity_logits, colors, viewmat, K, width, 
 
     colors [N, 3] (linear RGB), semantic_logits [N, K] (softmax inside, blended as probabilities),
     extra_features [N, E]; background [3] is the RGB behind everything (default black; semantics and
-    extra features have a zero background); ``depth_mode`` "plane" | "center". See :func:`rasterize_features` for the other inputs.
+    extra features have a zero background); ``depth_mode`` "plane" | "center". See
+    :func:`rasterize_features` for the other inputs.
     """
     check_tensor("colors", colors, (None, 3))
     parts, sizes = [colors], [3]

@@ -121,7 +121,8 @@ class MapperConfig:
             raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
         if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:
             raise ValueError(f"MapperConfig.normal_offset must be an int >= 0, got {self.normal_offset!r}")
-        if isinstance(self.flat_ratio, bool) or not isinstance(self.flat_ratio, (int, float)) or not 0 < self.flat_ratio <= 1:
+        ratio = self.flat_ratio
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio <= 1:
             raise ValueError(f"MapperConfig.flat_ratio must lie in (0, 1], got {self.flat_ratio!r}")
         if not 0 < self.initial_opacity < 1:
             raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")

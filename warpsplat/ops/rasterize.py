@@ -28,8 +28,9 @@ class RasterizeGaussians(torch.autograd.Function):
     """Blend depth-sorted 2D Gaussians into an image.
 
     Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
-    slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then the binning (tile_ranges [T, 2], gaussian_ids [M]) and the
-    image size. Outputs: features [H, W, C], expected depth [H, W], alpha [H, W].
+    slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
+    the binning (tile_ranges [T, 2], gaussian_ids [M]) and the image size. Outputs: features
+    [H, W, C], expected depth [H, W], alpha [H, W].
     """
 
     @staticmethod
@@ -47,7 +48,8 @@ class RasterizeGaussians(torch.autograd.Function):
             wp.launch(
                 krf.rasterize_fwd,
                 dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width),
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
+                                   width),
                         to_wp(background)],
                 outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
                 device=device_of(means2d),
@@ -76,7 +78,8 @@ class RasterizeGaussians(torch.autograd.Function):
             wp.launch(
                 krb.rasterize_bwd,
                 dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width),
+                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
+                                   width),
                         to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
                         to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
                 outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
