@@ -40,7 +40,12 @@ class LearningRates:
 class PruneConfig:
     """Map management: no opacity reset, no split or clone; prune these."""
 
-    min_opacity: float = 0.005  # Gaussians fainter than this are removed
+    # Gaussians fainter than this are removed. Demo traverse, SGBM depth (35 steps): 0.3 (0.2 with an
+    # opacity step of 0.1) removes the floaters the views see through: accuracy 10.60 -> 10.33 (10.13)
+    # cm, precision 44.3% -> 45.0% (45.5%), held-out depth MAE 0.51 -> 0.48 (0.45) m, but recall 16.5%
+    # -> 16.2% (15.7%) and the F-score 24.0% -> 23.8% (23.3%), below the point cloud's 23.9%; 0.1 prunes
+    # nothing more than 0.005 in that budget
+    min_opacity: float = 0.005
     max_scale: float = 1.0  # m; Gaussians with a larger axis are removed
     # against the prior elevation model: nothing real lies under the ground, and nothing on the
     # scene stands higher than a lander above it
@@ -76,7 +81,8 @@ class MapperConfig:
     # new Gaussians are seeded as flat discs along the depth image's normal (normal_offset: the pixel
     # distance of the neighbour differences, 0 = isotropic blobs), their thin axis flat_ratio times the
     # in-plane sigma (0.1: at the scale-ratio loss's bound of 10); pixels without a normal (all
-    # neighbours without depth) stay isotropic, and an isotropic Gaussian draws its centre depth
+    # neighbours without depth) stay isotropic, and an isotropic Gaussian draws its centre depth.
+    # Demo, SGBM depth: offset 4 against 2 changed little (F-score 24.1% / 24.0%, views the same)
     normal_offset: int = 2
     flat_ratio: float = 0.1
     # new Gaussians are seeded only from pixels nearer than this (m; the losses still use max_depth),
