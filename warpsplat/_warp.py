@@ -4,23 +4,51 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
+import tempfile
 import threading
+from typing import Optional
 
 import torch
 import warp as wp
 
+from .constants import CPU_TORCH_THREADS
+
 # quiet unless asked: set before anything can initialise Warp implicitly
-if not os.environ.get("WARPSPLAT_VERBOSE"):
+VERBOSE = bool(os.environ.get("WARPSPLAT_VERBOSE"))
+if not VERBOSE:
     if hasattr(wp, "LOG_WARNING"):  # warp >= 1.19
         wp.config.log_level = wp.LOG_WARNING
     else:
         wp.config.quiet = True
+# what Warp's native library prints at init on a machine without a CUDA driver: dropped, since nobody
+# asked for CUDA then (a request for a CUDA device that is not there fails in check_device instead)
+NO_CUDA_DRIVER = "Could not find or load the NVIDIA CUDA driver"
 _init_lock = threading.Lock()
 _initialised = False
 
 
+@contextlib.contextmanager
+def _native_stderr(collected: list):
+    """Collect what is written to file descriptor 2 (native code included) meanwhile into ``collected``."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            collected.append(tmp.read().decode(errors="replace"))
+
+
 def init() -> None:
-    """Initialise Warp once (quietly), honouring ``WARP_CACHE_PATH`` for the kernel cache."""
+    """Initialise Warp once (quietly), honouring ``WARP_CACHE_PATH`` for the kernel cache. Warp's
+    "no CUDA driver" warning is dropped unless ``WARPSPLAT_VERBOSE`` is set; anything else it prints
+    is passed on."""
     global _initialised
     if _initialised:
         return
@@ -30,8 +58,67 @@ def init() -> None:
         cache = os.environ.get("WARP_CACHE_PATH")
         if cache:
             wp.config.kernel_cache_dir = cache
-        wp.init()
+        printed = []
+        try:
+            with _native_stderr(printed):
+                wp.init()
+        except OSError:  # no file descriptor 2 to redirect: initialise as is
+            wp.init()
+        text = "".join(printed)
+        kept = [line for line in text.splitlines(keepends=True) if VERBOSE or NO_CUDA_DRIVER not in line]
+        if kept:
+            sys.stderr.write("".join(kept))
         _initialised = True
+
+
+def available_devices() -> list[str]:
+    """``cpu`` and every CUDA device that torch and Warp can both use, e.g. ``["cpu", "cuda:0"]``.
+    Asks Warp only when torch sees a CUDA device (so a CPU machine hears nothing about CUDA)."""
+    n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if n:
+        init()
+        n = min(n, wp.get_cuda_device_count())
+    return ["cpu"] + [f"cuda:{i}" for i in range(n)]
+
+
+def default_device() -> str:
+    """``cuda`` when a CUDA device is usable, else ``cpu``."""
+    return "cuda" if len(available_devices()) > 1 else "cpu"
+
+
+def check_device(device: Optional[str], name: str = "device") -> str:
+    """``device`` (``cpu``, ``cuda`` or ``cuda:N``; None: :func:`default_device`) if it exists on this
+    machine; otherwise a ``ValueError`` naming the argument and the devices there are."""
+    if device is None:
+        return default_device()
+    if not isinstance(device, (str, torch.device)):
+        raise TypeError(f"{name} must be a device name such as 'cpu' or 'cuda:0', got {type(device).__name__}")
+    devices = available_devices()
+    try:
+        d = torch.device(device)
+    except (RuntimeError, ValueError):
+        d = None
+    if d is None or d.type not in ("cpu", "cuda"):
+        raise ValueError(f"{name}: {str(device)!r} is not a device name (devices on this machine: {', '.join(devices)})")
+    if d.type == "cuda" and f"cuda:{d.index or 0}" not in devices:
+        raise ValueError(f"{name}: {str(device)!r} is not available on this machine (devices here: {', '.join(devices)})")
+    return str(device)
+
+
+@contextlib.contextmanager
+def cpu_threads(device):
+    """On the CPU device, hold torch to ``CPU_TORCH_THREADS`` intra-op threads meanwhile (restored
+    after): Warp's CPU backend runs each kernel on one thread, and torch's other threads then spin
+    against it (and against other processes) instead of helping. Measured: benchmarks/RESULTS.md."""
+    if torch.device(device).type != "cpu":
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(CPU_TORCH_THREADS)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def device_of(t: torch.Tensor):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 SUBCOMMANDS = (
@@ -18,15 +19,47 @@ SUBCOMMANDS = (
 )
 
 
+_REST_ROLES = re.compile(r":[a-z]+:`~?([^`]+)`")  # :func:`x` -> x
+
+
+def plain(text: str) -> str:
+    """reST markup of docstrings as plain text for the terminal: ``x`` -> 'x', :func:`x` -> x."""
+    return _REST_ROLES.sub(r"\1", text.replace("``", "'"))
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions as written (reST markup made plain); every option's help ends with its default
+    unless it states it already (required options and positionals have none)."""
+
+    def _format_text(self, text):
+        return super()._format_text(plain(text))
+
+    def _get_help_string(self, action):
+        text = plain(action.help or "")
+        if "default" in text or action.required or not action.option_strings or action.default is argparse.SUPPRESS:
+            return text
+        if isinstance(action, argparse._StoreTrueAction):
+            return f"{text} (default: off)"
+        return f"{text} (default: %(default)s)"
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of every sub-command: :class:`HelpFormatter` unless told otherwise."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="warpsplat",
         description="Real-time semantic 3D Gaussian Splatting mapping for planetary rovers.",
     )
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"warpsplat {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name in SUBCOMMANDS:
         importlib.import_module(name).add_parser(sub)
     return parser

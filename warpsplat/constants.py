@@ -29,6 +29,10 @@ CLASS_COLORS = (
     (60, 200, 90),  # lander
 )
 
+# torch's intra-op threads on the CPU device (warpsplat._warp.limit_cpu_threads): Warp's CPU backend runs
+# each kernel on one thread, and more torch threads spin against it instead of helping.
+CPU_TORCH_THREADS = 1
+
 # Tolerance of the rigid-transform check on poses (orthonormality and det = +1).
 RIGID_TOLERANCE = 1.0e-4
 

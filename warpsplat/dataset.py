@@ -42,10 +42,16 @@ PRIOR_DEM_FILE = "prior_dem.npy"
 CONTACT_SHEET_FILE = "contact_sheet.png"
 MAP_FILE = "map.png"
 SPLITS = ("train", "val", "test")
+MAKE_ONE = "make one with 'warpsplat simulate --preset tiny --out FOLDER'"
 
 
 class DatasetError(ValueError):
-    """A data set file is missing or wrong; the message names the file and what is wrong."""
+    """A data set file is missing or wrong; the message names the file and what is wrong (``path``)."""
+
+    def __init__(self, message: str, path=None):
+        super().__init__(message)
+        self.path = None if path is None else Path(path)
+
 
 
 def frame_file(folder: str, index: int) -> str:
@@ -56,7 +62,7 @@ def frame_file(folder: str, index: int) -> str:
 
 
 def _fail(path: Path, what: str):
-    raise DatasetError(f"{path}: {what}")
+    raise DatasetError(f"{path}: {what}", path)
 
 
 def read_json(path: Path) -> dict:
@@ -149,8 +155,10 @@ class TraverseDataset(_Frames):
     def __init__(self, root, check_files: bool = True):
         self.root = Path(root)
         if not self.root.is_dir():
-            raise DatasetError(f"{self.root}: not a data set folder (missing directory)")
+            raise DatasetError(f"{self.root}: not a data set folder (missing directory; {MAKE_ONE})", self.root)
         meta_path = self.root / META_FILE
+        if not meta_path.is_file():
+            _fail(meta_path, f"missing file: {self.root} holds no data set ({MAKE_ONE})")
         self.meta = meta = read_json(meta_path)
         if meta.get("format") != FORMAT:
             _fail(meta_path, f"format must be {FORMAT!r}, got {meta.get('format')!r}")

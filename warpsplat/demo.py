@@ -6,13 +6,12 @@
 3. score every run (``eval.json``), draw the figures (``OUT/figures/``);
 4. write ``OUT/report.md`` with the tables and figures, and say where it is.
 
-The mapper settings (``demo_config``) are chosen so that ``--preset demo`` finishes in a few minutes
-on a 2-core CPU; the report says which they are.
+The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short on a 2-core CPU
+(measured times: the README); the report says which they are.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Optional
 
 from .constants import (DEM_MASK_RADIUS, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
                         DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE)
+from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
 DATASET_FOLDER = "dataset"
@@ -136,12 +136,12 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="simulate, map (3DGS + point cloud), evaluate and write report.md",
-                       description=__doc__.replace("``", "'"), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="runs/demo", help="output folder (default: %(default)s)")
+                       description=__doc__)
+    p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
-                   help="demo: 320x240, a few minutes on a 2-core CPU; tiny: 64x48, seconds (default: %(default)s)")
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
-    p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation (default: 0)")
+                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (times: README)")
+    add_device_option(p)
+    p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
     p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
                    help="map only with these depth sources (default: every registered one)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -149,9 +149,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from .mapping.cli import default_device
+    from ._warp import check_device, cpu_threads
 
-    report = run_demo(args.out, args.preset, args.device or default_device(), args.seed, args.depth,
-                      progress=not args.no_progress)
+    device = check_device(args.device, "--device")
+    with cpu_threads(device):
+        report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress)
     print(f"report: {report}")
     return 0

@@ -6,30 +6,39 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ..mapping.cli import add_device_option
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="score a mapping run against the data set's ground truth",
-                       description=" ".join(__doc__.split()))
+                       description=__doc__)
     p.add_argument("run", help="a run folder written by 'warpsplat map' (or by 'warpsplat demo' under runs/)")
     p.add_argument("--dataset", default=None, help="the traverse folder (default: the one named in RUN/run.json)")
     p.add_argument("--out", default=None, help="folder for eval.json, figures/ and report.md (default: RUN)")
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
+    add_device_option(p)
     p.add_argument("--mapped-every", type=int, default=1,
-                   help="score the views of every n-th mapped frame (held-out frames: all; default: %(default)s)")
+                   help="score the views of every n-th mapped frame (held-out frames: all)")
     p.add_argument("--no-figures", action="store_true", help="only the scores and the tables")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from ..mapping.cli import default_device
+    from .._warp import check_device, cpu_threads
+
+    device = check_device(args.device, "--device")
+    with cpu_threads(device):
+        return _run(args, device)
+
+
+def _run(args, device: str) -> int:
     from ..mapping.outputs import write_json
     from .evaluate import RESULTS_FILE, evaluate, load_run, open_dataset
     from .figures import run_figures
     from .report import entry_for, write_report
 
     start = time.perf_counter()
-    loaded = load_run(args.run, args.device or default_device())
+    loaded = load_run(args.run, device)
     ds = open_dataset(loaded, args.dataset)
     out = Path(args.out) if args.out else loaded.run_dir
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,10 @@
-"""``warpsplat map DATASET --out RUN``: map a traverse with the 3DGS mapper and the point-cloud baseline."""
+"""``warpsplat map DATASET --out RUN``: map a traverse with the 3DGS mapper and the point-cloud baseline.
+
+RUN must be empty or new, unless --resume (continue from its checkpoint) or --overwrite (replace the
+run in it). A damaged frame (unreadable or wrong-shape file) is skipped with a warning naming the
+file and counted in RUN/run.json; --strict stops at the first one instead (exit code 1, the last
+checkpoint kept).
+"""
 
 from __future__ import annotations
 
@@ -11,9 +17,10 @@ from .config import MapperConfig
 
 
 def default_device() -> str:
-    import torch
+    """``cuda`` when a CUDA device is usable, else ``cpu``."""
+    from .._warp import default_device as best
 
-    return "cuda" if torch.cuda.is_available() else "cpu"
+    return best()
 
 
 def add_mapper_options(p: argparse.ArgumentParser) -> None:
@@ -21,12 +28,19 @@ def add_mapper_options(p: argparse.ArgumentParser) -> None:
     d = MapperConfig()
     p.add_argument("--mode", choices=("sync", "background"), default=d.mode,
                    help="optimise after each frame (sync, deterministic) or in a background thread")
-    p.add_argument("--voxel-size", type=float, default=d.voxel_size, help="m (default %(default)s)")
-    p.add_argument("--iterations-per-frame", type=int, default=d.iterations_per_frame)
-    p.add_argument("--final-iterations", type=int, default=d.final_iterations)
-    p.add_argument("--max-depth", type=float, default=d.max_depth, help="mapping range, m (default %(default)s)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
+    p.add_argument("--voxel-size", type=float, default=d.voxel_size,
+                   help="m; one new Gaussian (and baseline point) per voxel never seen before")
+    p.add_argument("--iterations-per-frame", type=int, default=d.iterations_per_frame,
+                   help="optimiser iterations after each frame (sync mode)")
+    p.add_argument("--final-iterations", type=int, default=d.final_iterations,
+                   help="optimiser iterations after the last frame")
+    p.add_argument("--max-depth", type=float, default=d.max_depth, help="mapping range, m")
+    p.add_argument("--seed", type=int, default=d.seed, help="seed of the keyframe sampling")
+    add_device_option(p)
+
+
+def add_device_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda if available, else cpu)")
 
 
 def config_from_args(args) -> MapperConfig:
@@ -36,29 +50,38 @@ def config_from_args(args) -> MapperConfig:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("map", help="map a traverse data set (3DGS and point-cloud baseline)",
-                       description=__doc__.splitlines()[0])
+    p = sub.add_parser("map", help="map a traverse data set (3DGS and point-cloud baseline)", description=__doc__)
     p.add_argument("dataset", help="a traverse folder written by 'warpsplat simulate'")
     p.add_argument("--out", required=True, help="run folder for the map, renders, logs and checkpoint")
-    p.add_argument("--depth", choices=sorted(DEPTH_ESTIMATORS), default="gt", help="depth source")
+    p.add_argument("--depth", choices=sorted(DEPTH_ESTIMATORS), default="gt",
+                   help="depth source: the data set's ground truth or stereo matching")
     p.add_argument("--semantics", choices=sorted(SEMANTIC_SOURCES), default="gt", help="semantic source")
-    p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt if it exists")
-    p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints")
-    p.add_argument("--holdout-every", type=int, default=0, help="hold out every n-th frame for evaluation")
-    p.add_argument("--max-frames", type=int, default=None)
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="continue the run in RUN from its checkpoint.pt")
+    again.add_argument("--overwrite", action="store_true", help="replace the run in a non-empty RUN folder")
+    p.add_argument("--strict", action="store_true",
+                   help="stop at the first damaged frame (exit code 1) instead of skipping it")
+    p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints (0: only at the end)")
+    p.add_argument("--holdout-every", type=int, default=0,
+                   help="hold out every n-th frame (not mapped) for evaluation as a novel view; 0: none")
+    p.add_argument("--max-frames", type=int, default=None, help="map only the first n frames (default: all)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_mapper_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from .._warp import check_device
     from .run import RunOptions, run_mapping
 
-    opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics,
-                      device=args.device or default_device(), resume=args.resume,
-                      checkpoint_every=args.checkpoint_every, holdout_every=args.holdout_every,
-                      max_frames=args.max_frames, progress=not args.no_progress, config=config_from_args(args))
+    device = check_device(args.device, "--device")
+    opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics, device=device, resume=args.resume,
+                      overwrite=args.overwrite, strict=args.strict, checkpoint_every=args.checkpoint_every,
+                      holdout_every=args.holdout_every, max_frames=args.max_frames, progress=not args.no_progress,
+                      config=config_from_args(args))
     summary = run_mapping(args.dataset, args.out, opts)
+    skipped = summary["skipped_frames"]
     print(f"mapped {summary['frames_mapped']} frames: {summary['gaussians']} Gaussians "
-          f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}")
+          f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}"
+          + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))
     return 0

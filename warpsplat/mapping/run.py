@@ -3,7 +3,13 @@ side, checkpoints to resume from, and every output a person looks at.
 
 Outputs in the run folder: ``map.ply`` (3DGS), ``map_points.ply``, ``baseline_points.ply``,
 ``checkpoint.pt`` (resumable), ``losses.csv`` + ``losses.png``, ``renders/{partial,final}_*.png``
-(novel views: RGB, depth, semantics), ``timings.json``, ``memory.json``, ``run.json`` (settings).
+(novel views: RGB, depth, semantics), ``timings.json``, ``memory.json``, ``run.json`` (settings and
+the damaged frames skipped).
+
+A frame whose files cannot be read (a truncated PNG, a depth map of the wrong shape: any
+:class:`~warpsplat.dataset.DatasetError`) is skipped with a :class:`DamagedFrameWarning` naming the
+file, unless ``strict``: then the run stops there with that error, after a checkpoint of the frames
+mapped so far (``resume`` continues from it).
 """
 
 from __future__ import annotations
@@ -16,7 +22,9 @@ from typing import Optional
 
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic
-from ..dataset import TraverseDataset
+from .._warp import check_device, cpu_threads
+from ..dataset import DatasetError, TraverseDataset
+from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
 from ..viz import contact_sheet
@@ -27,6 +35,12 @@ from .mapper import Mapper
 from .outputs import novel_cameras, plot_losses, render_pictures, write_json, write_loss_csv
 
 CHECKPOINT = "checkpoint.pt"
+RUN_ENTRIES = ("map.ply", "map_points.ply", "baseline_points.ply", CHECKPOINT, "losses.csv", "losses.png",
+               "renders", "timings.json", "memory.json", "run.json")  # what --overwrite removes
+
+
+class DamagedFrameWarning(UserWarning):
+    """A frame of the data set could not be read and was skipped."""
 
 
 @dataclass
@@ -36,7 +50,9 @@ class RunOptions:
     depth_source: str = "gt"  # "gt" or "sgbm"
     semantic_source: str = "gt"
     device: str = "cpu"
-    resume: bool = False
+    resume: bool = False  # continue from the checkpoint in the run folder (a non-empty folder is allowed)
+    overwrite: bool = False  # replace the run in a non-empty run folder
+    strict: bool = False  # stop at the first damaged frame instead of skipping it
     checkpoint_every: int = 5  # frames
     holdout_every: int = 0  # every n-th frame is held out (not mapped) for evaluation; 0: none
     max_frames: Optional[int] = None
@@ -49,9 +65,22 @@ def is_held_out(index: int, holdout_every: int) -> bool:
     return holdout_every > 0 and index % holdout_every == holdout_every - 1
 
 
-def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper) -> None:
+def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, skipped: list) -> None:
     with mapper.lock:  # no optimiser step between the two states
-        save_atomic({"mapper": mapper.state_dict(), "baseline": baseline.state_dict()}, path)
+        save_atomic({"mapper": mapper.state_dict(), "baseline": baseline.state_dict(),
+                     "skipped_frames": list(skipped)}, path)
+
+
+def _read_frame(ds: TraverseDataset, index: int, strict: bool, skipped: list):
+    """Frame ``index``, or None (recorded in ``skipped`` with a warning) when a file of it is damaged."""
+    try:
+        return ds[index]
+    except DatasetError as exc:
+        if strict:
+            raise
+        skipped.append({"frame": index, "file": str(exc.path) if exc.path else None, "error": str(exc)})
+        warnings.warn(f"skipping damaged frame {index}: {exc}", DamagedFrameWarning, stacklevel=3)
+        return None
 
 
 def _render_views(run_dir: Path, tag: str, mapper: Mapper, ds: TraverseDataset, index: int) -> Path:
@@ -81,29 +110,42 @@ def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout:
 
 
 def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> dict:
-    """Map a traverse; returns the summary also written to ``timings.json``."""
+    """Map a traverse; returns the summary also written to ``timings.json``. On the CPU, torch runs
+    on one thread meanwhile (:func:`~warpsplat._warp.cpu_threads`)."""
     opts = options or RunOptions()
-    run_dir = Path(run_dir)
+    device = check_device(opts.device, "device")
+    with cpu_threads(device):
+        return _run_mapping(dataset_dir, Path(run_dir), opts, device)
+
+
+def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> dict:
     ds = TraverseDataset(dataset_dir)  # first: a bad data set leaves no run folder behind
-    run_dir.mkdir(parents=True, exist_ok=True)
+    prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
+                   hint="--resume continues the run in it, --overwrite replaces it")
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
     depth_of = make_depth_estimator(opts.depth_source)
     semantics_of = make_semantic_source(opts.semantic_source)
     ckpt = run_dir / CHECKPOINT
+    skipped: list[dict] = []
     if opts.resume and ckpt.is_file():
         state = load_checkpoint(ckpt)
-        mapper = Mapper.from_state_dict(state["mapper"], device=opts.device, prior_height=prior)
+        mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
         if mapper.config != opts.config:
             warnings.warn(f"{ckpt}: resuming with the checkpoint's mapper settings; the settings given now "
                           "are ignored", stacklevel=2)
-        baseline = PointCloudMapper(mapper.config, device=opts.device)
+        baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])
+        skipped = list(state.get("skipped_frames", []))
     else:
-        mapper = Mapper(opts.config, device=opts.device, prior_height=prior)
-        baseline = PointCloudMapper(opts.config, device=opts.device)
-    write_json(run_dir / "run.json", {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
-                                      "semantic_source": opts.semantic_source, "device": opts.device,
-                                      "config": mapper.config.to_dict()})
+        mapper = Mapper(opts.config, device=device, prior_height=prior)
+        baseline = PointCloudMapper(opts.config, device=device)
+    settings = {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
+                "semantic_source": opts.semantic_source, "device": device, "config": mapper.config.to_dict()}
+
+    def write_run_json():
+        write_json(run_dir / "run.json", {**settings, "skipped_frames": skipped})
+
+    write_run_json()
 
     n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
     to_map = [i for i in range(n) if not is_held_out(i, opts.holdout_every)]
@@ -113,22 +155,25 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
     worker = BackgroundOptimizer(mapper) if mapper.config.mode == "background" else None
     bar = _progress(len(todo), opts.progress)
     t_start = time.perf_counter()
-    mapped = 0
+    mapped, stopped = 0, False
     try:
         if worker:
             worker.start()
         for i in todo:
-            frame = ds[i]
-            depth = depth_of(frame)
-            sem = semantics_of(frame)
-            mapper.add_frame(frame, depth=depth, labels=sem.labels)
-            if i > baseline.last_frame_index:
-                baseline.add_frame(frame, depth=depth, labels=sem.labels)
-            mapped += 1
-            if i == partial_at:
+            frame = _read_frame(ds, i, opts.strict, skipped)
+            if frame is None:
+                write_run_json()
+            else:
+                depth = depth_of(frame)
+                sem = semantics_of(frame)
+                mapper.add_frame(frame, depth=depth, labels=sem.labels)
+                if i > baseline.last_frame_index:
+                    baseline.add_frame(frame, depth=depth, labels=sem.labels)
+                mapped += 1
+                if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
+                    _save_checkpoint(ckpt, mapper, baseline, skipped)
+            if i == partial_at and len(mapper.map):
                 _render_views(run_dir, "partial", mapper, ds, i)
-            if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
-                _save_checkpoint(ckpt, mapper, baseline)
             if bar is not None:
                 last = mapper.loss_log[-1]["total"] if mapper.loss_log else float("nan")
                 bar.set_postfix(fps=f"{mapped / (time.perf_counter() - t_start):.2f}", gaussians=len(mapper.map),
@@ -136,19 +181,26 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
                 bar.update(1)
             if opts.stop_after is not None and mapped >= opts.stop_after:
                 return {"stopped_after": mapped}
+    except DatasetError:
+        stopped = True
+        raise
     finally:
         if worker:
             worker.stop()
         if bar is not None:
             bar.close()
+        if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
+            _save_checkpoint(ckpt, mapper, baseline, skipped)
     traverse_s = time.perf_counter() - t_start
+    holdout = [i for i in holdout if _read_frame(ds, i, opts.strict, skipped) is not None]
+    write_run_json()
     mapper.finish()
-    _save_checkpoint(ckpt, mapper, baseline)
+    _save_checkpoint(ckpt, mapper, baseline, skipped)
     total_s = time.perf_counter() - t_start
-    return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped)
+    return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
 
 
-def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped) -> dict:
+def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped) -> dict:
     mapper.map.export_ply(run_dir / "map.ply")
     mapper.map.export_points_ply(run_dir / "map_points.ply")
     baseline.cloud.export_points_ply(run_dir / "baseline_points.ply")
@@ -164,7 +216,7 @@ def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_
         "iterations": mapper.iteration, "iterations_per_second": t["iterations"] / max(t["optimise_s"], 1e-9),
         "frontend_seconds": t["frontend_s"], "optimise_seconds": t["optimise_s"],
         "memory_vs_frames": [{"frame": r["frame"], "gaussians": r["gaussians"]} for r in mapper.frame_log],
-        "held_out_frames": holdout,
+        "held_out_frames": holdout, "skipped_frames": skipped,
     }
     write_json(run_dir / "timings.json", summary)
     write_json(run_dir / "memory.json", {"gaussians": mapper.memory_report(), "baseline": baseline.memory_report()})

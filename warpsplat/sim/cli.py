@@ -12,16 +12,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "simulate",
         help="simulate a synthetic lunar data set (traverse or spirals)",
-        description="Render a synthetic lunar data set with ground truth (see docs/dataset.md). Presets: "
-                    "tiny (seconds on a CPU), demo (about a minute on a 2-core CPU), paper (120 m at 1024x768, "
-                    "for a GPU).",
+        description="Render a synthetic lunar data set with ground truth (layout: docs/dataset.md).\n"
+                    "Presets: tiny (64x48, 5 frames), demo (320x240, 31 frames), paper (1024x768, 241 frames,\n"
+                    "for a GPU); how long each takes: the presets table of docs/dataset.md.",
     )
-    p.add_argument("--preset", choices=PRESET_NAMES, default="tiny", help="size of the data set (default: tiny)")
+    p.add_argument("--preset", choices=PRESET_NAMES, default="tiny", help="size of the data set")
     p.add_argument("--dataset", choices=("traverse", "spirals"), default="traverse",
-                   help="a rover traverse with scene ground truth, or the spirals set for training (default: traverse)")
+                   help="a rover traverse with scene ground truth, or the spirals set for training")
     p.add_argument("--out", required=True, help="output folder (must be empty unless --overwrite)")
-    p.add_argument("--seed", type=int, default=0, help="world and noise seed (default: 0)")
-    p.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: cuda:0 if available)")
+    p.add_argument("--seed", type=int, default=0, help="world and noise seed")
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda if available, else cpu)")
     p.add_argument("--overwrite", action="store_true", help="replace the data set in a non-empty --out folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -29,12 +29,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    from .._warp import check_device
     from .simulate import simulate
     from .spirals import simulate_spirals
 
     job = simulate if args.dataset == "traverse" else simulate_spirals
+    device = None if args.device is None else check_device(args.device, "--device")
     start = time.perf_counter()
-    root = job(args.preset, args.out, seed=args.seed, progress=not args.no_progress, device=args.device,
+    root = job(args.preset, args.out, seed=args.seed, progress=not args.no_progress, device=device,
                overwrite=args.overwrite)
     print(f"wrote {args.dataset} data set '{args.preset}' (seed {args.seed}) to {root} "
           f"in {time.perf_counter() - start:.1f} s")

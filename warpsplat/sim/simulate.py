@@ -14,6 +14,7 @@ import torch
 from tqdm import tqdm
 
 from .. import __version__
+from .._warp import check_device
 from ..camera import intrinsics_from_fov
 from ..constants import CLASS_COLORS, CLASS_NAMES
 from ..dataset import CONTACT_SHEET_FILE, FORMAT, GT_DEM_FILE, GT_POINTS_FILE, MAP_FILE, PRIOR_DEM_FILE, VERSION
@@ -87,6 +88,7 @@ def simulate(preset_or_config: Union[str, SimConfig] = "tiny", out_dir="runs/sim
     """Simulate a traverse into ``out_dir`` and return its path (see docs/dataset.md for the layout)."""
     cfg = resolve(preset_or_config)
     seed = check_seed(seed)
+    device = None if device is None else check_device(device, "device")  # before the folder is made
     root = prepare_folder(out_dir, overwrite)
     world, plan, left, right = build_traverse(cfg, seed)
     scene = SceneMesh(world.part, device)

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from .._warp import check_device
 from ..dataset import CONTACT_SHEET_FILE, META_FILE, SPIRALS_FORMAT, SPLITS, VERSION
 from ..viz import contact_sheet
 from . import preview
@@ -68,6 +69,7 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     if not isinstance(cfg, SpiralsConfig):
         raise TypeError(f"preset_or_config must be a preset name or a SpiralsConfig, got {type(cfg).__name__}")
     seed = check_seed(seed)
+    device = None if device is None else check_device(device, "device")  # before the folder is made
     root = prepare_folder(out_dir, overwrite)
     cam = cfg.camera
     K = camera_matrix(cam)

@@ -4,7 +4,6 @@ run leaves a folder the reader refuses)."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -12,6 +11,7 @@ import numpy as np
 
 from ..dataset import (CONTACT_SHEET_FILE, FRAME_FOLDERS, GT_DEM_FILE, GT_POINTS_FILE, MAP_FILE, META_FILE,
                        POSES_FILE, PRIOR_DEM_FILE, SPLITS, frame_file)
+from ..folders import prepare_output
 
 KNOWN_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, GT_DEM_FILE, PRIOR_DEM_FILE,
                                         CONTACT_SHEET_FILE, MAP_FILE) + SPLITS
@@ -19,20 +19,7 @@ KNOWN_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, G
 
 def prepare_folder(root, overwrite: bool) -> Path:
     """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
-    root = Path(root)
-    if root.exists() and not root.is_dir():
-        raise ValueError(f"out: {root} exists and is not a folder")
-    if root.is_dir() and any(root.iterdir()):
-        if not overwrite:
-            raise ValueError(f"out: {root} is not empty (pass overwrite=True / --overwrite to replace it)")
-        for name in KNOWN_ENTRIES:
-            entry = root / name
-            if entry.is_dir():
-                shutil.rmtree(entry)
-            elif entry.exists():
-                entry.unlink()
-    root.mkdir(parents=True, exist_ok=True)
-    return root
+    return prepare_output(root, KNOWN_ENTRIES, overwrite, hint="--overwrite replaces the data set in it")
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
