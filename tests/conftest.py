@@ -11,3 +11,11 @@ DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 @pytest.fixture(params=DEVICES)
 def device(request):
     return torch.device(request.param)
+
+
+@pytest.fixture(scope="session")
+def tiny_traverse(tmp_path_factory):
+    """The simulated ``tiny`` traverse (seed 0), shared by the tests that only read it (copy it to change it)."""
+    from warpsplat.sim.simulate import simulate
+
+    return simulate("tiny", tmp_path_factory.mktemp("tiny_traverse") / "data", seed=0, progress=False)

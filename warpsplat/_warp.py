@@ -64,11 +64,15 @@ def init() -> None:
                 wp.init()
         except OSError:  # no file descriptor 2 to redirect: initialise as is
             wp.init()
-        text = "".join(printed)
-        kept = [line for line in text.splitlines(keepends=True) if VERBOSE or NO_CUDA_DRIVER not in line]
+        kept = passed_on("".join(printed))
         if kept:
-            sys.stderr.write("".join(kept))
+            sys.stderr.write(kept)
         _initialised = True
+
+
+def passed_on(printed: str) -> str:
+    """What Warp printed at init, less its "no CUDA driver" line (all of it if ``WARPSPLAT_VERBOSE``)."""
+    return "".join(line for line in printed.splitlines(keepends=True) if VERBOSE or NO_CUDA_DRIVER not in line)
 
 
 def available_devices() -> list[str]:

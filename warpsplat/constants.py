@@ -33,6 +33,10 @@ CLASS_COLORS = (
 # each kernel on one thread, and more torch threads spin against it instead of helping.
 CPU_TORCH_THREADS = 1
 
+# Display colour (RGB uint8) of pixels where a rendered map shows nothing ("no map here"): unlike
+# every class colour, the depth colour map and black (sky in the ground truth).
+NO_MAP_COLOR = (230, 0, 230)
+
 # Tolerance of the rigid-transform check on poses (orthonormality and det = +1).
 RIGID_TOLERANCE = 1.0e-4
 
@@ -81,6 +85,11 @@ DEM_MASK_RADIUS = 0.15  # m (one LAC cell)
 FIGURE_TOP_DOWN_PIXELS = 700  # longest side (cells) of the top-down point-cloud pictures
 FIGURE_DEPTH_ERROR_MAX = 1.0  # m; colour-scale top of the per-pixel depth-error maps
 FIGURE_ERROR_FRAMES = 3  # frames shown in the depth-error figure
+FIGURE_TOP_DOWN_MIN_POINT_PX = 3  # a map element is drawn at least this many cells wide from above
+# The novel views of a run (warpsplat.mapping.outputs.novel_cameras), around a camera pose on the path:
+NOVEL_CHASE_BACK, NOVEL_CHASE_UP = 3.0, 2.0  # m; "chase": behind the camera and above it
+NOVEL_SIDE_OFFSET = 1.5  # m; "side": to the camera's left
+NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN = 6.0, 1.5  # m; both look at this point ahead of and below the camera
 # Settings of 'warpsplat demo' (a few minutes on a 2-core CPU for the demo preset: coarse voxels and
 # every 2nd pixel keep the map near 30 k Gaussians; one optimiser step per frame refines it).
 DEMO_VOXEL_SIZE = 0.1  # m

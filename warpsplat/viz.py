@@ -1,5 +1,6 @@
 """Pictures shared by the simulator, the mapping run and the evaluation: class colours, the class
-legend, the depth colour map and the (RGB, depth, labels) contact sheet. Matplotlib draws off-screen."""
+legend, the depth colour map, the "no map here" overlay and the (RGB, depth, labels) contact sheet.
+Matplotlib draws off-screen."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import Colormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from .constants import CLASS_COLORS, CLASS_NAMES, MAPPING_MAX_DEPTH  # noqa: E402
+from .constants import CLASS_COLORS, CLASS_NAMES, MAPPING_MAX_DEPTH, NO_MAP_COLOR, SKY  # noqa: E402
 
 DEPTH_COLORMAP = "turbo"
 FIGURE_DPI = 110
@@ -31,10 +32,14 @@ def colour_labels(labels: np.ndarray) -> np.ndarray:
     return np.asarray(CLASS_COLORS, dtype=np.uint8)[np.clip(labels, 0, len(CLASS_COLORS) - 1)]
 
 
-def class_legend(fig) -> None:
-    """One colour patch per class along the bottom of ``fig`` (leave about 5% of its height free)."""
-    handles = [Patch(color=np.asarray(c) / 255.0, label=n) for n, c in zip(CLASS_NAMES, CLASS_COLORS)]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False, fontsize=8)
+def class_legend(fig, skip=(), extra=()) -> None:
+    """One colour patch per class (less the ids in ``skip``), then the ``(name, RGB uint8)`` pairs of
+    ``extra``, along the bottom of ``fig`` (outside the axes of a constrained layout; otherwise leave
+    about 5% of its height free)."""
+    entries = [(n, c) for k, (n, c) in enumerate(zip(CLASS_NAMES, CLASS_COLORS)) if k not in skip] + list(extra)
+    handles = [Patch(facecolor=np.asarray(c) / 255.0, edgecolor="0.5", label=n) for n, c in entries]
+    loc = "outside lower center" if fig.get_layout_engine() is not None else "lower center"
+    fig.legend(handles=handles, loc=loc, ncol=len(handles), frameon=False, fontsize=8)
 
 
 def depth_colormap(bad="black") -> Colormap:
@@ -42,20 +47,38 @@ def depth_colormap(bad="black") -> Colormap:
     return plt.get_cmap(DEPTH_COLORMAP).with_extremes(bad=bad)
 
 
+def paint_no_map(ax, empty: np.ndarray) -> None:
+    """Cover the pixels where a rendered map shows nothing (``empty [H, W]`` bool) in ``NO_MAP_COLOR``."""
+    overlay = np.zeros(empty.shape + (4,))
+    overlay[empty] = tuple(np.asarray(NO_MAP_COLOR) / 255.0) + (1.0,)
+    ax.imshow(overlay, interpolation="nearest")
+
+
 def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING_MAX_DEPTH) -> Path:
-    """Save a grid of (caption, rgb [H, W, 3], depth [H, W], labels [H, W]) rows as a PNG."""
-    fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.7 * len(rows) + 0.6), squeeze=False)
+    """Save a grid of rows as a PNG: ``(caption, rgb [H, W, 3], depth [H, W], labels [H, W])`` for
+    ground truth (black: sky), or with a fifth element ``empty [H, W]`` bool for a rendered map (those
+    pixels in ``NO_MAP_COLOR``, with a "no map here" legend entry). One depth colour bar per row."""
+    fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.5 * len(rows) + 0.9), squeeze=False, layout="constrained")
     cmap = depth_colormap("black")
-    for ax_row, (caption, rgb, depth, labels) in zip(axes, rows):
+    rendered = False
+    for ax_row, (caption, rgb, depth, labels, *rest) in zip(axes, rows):
+        empty = rest[0] if rest else None
         shown = np.where(np.isfinite(depth), depth, np.nan)
-        ax_row[0].imshow(rgb)
-        im = ax_row[1].imshow(shown, cmap=cmap, vmin=0.0, vmax=max_depth)
-        ax_row[2].imshow(colour_labels(labels))
-        for ax, what in zip(ax_row, ("left RGB", "depth (m, black: sky)", "labels")):
+        ax_row[0].imshow(rgb, interpolation="nearest")
+        im = ax_row[1].imshow(shown, cmap=cmap, vmin=0.0, vmax=max_depth, interpolation="nearest")
+        ax_row[2].imshow(colour_labels(labels), interpolation="nearest")
+        if empty is None:
+            names = ("left RGB", "depth (black: sky)", "labels")
+        else:
+            rendered = True
+            names = ("rendered RGB", "rendered depth", "rendered labels")
+            for ax in ax_row:
+                paint_no_map(ax, empty)
+        for ax, what in zip(ax_row, names):
             ax.set_title(f"{caption}: {what}", fontsize=8)
             ax.axis("off")
-        fig.colorbar(im, ax=ax_row[1], fraction=0.035, pad=0.02)
+        fig.colorbar(im, ax=ax_row[1], fraction=0.05, pad=0.02, label="depth (m)")
     fig.suptitle(title, fontsize=10)
-    class_legend(fig)
-    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    truth = any(len(r) == 4 for r in rows)  # sky appears in ground truth only; a render shows "no map here"
+    class_legend(fig, skip=() if truth else (SKY,), extra=[("no map here", NO_MAP_COLOR)] if rendered else ())
     return save_figure(fig, path)

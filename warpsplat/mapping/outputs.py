@@ -11,7 +11,8 @@ import numpy as np
 import torch
 
 from ..camera import Camera, look_at, viewmat_from_c2w
-from ..constants import SKY
+from ..constants import (NOVEL_CHASE_BACK, NOVEL_CHASE_UP, NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN, NOVEL_SIDE_OFFSET,
+                         SKY)
 from ..render import RenderOutput
 
 RENDER_ALPHA_MIN = 0.5  # pixels with less rendered alpha show as sky / no depth in the pictures
@@ -29,30 +30,41 @@ def write_loss_csv(path: Path, rows: list[dict]) -> Path:
     return path
 
 
+# optimiser-row columns that are not loss terms, or are parts of one (l1 and ssim make up rgb)
+_NOT_TERMS = ("iteration", "frames_added", "gaussians", "views", "seconds", "pruned", "l1", "ssim")
+
+
 def plot_losses(path: Path, rows: list[dict], frame_rows: list[dict]) -> Path:
-    """Loss terms against iterations, with frame arrivals marked."""
+    """Every loss term against iterations (log scale, which cannot draw 0: a term's zeros are gaps, and
+    a term that stays 0 is listed in the legend as such), with frame arrivals marked; the legend sits
+    beside the axes."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.5), layout="constrained")
     if rows:
         it = np.array([r["iteration"] for r in rows])
-        terms = [k for k in rows[0] if k not in ("iteration", "frames_added", "gaussians", "views", "seconds",
-                                                 "pruned", "l1", "ssim")]
+        terms = [k for k in rows[0] if k not in _NOT_TERMS]
         for term in terms:
             y = np.array([r.get(term, np.nan) for r in rows], dtype=float)
             if np.isfinite(y).any() and np.nanmax(y) > 0:
-                ax.plot(it, y, label=term, lw=1.2 if term == "total" else 0.8)
+                zeros = bool((y <= 0).any())
+                ax.plot(it, np.where(y > 0, y, np.nan), label=f"{term} (gaps: 0)" if zeros else term,
+                        lw=1.6 if term == "total" else 0.9, marker="." if zeros else None, ms=2)
+            else:
+                ax.plot([], [], " ", label=f"{term} (0 throughout)")
         ax.set_yscale("log")
     for fr in frame_rows:
         ax.axvline(fr["iteration"], color="0.85", lw=0.5, zorder=0)
     ax.set_xlabel("optimiser iteration (grey lines: frames inserted)")
     ax.set_ylabel("loss (unweighted terms)")
-    ax.legend(fontsize=8, ncol=4)
+    if rows:
+        fig.legend(fontsize=8, loc="outside right upper")
+    else:
+        ax.text(0.5, 0.5, "no optimiser iteration ran", ha="center", va="center", transform=ax.transAxes)
     ax.set_title("mapping losses over the traverse")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -69,18 +81,30 @@ def render_pictures(out: RenderOutput):
     return rgb, depth, labels
 
 
+def view_row(caption: str, out: RenderOutput) -> tuple:
+    """A contact-sheet row of a render: (caption, rgb, depth, labels, empty [H, W] bool: no map here)."""
+    rgb, depth, labels = render_pictures(out)
+    return caption, rgb, depth, labels, ~np.isfinite(depth)
+
+
+NOVEL_VIEWS_TEXT = (f"chase: {NOVEL_CHASE_BACK:g} m behind and {NOVEL_CHASE_UP:g} m above the camera; side: "
+                    f"{NOVEL_SIDE_OFFSET:g} m to its left; both look at the ground {NOVEL_LOOK_AHEAD:g} m ahead")
+
+
 def novel_cameras(c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> dict:
-    """Views no frame was taken from, around a trajectory pose ``c2w [4, 4]``: raised and behind
-    (a chase view) and shifted sideways, both looking at the point 6 m ahead on the ground."""
+    """Views no frame was taken from, around a trajectory pose ``c2w [4, 4]`` (``NOVEL_VIEWS_TEXT``):
+    "chase", raised and behind, and "side", shifted to the left, both looking at a point ahead of and
+    below the camera."""
     c2w = c2w.to(torch.float64)
     eye, fwd = c2w[:3, 3], c2w[:3, 2]
     flat = torch.stack([fwd[0], fwd[1], torch.zeros((), dtype=fwd.dtype)])
     flat = flat / flat.norm().clamp_min(1e-9)
-    side = torch.stack([-flat[1], flat[0], torch.zeros((), dtype=fwd.dtype)])
-    target = eye + 6.0 * flat
-    target[2] = eye[2] - 1.5
-    views = {"chase": look_at(eye - 3.0 * flat + torch.tensor([0, 0, 2.0], dtype=torch.float64), target),
-             "side": look_at(eye + 1.5 * side, target)}
+    left = torch.stack([-flat[1], flat[0], torch.zeros((), dtype=fwd.dtype)])  # x east, y north: +90 degrees
+    target = eye + NOVEL_LOOK_AHEAD * flat
+    target[2] = eye[2] - NOVEL_LOOK_DOWN
+    up = torch.tensor([0, 0, NOVEL_CHASE_UP], dtype=torch.float64)
+    views = {"chase": look_at(eye - NOVEL_CHASE_BACK * flat + up, target),
+             "side": look_at(eye + NOVEL_SIDE_OFFSET * left, target)}
     return {name: Camera(viewmat_from_c2w(v.float()), K.float(), width, height) for name, v in views.items()}
 
 

@@ -32,7 +32,7 @@ from .background import BackgroundOptimizer
 from .baseline import PointCloudMapper
 from .config import MapperConfig
 from .mapper import Mapper
-from .outputs import novel_cameras, plot_losses, render_pictures, write_json, write_loss_csv
+from .outputs import NOVEL_VIEWS_TEXT, novel_cameras, plot_losses, view_row, write_json, write_loss_csv
 
 CHECKPOINT = "checkpoint.pt"
 RUN_ENTRIES = ("map.ply", "map_points.ply", "baseline_points.ply", CHECKPOINT, "losses.csv", "losses.png",
@@ -86,13 +86,11 @@ def _read_frame(ds: TraverseDataset, index: int, strict: bool, skipped: list):
 def _render_views(run_dir: Path, tag: str, mapper: Mapper, ds: TraverseDataset, index: int) -> Path:
     """Novel views around frame ``index`` (and the nearest held-out frame if any) as one PNG sheet."""
     cams = novel_cameras(ds.c2w[index], ds.K, ds.width, ds.height)
-    rows = []
-    for name, cam in cams.items():
-        rows.append((f"{tag} {name}",) + render_pictures(mapper.render(cam)))
+    rows = [view_row(f"{tag} {name}", mapper.render(cam)) for name, cam in cams.items()]
     path = run_dir / "renders" / f"{tag}_novel_views.png"
     path.parent.mkdir(exist_ok=True)
-    return contact_sheet(path, rows, f"{tag} map, {len(mapper.map)} Gaussians, novel views near frame {index}",
-                         max_depth=mapper.config.max_depth)
+    return contact_sheet(path, rows, f"{tag} map, {len(mapper.map)} Gaussians, novel views near frame {index}\n"
+                         f"({NOVEL_VIEWS_TEXT})", max_depth=mapper.config.max_depth)
 
 
 def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout: list[int]) -> Optional[Path]:
@@ -103,7 +101,7 @@ def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout:
         f = ds[i]
         cam = mapper.camera_for(f.c2w, f.K, f.width, f.height)
         rows.append((f"held-out {i} truth", f.rgb.numpy(), f.depth.numpy(), f.labels.numpy()))
-        rows.append((f"held-out {i} map",) + render_pictures(mapper.render(cam)))
+        rows.append(view_row(f"held-out {i} map", mapper.render(cam)))
     path = run_dir / "renders" / "final_holdout_views.png"
     path.parent.mkdir(exist_ok=True)
     return contact_sheet(path, rows, "held-out frames: ground truth vs rendered map", mapper.config.max_depth)

@@ -1,0 +1,174 @@
+"""What a new user meets first: every command's --help (each option with a help line and its default,
+no reST markup), devices that do not exist, run folders that are not empty, a folder with no data
+set, damaged frames (skipped and counted, or --strict), and Warp's CUDA-driver notice on CPU machines."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from warpsplat._warp import NO_CUDA_DRIVER, available_devices, passed_on
+from warpsplat.checkpoint import load as load_checkpoint
+from warpsplat.cli import build_parser, main
+from warpsplat.dataset import DatasetError, frame_file
+from warpsplat.mapping.run import CHECKPOINT, DamagedFrameWarning, RunOptions, run_mapping
+from warpsplat.mapping.config import MapperConfig
+
+# a few seconds: one coarse voxel grid, no optimisation
+FAST = ["--voxel-size", "0.5", "--iterations-per-frame", "0", "--final-iterations", "0", "--device", "cpu",
+        "--no-progress"]
+FAST_CONFIG = MapperConfig(voxel_size=0.5, iterations_per_frame=0, final_iterations=0)
+MISSING_CUDA = "cuda:99"  # no machine has it
+
+
+def _commands() -> dict[str, argparse.ArgumentParser]:
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def test_every_option_of_every_command_has_help_and_shows_its_default():
+    commands = _commands()
+    assert {"simulate", "map", "eval", "demo"} <= set(commands)
+    checked = 0
+    for name, parser in commands.items():
+        text = parser.format_help()
+        assert "``" not in text and ":func:" not in text, name
+        formatter = parser._get_formatter()
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            label = f"{name} {'/'.join(action.option_strings) or action.dest}"
+            assert action.help and action.help.strip(), f"{label}: no help line"
+            if action.option_strings and not action.required:
+                shown = formatter._expand_help(action)
+                assert "default" in shown, f"{label}: help does not give the default: {shown!r}"
+                assert shown in " ".join(text.split()) or shown.split()[0] in text, label
+                checked += 1
+    assert checked >= 25
+
+
+def test_help_text_wraps_and_reads_as_plain_text(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["map", "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert "--max-frames" in out and "(default: all)" in out and "(default: 5)" in out
+    assert "``" not in out
+
+
+@pytest.mark.parametrize("command", ["map", "simulate", "eval", "demo"])
+def test_a_device_that_is_not_there_is_one_line_naming_the_devices_and_leaves_no_folder(command, tmp_path, capsys,
+                                                                                        tiny_traverse):
+    out = tmp_path / "out"
+    argv = {"map": ["map", str(tiny_traverse), "--out", str(out)], "simulate": ["simulate", "--out", str(out)],
+            "eval": ["eval", str(tmp_path / "run"), "--out", str(out)], "demo": ["demo", "--out", str(out)]}[command]
+    assert main(argv + ["--device", MISSING_CUDA]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert MISSING_CUDA in err[0] and "not available" in err[0]
+    assert ", ".join(available_devices()) in err[0]
+    assert not out.exists()
+
+
+def test_map_refuses_a_run_folder_that_is_not_empty_and_overwrite_replaces_only_the_run(tmp_path, capsys,
+                                                                                       tiny_traverse):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "notes.txt").write_text("mine")
+    assert main(["map", str(tiny_traverse), "--out", str(run), *FAST]) == 1
+    err = capsys.readouterr().err
+    assert "not empty" in err and "--resume" in err and "--overwrite" in err
+    assert sorted(p.name for p in run.iterdir()) == ["notes.txt"]
+
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--overwrite", "--max-frames", "2", *FAST]) == 0
+    first = json.loads((run / "timings.json").read_text())
+    assert first["frames_mapped"] == 2
+    (run / "renders" / "stale.png").write_bytes(b"x")
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--overwrite", "--max-frames", "1", *FAST]) == 0
+    assert json.loads((run / "timings.json").read_text())["frames_mapped"] == 1
+    assert not (run / "renders" / "stale.png").exists()  # the old run's files went
+    assert (run / "notes.txt").read_text() == "mine"  # and nothing else
+
+
+def test_map_on_a_folder_without_a_data_set_says_how_to_make_one(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main(["map", str(tmp_path / "empty"), "--out", str(tmp_path / "run"), *FAST]) == 1
+    err = capsys.readouterr().err
+    assert "meta.json" in err and "warpsplat simulate" in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_simulate_names_the_overwrite_flag_only(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "x").write_text("")
+    assert main(["simulate", "--out", str(tmp_path / "out"), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "--overwrite" in err and "overwrite=True" not in err
+
+
+def _damaged_copy(src, dst):
+    """The tiny traverse with frame 1's left PNG truncated and frame 3's depth of the wrong shape."""
+    shutil.copytree(src, dst)
+    png = dst / frame_file("left", 1)
+    png.write_bytes(png.read_bytes()[:100])
+    depth = dst / frame_file("depth", 3)
+    np.save(depth, np.ones((7, 5), np.float32))
+    return dst, png, depth
+
+
+def test_damaged_frames_are_skipped_with_a_warning_naming_the_file_and_counted(tmp_path, tiny_traverse):
+    data, png, depth = _damaged_copy(tiny_traverse, tmp_path / "data")
+    run = tmp_path / "run"
+    with pytest.warns(DamagedFrameWarning) as record:
+        summary = run_mapping(data, run, RunOptions(progress=False, config=FAST_CONFIG))
+    messages = [str(w.message) for w in record if w.category is DamagedFrameWarning]
+    assert len(messages) == 2 and str(png) in messages[0] and str(depth) in messages[1]
+    assert summary["frames_mapped"] == 3 and [s["frame"] for s in summary["skipped_frames"]] == [1, 3]
+    settings = json.loads((run / "run.json").read_text())
+    assert [(s["frame"], s["file"]) for s in settings["skipped_frames"]] == [(1, str(png)), (3, str(depth))]
+    assert sorted(r["frame"] for r in load_checkpoint(run / CHECKPOINT)["mapper"]["frame_log"]) == [0, 2, 4]
+
+
+def test_a_damaged_held_out_frame_is_skipped_too(tmp_path, tiny_traverse):
+    data, _, _ = _damaged_copy(tiny_traverse, tmp_path / "data")
+    with pytest.warns(DamagedFrameWarning):
+        summary = run_mapping(data, tmp_path / "run", RunOptions(progress=False, config=FAST_CONFIG, holdout_every=2))
+    assert summary["held_out_frames"] == [] and [s["frame"] for s in summary["skipped_frames"]] == [1, 3]
+    assert summary["frames_mapped"] == 3
+
+
+def test_strict_stops_at_the_first_damaged_frame_and_keeps_a_checkpoint(tmp_path, tiny_traverse, capsys):
+    data, png, _ = _damaged_copy(tiny_traverse, tmp_path / "data")
+    run = tmp_path / "run"
+    with pytest.raises(DatasetError) as err:
+        run_mapping(data, run, RunOptions(progress=False, config=FAST_CONFIG, strict=True))
+    assert err.value.path == png
+    state = load_checkpoint(run / CHECKPOINT)
+    assert state["mapper"]["last_frame_index"] == 0 and state["mapper"]["frames_added"] == 1
+    assert main(["map", str(data), "--out", str(tmp_path / "run2"), "--strict", *FAST]) == 1
+    assert str(png) in capsys.readouterr().err
+
+
+def test_the_cli_prints_a_skipped_frame_as_one_warning_line(tmp_path, tiny_traverse, capsys):
+    data, png, _ = _damaged_copy(tiny_traverse, tmp_path / "data")
+    assert main(["map", str(data), "--out", str(tmp_path / "run"), *FAST]) == 0
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.startswith("warning: skipping damaged frame")]
+    assert len(lines) == 2 and str(png) in lines[0]
+    assert "skipped 2 damaged frame(s)" in captured.out
+
+
+def test_warp_init_says_nothing_about_cuda_unless_asked():
+    notice = f"Warp CUDA warning: {NO_CUDA_DRIVER}. GPU execution will not be available.\n"
+    assert passed_on(notice + "Warp something else\n") == "Warp something else\n"
+    code = "import warpsplat._warp as w; w.init(); import warp as wp; print(wp.get_device('cpu'))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={k: v for k, v in __import__("os").environ.items() if k != "WARPSPLAT_VERBOSE"})
+    assert proc.returncode == 0, proc.stderr
+    assert "CUDA" not in proc.stderr and "cpu" in proc.stdout
