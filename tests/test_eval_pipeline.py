@@ -23,8 +23,8 @@ from warpsplat.dataset import TraverseDataset
 from warpsplat.dem import Dem
 from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
 from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
-from warpsplat.eval.evaluate import RESULTS_FILE, cloud_view, load_run, natural_dem, score_surface
-from warpsplat.eval.report import NA, write_report
+from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, natural_dem, score_surface
+from warpsplat.eval.report import write_report
 from warpsplat.frame import Frame
 from warpsplat.perception.depth import DEPTH_ESTIMATORS
 from warpsplat.perception.semantics import SEMANTIC_SOURCES
@@ -73,8 +73,12 @@ def test_demo_maps_every_registered_depth_source_and_scores_both_methods(demo):
             assert views["held_out"]["depth"]["n_valid_gt"] == valid
             assert r["methods"][m]["surface"]["overall"]["n_rec"] == r["methods"][m]["count"]
             assert (out / "runs" / e["name"] / RESULTS_FILE).is_file()
-        # the 3DGS render covers every mapped pixel; a dense render gives segmentation everywhere
-        assert r["methods"]["3dgs"]["views"]["mapped"]["segmentation"]["n_pixels"] == 2 * ds.width * ds.height
+        # segmentation is scored where the view shows a surface and the ground truth is not sky
+        mapper = load_run(e["run_dir"]).mapper
+        scored = sum(int((np.isfinite(map_view(mapper, ds[i])[0]) & (ds[i].labels.numpy() != SKY)).sum())
+                     for i in (0, 4))
+        non_sky = sum(int((ds[i].labels != SKY).sum()) for i in (0, 4))
+        assert r["methods"]["3dgs"]["views"]["mapped"]["segmentation"]["n_pixels"] == scored > 0.9 * non_sky
         perception = r["perception"]["depth"]
         if perception["source"] == "gt":  # the ground truth scored against itself
             assert perception["mae"] == 0 and perception["coverage"] == 1 and perception["delta1"] == 1
@@ -113,20 +117,67 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
             assert path.read_bytes()[:8] == PNG_MAGIC and f"{FIGURES_FOLDER}/{path.name}" in links
 
 
-def test_unavailable_cells_are_reported_without_numbers(demo):
+def test_unavailable_cells_are_listed_under_the_table_without_numbers(demo):
     out, _ = demo
     entries = _entries(out)
     missing = [e for e in entries if not e["available"]]
     if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: both "estimated segmentation" cells
         assert len(missing) == 2 and all("segmentation model" in e["reason"] for e in missing)
     text = write_report(out / "check.md", entries).read_text()
-    rows = [line for line in text.splitlines() if line.startswith("| both (n/a")]
-    assert len(rows) == len(missing)
-    for row in rows:
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        assert all(c == NA for c in cells[3:])
+    summary = text.split("## Summary")[1].split("\n## ")[0]
+    rows = [line for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert len(rows) == 2 * (len(entries) - len(missing))  # two methods per cell that ran, nothing else
+    assert "n/a" not in summary
+    if missing:
+        listed = summary.split("Not run")[1]
+        for e in missing:
+            assert e["reason"] in listed and "to get" in listed
     with pytest.raises(ValueError, match="no available"):
         write_report(out / "none.md", missing or [{"available": False, "cell": {}, "reason": "x", "name": "x"}])
+
+
+def test_report_counts_skipped_damaged_frames(demo):
+    import copy
+
+    out, _ = demo
+    entries = copy.deepcopy(_entries(out))
+    ran = next(e for e in entries if e["available"])
+    ran["results"]["timings"]["skipped_frames"] = [{"frame": 3, "file": "/data/left/000003.png", "error": "x"}]
+    text = write_report(out / "skipped.md", entries).read_text()
+    assert "1 damaged frame(s) skipped" in text and "frame 3 (/data/left/000003.png)" in text
+    timing = text.split("## Timing")[1].split("\n## ")[0]
+    assert "Damaged frames skipped" in timing
+
+
+def test_view_segmentation_skips_sky_and_empty_pixels_the_same_way_for_any_map():
+    """Brute force on random label images: only pixels where the view shows a surface and the ground
+    truth is not sky are scored; sky has no IoU and stays out of the mean; 'sky as surface' counts the
+    ground-truth sky pixels the view covers."""
+    rng = np.random.default_rng(3)
+    H, W = 12, 16
+    gt_labels = rng.integers(0, NUM_CLASSES, (H, W)).astype(np.uint8)
+    gt_depth = np.where(gt_labels == SKY, np.inf, rng.uniform(1, 9, (H, W))).astype(np.float32)
+    frame = Frame(index=0, rgb=torch.zeros(H, W, 3, dtype=torch.uint8), c2w=torch.eye(4),
+                  K=intrinsics(10.0, 10.0, W / 2, H / 2), depth=torch.from_numpy(gt_depth),
+                  labels=torch.from_numpy(gt_labels))
+    pred = rng.integers(0, NUM_CLASSES, (H, W)).astype(np.uint8)
+    depth = np.where(rng.uniform(size=(H, W)) < 0.7, 5.0, np.inf)
+    acc = _ViewScores(20.0)
+    acc.update(depth, pred, frame)
+    seg = acc.result()["segmentation"]
+    scored = np.isfinite(depth) & (gt_labels != SKY)
+    g, p = gt_labels[scored].astype(int), pred[scored].astype(int)
+    ious = {}
+    for c in range(NUM_CLASSES):
+        union = ((g == c) | (p == c)).sum()
+        if c != SKY and union:
+            ious[c] = ((g == c) & (p == c)).sum() / union
+    assert seg["n_pixels"] == scored.sum()
+    assert np.isnan(seg["iou"][CLASS_NAMES[SKY]])
+    assert seg["mean_iou"] == pytest.approx(np.mean(list(ious.values())))
+    assert seg["pixel_accuracy"] == pytest.approx((g == p).mean())
+    sky = gt_labels == SKY
+    assert acc.result()["sky_as_surface"] == pytest.approx((sky & np.isfinite(depth)).sum() / sky.sum())
 
 
 # -- the grid ---------------------------------------------------------------------------------------

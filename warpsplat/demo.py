@@ -95,6 +95,12 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     return report
 
 
+def ordinal(n: int) -> str:
+    """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, 21st."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
 def _intro(ds, preset: str, seed: int, device: str) -> str:
     gt = ds.meta.get("gt_points", {})
     return (f"Synthetic traverse `{ds.root}`: preset `{preset}`, seed {seed}, {len(ds)} stereo frames at "
@@ -106,17 +112,18 @@ def _intro(ds, preset: str, seed: int, device: str) -> str:
 def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_seconds: float,
            wall: float) -> list[str]:
     spacing = ds.meta.get("gt_points", {}).get("spacing", float("nan"))
+    simulated = (f"of which {sim_seconds:.0f} s simulating the data set" if sim_seconds > 0
+                 else "the data set was reused from an earlier run, not simulated again")
     notes = [
-        f"Demo mapper settings, chosen so that `warpsplat demo --preset demo` finishes in a few minutes "
-        f"on a 2-core CPU: voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
-        f"stride {config.pixel_stride} (every n-th pixel in x and y back-projected), "
+        f"Demo mapper settings, chosen to keep `warpsplat demo --preset demo` short on a 2-core CPU (measured "
+        f"times: the README): voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
+        f"stride {config.pixel_stride} (every {ordinal(config.pixel_stride)} pixel in x and y back-projected), "
         f"{config.iterations_per_frame} optimiser iteration(s) per frame and {config.final_iterations} after "
-        f"the traverse, {config.mode} mode; every {holdout_every}th frame held out (not mapped) and scored as "
-        f"a novel view; of the mapped frames, the views of every {mapped_every}-th are scored. The 3DGS map "
+        f"the traverse, {config.mode} mode; every {ordinal(holdout_every)} frame held out (not mapped) and "
+        f"scored as a novel view; of the mapped frames, the views of every {ordinal(mapped_every)} are scored. The 3DGS map "
         "is therefore barely optimised: its numbers show the pipeline, not the method's ceiling (the paper "
         "preset with the default settings is the job for a GPU).",
-        f"Wall time of this demo: {wall:.0f} s in all, of which {sim_seconds:.0f} s simulating the data set "
-        "(0: reused).",
+        f"Wall time of this demo: {wall:.0f} s in all; {simulated}.",
         f"The ground-truth surface is sampled every {spacing * 100:g} cm, so even a perfect reconstruction has "
         f"a mean nearest-sample distance (accuracy) of about 0.4 times that; coarse voxels "
         f"({config.voxel_size * 100:g} cm) bound recall and completeness at the 5 cm threshold.",
@@ -126,7 +133,8 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
         "seen natural cells only.",
         "3-D mIoU: each Gaussian's / point's class against the class of its nearest ground-truth sample (the "
         "same rule for both maps). View mIoU: rendered (3DGS) or projected (point cloud) labels against the "
-        "label images; the ground-truth semantic source makes the inputs perfect, so these measure the map.",
+        "label images, sky not scored (the rule is stated beside the tables); the ground-truth semantic source "
+        "makes the inputs perfect, so these measure the map.",
         "Views/s: rendering (3DGS) or z-buffer projection (point cloud) of one view on this device. The "
         "run times the 3DGS mapper only (front-end + optimiser); the point cloud shares the front-end and has "
         "no optimiser, so no separate mapping FPS is given for it.",

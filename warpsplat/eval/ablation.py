@@ -97,6 +97,7 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             run_mapping(dataset_dir, run_dir, RunOptions(depth_source=cell.depth_source,
                                                          semantic_source=cell.semantic_source, device=device,
                                                          holdout_every=holdout_every, progress=progress,
+                                                         overwrite=True,  # a cell is mapped afresh each time
                                                          config=config or MapperConfig()))
             map_seconds = time.perf_counter() - start
             run = load_run(run_dir, device)

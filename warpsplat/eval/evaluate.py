@@ -5,11 +5,13 @@ For both methods of the run, the 3DGS map and the point-cloud baseline (mapped f
 - **views**: depth and segmentation metrics (:mod:`.depth_metrics`, :mod:`.segmentation_metrics`)
   of the method's view of every frame, pooled separately over the *held-out* frames (never mapped:
   novel views) and the *mapped* frames. The 3DGS view is its render: depth ``depth / alpha`` and the
-  argmax class where ``alpha > 0.5``, no depth and "sky" elsewhere (all pixels are scored for
-  segmentation). The point-cloud view projects every point to the pixel that contains it and keeps
-  the nearest (a z-buffer, one pixel a point): it is sparse, so its depth ``coverage`` is low, and
-  its segmentation is scored on the pixels it covers only (scoring the empty ones as sky would
-  measure the holes, which ``coverage`` already does).
+  argmax class where ``alpha > 0.5``, nothing elsewhere. The point-cloud view projects every point to
+  the pixel that contains it and keeps the nearest (a z-buffer, one pixel a point): it is sparse, so
+  its depth ``coverage`` is low. Segmentation follows one rule for both maps (:data:`VIEW_SEGMENTATION_RULE`):
+  neither map stores sky, so sky is not scored as a class; the pixels scored are those where the view
+  shows a surface and the ground truth is not sky, and mIoU averages the other classes. What that
+  leaves out is measured apart: ``coverage`` (surface pixels the view leaves empty) and
+  ``sky_as_surface`` (the fraction of ground-truth sky pixels where the view shows a surface).
 - **surface**: :func:`~.surface_metrics.surface_scores` of the Gaussian means / the points against
   the data set's ground-truth surface samples, overall and per class, with heights against the
   ground-truth DEM of the natural surface (object footprints masked: see :func:`natural_dem`).
@@ -53,6 +55,12 @@ from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, c
 from .surface_metrics import lac_map_score, nearest_distances, surface_scores
 
 RESULTS_FILE = "eval.json"
+VIEW_SEGMENTATION_RULE = (
+    "View mIoU, the same rule for both maps: neither map stores sky, so sky is not a scored class; the "
+    "pixels scored are those where the view shows a surface (3DGS: rendered alpha > 0.5; point cloud: a "
+    "projected point) and the ground truth is not sky, and the mean is over the other classes. Empty "
+    "surface pixels are measured by the depth coverage, surface drawn over ground-truth sky by 'sky as "
+    "surface'.")
 METHODS = ("3dgs", "point_cloud")
 RUN_FILES = (CHECKPOINT, "run.json", "timings.json")
 
@@ -163,26 +171,30 @@ def segmentation_dict(scores: SegmentationScores, n_pixels: Optional[int] = None
 
 
 class _ViewScores:
-    """Depth and segmentation accumulators of one method over one frame set."""
+    """Depth and segmentation accumulators of one method over one frame set (see the module docstring)."""
 
-    def __init__(self, max_range: float, sparse: bool):
+    def __init__(self, max_range: float):
         self.depth = DepthAccumulator(max_range)
-        self.seg = SegmentationAccumulator(NUM_CLASSES)
-        self.sparse = sparse  # segmentation only where the view has a value
+        self.seg = SegmentationAccumulator(NUM_CLASSES, ignore_index=SKY, unscored=(SKY,))
         self.frames = 0
+        self.sky_pixels = 0
+        self.sky_shown = 0  # ground-truth sky pixels where the view shows a surface
 
     def update(self, depth: np.ndarray, labels: np.ndarray, frame: Frame) -> None:
+        """One view: ``depth [H, W]`` (inf where it shows nothing) and class ids ``labels [H, W]``."""
         self.depth.update(depth, frame.depth)
         pred, gt = labels.astype(np.int64), frame.labels.numpy().astype(np.int64)
-        if self.sparse:
-            has = np.isfinite(depth)
-            pred, gt = pred[has], gt[has]
-        self.seg.update(pred, gt)
+        shown = np.isfinite(depth)
+        self.seg.update(pred[shown], gt[shown])  # ground-truth sky is the ignore index
+        sky = gt == SKY
+        self.sky_pixels += int(sky.sum())
+        self.sky_shown += int((sky & shown).sum())
         self.frames += 1
 
     def result(self) -> dict:
         return {"frames": self.frames, "depth": self.depth.compute().as_dict(),
-                "segmentation": segmentation_dict(self.seg.compute(), int(self.seg.confusion.sum()))}
+                "segmentation": segmentation_dict(self.seg.compute(), int(self.seg.confusion.sum())),
+                "sky_as_surface": self.sky_shown / self.sky_pixels if self.sky_pixels else float("nan")}
 
 
 def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]],
@@ -192,7 +204,7 @@ def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]
     points, labels = run.baseline.cloud.points, run.baseline.cloud.labels
     views = {"3dgs": lambda f: map_view(run.mapper, f), "point_cloud": lambda f: cloud_view(points, labels, f)}
     timers = {m: FpsTimer(run.mapper.device) for m in METHODS}
-    acc = {m: {name: _ViewScores(max_range, sparse=m == "point_cloud") for name in frames} for m in METHODS}
+    acc = {m: {name: _ViewScores(max_range) for name in frames} for m in METHODS}
     todo = [(name, i) for name, idx in frames.items() for i in idx]
     for name, i in _bar(todo, progress, "scoring views"):
         frame = ds[i]

@@ -4,7 +4,8 @@ per attribute) and the figures.
 
 ``write_report(path, entries, ...)`` takes the ablation entries of
 :func:`~warpsplat.eval.ablation.run_ablation` (or :func:`entry_for` around one run's results);
-unavailable cells appear as rows marked "n/a" with their reason, never with numbers.
+the tables show only the cells that ran; the others are listed under the summary table with their
+reason and how to get them, never with numbers.
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import os
 from pathlib import Path
 from typing import Optional
 
-from ..constants import CLASS_NAMES, NATURAL_CLASSES, SKY
+from ..constants import CLASS_NAMES, NATURAL_CLASSES
+from .evaluate import VIEW_SEGMENTATION_RULE
 
 METHOD_NAMES = {"point_cloud": "Point cloud", "3dgs": "3DGS"}
-NA = "n/a"
+HOW_TO_GET_MISSING = "register one there and run `warpsplat demo` again: each registered source is mapped"
 
 
 def entry_for(results: dict, name: Optional[str] = None, wall_seconds: Optional[float] = None) -> dict:
@@ -68,15 +70,13 @@ SUMMARY_HEADER = ["Method", "Depth", "Segmentation", "Acc. [cm]", "Comp. [cm]", 
 
 
 def summary_table(entries: list[dict], view_set: str = "held_out") -> str:
-    """Table 3 analogue: one row per method and ablation cell."""
-    rows, notes = [], []
+    """Table 3 analogue: one row per method and ablation cell that ran; the cells that did not are
+    listed under it, with their reason and how to get them."""
+    rows, missing = [], {}
     for e in entries:
         depth, seg = _cell_label(e)
         if not e["available"]:
-            if e["reason"] not in notes:
-                notes.append(e["reason"])
-            k = notes.index(e["reason"]) + 1
-            rows.append([f"both ({NA}: note {k})", depth, seg] + [NA] * (len(SUMMARY_HEADER) - 3))
+            missing.setdefault(e["reason"], []).append(f"{depth} depth x {seg} segmentation")
             continue
         for m in ("point_cloud", "3dgs"):
             r = e["results"]["methods"][m]
@@ -88,10 +88,24 @@ def summary_table(entries: list[dict], view_set: str = "held_out") -> str:
                          fmt(v["depth"]["mae"], 1, 3), fmt(v["depth"]["coverage"], 100), _count(r["count"]),
                          fmt(r["memory"].get("total_bytes"), 1e-6, 2), fmt(r.get("views_per_second"), 1, 1)])
     text = _table(SUMMARY_HEADER, rows)
-    if notes:
-        text += "\n\n" + "\n".join(f"{k}. Not available: {n}. No number is given for this cell."
-                                   for k, n in enumerate(notes, 1))
+    if missing:
+        text += "\n\nNot run (no numbers are given for them):\n\n" + "\n".join(
+            f"- {', '.join(cells)}: {reason}; to get {'them' if len(cells) > 1 else 'it'}, {HOW_TO_GET_MISSING}."
+            for reason, cells in missing.items())
     return text
+
+
+def skipped_frames_note(entries: list[dict]) -> str:
+    """One line per run that skipped damaged frames while mapping ("" when none did)."""
+    lines = []
+    for e in (e for e in entries if e["available"]):
+        skipped = e["results"].get("timings", {}).get("skipped_frames") or []
+        if skipped:
+            depth, seg = _cell_label(e)
+            lines.append(f"- {depth} depth x {seg} segmentation: {len(skipped)} damaged frame(s) skipped while "
+                         "mapping (not mapped, not scored): "
+                         + "; ".join(f"frame {k['frame']} ({k.get('file') or k.get('error')})" for k in skipped))
+    return "\n".join(lines)
 
 
 def _views(method: dict, view_set: str) -> dict:
@@ -104,7 +118,7 @@ def _views(method: dict, view_set: str) -> dict:
 def view_table(entries: list[dict]) -> str:
     """Depth and segmentation of each method's view, on held-out and on mapped frames."""
     header = ["Method", "Depth", "Segmentation", "Frames", "MAE [m]", "AbsRel", "δ<1.25 [%]", "Coverage [%]",
-              "mIoU [%]", "Pixel acc. [%]", "Views/s"]
+              "mIoU [%]", "Pixel acc. [%]", "Sky as surface [%]", "Views/s"]
     rows = []
     for e in (e for e in entries if e["available"]):
         depth, seg = _cell_label(e)
@@ -118,7 +132,7 @@ def view_table(entries: list[dict]) -> str:
                 rows.append([METHOD_NAMES[m], depth, seg, f"{name.replace('_', '-')} ({v['frames']})",
                              fmt(d["mae"], 1, 3), fmt(d["abs_rel"], 1, 3), fmt(d["delta1"], 100),
                              fmt(d["coverage"], 100), fmt(sg["mean_iou"], 100), fmt(sg["pixel_accuracy"], 100),
-                             fmt(r.get("views_per_second"), 1, 1)])
+                             fmt(v.get("sky_as_surface"), 100), fmt(r.get("views_per_second"), 1, 1)])
     return _table(header, rows)
 
 
@@ -152,8 +166,8 @@ def per_class_table(entry: dict, view_set: str = "held_out") -> str:
     for name in CLASS_NAMES:
         per = {m: res[m]["surface"]["per_class"].get(name) for m in methods}
         view_iou = {m: _views(res[m], view_set)["segmentation"]["iou"].get(name) for m in methods}
-        if all(p is None for p in per.values()) and name != CLASS_NAMES[SKY]:
-            continue
+        if all(p is None for p in per.values()) and not any(_ok(v) for v in view_iou.values()):
+            continue  # e.g. sky: no surface sample and no view IoU (not a scored class)
         n_gt = next((p["n_gt"] for p in per.values() if p), 0)
         row = [name, _count(n_gt)]
         for m in methods:
@@ -186,13 +200,14 @@ def memory_table(entry: dict) -> str:
 
 
 def timing_table(entries: list[dict]) -> str:
-    header = ["Depth", "Segmentation", "Frames mapped", "Gaussians", "Optimiser iterations", "Mapping FPS (3DGS)",
-              "Iterations/s", "Run wall time [s]"]
+    header = ["Depth", "Segmentation", "Frames mapped", "Damaged frames skipped", "Gaussians", "Optimiser iterations",
+              "Mapping FPS (3DGS)", "Iterations/s", "Run wall time [s]"]
     rows = []
     for e in (e for e in entries if e["available"]):
         t = e["results"]["timings"]
         depth, seg = _cell_label(e)
-        rows.append([depth, seg, _count(t.get("frames_mapped")), _count(t.get("gaussians")),
+        rows.append([depth, seg, _count(t.get("frames_mapped")), _count(len(t.get("skipped_frames") or [])),
+                     _count(t.get("gaussians")),
                      _count(t.get("iterations")), fmt(t.get("frames_per_second"), 1, 2),
                      fmt(t.get("iterations_per_second"), 1, 2), fmt(e.get("wall_seconds"), 1, 0)])
     return _table(header, rows)
@@ -224,10 +239,12 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
              "cells with height error under 5 cm, over the seen natural area. View metrics on the "
              f"{'held-out (novel)' if r0['frames']['held_out'] else 'mapped'} frames, depth up to "
              f"{r0['max_range']:g} m. Point-cloud views are one pixel a point (nearest point per pixel, so "
-             "occluded points show through the gaps between near ones), scored for segmentation on the pixels "
-             "they cover (see the coverage column); 3DGS views are dense renders.",
-             summary_table(entries),
-             "## Views: depth and segmentation of each map, held-out vs mapped frames", view_table(entries),
+             "occluded points show through the gaps between near ones); 3DGS views are dense renders. "
+             + VIEW_SEGMENTATION_RULE,
+             summary_table(entries), skipped_frames_note(entries),
+             "## Views: depth and segmentation of each map, held-out vs mapped frames",
+             "Segmentation (mIoU, pixel accuracy) by the rule stated above the summary table; 'sky as surface': "
+             "the fraction of ground-truth sky pixels where the view shows a surface.", view_table(entries),
              "## Perception inputs (what the mapper was given, every frame)", perception_table(entries),
              "## Timing", timing_table(entries)]
     for e in available:

@@ -10,6 +10,8 @@ Definitions, with ``C[i, j]`` the number of pixels of ground-truth class ``i`` p
 - ``mean_iou`` = the mean of ``iou`` over the classes that are not NaN (a true class mean: each class
   weighs the same whatever its pixel count).
 - ``pixel_accuracy = trace(C) / sum(C)``.
+- Classes named ``unscored`` get no IoU (NaN) and stay out of the mean; their pixels still count for
+  pixel accuracy and as errors of the other classes (e.g. a surface pixel predicted as "sky").
 """
 
 from __future__ import annotations
@@ -71,14 +73,16 @@ def confusion_matrix(pred, gt, num_classes: int = NUM_CLASSES, ignore_index: int
     return torch.bincount(g * num_classes + p, minlength=num_classes * num_classes).reshape(num_classes, num_classes)
 
 
-def scores_from_confusion(confusion) -> SegmentationScores:
-    """IoU per class, mean IoU and pixel accuracy of a confusion matrix.  # [K, K] (rows = gt)"""
+def scores_from_confusion(confusion, unscored=()) -> SegmentationScores:
+    """IoU per class, mean IoU and pixel accuracy of a confusion matrix (``unscored`` class ids: no
+    IoU, not in the mean).  # [K, K] (rows = gt)"""
     C = np.asarray(confusion.cpu() if isinstance(confusion, torch.Tensor) else confusion, dtype=np.int64)
     if C.ndim != 2 or C.shape[0] != C.shape[1]:
         raise ValueError(f"confusion must be a square [K, K] matrix, got shape {C.shape}")
     tp = np.diag(C).astype(np.float64)
     union = C.sum(axis=0) + C.sum(axis=1) - tp
     present = union > 0
+    present[list(unscored)] = False
     iou = np.full(len(tp), np.nan)
     iou[present] = tp[present] / union[present]
     total = C.sum()
@@ -97,13 +101,16 @@ class SegmentationAccumulator:
     e.g. the argmax of the rendered semantics and the ground-truth label image.
     """
 
-    def __init__(self, num_classes: int = NUM_CLASSES, ignore_index: int | None = None):
+    def __init__(self, num_classes: int = NUM_CLASSES, ignore_index: int | None = None, unscored=()):
         if not isinstance(num_classes, int) or num_classes < 1:
             raise ValueError(f"num_classes must be a positive int, got {num_classes!r}")
         if ignore_index is not None and not isinstance(ignore_index, int):
             raise TypeError(f"ignore_index must be an int or None, got {type(ignore_index).__name__}")
+        if not all(isinstance(c, int) and 0 <= c < num_classes for c in unscored):
+            raise ValueError(f"unscored must hold class ids in [0, {num_classes}), got {unscored!r}")
         self.num_classes = num_classes
         self.ignore_index = ignore_index
+        self.unscored = tuple(unscored)
         self.reset()
 
     def reset(self) -> None:
@@ -114,4 +121,4 @@ class SegmentationAccumulator:
         self.confusion += confusion_matrix(pred, gt, self.num_classes, self.ignore_index).cpu().numpy()
 
     def compute(self) -> SegmentationScores:
-        return scores_from_confusion(self.confusion)
+        return scores_from_confusion(self.confusion, self.unscored)
