@@ -1,17 +1,28 @@
-"""The package installs non-editable too, with kernels/ inside it as warpsplat.kernels."""
+"""The package installs non-editable too, with kernels/ inside it as warpsplat.kernels, and the
+install leaves nothing behind in the checkout (it builds from a copy in a temporary folder)."""
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+SOURCES = ("pyproject.toml", "README.md", "warpsplat", "kernels")  # what setuptools needs to build
 
 
 def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
+    before = sorted(p.name for p in ROOT.iterdir())
+    source = tmp_path / "source"
+    source.mkdir()
+    for name in SOURCES:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(ROOT / name, source / name)
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(ROOT)], check=True, capture_output=True, timeout=600)
+                    "--target", str(target), str(source)], check=True, capture_output=True, timeout=600)
     assert (target / "warpsplat" / "kernels" / "projection.py").is_file()
     assert not (target / "kernels").exists(), "a top-level 'kernels' package must not be installed"
     code = ("import warpsplat, warpsplat.kernels.projection as k; "
@@ -20,3 +31,4 @@ def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True,
                          text=True, timeout=300).stdout.split()
     assert all(path.startswith(str(target)) for path in out), out
+    assert sorted(p.name for p in ROOT.iterdir()) == before, "the install left files in the checkout"
