@@ -147,7 +147,7 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
-                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (times: README)")
+                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README)")
     add_device_option(p)
     p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
     p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
