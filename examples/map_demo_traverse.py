@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from warpsplat.dataset import META_FILE, TraverseDataset
 from warpsplat.mapping import BackgroundOptimizer, Mapper, MapperConfig, PointCloudMapper
-from warpsplat.mapping.outputs import novel_cameras, render_pictures
+from warpsplat.mapping.outputs import NOVEL_VIEWS_TEXT, novel_cameras, view_row
 from warpsplat.perception import make_depth_estimator
 from warpsplat.sim.simulate import simulate
 from warpsplat.viz import contact_sheet
@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     ap.add_argument("--depth", choices=("gt", "sgbm"), default="gt")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = ap.parse_args(argv)
+    if args.device == "cpu":
+        torch.set_num_threads(1)  # Warp's CPU kernels run on one thread; more torch threads only spin
 
     if not (args.data / META_FILE).is_file():
         simulate("demo", args.data, seed=0)
@@ -58,8 +60,9 @@ def main(argv=None) -> int:
     mapper.map.export_ply(args.out / "map.ply")
     baseline.cloud.export_points_ply(args.out / "baseline_points.ply")
     cams = novel_cameras(data.c2w[len(data) // 2], data.K, data.width, data.height)
-    rows = [(name,) + render_pictures(mapper.render(cam)) for name, cam in cams.items()]
-    sheet = contact_sheet(args.out / "novel_views.png", rows, "demo traverse: novel views of the 3DGS map")
+    rows = [view_row(name, mapper.render(cam)) for name, cam in cams.items()]
+    sheet = contact_sheet(args.out / "novel_views.png", rows,
+                          f"demo traverse: novel views of the 3DGS map\n({NOVEL_VIEWS_TEXT})")
     print(f"map -> {args.out / 'map.ply'}, pictures -> {sheet}")
     return 0
 
