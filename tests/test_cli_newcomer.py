@@ -5,6 +5,7 @@ set, damaged frames (skipped and counted, or --strict), and Warp's CUDA-driver n
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -172,3 +173,17 @@ def test_warp_init_says_nothing_about_cuda_unless_asked():
                           env={k: v for k, v in __import__("os").environ.items() if k != "WARPSPLAT_VERBOSE"})
     assert proc.returncode == 0, proc.stderr
     assert "CUDA" not in proc.stderr and "cpu" in proc.stdout
+
+
+def test_a_resumed_run_keeps_the_frames_it_skipped_before(tmp_path, tiny_traverse):
+    data, _, _ = _damaged_copy(tiny_traverse, tmp_path / "data")
+    run = tmp_path / "run"
+    opts = RunOptions(progress=False, config=FAST_CONFIG, checkpoint_every=1)
+    with pytest.warns(DamagedFrameWarning):
+        assert run_mapping(data, run, dataclasses.replace(opts, stop_after=2)) == {"stopped_after": 2}
+    assert [k["frame"] for k in load_checkpoint(run / CHECKPOINT)["skipped_frames"]] == [1]
+    with pytest.warns(DamagedFrameWarning):
+        summary = run_mapping(data, run, dataclasses.replace(opts, resume=True))
+    assert [k["frame"] for k in summary["skipped_frames"]] == [1, 3]
+    assert [k["frame"] for k in json.loads((run / "run.json").read_text())["skipped_frames"]] == [1, 3]
+    assert summary["frames_mapped"] == 3

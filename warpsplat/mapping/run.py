@@ -78,7 +78,8 @@ def _read_frame(ds: TraverseDataset, index: int, strict: bool, skipped: list):
     except DatasetError as exc:
         if strict:
             raise
-        skipped.append({"frame": index, "file": str(exc.path) if exc.path else None, "error": str(exc)})
+        if all(k["frame"] != index for k in skipped):  # a resumed run meets the same frames again
+            skipped.append({"frame": index, "file": str(exc.path) if exc.path else None, "error": str(exc)})
         warnings.warn(f"skipping damaged frame {index}: {exc}", DamagedFrameWarning, stacklevel=3)
         return None
 
@@ -143,12 +144,13 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     def write_run_json():
         write_json(run_dir / "run.json", {**settings, "skipped_frames": skipped})
 
-    write_run_json()
-
     n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
     to_map = [i for i in range(n) if not is_held_out(i, opts.holdout_every)]
     todo = [i for i in to_map if i > mapper.last_frame_index]
-    holdout = [i for i in range(n) if is_held_out(i, opts.holdout_every)]
+    # held-out frames are checked first: a damaged one is dropped (or, strict, stops the run) before any work
+    holdout = [i for i in range(n) if is_held_out(i, opts.holdout_every)
+               and _read_frame(ds, i, opts.strict, skipped) is not None]
+    write_run_json()
     partial_at = to_map[len(to_map) // 2] if to_map else None  # the same frame on a resumed run
     worker = BackgroundOptimizer(mapper) if mapper.config.mode == "background" else None
     bar = _progress(len(todo), opts.progress)
@@ -190,8 +192,6 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
             _save_checkpoint(ckpt, mapper, baseline, skipped)
     traverse_s = time.perf_counter() - t_start
-    holdout = [i for i in holdout if _read_frame(ds, i, opts.strict, skipped) is not None]
-    write_run_json()
     mapper.finish()
     _save_checkpoint(ckpt, mapper, baseline, skipped)
     total_s = time.perf_counter() - t_start
