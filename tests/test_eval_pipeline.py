@@ -281,6 +281,8 @@ def test_demo_command_on_the_tiny_preset(demo, tmp_path, capsys):
     assert code == 0
     assert (out / REPORT_FILE).is_file() and str(out / REPORT_FILE) in capsys.readouterr().out
     assert [e["name"] for e in _entries(out) if e["available"]] == ["depth-gt_seg-gt"]
+    # run again (a second 'make demo'): the runs are mapped afresh, not refused as non-empty folders
+    assert main(["demo", "--preset", "tiny", "--out", str(out), "--device", "cpu", "--depth", "gt", "--no-progress"]) == 0
     # a data set of another preset in the folder is refused, not overwritten
     assert main(["demo", "--preset", "demo", "--out", str(out), "--no-progress"]) == 1
     assert "holds preset 'tiny'" in capsys.readouterr().err
