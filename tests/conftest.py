@@ -19,3 +19,11 @@ def tiny_spirals(tmp_path_factory):
     from warpsplat.sim import simulate_spirals
 
     return simulate_spirals("tiny", tmp_path_factory.mktemp("spirals") / "data", seed=0, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_traverse(tmp_path_factory):
+    """The simulated ``tiny`` traverse (seed 0), shared by the tests that only read it (copy it to change it)."""
+    from warpsplat.sim.simulate import simulate
+
+    return simulate("tiny", tmp_path_factory.mktemp("tiny_traverse") / "data", seed=0, progress=False)

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
+from .._warp import check_device
 from ..dataset import CONTACT_SHEET_FILE, META_FILE, SPIRALS_FORMAT, SPLITS, VERSION
 from ..dataset import read_json as read_json_file
 from ..viz import contact_sheet
@@ -152,6 +153,7 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     seed = check_seed(seed)
+    device = None if device is None else check_device(device, "device")  # before the folder is made
     root = Path(out_dir)
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
     if resume and (root / PROGRESS_FILE).is_file():
