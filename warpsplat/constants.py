@@ -11,6 +11,8 @@ from warpsplat.kernels.constants import (  # noqa: F401  (re-exported)
     FAR_PLANE,
     FOV_CLAMP,
     NEAR_PLANE,
+    PLANE_DEPTH_EPS,
+    PLANE_DEPTH_RATIO,
     TILE_SIZE,
     TRANSMITTANCE_MIN,
 )
@@ -29,6 +31,14 @@ CLASS_COLORS = (
     (60, 200, 90),  # lander
 )
 
+# torch's intra-op threads on the CPU device (warpsplat._warp.limit_cpu_threads): Warp's CPU backend runs
+# each kernel on one thread, and more torch threads spin against it instead of helping.
+CPU_TORCH_THREADS = 1
+
+# Display colour (RGB uint8) of pixels where a rendered map shows nothing ("no map here"): unlike
+# every class colour, the depth colour map and black (sky in the ground truth).
+NO_MAP_COLOR = (230, 0, 230)
+
 # Tolerance of the rigid-transform check on poses (orthonormality and det = +1).
 RIGID_TOLERANCE = 1.0e-4
 
@@ -38,6 +48,8 @@ DEPTH_DELTA_THRESHOLD = 1.25  # "delta < 1.25" accuracy: max(pred / gt, gt / pre
 SURFACE_DISTANCE_THRESHOLD = 0.05  # m; precision / recall / F-score threshold on NN distances
 LAC_CELL_SIZE = 0.15  # m; side of a Lunar Autonomy Challenge map cell
 LAC_HEIGHT_TOLERANCE = 0.05  # m; a LAC cell counts as correct when its height error is under this
+DENSITY_SURFACE_STRIDE = 2  # px; the density surface back-projects every n-th rendered pixel in x and y
+DENSITY_SURFACE_MIN_ALPHA = 0.5  # the density surface keeps rendered pixels more opaque than this
 
 # --- Stereo depth (warpsplat.perception.depth) ---------------------------------------------------
 SGBM_MIN_DEPTH = 0.5  # m; nearest depth the SGBM disparity search covers (sets numDisparities)
@@ -47,6 +59,21 @@ SGBM_SPECKLE_WINDOW = 100  # px; disparity blobs smaller than this are removed a
 SGBM_SPECKLE_RANGE = 2  # px; disparity variation allowed within one speckle blob
 SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may differ by this
 SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value
+RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
+RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
+MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
+MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
+MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames
+MONO_RANSAC_ITERATIONS = 300  # two-point samples of the scale / offset RANSAC
+MONO_RANSAC_THRESHOLD = 0.05  # inlier when |theta D + gamma - D_s| <= this * |D_s|
+MONO_MIN_INLIERS = 12  # fewer inliers: the fit fails (NaN depth and a warning)
+MONO_MIN_INLIER_FRACTION = 0.2  # ... or fewer than this fraction of the samples (random data reaches ~0.1)
+MONO_MIN_DEPTH = 0.3  # m; triangulated keypoints nearer than this are left out of the fit
+STEREO_LOSS_GAMMA = 0.9  # RAFT-Stereo sequence loss: iteration i of N weighs gamma^(N - 1 - i)
+STEREO_MAX_DISPARITY = 512.0  # px; ground truth beyond this is left out of the stereo loss
+DEPTH_DATA_BASELINE_RANGE = (0.15, 0.5)  # m; make-depth-data draws each set's stereo baseline from U(lo, hi)
+DEPTH_DATA_SUN_ELEVATION = (5.0, 40.0)  # degrees; ... and its sun elevation (the spirals scenes' range)
+BM_BLOCK_SIZE = 9  # px; StereoBM block side (odd, >= 5): no smoothness term, so larger than SGBM's
 
 # --- Mapping: Gaussian map, point-cloud baseline, losses, keyframes (warpsplat.mapping) ----------
 SH_C0 = 0.28209479177387814  # degree-0 real SH basis; 3DGS PLYs store colour as f_dc = (rgb - 0.5) / SH_C0
@@ -77,6 +104,11 @@ DEM_MASK_RADIUS = 0.15  # m (one LAC cell)
 FIGURE_TOP_DOWN_PIXELS = 700  # longest side (cells) of the top-down point-cloud pictures
 FIGURE_DEPTH_ERROR_MAX = 1.0  # m; colour-scale top of the per-pixel depth-error maps
 FIGURE_ERROR_FRAMES = 3  # frames shown in the depth-error figure
+FIGURE_TOP_DOWN_MIN_POINT_PX = 3  # a map element is drawn at least this many cells wide from above
+# The novel views of a run (warpsplat.mapping.outputs.novel_cameras), around a camera pose on the path:
+NOVEL_CHASE_BACK, NOVEL_CHASE_UP = 3.0, 2.0  # m; "chase": behind the camera and above it
+NOVEL_SIDE_OFFSET = 1.5  # m; "side": to the camera's left
+NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN = 6.0, 1.5  # m; both look at this point ahead of and below the camera
 # Settings of 'warpsplat demo' (a few minutes on a 2-core CPU for the demo preset: coarse voxels and
 # every 2nd pixel keep the map near 30 k Gaussians; one optimiser step per frame refines it).
 DEMO_VOXEL_SIZE = 0.1  # m
@@ -85,6 +117,33 @@ DEMO_ITERATIONS_PER_FRAME = 1
 DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
+
+# --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
+SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them
+SEG_STD = (0.229, 0.224, 0.225)
+SEG_PAD_MULTIPLE = 32  # px; images are padded (reflect) to a multiple of this (the encoders' output stride)
+# The seed paper's recipe: AdamW, batch 8 x 4 accumulation, 5 linear warm-up epochs then cosine to 1e-7,
+# 0.2 cross-entropy + 0.4 Dice + 0.4 focal (gamma 3, alpha 0.25), 40 epochs.
+SEG_LR = 3.0e-4
+SEG_WEIGHT_DECAY = 5.0e-4
+SEG_BATCH_SIZE = 8
+SEG_ACCUMULATION = 4
+SEG_EPOCHS = 40
+SEG_WARMUP_EPOCHS = 5
+SEG_MIN_LR = 1.0e-7
+SEG_CE_WEIGHT = 0.2
+SEG_DICE_WEIGHT = 0.4
+SEG_FOCAL_WEIGHT = 0.4
+SEG_FOCAL_GAMMA = 3.0
+SEG_FOCAL_ALPHA = 0.25
+SEG_DICE_EPS = 1.0e-7  # Dice denominators are clamped to at least this
+# Augmentations that fit a rover camera (applied with these probabilities / ranges).
+SEG_AUG_BRIGHTNESS = 0.25  # brightness shift U(-b, b) of [0, 1] images
+SEG_AUG_GAMMA = (0.7, 1.5)  # exposure: gamma U(lo, hi)
+SEG_AUG_CROP_SCALE = (0.5, 1.0)  # random resized crop: area fraction kept
+SEG_AUG_FLIP_PROB = 0.5  # horizontal flip (no vertical flip: the sky stays up)
+SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where bench-seg times inference
+SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)
 
 # --- Map products: elevation model, slope, roughness, hazards (warpsplat.products) ----------------
 DEM_CELL_SIZE = 0.05  # m; default cell side of the exported elevation model
