@@ -101,8 +101,15 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
         viewer.time.value = 2
         np.testing.assert_array_equal(viewer.visible_mask(), s.frames <= 2)
         assert viewer.info.content.startswith(f"{int((s.frames <= 2).sum()):,} of")
-        for mode in ("rgb", "class", "height"):
+        for mode in ("rgb", "class", "height", "depth"):
             viewer.color_mode.value = mode  # every colouring is sent without error
+        eye = np.array([-1.0, 0.0, 0.0])
+        depth = s.colors("depth", eye)
+        order = np.argsort(np.linalg.norm(s.centers - eye, axis=1))
+        import matplotlib
+
+        turbo = matplotlib.colormaps["turbo"]
+        assert np.allclose(depth[order[0]], turbo(0.0)[:3], atol=1e-6) and np.allclose(depth[order[-1]], turbo(1.0)[:3], atol=1e-6)
         np.testing.assert_allclose(s.colors("class")[s.labels == LANDER][0], np.array([60, 200, 90]) / 255, atol=1e-6)
     finally:
         viewer.stop()

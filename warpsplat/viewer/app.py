@@ -1,4 +1,4 @@
-"""The browser viewer (viser): the map as Gaussian splats with RGB / class / height colouring, a class
+"""The browser viewer (viser): the map as Gaussian splats with RGB / class / height / depth colouring, a class
 legend with one visibility toggle per class, a time slider over the insertion frames (the partial map
 as it grew), the camera path and keyframe frusta, the point-cloud baseline and ground truth as optional
 layers, a warpsplat render (RGB, depth, classes) of the browser's view, and a button that saves that
@@ -62,7 +62,8 @@ class MapViewer:
         gui = self.server.gui
         gui.add_markdown(f"**warpsplat** — `{Path(self.scene.source).name}`")
         self.info = gui.add_markdown("")
-        self.color_mode = gui.add_dropdown("colour", COLOR_MODES, initial_value="rgb")
+        self.color_mode = gui.add_dropdown("colour", COLOR_MODES, initial_value="rgb",
+                                           hint="depth: distance from your camera when chosen")
         self.color_mode.on_update(lambda _: self.refresh())
         self.time = gui.add_slider("frame ≤", -1, 1, 1, 1, hint="show the Gaussians inserted up to this frame")
         self.time.on_update(lambda _: self.refresh())
@@ -168,13 +169,19 @@ class MapViewer:
             return
         with self._lock:
             s = self._splats.subset(self.visible_mask())
-            colours = s.colors(self.color_mode.value)
+            colours = s.colors(self.color_mode.value, self._eye())
             if self._splat_handle is not None:
                 self._splat_handle.remove()
             self._splat_handle = self.server.scene.add_gaussian_splats(
                 "/map", s.centers, s.covariances, colours, s.opacity[:, None])
             self.updates += 1
             self.info.content = f"{len(s):,} of {len(self._splats):,} Gaussians shown"
+
+    def _eye(self) -> Optional[np.ndarray]:
+        """The first browser's camera position (depth colouring), else the start of the camera path."""
+        for client in self.server.get_clients().values():
+            return np.asarray(client.camera.position)
+        return None if self.scene.path is None or not len(self.scene.path) else self.scene.path[0]
 
     # -- views --------------------------------------------------------------------------------------
 

@@ -1,5 +1,5 @@
-"""``warpsplat view RUN``: the run's map in the browser (viser): Gaussian splats coloured by RGB, class
-or height, class toggles, the map as it grew (time slider), camera path and keyframes, the point-cloud
+"""``warpsplat view RUN``: the run's map in the browser (viser): Gaussian splats coloured by RGB, class,
+height or depth, class toggles, the map as it grew (time slider), camera path and keyframes, the point-cloud
 baseline and ground truth, a warpsplat render of the view and a "save view as PNG" button. RUN is a run
 folder or any standard 3DGS PLY. With --live it follows RUN/live.npz, written by
 'warpsplat map --live-every N' while the mapper runs."""

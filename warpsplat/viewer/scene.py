@@ -21,7 +21,7 @@ from ..reference import quat_to_rotmat
 
 SPLAT_FIELDS = ("x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
                 "rot_0", "rot_1", "rot_2", "rot_3")
-COLOR_MODES = ("rgb", "class", "height")
+COLOR_MODES = ("rgb", "class", "height", "depth")
 FRAME_COLUMN = "frame"  # insertion frame index of each Gaussian (warpsplat's runs write it)
 
 
@@ -41,19 +41,23 @@ class Splats:
     def __len__(self) -> int:
         return len(self.centers)
 
-    def colors(self, mode: str) -> np.ndarray:
-        """Colours ``[N, 3]`` in [0, 1] for a colouring of ``COLOR_MODES``."""
+    def colors(self, mode: str, eye: Optional[np.ndarray] = None) -> np.ndarray:
+        """Colours ``[N, 3]`` in [0, 1] for a colouring of ``COLOR_MODES`` ("depth": distance from the
+        point ``eye [3]``, turbo from near to the 98th percentile)."""
         if mode == "rgb":
             return self.rgb
         if mode == "class":
             palette = np.asarray(CLASS_COLORS + ((255, 0, 255),), dtype=np.float32) / 255.0
             return palette[np.where(self.labels >= 0, np.clip(self.labels, 0, len(CLASS_COLORS) - 1), -1)]
-        if mode == "height":
+        if mode in ("height", "depth"):
             import matplotlib
 
-            z = self.centers[:, 2]
-            lo, hi = np.percentile(z, [2, 98]) if len(z) else (0.0, 1.0)
-            return matplotlib.colormaps["turbo"](np.clip((z - lo) / max(hi - lo, 1e-9), 0, 1))[:, :3].astype(np.float32)
+            if mode == "height":
+                v = self.centers[:, 2]
+            else:
+                v = np.linalg.norm(self.centers - (np.zeros(3) if eye is None else np.asarray(eye)), axis=1)
+            lo, hi = np.percentile(v, [2, 98]) if len(v) else (0.0, 1.0)
+            return matplotlib.colormaps["turbo"](np.clip((v - lo) / max(hi - lo, 1e-9), 0, 1))[:, :3].astype(np.float32)
         raise ValueError(f"mode must be one of {COLOR_MODES}, got {mode!r}")
 
     def subset(self, keep: np.ndarray) -> "Splats":
