@@ -10,6 +10,7 @@ import json
 import shutil
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -158,7 +159,13 @@ def test_strict_stops_at_the_first_damaged_frame_and_keeps_a_checkpoint(tmp_path
 
 def test_the_cli_prints_a_skipped_frame_as_one_warning_line(tmp_path, tiny_traverse, capsys):
     data, png, _ = _damaged_copy(tiny_traverse, tmp_path / "data")
-    assert main(["map", str(data), "--out", str(tmp_path / "run"), *FAST]) == 0
+    with warnings.catch_warnings():
+        # what the interpreter does outside pytest (which records warnings instead): show each through
+        # warnings.formatwarning on stderr
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda m, c, f, n, file=None, line=None: sys.stderr.write(
+            warnings.formatwarning(m, c, f, n, line))
+        assert main(["map", str(data), "--out", str(tmp_path / "run"), *FAST]) == 0
     captured = capsys.readouterr()
     lines = [line for line in captured.err.splitlines() if line.startswith("warning: skipping damaged frame")]
     assert len(lines) == 2 and str(png) in lines[0]

@@ -71,9 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Warnings as one line for a person: ``warning: <message>``."""
-    print(f"warning: {message}", file=file or sys.stderr)
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings as one line for a person: ``warning: <message>`` (a recorder, as in tests, still sees them)."""
+    return f"warning: {message}\n"
 
 
 def main(argv=None) -> int:
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
         return 2
     try:
         with warnings.catch_warnings():
-            warnings.showwarning = _show_warning
+            warnings.formatwarning = _format_warning
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
