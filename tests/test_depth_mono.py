@@ -128,7 +128,7 @@ def _tiny_da(tmp_path):
     return path
 
 
-def test_adapter_on_tiny_random_depth_anything_and_glpn(tmp_path):
+def test_adapter_on_tiny_random_depth_anything_dpt_and_glpn(tmp_path):
     T = transformers()
     da = TransformersDepthModel(_tiny_da(tmp_path))
     assert da.inverse and da.multiple == 14 and da.num_parameters() > 0
@@ -143,6 +143,13 @@ def test_adapter_on_tiny_random_depth_anything_and_glpn(tmp_path):
     g = TransformersDepthModel(tmp_path / "glpn")
     assert not g.inverse and g.multiple == 32
     assert g(rgb).shape == (30, 40)
+    dpt = T.DPTForDepthEstimation(T.DPTConfig(hidden_size=32, num_hidden_layers=4, num_attention_heads=2,
+                                              intermediate_size=64, image_size=64, patch_size=16,
+                                              backbone_out_indices=[0, 1, 2, 3], neck_hidden_sizes=[8, 16, 24, 32],
+                                              fusion_hidden_size=16))
+    dpt.save_pretrained(str(tmp_path / "dpt"))
+    d = TransformersDepthModel(tmp_path / "dpt")
+    assert d.inverse and d.multiple == 32 and d(rgb).shape == (30, 40)
     card = json.loads((tmp_path / "da_tiny" / "card.json").read_text())
     assert card["kind"] == "mono-depth" and card["weights_dtype"] == "float16"
 
