@@ -14,8 +14,10 @@ keeps the reference's sign (``x`` of the right-image match minus ``x``, i.e. min
 its input scaling (``2 img / 255 - 1``). :func:`load_reference_state_dict` strips the ``module.``
 prefix of its DataParallel checkpoints and drops the modules the reference builds but a configuration
 never runs (``layer4/5``, ``outputs16/32``, ``gru16/32`` with fewer GRU levels); everything else must
-match exactly (strict). Not checked: loading an actual published ``.pth`` (none can be downloaded here);
-the tests check the key set and shapes of :data:`~.config.REFERENCE` against the reference's names.
+match exactly (strict). Checked: a sample of the reference's parameter names and shapes for its default
+model (:data:`~.config.REFERENCE`, tests/test_raft_stereo.py) and loading a ``module.``-prefixed state
+dict of the realtime layout with the reference's extra 3-level modules. Not checked: an actual
+published ``.pth`` (none can be downloaded here).
 The all-pairs lookup (the reference's default ``reg``) is the same arithmetic as its
 ``CorrBlock1D``; the optional CUDA sampler is not needed.
 """
