@@ -85,7 +85,10 @@ def test_raft_marks_occlusions_and_out_of_view_nan(models):
     keep = ~occluded & ~out_of_view
     assert valid[keep].mean() > 0.99  # only rounding at the box's edges may disagree
     np.testing.assert_allclose(depth[valid], (FX * BASELINE / d_gt)[valid], rtol=1e-6)
-    est.lr_check = False
+    est.keep_outside = True
+    kept = np.isfinite(est(make_frame(left, right)).numpy())
+    assert kept[outside].all() and not kept[occluded].any()
+    est.lr_check, est.keep_outside = False, False
     est.model.disparity = lambda lefts, rights, iters, amp: torch.from_numpy(d_gt[None].astype(np.float32))
     no_check = np.isfinite(est(make_frame(left, right)).numpy())
     assert no_check[occluded].all() and not no_check[outside].any()

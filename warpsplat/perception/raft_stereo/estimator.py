@@ -26,12 +26,14 @@ class RaftStereoDepth(DepthEstimator):
     are NaN: disparity <= 0 or a match left of the right image (``u - d < 0``), and, with ``lr_check``,
     pixels whose left disparity and the right view's disparity (the network on the flipped, swapped
     pair, run in the same batch) differ by more than ``lr_max_diff`` px (occlusions, mismatches).
+    ``keep_outside`` keeps the network's estimate where the match falls left of the right image (a
+    strip ``fx B / z`` px wide that no stereo method can check; the network fills it from context).
     """
 
     name = "raft"
 
     def __init__(self, model_dir=None, device=None, iters: int | None = None, amp: bool = True,
-                 lr_check: bool = True, lr_max_diff: float = RAFT_LR_MAX_DIFF):
+                 lr_check: bool = True, lr_max_diff: float = RAFT_LR_MAX_DIFF, keep_outside: bool = False):
         if iters is not None and (not isinstance(iters, int) or iters < 1):
             raise ValueError(f"iters must be a positive int, got {iters!r}")
         if not (math.isfinite(lr_max_diff) and lr_max_diff >= 0):
@@ -45,6 +47,7 @@ class RaftStereoDepth(DepthEstimator):
         self.amp = bool(amp)
         self.lr_check = bool(lr_check)
         self.lr_max_diff = float(lr_max_diff)
+        self.keep_outside = bool(keep_outside)
 
     def num_parameters(self) -> int:
         return int(sum(p.numel() for p in self.model.parameters()))
@@ -60,9 +63,12 @@ class RaftStereoDepth(DepthEstimator):
         else:
             d_left = self.model.disparity(left, right, self.iters, self.amp)[0]
         u = torch.arange(frame.width, device=self.device, dtype=d_left.dtype)[None, :]
-        keep = (d_left > 0) & (u + 0.5 - d_left >= 0)
+        outside = u + 0.5 - d_left < 0  # the match's centre lies left of the right image
+        keep = d_left > 0
         if self.lr_check:
-            keep &= left_right_consistent(d_left, d_right, self.lr_max_diff)
+            keep &= left_right_consistent(d_left, d_right, self.lr_max_diff) | (outside & self.keep_outside)
+        if not self.keep_outside:
+            keep &= ~outside
         return torch.where(keep, d_left, torch.full_like(d_left, float("nan")))
 
     def __call__(self, frame: Frame) -> torch.Tensor:
