@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 
 from ..perception.depth import depth_source
-from ..perception.semantics import SEMANTIC_SOURCES
+from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
 from .config import MapperConfig
 
 
@@ -42,7 +42,9 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run folder for the map, renders, logs and checkpoint")
     p.add_argument("--depth", type=depth_source, default="gt",
                    help="depth source: gt, sgbm, bm, raft, raft:MODEL_DIR, mono:small or mono:MODEL_DIR (default: gt)")
-    p.add_argument("--semantics", choices=sorted(SEMANTIC_SOURCES), default="gt", help="semantic source")
+    p.add_argument("--semantics", type=check_semantic_source, default="gt", metavar="SOURCE",
+                   help=f"semantic source: one of {', '.join(sorted(SEMANTIC_SOURCES))}, or model:DIR for a "
+                        "segmentation model directory (default: gt)")
     p.add_argument("--resume", action="store_true", help="continue from RUN/checkpoint.pt if it exists")
     p.add_argument("--checkpoint-every", type=int, default=5, help="frames between checkpoints")
     p.add_argument("--holdout-every", type=int, default=0, help="hold out every n-th frame for evaluation")

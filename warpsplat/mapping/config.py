@@ -19,13 +19,16 @@ class LearningRates:
     On the whole traverse (16 frames mapped, 15 held out, 260 iterations) these rates with
     ``scale_factor`` 0.5 reach 0.065 m / 21.9 dB, against 0.160 m / 21.2 dB before the tuning.
 
-    The means step is held at 1e-3, not 4e-3: the larger step buys novel-view depth (demo job: 0.185 m
-    against 0.254 m held-out MAE) by moving the means off the surface (accuracy 4.6 cm against 2.2 cm,
-    F-score at 5 cm 22% against 45% with ground-truth depth; with SGBM depth the F-score fell below the
-    point cloud's), and the map's geometry is what it is scored on first.
+    The means step was held at 1e-3, not 4e-3: the larger step bought novel-view depth by moving the
+    means off the surface (F-score at 5 cm 22% against 45% with ground-truth depth). Now 3e-4 (issue
+    10): Adam moves a mean about one step per iteration whatever the gradient's size, so the step sets
+    the drift off the surface. ``tiny`` traverse, ground-truth depth, CLI defaults, every 2nd frame held
+    out, plane depth and flat seeding: precision at 5 cm of the means 81.0% (1e-3), 98.7% (3e-4), 99.2%
+    (1e-4), held-out depth MAE 0.157 / 0.156 / 0.159 m. Demo traverse (``warpsplat demo`` settings),
+    SGBM depth: F-score 24.0% (3e-4) against 23.9% (1e-4), accuracy 10.60 / 10.62 cm; 3e-4 wins both.
     """
 
-    means: float = 1.0e-3  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
+    means: float = 3.0e-4  # m; 3DGS: 1.6e-4 times the scene extent, ~1.6e-3 for a 10 m traverse
     quats: float = 1.0e-3
     log_scales: float = 2.0e-2
     opacity_logits: float = 5.0e-2
@@ -37,7 +40,12 @@ class LearningRates:
 class PruneConfig:
     """Map management: no opacity reset, no split or clone; prune these."""
 
-    min_opacity: float = 0.005  # Gaussians fainter than this are removed
+    # Gaussians fainter than this are removed. Demo traverse, SGBM depth (35 steps): 0.3 (0.2 with an
+    # opacity step of 0.1) removes the floaters the views see through: accuracy 10.60 -> 10.33 (10.13)
+    # cm, precision 44.3% -> 45.0% (45.5%), held-out depth MAE 0.51 -> 0.48 (0.45) m, but recall 16.5%
+    # -> 16.2% (15.7%) and the F-score 24.0% -> 23.8% (23.3%), below the point cloud's 23.9%; 0.1 prunes
+    # nothing more than 0.005 in that budget
+    min_opacity: float = 0.005
     max_scale: float = 1.0  # m; Gaussians with a larger axis are removed
     # against the prior elevation model: nothing real lies under the ground, and nothing on the
     # scene stands higher than a lander above it
@@ -62,6 +70,26 @@ class MapperConfig:
     # lost PSNR and coverage
     scale_factor: float = 0.5
     min_initial_scale: float = 1.0e-3  # m
+    # depth the renderer draws (and the losses and the evaluation read): "plane" = where each pixel's
+    # ray meets the Gaussian's plane (normal = its shortest axis), "center" = its centre's depth (3DGS).
+    # The centre depth draws ground seen at a grazing angle too near (-25 cm at 4-6 m on ``tiny`` right
+    # after seeding) and the depth loss then pulls the means under the ground. Measured together with
+    # flat seeding (below; plane depth needs a shortest axis, flat seeding needs plane depth to draw
+    # a disc's depth right), with the means step at 1e-3: ``tiny``, ground truth, precision of the
+    # means 56.9% -> 81.0%, accuracy 4.89 -> 3.67 cm, held-out depth MAE 0.203 -> 0.157 m
+    depth_mode: str = "plane"
+    # new Gaussians are seeded as flat discs along the depth image's normal (normal_offset: the pixel
+    # distance of the neighbour differences, 0 = isotropic blobs), their thin axis flat_ratio times the
+    # in-plane sigma (0.1: at the scale-ratio loss's bound of 10); pixels without a normal (all
+    # neighbours without depth) stay isotropic, and an isotropic Gaussian draws its centre depth.
+    # Demo, SGBM depth: offset 4 against 2 changed little (F-score 24.1% / 24.0%, views the same)
+    normal_offset: int = 2
+    flat_ratio: float = 0.1
+    # new Gaussians are seeded only from pixels nearer than this (m; the losses still use max_depth),
+    # so that a voxel first seen from afar is seeded later from nearer, where stereo depth is more
+    # precise. Off (= max_depth): on the demo traverse 10 m raised SGBM precision (44.3% -> 48.6%) but
+    # lost recall (16.5% -> 12.9%, F-score 24.0% -> 20.4%; with ground truth F 47.6% -> 29.6%)
+    seed_max_depth: float = MAPPING_MAX_DEPTH
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
     mode: str = "sync"
@@ -81,7 +109,8 @@ class MapperConfig:
     def __post_init__(self):
         if self.mode not in ("sync", "background"):
             raise ValueError(f"MapperConfig.mode must be 'sync' or 'background', got {self.mode!r}")
-        for name in ("voxel_size", "max_depth", "scale_factor", "min_initial_scale", "background_interval"):
+        for name in ("voxel_size", "max_depth", "seed_max_depth", "scale_factor", "min_initial_scale",
+                     "background_interval"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
                 raise ValueError(f"MapperConfig.{name} must be a positive finite number, got {v!r}")
@@ -94,6 +123,13 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        if self.depth_mode not in ("plane", "center"):
+            raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
+        if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:
+            raise ValueError(f"MapperConfig.normal_offset must be an int >= 0, got {self.normal_offset!r}")
+        ratio = self.flat_ratio
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio <= 1:
+            raise ValueError(f"MapperConfig.flat_ratio must lie in (0, 1], got {self.flat_ratio!r}")
         if not 0 < self.initial_opacity < 1:
             raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")
         if self.loss.max_depth != self.max_depth:
