@@ -110,7 +110,7 @@ def test_raft_bad_inputs(models):
 def test_bench_depth_table(tiny_traverse, models, tmp_path):
     out = tmp_path / "table"
     code = main(["bench-depth", str(tiny_traverse), "--methods", "gt", "bm", "sgbm", f"raft:{models[0]}",
-                 "--out", str(out), "--device", "cpu", "--no-progress"])
+                 f"mono:{models[1]}", "--out", str(out), "--device", "cpu", "--no-progress"])
     assert code == 0
     rows = {r["method"]: r for r in json.loads(out.with_suffix(".json").read_text())["rows"]}
     gt = rows["gt"]
@@ -119,8 +119,10 @@ def test_bench_depth_table(tiny_traverse, models, tmp_path):
     raft = rows[f"raft:{models[0]}"]
     assert raft["parameters"] == sum(p.numel() for p in RAFTStereo(TINY).parameters())
     assert raft["delta1_all"] == pytest.approx(raft["delta1"] * raft["coverage"])
+    mono = rows[f"mono:{models[1]}"]  # 64x48 frames are too small for ORB: every fit fails, and says so
+    assert mono["warnings"] == 5 and mono["coverage"] == 0 and mono["n_valid_gt"] == gt["n_valid_gt"]
     table = out.with_suffix(".md").read_text()
-    assert table.count("\n| ") == 2 + 4 and "δ<1.25 (all valid)" in table  # header, rule, 4 methods
+    assert table.count("\n| ") == 2 + 5 and "δ<1.25 (all valid)" in table  # header, rule, 5 methods
 
 
 @pytest.mark.parametrize("kind", ["bm", "raft", "mono"])

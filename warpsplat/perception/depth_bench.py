@@ -46,12 +46,13 @@ def bench_method(name: str, frames, device: str, max_range: float = DEPTH_EVAL_M
     """Scores and speed of one depth source over ``frames``."""
     est = estimator_for(name, device)
     timer, acc = FpsTimer(device), DepthAccumulator(max_range)
-    failures = 0
+    with warnings.catch_warnings(record=True):  # warm-up (kernels, caches), not timed or counted
+        warnings.simplefilter("always")
+        est(frames[0])
+    if hasattr(est, "reset"):
+        est.reset()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est(frames[0])  # warm-up (kernels, caches), not timed
-        if hasattr(est, "reset"):
-            est.reset()
         for i in tqdm(range(len(frames)), desc=name, unit="frame", disable=not progress):
             f = frames[i]
             with timer.measure():
