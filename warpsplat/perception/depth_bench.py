@@ -15,7 +15,6 @@ import time
 import warnings
 from pathlib import Path
 
-import torch
 from tqdm import tqdm
 
 from ..constants import DEPTH_EVAL_MAX_RANGE
