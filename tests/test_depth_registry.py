@@ -12,6 +12,7 @@ import torch
 
 from test_depth_sgbm import BASELINE, BOX, BOX_DEPTH, FX, H, W, make_frame, synthetic_pair
 from warpsplat.cli import main
+from warpsplat.dataset import TraverseDataset
 from warpsplat.perception.block_matching import BMDepth
 from warpsplat.perception.depth import DEPTH_ESTIMATORS, depth_source, make_depth_estimator
 from warpsplat.perception.mono.small_model import build_small_model, save_small_model
@@ -172,7 +173,6 @@ def test_shipped_raft_model(tiny_traverse):
     """The model in the package loads from its card, fits the size budget and marks unsure pixels NaN.
     (Its accuracy is the card's validation; the estimator's logic is tested with the oracle above.)"""
     from warpsplat.constants import RAFT_MODEL
-    from warpsplat.dataset import TraverseDataset
     from warpsplat.perception.model_dir import packaged_model
 
     folder = packaged_model(RAFT_MODEL)
@@ -184,3 +184,18 @@ def test_shipped_raft_model(tiny_traverse):
     depth = est(TraverseDataset(tiny_traverse)[2])
     valid = torch.isfinite(depth)
     assert 0 < valid.float().mean() < 1 and (depth[valid] > 0).all()
+
+
+def test_shipped_mono_model(tiny_traverse):
+    """The small monocular model in the package loads as ``mono:small`` and fits the size budget."""
+    from warpsplat.constants import MONO_MODEL
+    from warpsplat.perception.model_dir import packaged_model
+
+    folder = packaged_model(MONO_MODEL)
+    card = json.loads((folder / "card.json").read_text())
+    assert card["kind"] == "mono-depth" and card["training"]["complete"] and card["weights_dtype"] == "float16"
+    assert (folder / "model.safetensors").stat().st_size <= 20e6
+    est = make_depth_estimator("mono:small", device="cpu")
+    assert est.num_parameters() == card["parameters"] and est.net.inverse
+    rel = est.net(TraverseDataset(tiny_traverse)[0].rgb)
+    assert rel.shape == (48, 64) and torch.isfinite(rel).all() and rel.std() > 0
