@@ -12,6 +12,7 @@ import torch
 
 from test_depth_sgbm import BASELINE, BOX, BOX_DEPTH, FX, H, W, make_frame, synthetic_pair
 from warpsplat.cli import main
+from warpsplat.dataset import TraverseDataset
 from warpsplat.perception.block_matching import BMDepth
 from warpsplat.perception.depth import DEPTH_ESTIMATORS, depth_source, make_depth_estimator
 from warpsplat.perception.mono.small_model import build_small_model, save_small_model
@@ -85,7 +86,10 @@ def test_raft_marks_occlusions_and_out_of_view_nan(models):
     keep = ~occluded & ~out_of_view
     assert valid[keep].mean() > 0.99  # only rounding at the box's edges may disagree
     np.testing.assert_allclose(depth[valid], (FX * BASELINE / d_gt)[valid], rtol=1e-6)
-    est.lr_check = False
+    est.keep_outside = True
+    kept = np.isfinite(est(make_frame(left, right)).numpy())
+    assert kept[outside].all() and not kept[occluded].any()
+    est.lr_check, est.keep_outside = False, False
     est.model.disparity = lambda lefts, rights, iters, amp: torch.from_numpy(d_gt[None].astype(np.float32))
     no_check = np.isfinite(est(make_frame(left, right)).numpy())
     assert no_check[occluded].all() and not no_check[outside].any()
@@ -107,7 +111,7 @@ def test_raft_bad_inputs(models):
 def test_bench_depth_table(tiny_traverse, models, tmp_path):
     out = tmp_path / "table"
     code = main(["bench-depth", str(tiny_traverse), "--methods", "gt", "bm", "sgbm", f"raft:{models[0]}",
-                 "--out", str(out), "--device", "cpu", "--no-progress"])
+                 f"mono:{models[1]}", "--out", str(out), "--device", "cpu", "--no-progress"])
     assert code == 0
     rows = {r["method"]: r for r in json.loads(out.with_suffix(".json").read_text())["rows"]}
     gt = rows["gt"]
@@ -116,8 +120,10 @@ def test_bench_depth_table(tiny_traverse, models, tmp_path):
     raft = rows[f"raft:{models[0]}"]
     assert raft["parameters"] == sum(p.numel() for p in RAFTStereo(TINY).parameters())
     assert raft["delta1_all"] == pytest.approx(raft["delta1"] * raft["coverage"])
+    mono = rows[f"mono:{models[1]}"]  # 64x48 frames are too small for ORB: every fit fails, and says so
+    assert mono["warnings"] == 5 and mono["coverage"] == 0 and mono["n_valid_gt"] == gt["n_valid_gt"]
     table = out.with_suffix(".md").read_text()
-    assert table.count("\n| ") == 2 + 4 and "δ<1.25 (all valid)" in table  # header, rule, 4 methods
+    assert table.count("\n| ") == 2 + 5 and "δ<1.25 (all valid)" in table  # header, rule, 5 methods
 
 
 @pytest.mark.parametrize("kind", ["bm", "raft", "mono"])
@@ -167,7 +173,6 @@ def test_shipped_raft_model(tiny_traverse):
     """The model in the package loads from its card, fits the size budget and marks unsure pixels NaN.
     (Its accuracy is the card's validation; the estimator's logic is tested with the oracle above.)"""
     from warpsplat.constants import RAFT_MODEL
-    from warpsplat.dataset import TraverseDataset
     from warpsplat.perception.model_dir import packaged_model
 
     folder = packaged_model(RAFT_MODEL)
@@ -179,3 +184,18 @@ def test_shipped_raft_model(tiny_traverse):
     depth = est(TraverseDataset(tiny_traverse)[2])
     valid = torch.isfinite(depth)
     assert 0 < valid.float().mean() < 1 and (depth[valid] > 0).all()
+
+
+def test_shipped_mono_model(tiny_traverse):
+    """The small monocular model in the package loads as ``mono:small`` and fits the size budget."""
+    from warpsplat.constants import MONO_MODEL
+    from warpsplat.perception.model_dir import packaged_model
+
+    folder = packaged_model(MONO_MODEL)
+    card = json.loads((folder / "card.json").read_text())
+    assert card["kind"] == "mono-depth" and card["training"]["complete"] and card["weights_dtype"] == "float16"
+    assert (folder / "model.safetensors").stat().st_size <= 20e6
+    est = make_depth_estimator("mono:small", device="cpu")
+    assert est.num_parameters() == card["parameters"] and est.net.inverse
+    rel = est.net(TraverseDataset(tiny_traverse)[0].rgb)
+    assert rel.shape == (48, 64) and torch.isfinite(rel).all() and rel.std() > 0
