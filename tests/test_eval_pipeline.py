@@ -56,7 +56,8 @@ def test_demo_maps_every_registered_depth_source_and_scores_both_methods(demo):
     out, _ = demo
     entries = _entries(out)
     ran = [e for e in entries if e["available"]]
-    assert sorted(e["cell"]["depth_source"] for e in ran) == sorted(DEPTH_ESTIMATORS)
+    # one cell per depth source and segmentation source (ground truth, plus the shipped model if any)
+    assert sorted(e["cell"]["depth_source"] for e in ran) == sorted(list(DEPTH_ESTIMATORS) * len(SEMANTIC_SOURCES))
     ds = TraverseDataset(out / DATASET_FOLDER)
     for e in ran:
         r = e["results"]
@@ -86,7 +87,8 @@ def test_point_cloud_from_ground_truth_depth_lies_on_the_surface(demo):
     """Points back-projected from exact depth: near-zero height error on regolith, and their
     projections into the mapped frames agree with the ground-truth depth (bounds: voxel filter and
     one-pixel z-buffer bleed-through, both far below these)."""
-    r = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt")["results"]
+    r = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt"
+             and e["cell"]["semantic_source"] == "gt")["results"]
     pc = r["methods"]["point_cloud"]
     assert pc["surface"]["per_class"]["regolith"]["height_error"] < 0.02
     assert pc["surface"]["overall"]["precision"] > 0.9
@@ -102,7 +104,8 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
                     "Perception inputs", "held-out vs mapped"):
         assert heading in text
     summary = text.split("## Summary")[1].split("\n## ")[0]
-    assert summary.count("| 3DGS |") == len(DEPTH_ESTIMATORS) and summary.count("| Point cloud |") == len(DEPTH_ESTIMATORS)
+    cells = len(DEPTH_ESTIMATORS) * len(SEMANTIC_SOURCES)
+    assert summary.count("| 3DGS |") == cells and summary.count("| Point cloud |") == cells
     for attr in ("means", "quats", "log_scales", "opacity_logits", "colors", "semantic_logits", "labels"):
         assert f"| {attr} |" in text
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
@@ -229,7 +232,8 @@ def test_demo_command_on_the_tiny_preset(demo, tmp_path, capsys):
     code = main(["demo", "--preset", "tiny", "--out", str(out), "--device", "cpu", "--depth", "gt", "--no-progress"])
     assert code == 0
     assert (out / REPORT_FILE).is_file() and str(out / REPORT_FILE) in capsys.readouterr().out
-    assert [e["name"] for e in _entries(out) if e["available"]] == ["depth-gt_seg-gt"]
+    expected = sorted(f"depth-gt_seg-{s}" for s in SEMANTIC_SOURCES)  # --depth gt: every segmentation source
+    assert sorted(e["name"] for e in _entries(out) if e["available"]) == expected
     # a data set of another preset in the folder is refused, not overwritten
     assert main(["demo", "--preset", "demo", "--out", str(out), "--no-progress"]) == 1
     assert "holds preset 'tiny'" in capsys.readouterr().err

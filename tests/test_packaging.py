@@ -14,6 +14,9 @@ def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
                     "--target", str(target), str(ROOT)], check=True, capture_output=True, timeout=600)
     assert (target / "warpsplat" / "kernels" / "projection.py").is_file()
     assert not (target / "kernels").exists(), "a top-level 'kernels' package must not be installed"
+    shipped = Path("warpsplat/perception/segmentation/models/manet")
+    for name in ("card.json", "model.safetensors"):  # the default segmentation model ships as package data
+        assert (target / shipped / name).is_file() == (ROOT / shipped / name).is_file()
     code = ("import warpsplat, warpsplat.kernels.projection as k; "
             "print(warpsplat.__file__); print(k.__file__)")
     env = {**os.environ, "PYTHONPATH": str(target)}

@@ -126,7 +126,8 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
         "seen natural cells only.",
         "3-D mIoU: each Gaussian's / point's class against the class of its nearest ground-truth sample (the "
         "same rule for both maps). View mIoU: rendered (3DGS) or projected (point cloud) labels against the "
-        "label images; the ground-truth semantic source makes the inputs perfect, so these measure the map.",
+        "label images; with the ground-truth semantic source the inputs are perfect, so these measure the map; "
+        "with a segmentation model (estimated segmentation) they measure the model and the map together.",
         "Views/s: rendering (3DGS) or z-buffer projection (point cloud) of one view on this device. The "
         "run times the 3DGS mapper only (front-end + optimiser); the point cloud shares the front-end and has "
         "no optimiser, so no separate mapping FPS is given for it.",

@@ -154,6 +154,12 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     seed = check_seed(seed)
     root = Path(out_dir)
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
+    if resume and (root / META_FILE).is_file() and not (root / PROGRESS_FILE).is_file():
+        meta = read_json_file(root / META_FILE)
+        if json.loads(json.dumps({"preset": meta.get("preset"), "seed": meta.get("seed"),
+                                  "config": meta.get("config")})) != settings:
+            raise ValueError(f"out: {root} holds a spirals set of other settings; use another --out")
+        return root  # complete already
     if resume and (root / PROGRESS_FILE).is_file():
         if read_json_file(root / PROGRESS_FILE) != settings:
             raise ValueError(f"out: {root} holds an interrupted spirals set of other settings; use another --out")

@@ -22,6 +22,7 @@ from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
 from .scoring import score_split
 
 WARMUP_RUNS = 5
+BENCH_JSON_KEYS = ("model", "arch", "encoder", "parameters", "size_mb", "fps", "fps_size")  # in every row
 
 
 def _sync(device: torch.device) -> None:

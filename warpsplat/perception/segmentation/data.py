@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional
 
@@ -9,6 +11,8 @@ import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
+
+LOAD_THREADS = min(8, os.cpu_count() or 1)  # threads decoding the PNGs of a split
 
 
 @dataclass
@@ -30,22 +34,25 @@ def resize_pair(rgb: np.ndarray, labels: np.ndarray, size: Optional[tuple[int, i
             cv2.resize(labels, tuple(size), interpolation=cv2.INTER_NEAREST))
 
 
-def load_split(root, split: str, size: Optional[tuple[int, int]] = None, progress: bool = False) -> SplitImages:
-    """Every left image and label image of ``split`` of the spirals set at ``root``, at ``size`` (W, H)."""
+def _read(seq, j: int, size) -> tuple[torch.Tensor, torch.Tensor]:
+    rgb, lab = resize_pair(seq.rgb(j).numpy(), seq.labels(j).numpy(), size)
+    return torch.from_numpy(np.ascontiguousarray(rgb)), torch.from_numpy(np.ascontiguousarray(lab))
+
+
+def load_split(root, split: str, size: Optional[tuple[int, int]] = None, progress: bool = False,
+               threads: int = LOAD_THREADS) -> SplitImages:
+    """Every left image and label image of ``split`` of the spirals set at ``root``, at ``size`` (W, H),
+    decoded by ``threads`` threads (OpenCV releases the GIL)."""
     from ...dataset import SpiralsDataset
 
     ds = SpiralsDataset(root, split)
     if len(ds) == 0:
         raise ValueError(f"split {split!r} of {root} holds no frames")
-    images, labels = [], []
-    with tqdm(total=len(ds), desc=f"load {split}", unit="frame", disable=not progress, leave=False) as bar:
-        for seq in ds.sequences:
-            for j in range(len(seq)):
-                rgb, lab = resize_pair(seq.rgb(j).numpy(), seq.labels(j).numpy(), size)
-                images.append(torch.from_numpy(np.ascontiguousarray(rgb)))
-                labels.append(torch.from_numpy(np.ascontiguousarray(lab)))
-                bar.update()
-    shapes = {tuple(i.shape) for i in images}
+    jobs = [(seq, j) for seq in ds.sequences for j in range(len(seq))]
+    with ThreadPoolExecutor(max(1, threads)) as pool:
+        pairs = list(tqdm(pool.map(lambda job: _read(*job, size), jobs), total=len(jobs), desc=f"load {split}",
+                          unit="frame", disable=not progress, leave=False))
+    shapes = {tuple(i.shape) for i, _ in pairs}
     if len(shapes) != 1:
         raise ValueError(f"split {split!r} of {root} mixes image sizes {sorted(shapes)}; pass a size")
-    return SplitImages(torch.stack(images), torch.stack(labels))
+    return SplitImages(torch.stack([i for i, _ in pairs]), torch.stack([lab for _, lab in pairs]))

@@ -1,0 +1,51 @@
+"""``warpsplat bench-seg`` (Table 4) and ``train-seg-zoo`` on the tiny spirals set."""
+
+import json
+
+import pytest
+import torch
+from seg_helpers import TINY_ENCODERS, tiny_model_kwargs
+
+from warpsplat.cli import main
+from warpsplat.constants import CLASS_NAMES
+from warpsplat.perception.segmentation.bench import BENCH_JSON_KEYS, markdown_table
+from warpsplat.perception.segmentation.cli import BENCH_JSON, BENCH_MD
+from warpsplat.perception.segmentation.data import load_split
+from warpsplat.perception.segmentation.model import SegmentationModel
+from warpsplat.perception.segmentation.scoring import score_split
+
+
+def test_zoo_training_then_table_4(tiny_spirals, tmp_path):
+    zoo = tmp_path / "zoo"
+    args = ["train-seg-zoo", str(tiny_spirals), "--out", str(zoo), "--archs", "linknet", "fpn",
+            "--encoder", f"linknet={TINY_ENCODERS['linknet']}", "--encoder", f"fpn={TINY_ENCODERS['fpn']}",
+            "--epochs", "1", "--batch-size", "3", "--accumulation", "1", "--warmup-epochs", "0", "--no-progress"]
+    assert main(args) == 0
+    first = (zoo / "fpn" / "model.safetensors").stat().st_mtime_ns
+    assert main(args) == 0  # both finished: skipped, nothing rewritten
+    assert (zoo / "fpn" / "model.safetensors").stat().st_mtime_ns == first
+    out = tmp_path / "bench"
+    assert main(["bench-seg", str(tiny_spirals), "--archs", "linknet", "fpn", "pan", "--models-root", str(zoo),
+                 "--out", str(out), "--fps-size", "64x48", "--fps-runs", "2", "--device", "cpu",
+                 "--no-progress"]) == 0
+    doc = json.loads((out / BENCH_JSON).read_text())
+    rows = {r["model"]: r for r in doc["rows"]}
+    assert set(rows) == {"linknet", "fpn", "pan"} and doc["meta"]["torch"]
+    test = load_split(tiny_spirals, "test")
+    ref = score_split(SegmentationModel.load(zoo / "fpn"), test, native=True)
+    assert rows["fpn"]["mean_iou"] == pytest.approx(ref["mean_iou"])
+    assert rows["fpn"]["size_mb"] == pytest.approx((zoo / "fpn" / "model.safetensors").stat().st_size / 1e6)
+    assert rows["pan"].get("mean_iou") is None and rows["pan"]["fps"] > 0  # untrained: size and speed only
+    for r in rows.values():
+        assert set(BENCH_JSON_KEYS) <= set(r)
+    text = (out / BENCH_MD).read_text()
+    assert all(f"| {name} |" in text for name in rows) and all(c in text for c in CLASS_NAMES)
+
+
+def test_markdown_table_prints_each_score():
+    row = {"model": "m", "parameters": 2_500_000, "size_mb": 5.0, "fps": 123.4, "mean_iou": 0.5,
+           "pixel_accuracy": 0.987, "iou": {c: 0.1 * i for i, c in enumerate(CLASS_NAMES)}}
+    line = markdown_table([row], "X").splitlines()[2]
+    assert line == "| m | 5.0 | 2.50 | 123.4 | 0.0 | 10.0 | 20.0 | 30.0 | 40.0 | 50.0 | 50.0 | 98.7 |"
+    torch.manual_seed(0)
+    assert SegmentationModel(**tiny_model_kwargs("pan")).num_classes == 6
