@@ -116,3 +116,12 @@ def test_missing_corrupt_truncated_or_mismatched_directories_name_the_file(model
     card.unlink()
     with pytest.raises(FileNotFoundError, match=CARD_FILE):
         SegmentationModel.load(d)
+
+
+def test_probabilities_agree_on_every_device(model, device):
+    import copy
+
+    x = _images(2, 33, 47, seed=4)
+    on_device = copy.deepcopy(model).to(device).probabilities(x.to(device)).cpu()
+    tol = 0.0 if device.type == "cpu" else 2e-2  # CUDA runs in fp16 autocast
+    torch.testing.assert_close(on_device, model.probabilities(x), atol=tol, rtol=0)

@@ -111,4 +111,6 @@ SEG_AUG_GAMMA = (0.7, 1.5)  # exposure: gamma U(lo, hi)
 SEG_AUG_CROP_SCALE = (0.5, 1.0)  # random resized crop: area fraction kept
 SEG_AUG_FLIP_PROB = 0.5  # horizontal flip (no vertical flip: the sky stays up)
 SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where bench-seg times inference
+SEG_CHECKPOINT_MINUTES = 2.0  # train-seg writes its state at least this often (a kill loses less)
+SEG_FPS_WARMUP_RUNS = 5  # bench-seg: untimed runs before the timed ones
 SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)

@@ -16,12 +16,11 @@ from typing import Optional
 
 import torch
 
-from ...constants import CLASS_NAMES, SEG_BENCH_SIZE
+from ...constants import CLASS_NAMES, SEG_BENCH_SIZE, SEG_FPS_WARMUP_RUNS
 from .data import SplitImages
 from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
 from .scoring import score_split
 
-WARMUP_RUNS = 5
 BENCH_JSON_KEYS = ("model", "arch", "encoder", "parameters", "size_mb", "fps", "fps_size")  # in every row
 
 
@@ -36,7 +35,7 @@ def measure_fps(model: SegmentationModel, size=SEG_BENCH_SIZE, runs: int = 50, b
     device = next(model.parameters()).device
     W, H = size
     images = torch.randint(0, 256, (batch, H, W, 3), dtype=torch.uint8, device=device)
-    for _ in range(min(WARMUP_RUNS, runs)):
+    for _ in range(min(SEG_FPS_WARMUP_RUNS, runs)):
         model.probabilities(images)
     _sync(device)
     t0 = time.perf_counter()

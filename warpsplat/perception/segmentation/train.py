@@ -30,8 +30,8 @@ from tqdm import tqdm
 
 from ...checkpoint import load as load_checkpoint
 from ...checkpoint import save_atomic
-from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_EPOCHS, SEG_LR, SEG_MIN_LR,
-                          SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
+from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHECKPOINT_MINUTES, SEG_EPOCHS,
+                          SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
 from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
@@ -46,7 +46,6 @@ HISTORY_FILE = "history.json"
 CURVES_FILE = "curves.png"
 STATE_FORMAT = "warpsplat.SegmentationTraining"
 STATE_VERSION = 1
-CHECKPOINT_MINUTES = 2.0  # a mid-epoch state is written at least this often (a kill loses less)
 
 
 @dataclass
@@ -231,7 +230,7 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
             bar.update()
             bar.set_postfix(epoch=run.epoch + 1, loss=f"{run.loss_sum / max(run.frames_seen, 1):.4f}",
                             val_miou=f"{100 * run.history[-1]['val_mean_iou']:.1f}" if run.history else "-")
-            if time.perf_counter() - last_save > 60.0 * CHECKPOINT_MINUTES:
+            if time.perf_counter() - last_save > 60.0 * SEG_CHECKPOINT_MINUTES:
                 save_atomic(run.state_dict(), state_path)
                 last_save = time.perf_counter()
         if not complete:
