@@ -18,7 +18,7 @@ import torch
 
 from warpsplat.camera import intrinsics, look_at, project, viewmat_from_c2w
 from warpsplat.cli import main
-from warpsplat.constants import CLASS_NAMES, LANDER, NEAR_PLANE, NUM_CLASSES, REGOLITH, ROCK, SKY
+from warpsplat.constants import CLASS_NAMES, DEMO_DEPTH_SOURCES, LANDER, NEAR_PLANE, NUM_CLASSES, REGOLITH, ROCK, SKY
 from warpsplat.dataset import TraverseDataset
 from warpsplat.dem import Dem
 from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
@@ -26,7 +26,6 @@ from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
 from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, natural_dem, score_surface
 from warpsplat.eval.report import write_report
 from warpsplat.frame import Frame
-from warpsplat.perception.depth import DEPTH_ESTIMATORS
 from warpsplat.perception.semantics import SEMANTIC_SOURCES
 
 HOLDOUT_EVERY = 2  # frames 1 and 3 are held out, 0, 2 and 4 mapped
@@ -52,11 +51,12 @@ def _entries(out):
 
 # -- the pipeline end to end --------------------------------------------------------------------------
 
-def test_demo_maps_every_registered_depth_source_and_scores_both_methods(demo):
+def test_demo_maps_its_depth_sources_and_scores_both_methods(demo):
     out, _ = demo
     entries = _entries(out)
     ran = [e for e in entries if e["available"]]
-    assert sorted(e["cell"]["depth_source"] for e in ran) == sorted(DEPTH_ESTIMATORS)
+    # one cell per demo depth source and segmentation source (ground truth, plus the shipped model if any)
+    assert sorted(e["cell"]["depth_source"] for e in ran) == sorted(list(DEMO_DEPTH_SOURCES) * len(SEMANTIC_SOURCES))
     ds = TraverseDataset(out / DATASET_FOLDER)
     for e in ran:
         r = e["results"]
@@ -78,7 +78,9 @@ def test_demo_maps_every_registered_depth_source_and_scores_both_methods(demo):
         scored = sum(int((np.isfinite(map_view(mapper, ds[i])[0]) & (ds[i].labels.numpy() != SKY)).sum())
                      for i in (0, 4))
         non_sky = sum(int((ds[i].labels != SKY).sum()) for i in (0, 4))
-        assert r["methods"]["3dgs"]["views"]["mapped"]["segmentation"]["n_pixels"] == scored > 0.9 * non_sky
+        # (ground-truth depth covers nearly every surface pixel; stereo leaves holes)
+        coverage = 0.9 if e["cell"]["depth_source"] == "gt" else 0.2
+        assert r["methods"]["3dgs"]["views"]["mapped"]["segmentation"]["n_pixels"] == scored > coverage * non_sky
         perception = r["perception"]["depth"]
         if perception["source"] == "gt":  # the ground truth scored against itself
             assert perception["mae"] == 0 and perception["coverage"] == 1 and perception["delta1"] == 1
@@ -90,7 +92,8 @@ def test_point_cloud_from_ground_truth_depth_lies_on_the_surface(demo):
     """Points back-projected from exact depth: near-zero height error on regolith, and their
     projections into the mapped frames agree with the ground-truth depth (bounds: voxel filter and
     one-pixel z-buffer bleed-through, both far below these)."""
-    r = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt")["results"]
+    r = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt"
+             and e["cell"]["semantic_source"] == "gt")["results"]
     pc = r["methods"]["point_cloud"]
     assert pc["surface"]["per_class"]["regolith"]["height_error"] < 0.02
     assert pc["surface"]["overall"]["precision"] > 0.9
@@ -106,7 +109,8 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
                     "Perception inputs", "held-out vs mapped"):
         assert heading in text
     summary = text.split("## Summary")[1].split("\n## ")[0]
-    assert summary.count("| 3DGS |") == len(DEPTH_ESTIMATORS) and summary.count("| Point cloud |") == len(DEPTH_ESTIMATORS)
+    cells = len(DEMO_DEPTH_SOURCES) * len(SEMANTIC_SOURCES)
+    assert summary.count("| 3DGS |") == cells and summary.count("| Point cloud |") == cells
     for attr in ("means", "quats", "log_scales", "opacity_logits", "colors", "semantic_logits", "labels"):
         assert f"| {attr} |" in text
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
@@ -122,7 +126,7 @@ def test_unavailable_cells_are_listed_under_the_table_without_numbers(demo):
     entries = _entries(out)
     missing = [e for e in entries if not e["available"]]
     if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: every depth source's "estimated segmentation" cell
-        assert len(missing) == len(DEPTH_ESTIMATORS) and all("segmentation model" in e["reason"] for e in missing)
+        assert len(missing) == len(DEMO_DEPTH_SOURCES) and all("segmentation model" in e["reason"] for e in missing)
     text = write_report(out / "check.md", entries).read_text()
     summary = text.split("## Summary")[1].split("\n## ")[0]
     rows = [line for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]
@@ -280,7 +284,8 @@ def test_demo_command_on_the_tiny_preset(demo, tmp_path, capsys):
     code = main(["demo", "--preset", "tiny", "--out", str(out), "--device", "cpu", "--depth", "gt", "--no-progress"])
     assert code == 0
     assert (out / REPORT_FILE).is_file() and str(out / REPORT_FILE) in capsys.readouterr().out
-    assert [e["name"] for e in _entries(out) if e["available"]] == ["depth-gt_seg-gt"]
+    expected = sorted(f"depth-gt_seg-{s}" for s in SEMANTIC_SOURCES)  # --depth gt: every segmentation source
+    assert sorted(e["name"] for e in _entries(out) if e["available"]) == expected
     # run again (a second 'make demo'): the runs are mapped afresh, not refused as non-empty folders
     assert main(["demo", "--preset", "tiny", "--out", str(out), "--device", "cpu", "--depth", "gt", "--no-progress"]) == 0
     # a data set of another preset in the folder is refused, not overwritten

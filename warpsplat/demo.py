@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from .constants import (DEM_MASK_RADIUS, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
+from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
                         DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
@@ -59,11 +59,11 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
 
 
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
-             depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
+             depth_sources: Optional[list[str]] = DEMO_DEPTH_SOURCES, config: Optional[MapperConfig] = None,
              holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: int = DEMO_SCORE_MAPPED_EVERY,
              progress: bool = True) -> Path:
     """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
-    grid to those depth sources (default: every registered one)."""
+    grid to those depth sources (default: ground truth and SGBM; None: every registered one)."""
     from .eval.ablation import ablation_grid, run_ablation
     from .eval.evaluate import load_run
     from .eval.figures import run_figures
@@ -133,8 +133,9 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
         "seen natural cells only.",
         "3-D mIoU: each Gaussian's / point's class against the class of its nearest ground-truth sample (the "
         "same rule for both maps). View mIoU: rendered (3DGS) or projected (point cloud) labels against the "
-        "label images, sky not scored (the rule is stated beside the tables); the ground-truth semantic source "
-        "makes the inputs perfect, so these measure the map.",
+        "label images, sky not scored (the rule is stated beside the tables); with the ground-truth semantic "
+        "source the inputs are perfect, so these measure the map; with a segmentation model (estimated "
+        "segmentation) they measure the model and the map together.",
         "Views/s: rendering (3DGS) or z-buffer projection (point cloud) of one view on this device. The "
         "run times the 3DGS mapper only (front-end + optimiser); the point cloud shares the front-end and has "
         "no optimiser, so no separate mapping FPS is given for it.",
@@ -150,8 +151,8 @@ def add_parser(sub) -> None:
                    help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README)")
     add_device_option(p)
     p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
-    p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
-                   help="map only with these depth sources (default: every registered one)")
+    p.add_argument("--depth", nargs="+", default=list(DEMO_DEPTH_SOURCES), metavar="SOURCE",
+                   help="map with these registered depth sources, e.g. gt sgbm bm raft")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
