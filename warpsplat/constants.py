@@ -116,6 +116,7 @@ DEMO_PIXEL_STRIDE = 2  # back-project every 2nd pixel in x and y
 DEMO_ITERATIONS_PER_FRAME = 1
 DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
+DEMO_DEPTH_SOURCES = ("gt", "sgbm")  # the demo's depth cells unless --depth names others (bm, raft, ...)
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
 
 # --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
@@ -143,6 +144,8 @@ SEG_AUG_GAMMA = (0.7, 1.5)  # exposure: gamma U(lo, hi)
 SEG_AUG_CROP_SCALE = (0.5, 1.0)  # random resized crop: area fraction kept
 SEG_AUG_FLIP_PROB = 0.5  # horizontal flip (no vertical flip: the sky stays up)
 SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where bench-seg times inference
+SEG_CHECKPOINT_MINUTES = 2.0  # train-seg writes its state at least this often (a kill loses less)
+SEG_FPS_WARMUP_RUNS = 5  # bench-seg: untimed runs before the timed ones
 SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)
 
 # --- Map products: elevation model, slope, roughness, hazards (warpsplat.products) ----------------
