@@ -35,6 +35,31 @@ def plain(text: str) -> str:
     return _REST_ROLES.sub(r"\1", text.replace("``", "'"))
 
 
+def argument_type(check):
+    """``check`` (text -> value, ``ValueError`` when wrong) as an argparse type whose usage error is
+    the check's own message, not "invalid <function name> value"."""
+
+    def parse(text: str):
+        try:
+            return check(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = check.__name__
+    return parse
+
+
+def port_number(text: str) -> int:
+    """``text`` as a TCP port (0: any free one); an argparse type."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a port number from 0 to 65535, got {text!r}")
+    return port
+
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Descriptions as written (reST markup made plain); every option's help ends with its default
     unless it states it already (required options and positionals have none)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from ..cli import argument_type
 from ..perception.depth import depth_source
 from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
 from .config import MapperConfig
@@ -53,9 +54,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("map", help="map a traverse data set (3DGS and point-cloud baseline)", description=__doc__)
     p.add_argument("dataset", help="a traverse folder written by 'warpsplat simulate'")
     p.add_argument("--out", required=True, help="run folder for the map, renders, logs and checkpoint")
-    p.add_argument("--depth", type=depth_source, default="gt",
+    p.add_argument("--depth", type=argument_type(depth_source), default="gt",
                    help="depth source: gt, sgbm, bm, raft, raft:MODEL_DIR, mono:small or mono:MODEL_DIR")
-    p.add_argument("--semantics", type=check_semantic_source, default="gt", metavar="SOURCE",
+    p.add_argument("--semantics", type=argument_type(check_semantic_source), default="gt", metavar="SOURCE",
                    help=f"semantic source: one of {', '.join(sorted(SEMANTIC_SOURCES))}, or model:DIR for a "
                         "segmentation model directory")
     again = p.add_mutually_exclusive_group()

@@ -119,12 +119,12 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
 
 
 def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> dict:
-    ds = TraverseDataset(dataset_dir)  # first: a bad data set leaves no run folder behind
+    ds = TraverseDataset(dataset_dir)  # first: a bad data set or source leaves no run folder behind
+    depth_of = make_depth_estimator(opts.depth_source)
+    semantics_of = make_semantic_source(opts.semantic_source)
     prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
                    hint="--resume continues the run in it, --overwrite replaces it")
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
-    depth_of = make_depth_estimator(opts.depth_source)
-    semantics_of = make_semantic_source(opts.semantic_source)
     ckpt = run_dir / CHECKPOINT
     skipped: list[dict] = []
     if opts.resume and ckpt.is_file():

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..cli import argument_type
 from ..constants import DEPTH_EVAL_MAX_RANGE
 from ..dataset import META_FILE, SPIRALS_FORMAT, SpiralsDataset, TraverseDataset
 from ..eval.depth_metrics import DepthAccumulator, FpsTimer
@@ -103,7 +104,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("bench-depth", help="score and time depth estimators (the paper's Table 2)",
                        description=__doc__.splitlines()[0])
     p.add_argument("data", help="a traverse folder or a spirals set")
-    p.add_argument("--methods", nargs="+", type=depth_source, default=["bm", "sgbm", "raft"],
+    p.add_argument("--methods", nargs="+", type=argument_type(depth_source), default=["bm", "sgbm", "raft"],
                    help="depth sources: gt, sgbm, bm, raft, raft:DIR, mono:small, mono:DIR (default: %(default)s)")
     p.add_argument("--out", default="depth_bench", help="writes OUT.json and OUT.md (default: %(default)s)")
     p.add_argument("--split", choices=("train", "val", "test"), default="test", help="spirals split (default: %(default)s)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ..cli import port_number
 from ..constants import VIEWER_POLL_SECONDS
 
 
@@ -16,7 +17,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("view", help="show a run's map (or any 3DGS PLY) in the browser",
                        description=" ".join(__doc__.split()))
     p.add_argument("run", help="a run folder written by 'warpsplat map' or a 3DGS .ply file")
-    p.add_argument("--port", type=int, default=8080, help="HTTP port (default %(default)s)")
+    p.add_argument("--port", type=port_number, default=8080, help="HTTP port (0: any free one; default %(default)s)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on; 0.0.0.0 for other machines "
                    "(default %(default)s)")
     p.add_argument("--live", action="store_true", help="follow RUN/live.npz of a running 'warpsplat map'")
@@ -29,9 +30,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from .._warp import check_device
     from .live import LIVE_FILE, SnapshotFollower
     from .scene import load_run_scene
 
+    args.device = check_device(args.device, "--device")  # before any server starts
     path = Path(args.run)
     if args.live:
         if not path.is_dir():

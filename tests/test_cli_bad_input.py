@@ -1,0 +1,62 @@
+"""Bad arguments of the merged commands: one line naming the argument and exit code 1 (a usage error: 2),
+before any work or output folder; no traceback."""
+
+from __future__ import annotations
+
+import pytest
+
+from warpsplat.cli import main
+
+
+def _error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    return err.splitlines()[-1]
+
+
+@pytest.mark.parametrize("source, option", [("--depth", "lidar"), ("--semantics", "manet2")])
+def test_map_names_a_bad_source_with_its_own_message(tmp_path, capsys, source, option):
+    with pytest.raises(SystemExit) as stop:
+        main(["map", str(tmp_path), "--out", str(tmp_path / "run"), source, option])
+    assert stop.value.code == 2
+    line = _error(capsys)
+    assert f"argument {source}: name must be one of" in line and repr(option) in line
+
+
+def test_map_with_a_missing_model_leaves_no_run_folder(tiny_traverse, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--depth", f"mono:{tmp_path / 'none'}",
+                 "--no-progress", "--device", "cpu"]) == 1
+    assert "model_dir" in _error(capsys) and not run.exists()
+
+
+@pytest.mark.parametrize("port", ["-1", "65536", "http"])
+def test_view_refuses_a_bad_port_before_serving(tmp_path, capsys, port):
+    with pytest.raises(SystemExit) as stop:
+        main(["view", str(tmp_path), "--port", port])
+    assert stop.value.code == 2 and "argument --port: must be a port number" in _error(capsys)
+
+
+def test_view_refuses_a_device_that_is_not_there(tmp_path, capsys):
+    assert main(["view", str(tmp_path), "--device", "tpu", "--seconds", "0"]) == 1
+    assert "--device" in _error(capsys)
+
+
+def test_make_depth_data_refuses_to_write_into_a_data_set(tiny_traverse, capsys):
+    before = sorted(p.name for p in tiny_traverse.iterdir())
+    assert main(["make-depth-data", "--out", str(tiny_traverse), "--preset", "tiny", "--no-progress"]) == 1
+    assert _error(capsys).startswith("warpsplat make-depth-data: error: out:")
+    assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+
+
+@pytest.mark.parametrize("command", [["train-seg", "{d}", "--out", "{o}"], ["train-seg-zoo", "{d}", "--out", "{o}"],
+                                     ["train-stereo", "{d}", "--out", "{o}"], ["train-mono", "{d}", "--out", "{o}"],
+                                     ["bench-depth", "{d}", "--out", "{o}"], ["bench-seg", "{d}", "--models", "manet",
+                                                                              "--out", "{o}"],
+                                     ["view", "{d}"], ["export", "{d}", "--dem", "{o}"]])
+def test_a_missing_dataset_or_run_folder_is_one_line(tmp_path, capsys, command):
+    missing, out = tmp_path / "missing", tmp_path / "out"
+    argv = [a.format(d=missing, o=out) for a in command]
+    assert main(argv) == 1
+    line = _error(capsys)
+    assert line.startswith(f"warpsplat {command[0]}: error:") and str(missing) in line
