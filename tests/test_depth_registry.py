@@ -35,13 +35,6 @@ def models(tmp_path_factory):
     return root / "raft", root / "mono"
 
 
-@pytest.fixture(scope="module")
-def tiny_traverse(tmp_path_factory):
-    from warpsplat.sim.simulate import simulate
-
-    return simulate("tiny", tmp_path_factory.mktemp("tiny") / "data", seed=0, progress=False)
-
-
 def test_names():
     assert {"gt", "sgbm", "bm", "raft"} <= set(DEPTH_ESTIMATORS)
     assert isinstance(make_depth_estimator("bm"), BMDepth)

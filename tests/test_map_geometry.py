@@ -13,13 +13,11 @@ from warpsplat.dataset import TraverseDataset
 from warpsplat.eval.surface_metrics import surface_scores
 from warpsplat.mapping.config import MapperConfig
 from warpsplat.mapping.mapper import Mapper
-from warpsplat.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    return TraverseDataset(simulate("tiny", tmp_path_factory.mktemp("tiny") / "data", seed=0, progress=False,
-                                    overwrite=True))
+def tiny(tiny_traverse):
+    return TraverseDataset(tiny_traverse)
 
 
 def test_gaussian_means_lie_on_the_surface(tiny):

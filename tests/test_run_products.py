@@ -15,7 +15,6 @@ from warpsplat.cli import main
 from warpsplat.mapping.gaussian_map import GaussianMap
 from warpsplat.mapping.insertions import InsertionLog
 from warpsplat.ply import read_ply
-from warpsplat.sim.simulate import simulate
 from warpsplat.viewer.browser import find_chromium, free_port
 
 MAP_ARGS = ["--voxel-size", "0.2", "--iterations-per-frame", "2", "--final-iterations", "5", "--mode", "sync",
@@ -23,11 +22,9 @@ MAP_ARGS = ["--voxel-size", "0.2", "--iterations-per-frame", "2", "--final-itera
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("tinyrun")
-    data = simulate("tiny", root / "data", seed=0, progress=False, overwrite=True)
-    run_dir = root / "run"
-    assert main(["map", str(data), "--out", str(run_dir), "--live-every", "1", "--checkpoint-every", "2",
+def run(tmp_path_factory, tiny_traverse):
+    run_dir = tmp_path_factory.mktemp("tinyrun") / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run_dir), "--live-every", "1", "--checkpoint-every", "2",
                  *MAP_ARGS]) == 0
     return run_dir
 

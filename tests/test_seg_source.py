@@ -20,7 +20,6 @@ from warpsplat.perception.segmentation.model import SegmentationModel
 from warpsplat.perception.segmentation.source import (SHIPPED_MODEL_NAME, ModelSemantics,
                                                       shipped_model_available)
 from warpsplat.perception.semantics import SEMANTIC_SOURCES, check_semantic_source, make_semantic_source
-from warpsplat.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +32,8 @@ def model_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def traverse(tmp_path_factory):
-    return simulate("tiny", tmp_path_factory.mktemp("tiny") / "data", seed=0, progress=False, overwrite=True)
+def traverse(tiny_traverse):
+    return tiny_traverse
 
 
 def test_model_source_gives_probabilities_that_sum_to_one_and_their_argmax(model_dir, traverse):
