@@ -26,24 +26,25 @@ def _check(name: str) -> None:
         raise ValueError(f"preset must be one of {', '.join(PRESET_NAMES)}, got {name!r}")
 
 
+# the CPU presets' camera, traverse and ground-truth grids (paper: the dataclass defaults)
+_TRAVERSE_PRESETS = {
+    "tiny": dict(camera=dict(width=64, height=48, max_pan_deg=90.0),
+                 traverse=dict(length=2.0, speed=0.5, approach=2.0, orbit_radius=8.0, orbit_angle_deg=0.0),
+                 ground_truth=dict(point_spacing=0.05, dem_spacing=0.1, prior_spacing=1.0)),
+    "demo": dict(camera=dict(width=320, height=240, max_pan_deg=75.0),
+                 traverse=dict(length=15.0, speed=0.5, approach=5.0, orbit_radius=7.0, orbit_angle_deg=90.0),
+                 ground_truth=dict(point_spacing=0.04, dem_spacing=0.1, prior_spacing=2.0)),
+}
+
+
 def preset(name: str) -> SimConfig:
     """A fresh traverse configuration for a named preset."""
     _check(name)
-    if name == "tiny":
-        return SimConfig(
-            world=_world(name),
-            camera=CameraConfig(width=64, height=48, max_pan_deg=90.0),
-            traverse=TraverseConfig(length=2.0, speed=0.5, approach=2.0, orbit_radius=8.0, orbit_angle_deg=0.0),
-            ground_truth=GroundTruthConfig(point_spacing=0.05, dem_spacing=0.1, prior_spacing=1.0),
-            name=name)
-    if name == "demo":
-        return SimConfig(
-            world=_world(name),
-            camera=CameraConfig(width=320, height=240, max_pan_deg=75.0),
-            traverse=TraverseConfig(length=15.0, speed=0.5, approach=5.0, orbit_radius=7.0, orbit_angle_deg=90.0),
-            ground_truth=GroundTruthConfig(point_spacing=0.04, dem_spacing=0.1, prior_spacing=2.0),
-            name=name)
-    return SimConfig(world=_world(name), name=name)
+    if name not in _TRAVERSE_PRESETS:
+        return SimConfig(world=_world(name), name=name)
+    p = _TRAVERSE_PRESETS[name]
+    return SimConfig(world=_world(name), camera=CameraConfig(**p["camera"]), traverse=TraverseConfig(**p["traverse"]),
+                     ground_truth=GroundTruthConfig(**p["ground_truth"]), name=name)
 
 
 def spirals_preset(name: str) -> SpiralsConfig:
