@@ -24,7 +24,7 @@ MAP_ARGS = ["--voxel-size", "0.2", "--iterations-per-frame", "2", "--final-itera
 @pytest.fixture(scope="module")
 def run(tmp_path_factory, tiny_traverse):
     run_dir = tmp_path_factory.mktemp("tinyrun") / "run"
-    assert main(["map", str(tiny_traverse), "--out", str(run_dir), "--live-every", "1", "--checkpoint-every", "2",
+    assert main(["map", str(tiny_traverse), "--out", str(run_dir), "--live-every", "2", "--checkpoint-every", "2",
                  *MAP_ARGS]) == 0
     return run_dir
 
@@ -66,7 +66,8 @@ def test_live_snapshot_and_run_scene(run):
     follower = SnapshotFollower(run / LIVE_FILE)
     live = follower.read()
     state = load_checkpoint(run / "checkpoint.pt")["mapper"]
-    assert len(live.splats) == state["frame_log"][-1]["gaussians"]  # written after the last frame
+    # written every 2nd of the 5 frames and once more after the final optimisation: the finished map
+    assert len(live.splats) == len(read_ply(run / "map.ply")["x"]) == len(state["map"]["params"]["means"])
     assert [k.index for k in live.keyframes] == [r["frame"] for r in state["frame_log"]]
     assert follower.read() is None  # unchanged: nothing to do
     scene = load_run_scene(run)

@@ -72,6 +72,13 @@ def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, ski
                      "skipped_frames": list(skipped)}, path)
 
 
+def _write_live(run_dir: Path, mapper: Mapper) -> None:
+    """The snapshot ``RUN/live.npz`` that 'warpsplat view RUN --live' follows."""
+    from ..viewer.live import LIVE_FILE, write_snapshot
+
+    write_snapshot(run_dir / LIVE_FILE, mapper)
+
+
 def _read_frame(ds: TraverseDataset, index: int, strict: bool, skipped: list):
     """Frame ``index``, or None (recorded in ``skipped`` with a warning) when a file of it is damaged."""
     try:
@@ -173,9 +180,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                     baseline.add_frame(frame, depth=depth, labels=sem.labels)
                 mapped += 1
                 if opts.live_every and mapped % opts.live_every == 0:
-                    from ..viewer.live import LIVE_FILE, write_snapshot
-
-                    write_snapshot(run_dir / LIVE_FILE, mapper)
+                    _write_live(run_dir, mapper)
                 if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
                     _save_checkpoint(ckpt, mapper, baseline, skipped)
             if i == partial_at and len(mapper.map):
@@ -200,6 +205,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     traverse_s = time.perf_counter() - t_start
     mapper.finish()
     _save_checkpoint(ckpt, mapper, baseline, skipped)
+    if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
+        _write_live(run_dir, mapper)
     total_s = time.perf_counter() - t_start
     return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
 
