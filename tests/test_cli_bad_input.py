@@ -60,3 +60,19 @@ def test_a_missing_dataset_or_run_folder_is_one_line(tmp_path, capsys, command):
     assert main(argv) == 1
     line = _error(capsys)
     assert line.startswith(f"warpsplat {command[0]}: error:") and str(missing) in line
+
+
+def test_resume_refuses_another_depth_source(tiny_traverse, tmp_path, capsys):
+    from warpsplat.mapping.config import MapperConfig
+    from warpsplat.mapping.run import RunOptions, run_mapping
+
+    run = tmp_path / "run"
+    config = MapperConfig(voxel_size=0.4, iterations_per_frame=1, final_iterations=1)
+    opts = RunOptions(checkpoint_every=1, stop_after=1, progress=False, config=config)
+    assert run_mapping(tiny_traverse, run, opts) == {"stopped_after": 1}
+    before = (run / "checkpoint.pt").read_bytes()
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", "--depth", "sgbm", "--no-progress",
+                 "--device", "cpu", "--voxel-size", "0.4"]) == 1
+    line = _error(capsys)
+    assert line.startswith("warpsplat map: error: --depth:") and "'gt'" in line and "'sgbm'" in line
+    assert (run / "checkpoint.pt").read_bytes() == before

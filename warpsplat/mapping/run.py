@@ -66,10 +66,18 @@ def is_held_out(index: int, holdout_every: int) -> bool:
     return holdout_every > 0 and index % holdout_every == holdout_every - 1
 
 
-def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, skipped: list) -> None:
+def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, skipped: list, sources: dict) -> None:
     with mapper.lock:  # no optimiser step between the two states
         save_atomic({"mapper": mapper.state_dict(), "baseline": baseline.state_dict(),
-                     "skipped_frames": list(skipped)}, path)
+                     "skipped_frames": list(skipped), "sources": dict(sources)}, path)
+
+
+def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
+    """A resumed run goes on with the depth and semantic sources it began with (older checkpoints: unchecked)."""
+    for key, option in (("depth", "--depth"), ("semantics", "--semantics")):
+        if saved is not None and saved.get(key) != sources[key]:
+            raise ValueError(f"{option}: {ckpt} was mapped with {key} source {saved.get(key)!r}, got "
+                             f"{sources[key]!r}; resume with the same source (or --overwrite to start again)")
 
 
 def _write_live(run_dir: Path, mapper: Mapper) -> None:
@@ -134,8 +142,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
     ckpt = run_dir / CHECKPOINT
     skipped: list[dict] = []
+    sources = {"depth": opts.depth_source, "semantics": opts.semantic_source}
     if opts.resume and ckpt.is_file():
         state = load_checkpoint(ckpt)
+        _check_sources(ckpt, state.get("sources"), sources)
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
         if mapper.config != opts.config:
             warnings.warn(f"{ckpt}: resuming with the checkpoint's mapper settings; the settings given now "
@@ -182,7 +192,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                 if opts.live_every and mapped % opts.live_every == 0:
                     _write_live(run_dir, mapper)
                 if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
-                    _save_checkpoint(ckpt, mapper, baseline, skipped)
+                    _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
             if i == partial_at and len(mapper.map):
                 _render_views(run_dir, "partial", mapper, ds, i)
             if bar is not None:
@@ -201,10 +211,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         if bar is not None:
             bar.close()
         if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
-            _save_checkpoint(ckpt, mapper, baseline, skipped)
+            _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
     traverse_s = time.perf_counter() - t_start
     mapper.finish()
-    _save_checkpoint(ckpt, mapper, baseline, skipped)
+    _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
     if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
         _write_live(run_dir, mapper)
     total_s = time.perf_counter() - t_start
