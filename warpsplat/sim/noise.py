@@ -1,51 +1,34 @@
-"""Band-limited 2D gradient (Perlin) noise in numpy, summed over octaves into fractal noise.
+"""Band-limited 2D gradient (Perlin) noise, summed over octaves into fractal noise.
 
 Deterministic in its integer seed and defined everywhere, so any tile of the world can be evaluated
-on its own at any resolution and neighbouring tiles agree.
+on its own at any resolution and neighbouring tiles agree. Evaluated by one Warp kernel
+(``warpsplat.kernels.sim_noise``) on the GPU when there is one, else on the CPU: uint32 lattice
+hashes and float64 geometry, so every device gives the numpy original's heights to float64 rounding.
+Inputs and outputs are numpy arrays (the rest of the world build is numpy).
 """
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
+import warp as wp
 
-BLOCK = 1 << 17  # points per block of fractal()
-_ANGLES = np.arange(256) * (2.0 * np.pi / 256.0)
-_GX, _GY = np.cos(_ANGLES), np.sin(_ANGLES)  # 256 unit gradients
+from .._warp import init
+from ..kernels import sim_noise
 
-
-def _hash(ix: np.ndarray, iy: np.ndarray, seed: int) -> np.ndarray:
-    """A well-mixed 8-bit hash of integer lattice coordinates (uint32 arithmetic wraps).  # -> [...] in [0, 256)"""
-    h = ix.astype(np.uint32) * np.uint32(0x8DA6B343)
-    h ^= iy.astype(np.uint32) * np.uint32(0xD8163841)
-    h ^= np.uint32((seed * 0xCB1AB31F) & 0xFFFFFFFF)
-    h ^= h >> np.uint32(15)
-    h *= np.uint32(0x2C1B3C6D)
-    h ^= h >> np.uint32(12)
-    h *= np.uint32(0x297A2D39)
-    h ^= h >> np.uint32(15)
-    return h & np.uint32(255)
+BLOCK = 1 << 24  # points per kernel launch (bounds the device memory: 3 float64 arrays)
+GRADIENTS = 256  # unit gradient directions of the lattice
+HASH_SEED = 0xCB1AB31F  # the seed's multiplier in the lattice hash
+OCTAVE_OFFSET = 0.37  # per-octave lattice offset, times the octave's number + 1
+OCTAVE_SEED_STEP = 7919  # seed of octave k: seed + k * this
+_ANGLES = np.arange(GRADIENTS) * (2.0 * np.pi / GRADIENTS)
 
 
-def _fade(t: np.ndarray) -> np.ndarray:
-    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
-
-
-def perlin(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
-    """Gradient noise of unit lattice period, values in about [-0.7, 0.7].  # [...] -> [...]"""
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = x - x0, y - y0
-    ix, iy = x0.astype(np.int64), y0.astype(np.int64)
-
-    def corner(dx: int, dy: int) -> np.ndarray:
-        h = _hash(ix + dx, iy + dy, seed)
-        return np.take(_GX, h) * (fx - dx) + np.take(_GY, h) * (fy - dy)
-
-    u, v = _fade(fx), _fade(fy)
-    bottom = corner(0, 0) + u * (corner(1, 0) - corner(0, 0))
-    top = corner(0, 1) + u * (corner(1, 1) - corner(0, 1))
-    return bottom + v * (top - bottom)
+def noise_device(device: Optional[str] = None):
+    """The Warp device the noise runs on: ``device``, or ``cuda:0`` when Warp sees one, else the CPU."""
+    init()
+    return wp.get_device(device or ("cuda:0" if wp.is_cuda_available() else "cpu"))
 
 
 def octaves(max_wavelength: float, min_wavelength: float) -> np.ndarray:
@@ -54,19 +37,28 @@ def octaves(max_wavelength: float, min_wavelength: float) -> np.ndarray:
     return max_wavelength / 2.0 ** np.arange(n)
 
 
-def fractal(x: np.ndarray, y: np.ndarray, seed: int, wavelengths, amplitudes) -> np.ndarray:
+def fractal(x, y, seed: int, wavelengths, amplitudes, device: Optional[str] = None) -> np.ndarray:
     """Sum of Perlin octaves ``amplitude * perlin(p / wavelength)``, each octave seeded apart.
 
-    Evaluated in blocks of ``BLOCK`` points, so the temporaries stay small (large ones cost page faults).
+    ``x, y`` broadcastable arrays -> float64 array of their shape, on ``device`` (:func:`noise_device`).
     """
+    dev = noise_device(device)
     shape = np.broadcast(np.asarray(x), np.asarray(y)).shape
     x = np.broadcast_to(np.asarray(x, dtype=np.float64), shape).ravel()
     y = np.broadcast_to(np.asarray(y, dtype=np.float64), shape).ravel()
-    out = np.zeros(x.shape[0])
+    lam = np.asarray(wavelengths, dtype=np.float64)
+    k = np.arange(lam.shape[0])
+    params = [lam, np.asarray(amplitudes, dtype=np.float64), OCTAVE_OFFSET * (k + 1.0)]
+    params = [wp.array(np.ascontiguousarray(p), dtype=wp.float64, device=dev) for p in params]
+    seeds = np.array([((int(seed) + OCTAVE_SEED_STEP * int(i)) * HASH_SEED) & 0xFFFFFFFF for i in k], np.uint32)
+    params.append(wp.array(seeds, dtype=wp.uint32, device=dev))
+    params += [wp.array(np.cos(_ANGLES), dtype=wp.float64, device=dev),
+               wp.array(np.sin(_ANGLES), dtype=wp.float64, device=dev)]
+    out = np.empty(x.shape[0])
     for start in range(0, x.shape[0], BLOCK):
-        xb, yb = x[start:start + BLOCK], y[start:start + BLOCK]
-        acc = out[start:start + BLOCK]
-        for k, (lam, amp) in enumerate(zip(wavelengths, amplitudes)):
-            off = 0.37 * (k + 1)  # a per-octave offset keeps the octaves' lattices from lining up
-            acc += amp * perlin(xb / lam + off, yb / lam - off, seed + 7919 * k)
+        xb = wp.array(np.ascontiguousarray(x[start:start + BLOCK]), dtype=wp.float64, device=dev)
+        yb = wp.array(np.ascontiguousarray(y[start:start + BLOCK]), dtype=wp.float64, device=dev)
+        ob = wp.empty(xb.shape[0], dtype=wp.float64, device=dev)
+        wp.launch(sim_noise.fractal_noise, dim=xb.shape[0], inputs=[xb, yb, *params], outputs=[ob], device=dev)
+        out[start:start + BLOCK] = ob.numpy()
     return out.reshape(shape)
