@@ -142,3 +142,24 @@ def test_prior_is_the_block_mean_plus_noise_of_the_configured_std(device):
     noisy = prior_dem(scene, grid, 0.1, np.random.default_rng(0))
     residual = noisy - plane_z
     assert abs(residual.std() - 0.1) < 0.015 and abs(residual.mean()) < 0.03
+
+
+def test_seen_surface_equals_the_numpy_original_on_the_tiny_traverse():
+    """The torch port (lattice, near triangles, voxel thinning) against the original numpy code."""
+    import reference_groundtruth
+
+    from warpsplat.sim.presets import preset
+    from warpsplat.sim.simulate import camera_matrix
+    from warpsplat.sim.traverse import build_traverse
+
+    cfg = preset("tiny")
+    world, _, left, _ = build_traverse(cfg, 1)
+    scene = SceneMesh(world.part, "cpu")
+    cam, gt = cfg.camera, cfg.ground_truth
+    K = camera_matrix(cam)
+    args = (left, K, cam.width, cam.height, gt.point_spacing, gt.max_depth, 200_000)  # several chunks
+    pts, cls = seen_surface(scene, *args)
+    want_pts, want_cls = reference_groundtruth.seen_surface(scene, *args)
+    assert len(want_pts) > 1000
+    np.testing.assert_array_equal(pts, want_pts)
+    np.testing.assert_array_equal(cls, want_cls)

@@ -1,6 +1,6 @@
 """Scene-level ground truth of a traverse: the seen surface on a grid, and elevation models.
 
-- Surface samples: every triangle near the cameras is covered by a barycentric lattice whose steps
+- Surface samples (torch on the scene's device, so on the GPU with it): every triangle near the cameras is covered by a barycentric lattice whose steps
   are at most ``point_spacing``, thinned to one sample per ``point_spacing`` voxel and class; a
   sample is kept when some camera sees it (its triangle faces the camera, it is in the
   image within ``max_depth`` of z-depth, and nothing lies in between:
@@ -15,108 +15,154 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 import warp as wp
-from scipy.spatial import cKDTree
 
+from .._warp import on_torch_stream, to_wp
 from ..constants import NEAR_PLANE
 from ..kernels import sim_groundtruth
-from .geometry import NATURAL, MeshPart, face_normals
+from .geometry import NATURAL, MeshPart
 from .render import SceneMesh, split_poses, to_host
 
 SORT_CELL = 2.0  # m, cells that order the candidate triangles
 PRIOR_SUBSAMPLES = 4  # per side of a prior cell, heights averaged into its value
 VOXEL_KEY_BITS = 20  # per axis of the voxel key used to thin the samples
 CLASS_KEY_BITS = 3  # low bits of that key: the class
+NEAR_FACES_BLOCK = 1 << 18  # triangles whose distances to every camera are computed at once
 
 
-def lattice_chunks(vertices: np.ndarray, faces: np.ndarray, spacing: float, chunk_points: int):
+def _tensor(x, dtype, device) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x) if not isinstance(x, torch.Tensor) else x).to(device, dtype)
+
+
+def _norm(d: torch.Tensor) -> torch.Tensor:
+    """Row lengths of ``d [N, 3]``.  # -> [N]"""
+    return torch.sqrt((d * d).sum(dim=1))
+
+
+def lattice_chunks(vertices, faces, spacing: float, chunk_points: int, device=None):
     """Barycentric lattice samples on triangles, every edge cut into steps <= ``spacing``.
 
     Yields ``(points [P, 3] float32, face_ids [P] int64)`` chunks of about ``chunk_points`` samples
-    (at least one triangle each), in the order of ``faces``; ``face_ids`` index ``faces``.
+    (at least one triangle each), in the order of ``faces``; ``face_ids`` index ``faces``. Computed in
+    float64 torch on ``device`` (default: that of ``vertices`` if a tensor, else the CPU); numpy
+    inputs give numpy chunks, tensors give tensors on ``device``.
     """
-    v = vertices.astype(np.float64)
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    longest = np.maximum.reduce([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1),
-                                 np.linalg.norm(a - c, axis=1)])
-    steps = np.maximum(np.ceil(longest / spacing - 1e-6).astype(np.int64), 1)
-    for n in np.unique(steps):
-        ids = np.nonzero(steps == n)[0]
-        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    as_numpy = not isinstance(vertices, torch.Tensor)
+    device = torch.device(device) if device is not None else (
+        torch.device("cpu") if as_numpy else vertices.device)
+    v = _tensor(vertices, torch.float64, device)
+    f_all = _tensor(faces, torch.int64, device)
+    a, b, c = v[f_all[:, 0]], v[f_all[:, 1]], v[f_all[:, 2]]
+    longest = torch.maximum(torch.maximum(_norm(b - a), _norm(c - b)), _norm(a - c))
+    steps = torch.clamp(torch.ceil(longest / spacing - 1e-6).to(torch.int64), min=1)
+    for n in torch.unique(steps).tolist():
+        ids = torch.nonzero(steps == n).squeeze(1)
+        i, j = torch.meshgrid(torch.arange(n + 1, device=device), torch.arange(n + 1, device=device), indexing="ij")
         keep = (i + j) <= n
-        wu, wv = i[keep] / n, j[keep] / n  # [m] weights of b - a and c - a
+        wu, wv = i[keep].double() / n, j[keep].double() / n  # [m] weights of b - a and c - a
         per_face = wu.shape[0]
         step = max(1, chunk_points // per_face)
         for start in range(0, ids.shape[0], step):
             f = ids[start:start + step]
             p = a[f, None] + wu[None, :, None] * (b[f] - a[f])[:, None] + wv[None, :, None] * (c[f] - a[f])[:, None]
-            yield p.reshape(-1, 3).astype(np.float32), np.repeat(f, per_face)
+            pts, fid = p.reshape(-1, 3).to(torch.float32), torch.repeat_interleave(f, per_face)
+            yield (pts.cpu().numpy(), fid.cpu().numpy()) if as_numpy else (pts, fid)
 
 
-def near_faces(part: MeshPart, centres: np.ndarray, reach: float) -> np.ndarray:
+def near_faces(part: MeshPart, centres: np.ndarray, reach: float, device="cpu") -> torch.Tensor:
     """Triangles whose centroid lies within ``reach`` (plus the triangle's size) of a camera, in
-    spatial order (sorted by ``SORT_CELL`` cells) so that chunks of them are compact."""
-    v = part.vertices.astype(np.float64)[part.faces]  # [F, 3, 3]
-    centroid = v.mean(axis=1)
-    size = np.linalg.norm(v - centroid[:, None], axis=-1).max(axis=1)
-    dist, _ = cKDTree(centres).query(centroid)
-    near = np.nonzero(dist <= reach + size)[0]
-    cell = np.floor(centroid[near, :2] / SORT_CELL).astype(np.int64)
-    return near[np.lexsort((cell[:, 1], cell[:, 0]))]
+    spatial order (sorted by ``SORT_CELL`` cells) so that chunks of them are compact.  # -> [F'] int64 on device"""
+    device = torch.device(device)
+    verts = _tensor(part.vertices, torch.float64, device)
+    faces = _tensor(part.faces, torch.int64, device)
+    cams = _tensor(centres, torch.float64, device).reshape(-1, 3)
+    near = []
+    for start in range(0, faces.shape[0], NEAR_FACES_BLOCK):
+        v = verts[faces[start:start + NEAR_FACES_BLOCK]]  # [B, 3, 3]
+        centroid = v.mean(dim=1)
+        size = torch.sqrt(((v - centroid[:, None]) ** 2).sum(-1)).amax(dim=1)
+        dist = torch.cdist(centroid, cams, compute_mode="donot_use_mm_for_euclid_dist").amin(dim=1)
+        near.append(torch.nonzero(dist <= reach + size).squeeze(1) + start)
+    near = torch.cat(near)
+    centroid = verts[faces[near]].mean(dim=1)
+    cell = torch.floor(centroid[:, :2] / SORT_CELL).to(torch.int64)
+    cell -= cell.amin(dim=0) if len(near) else 0
+    key = cell[:, 0] * (int(cell[:, 1].max()) + 1 if len(near) else 1) + cell[:, 1]
+    return near[torch.sort(key, stable=True).indices]
 
 
-def thin_to_grid(points: np.ndarray, spacing: float, classes=None) -> np.ndarray:
+def thin_to_grid(points, spacing: float, classes=None):
     """Indices keeping one point per ``spacing`` voxel (per voxel and class if ``classes [P]`` is
-    given): the first, ordered by voxel.  # [P, 3] -> [Q]"""
-    if points.shape[0] == 0:
-        return np.zeros(0, dtype=np.int64)
-    q = np.floor(points.astype(np.float64) / spacing).astype(np.int64)
-    q -= q.min(axis=0)
-    if q.max() >= 2 ** VOXEL_KEY_BITS:
+    given): the first, ordered by voxel.  # [P, 3] -> [Q] (numpy for numpy points, else a tensor)"""
+    as_numpy = not isinstance(points, torch.Tensor)
+    pts = torch.as_tensor(points) if as_numpy else points
+    dev = pts.device
+    if pts.shape[0] == 0:
+        first = torch.zeros(0, dtype=torch.int64, device=dev)
+        return first.numpy() if as_numpy else first
+    q = torch.floor(pts.to(torch.float64) / spacing).to(torch.int64)
+    q -= q.amin(dim=0)
+    if int(q.max()) >= 2 ** VOXEL_KEY_BITS:
         raise ValueError(f"point_spacing {spacing} is too fine for a scene this large")
     key = (q[:, 0] << (2 * VOXEL_KEY_BITS + CLASS_KEY_BITS)) | (q[:, 1] << (VOXEL_KEY_BITS + CLASS_KEY_BITS))
     key |= q[:, 2] << CLASS_KEY_BITS
     if classes is not None:
-        key |= np.asarray(classes, dtype=np.int64)
-    _, first = np.unique(key, return_index=True)
-    return first
+        key |= _tensor(classes, torch.int64, dev)
+    unique, inverse = torch.unique(key, return_inverse=True)
+    order = torch.arange(key.shape[0], device=dev)
+    first = torch.full((unique.shape[0],), key.shape[0], dtype=torch.int64, device=dev)
+    first = first.scatter_reduce(0, inverse, order, "amin")
+    return first.numpy() if as_numpy else first
+
+
+def _face_normals(verts: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """Unit normals of triangles (zero for degenerate ones), float64 in, float32 out.  # [F, 3]"""
+    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+    n = torch.linalg.cross(b - a, c - a)
+    return (n / torch.clamp(_norm(n)[:, None], min=1e-30)).to(torch.float32)
 
 
 def seen_surface(scene: SceneMesh, c2w: np.ndarray, K: np.ndarray, width: int, height: int, spacing: float,
                  max_depth: float, chunk_points: int, progress=None) -> tuple[np.ndarray, np.ndarray]:
-    """Surface samples on a ``spacing`` grid seen by the cameras ``c2w [C, 4, 4]`` within ``max_depth``.
+    """Surface samples on a ``spacing`` grid seen by the cameras ``c2w [C, 4, 4]`` within ``max_depth``,
+    computed on the scene's device (torch for the lattice and thinning, Warp for the visibility).
 
     Returns ``points [P, 3] float32`` and ``classes [P] uint8``.
     """
     part = scene.part
+    dev = torch.device(str(scene.device))
     corners = np.array([[0.0, 0.0], [width, height], [0.0, height], [width, 0.0]])
     tan = (corners - K[:2, 2]) / np.diag(K)[:2]
     reach = max_depth * float(np.sqrt(1.0 + (tan ** 2).sum(1)).max())
-    faces = near_faces(part, c2w[:, :3, 3], reach)
+    faces = near_faces(part, c2w[:, :3, 3], reach, dev)
     R, o = split_poses(c2w, scene.device)
     fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
-    normals = face_normals(part.vertices, part.faces[faces])
+    verts = _tensor(part.vertices, torch.float64, dev)
+    tri = _tensor(part.faces, torch.int64, dev)[faces]
+    normals = _face_normals(verts, tri)
+    face_class = _tensor(part.face_class, torch.int64, dev)
     kept_points, kept_faces = [], []
-    for pts, fid in lattice_chunks(part.vertices, part.faces[faces], spacing, chunk_points):
-        if progress is not None:
-            progress.update(pts.shape[0])
-        first_in_voxel = thin_to_grid(pts, spacing, part.face_class[faces[fid]])
-        pts, fid = pts[first_in_voxel], fid[first_in_voxel]
-        dev = scene.device
-        first = wp.empty(pts.shape[0], dtype=wp.int32, device=dev)
-        wp.launch(sim_groundtruth.seen_by_cameras, dim=pts.shape[0], device=dev,
-                  inputs=[scene.mesh.id, wp.array(pts, dtype=wp.vec3, device=dev),
-                          wp.array(normals[fid], dtype=wp.vec3, device=dev), R, o, fx, fy, cx, cy,
-                          int(width), int(height), float(NEAR_PLANE), float(max_depth)], outputs=[first])
-        seen = first.numpy() >= 0
-        kept_points.append(pts[seen])
-        kept_faces.append(faces[fid[seen]])
+    with on_torch_stream(dev):
+        for pts, fid in lattice_chunks(verts, tri, spacing, chunk_points, dev):
+            if progress is not None:
+                progress.update(pts.shape[0])
+            first_in_voxel = thin_to_grid(pts, spacing, face_class[faces[fid]])
+            pts, fid = pts[first_in_voxel].contiguous(), fid[first_in_voxel]
+            first = torch.empty(pts.shape[0], dtype=torch.int32, device=dev)
+            wp.launch(sim_groundtruth.seen_by_cameras, dim=pts.shape[0], device=scene.device,
+                      inputs=[scene.mesh.id, to_wp(pts, wp.vec3), to_wp(normals[fid].contiguous(), wp.vec3), R, o,
+                              fx, fy, cx, cy, int(width), int(height), float(NEAR_PLANE), float(max_depth)],
+                      outputs=[to_wp(first)])
+            seen = first >= 0
+            kept_points.append(pts[seen])
+            kept_faces.append(faces[fid[seen]])
     if not kept_points:
         return np.zeros((0, 3), np.float32), np.zeros(0, np.uint8)
-    points = np.concatenate(kept_points)
-    face_ids = np.concatenate(kept_faces)
+    points = torch.cat(kept_points)
+    face_ids = torch.cat(kept_faces)
     keep = thin_to_grid(points, spacing)
-    return points[keep], part.face_class[face_ids[keep]].astype(np.uint8)
+    return points[keep].cpu().numpy(), face_class[face_ids[keep]].to(torch.uint8).cpu().numpy()
 
 
 @dataclass
