@@ -132,3 +132,26 @@ def test_small_spirals_set_has_its_splits_and_targets(tmp_path):
     with pytest.raises(ValueError, match="split"):
         SpiralsDataset(root, "training")
 
+
+
+def test_an_interrupted_traverse_resumed_equals_an_uninterrupted_one(tmp_path):
+    """A simulation stopped after 2 frames (as if killed), then resumed, writes the same files."""
+    from warpsplat.sim.simulate import Interrupted, simulate
+    from warpsplat.sim.writer import FRAMES_LOG, PROGRESS_FILE
+
+    whole = simulate("tiny", tmp_path / "whole", seed=2, progress=False, device="cpu")
+    cut = tmp_path / "cut"
+    with pytest.raises(Interrupted):
+        simulate("tiny", cut, seed=2, progress=False, device="cpu", stop_after=2)
+    assert not (cut / "meta.json").exists() and (cut / FRAMES_LOG).read_text().split() == ["0", "1"]
+    with pytest.raises(ValueError, match="other settings"):
+        simulate("tiny", cut, seed=3, progress=False, device="cpu", resume=True)
+    kept = cut / "left" / "000001.png"
+    written = kept.stat().st_mtime_ns
+    simulate("tiny", cut, seed=2, progress=False, device="cpu", resume=True)
+    assert kept.stat().st_mtime_ns == written  # a logged frame is kept, not rendered again
+    assert not (cut / PROGRESS_FILE).exists() and not (cut / FRAMES_LOG).exists()
+    files = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(cut) for p in cut.rglob("*") if p.is_file())
+    for f in files:
+        assert (whole / f).read_bytes() == (cut / f).read_bytes(), f

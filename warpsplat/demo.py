@@ -37,14 +37,16 @@ def demo_config(**overrides) -> MapperConfig:
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
-    """Open the data set at ``root``, simulating it first unless a complete one of ``preset`` is there."""
+    """Open the data set at ``root``, simulating it first unless a complete one of ``preset`` is there
+    (an interrupted simulation of the same settings is resumed). Returns it and the seconds simulated."""
     from .dataset import DatasetError, TraverseDataset
     from .sim.simulate import simulate
+    from .sim.writer import PROGRESS_FILE
 
     if (root / "meta.json").is_file():
         try:
             ds = TraverseDataset(root)
-        except DatasetError as exc:  # an interrupted simulation: write it again
+        except DatasetError as exc:  # a damaged data set: write it again
             print(f"[demo] {exc}; simulating again", flush=True)
         else:
             if ds.meta.get("preset") != preset or ds.meta.get("seed") != seed:
@@ -54,7 +56,16 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
                 print(f"[demo] reusing the data set in {root}", flush=True)
             return ds, 0.0
     start = time.perf_counter()
-    simulate(preset, root, seed=seed, progress=progress, device=device, overwrite=root.exists())
+    resume = (root / PROGRESS_FILE).is_file() and not (root / "meta.json").is_file()
+    if resume and progress:
+        print(f"[demo] resuming the interrupted simulation in {root}", flush=True)
+    try:
+        simulate(preset, root, seed=seed, progress=progress, device=device, overwrite=root.exists(), resume=resume)
+    except ValueError as exc:
+        if not resume or "other settings" not in str(exc):
+            raise
+        raise ValueError(f"out: {root} holds an interrupted simulation of other settings than preset {preset!r} "
+                         f"seed {seed}; use another --out") from None
     return TraverseDataset(root), time.perf_counter() - start
 
 

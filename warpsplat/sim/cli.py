@@ -31,7 +31,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--frames-per-scene", type=int, default=None,
                    help="spirals only: frames per scene (default: the preset's)")
     p.add_argument("--resume", action="store_true",
-                   help="spirals only: go on with an interrupted set in --out (complete scenes are kept)")
+                   help="go on with an interrupted simulation of the same settings in --out (a traverse keeps "
+                        "the frames and ground truth it wrote, a spirals set its complete scenes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
     return p
@@ -60,7 +61,8 @@ def run(args) -> int:
     from .simulate import simulate
     from .spirals import simulate_spirals
 
-    extra = {} if args.dataset == "traverse" else {"workers": args.workers, "resume": args.resume}
+    extra = {"resume": args.resume} if args.dataset == "traverse" else {"workers": args.workers,
+                                                                        "resume": args.resume}
     job = simulate if args.dataset == "traverse" else simulate_spirals
     device = None if args.device is None else check_device(args.device, "--device")
     what = args.preset
