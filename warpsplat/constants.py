@@ -117,6 +117,10 @@ DEMO_ITERATIONS_PER_FRAME = 1
 DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
+# 'warpsplat demo --preset paper' (the 120 m traverse on one GPU, in under 10 minutes): the mapper's own
+# defaults (MapperConfig()), the learned stereo beside ground-truth depth, fewer mapped views scored.
+PAPER_DEPTH_SOURCES = ("gt", "raft")
+PAPER_SCORE_MAPPED_EVERY = 4
 
 # --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
 SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them

@@ -18,14 +18,17 @@ from pathlib import Path
 from typing import Optional
 
 from .constants import (DEM_MASK_RADIUS, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
-                        DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE)
+                        DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE, PAPER_DEPTH_SOURCES,
+                        PAPER_SCORE_MAPPED_EVERY)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
 DATASET_FOLDER = "dataset"
 FIGURES_FOLDER = "figures"
 REPORT_FILE = "report.md"
-DEMO_PRESETS = ("demo", "tiny")
+SETTINGS_FILE = "demo_settings.json"  # what the runs in OUT were made with (a re-run with the same resumes them)
+STAGES_FILE = "stages.json"  # wall time and peak memory of each stage, over every invocation
+DEMO_PRESETS = ("demo", "tiny", "paper")
 
 
 def demo_config(**overrides) -> MapperConfig:
@@ -34,6 +37,14 @@ def demo_config(**overrides) -> MapperConfig:
     base = MapperConfig(voxel_size=DEMO_VOXEL_SIZE, pixel_stride=DEMO_PIXEL_STRIDE,
                         iterations_per_frame=DEMO_ITERATIONS_PER_FRAME, final_iterations=DEMO_FINAL_ITERATIONS)
     return dataclasses.replace(base, **overrides)
+
+
+def preset_defaults(preset: str) -> dict:
+    """The demo's settings for a preset: the mapper config, depth sources (None: all), frames scored."""
+    if preset == "paper":
+        return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
+                "mapped_every": PAPER_SCORE_MAPPED_EVERY}
+    return {"config": demo_config(), "depth_sources": None, "mapped_every": DEMO_SCORE_MAPPED_EVERY}
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
@@ -69,38 +80,76 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
     return TraverseDataset(root), time.perf_counter() - start
 
 
+def _resumable(out: Path, settings: dict) -> bool:
+    """True when ``out`` holds runs made with ``settings`` (they are resumed); else records them."""
+    import json
+
+    from .mapping.outputs import write_json
+
+    settings = json.loads(json.dumps(settings))
+    path = out / SETTINGS_FILE
+    if path.is_file() and json.loads(path.read_text()) == settings:
+        return True
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(path, settings)
+    return False
+
+
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
              depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
-             holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: int = DEMO_SCORE_MAPPED_EVERY,
+             holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None,
              progress: bool = True) -> Path:
     """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
-    grid to those depth sources (default: every registered one)."""
+    grid to those depth sources (default: every registered one; the paper preset: gt and raft).
+
+    Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
+    resumed); when the runs there were made with the same settings, each is resumed (a scored run is
+    kept, a cut-off map goes on from its checkpoint, a cut-off evaluation skips the parts it scored);
+    other settings map afresh. ``out/stages.json`` keeps each stage's wall time and peak memory."""
     from .eval.ablation import ablation_grid, run_ablation
     from .eval.evaluate import load_run
     from .eval.figures import run_figures
     from .eval.report import write_report
+    from .stages import StageLog
 
     if preset not in DEMO_PRESETS:
         raise ValueError(f"preset must be one of {DEMO_PRESETS}, got {preset!r}")
     start = time.perf_counter()
     out = Path(out)
-    ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
-    config = config or demo_config()
+    defaults = preset_defaults(preset)
+    config = config or defaults["config"]
+    depth_sources = depth_sources if depth_sources is not None else defaults["depth_sources"]
+    mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
     cells = ablation_grid()
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
         if unknown:
             raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
         cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
-    summary = run_ablation(ds.root, out, config, device, holdout_every, progress, cells, mapped_every)
+    stages = StageLog(out / STAGES_FILE)
+    with stages.stage("simulate"):
+        ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
+    resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(), "cells": [c.name for c in cells],
+                              "holdout_every": holdout_every, "mapped_every": mapped_every})
+    if not resume:  # the runs are mapped afresh: only the data set's time carries over
+        stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
+    summary = run_ablation(ds.root, out, config, device, holdout_every, progress, cells, mapped_every,
+                           resume=resume, stages=stages)
     figures = {}
-    for e in (e for e in summary["cells"] if e["available"]):
-        run = load_run(e["run_dir"], device)
-        figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_", title=e["name"])
+    with stages.stage("figures"):
+        for e in (e for e in summary["cells"] if e["available"]):
+            run = load_run(e["run_dir"], device)
+            figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_", title=e["name"])
     wall = time.perf_counter() - start
-    report = write_report(out / REPORT_FILE, summary["cells"], title=f"warpsplat demo: the '{preset}' lunar traverse",
-                          intro=_intro(ds, preset, seed, device), figures=figures,
-                          notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall))
+    with stages.stage("report"):
+        report = write_report(out / REPORT_FILE, summary["cells"],
+                              title=f"warpsplat demo: the '{preset}' lunar traverse",
+                              intro=_intro(ds, preset, seed, device), figures=figures,
+                              notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset))
+    with open(report, "a") as f:
+        f.write("\n## Wall time and peak memory of each stage\n\nSummed over the invocations that ran it "
+                f"(a job cut off by a time limit resumes where it stopped); memory: this process's peak.\n\n"
+                f"{stages.table()}\n")
     if progress:
         print(f"[demo] done in {wall:.0f} s", flush=True)
     return report
@@ -121,20 +170,24 @@ def _intro(ds, preset: str, seed: int, device: str) -> str:
 
 
 def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_seconds: float,
-           wall: float) -> list[str]:
+           wall: float, preset: str = "demo") -> list[str]:
     spacing = ds.meta.get("gt_points", {}).get("spacing", float("nan"))
     simulated = (f"of which {sim_seconds:.0f} s simulating the data set" if sim_seconds > 0
                  else "the data set was reused from an earlier run, not simulated again")
+    which = ("The mapper's default settings (the paper preset, for a GPU)" if preset == "paper" else
+             "Demo mapper settings, chosen to keep `warpsplat demo --preset demo` short on a 2-core CPU (measured "
+             "times: the README)")
+    caveat = ("" if preset == "paper" else " The 3DGS map is therefore barely optimised: its numbers show the "
+              "pipeline, not the method's ceiling (the paper preset with the default settings is the job for a GPU).")
     notes = [
-        f"Demo mapper settings, chosen to keep `warpsplat demo --preset demo` short on a 2-core CPU (measured "
-        f"times: the README): voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
+        f"{which}: voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
         f"stride {config.pixel_stride} (every {ordinal(config.pixel_stride)} pixel in x and y back-projected), "
         f"{config.iterations_per_frame} optimiser iteration(s) per frame and {config.final_iterations} after "
         f"the traverse, {config.mode} mode; every {ordinal(holdout_every)} frame held out (not mapped) and "
-        f"scored as a novel view; of the mapped frames, the views of every {ordinal(mapped_every)} are scored. The 3DGS map "
-        "is therefore barely optimised: its numbers show the pipeline, not the method's ceiling (the paper "
-        "preset with the default settings is the job for a GPU).",
-        f"Wall time of this demo: {wall:.0f} s in all; {simulated}.",
+        f"scored as a novel view; of the mapped frames, the views of every {ordinal(mapped_every)} are scored."
+        f"{caveat}",
+        f"Wall time of this invocation: {wall:.0f} s in all; {simulated} (every stage over every invocation: "
+        "the table at the end).",
         f"The ground-truth surface is sampled every {spacing * 100:g} cm, so even a perfect reconstruction has "
         f"a mean nearest-sample distance (accuracy) of about 0.4 times that; coarse voxels "
         f"({config.voxel_size * 100:g} cm) bound recall and completeness at the 5 cm threshold.",
@@ -158,11 +211,13 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
-                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README)")
+                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README); paper: the "
+                        "120 m traverse at 1024x768 with 1 cm ground truth and the mapper's defaults, for one GPU "
+                        "(benchmarks/paper_demo.sh); re-run the same command to resume a cut-off job")
     add_device_option(p)
     p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
     p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
-                   help="map only with these depth sources (default: every registered one)")
+                   help="map only with these depth sources (default: every registered one; paper: gt raft)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -170,7 +225,10 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from ._warp import check_device, cpu_threads
 
+    from .stages import terminate_as_exit
+
     device = check_device(args.device, "--device")
+    terminate_as_exit()  # a time limit's SIGTERM keeps what was done (stage times, checkpoints)
     with cpu_threads(device):
         report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress)
     print(f"report: {report}")

@@ -9,6 +9,7 @@ kept in the grid as *not available*, with the reason, and is never run or filled
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,7 +20,8 @@ from ..mapping.outputs import write_json
 from ..mapping.run import RunOptions, run_mapping
 from ..perception.depth import DEPTH_ESTIMATORS
 from ..perception.semantics import SEMANTIC_SOURCES
-from .evaluate import RESULTS_FILE, evaluate, load_run, open_dataset
+from ..dataset import read_json
+from .evaluate import PARTS_FOLDER, RESULTS_FILE, evaluate, load_run, open_dataset
 
 GROUND_TRUTH = "gt"
 KINDS = ("estimated", "ground truth")
@@ -74,13 +76,40 @@ def ablation_grid(depth_sources: dict = DEPTH_ESTIMATORS, semantic_sources: dict
     return cells
 
 
+def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device: str, holdout_every: int,
+                   progress: bool, mapped_every: int, resume: bool, stages) -> dict:
+    """Map one cell into ``run_dir`` and score it; ``resume`` goes on from what the folder holds (a
+    scored run is read back, a finished map is not mapped again, a cut-off one resumes from its
+    checkpoint, a cut-off evaluation skips the parts it scored)."""
+    timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
+    if resume and (run_dir / RESULTS_FILE).is_file():
+        return {"results": read_json(run_dir / RESULTS_FILE), "reused": True}
+    start = time.perf_counter()
+    if not (resume and (run_dir / "timings.json").is_file()):
+        with timed(f"map {cell.name}"):
+            run_mapping(dataset_dir, run_dir, RunOptions(depth_source=cell.depth_source,
+                                                         semantic_source=cell.semantic_source, device=device,
+                                                         holdout_every=holdout_every, progress=progress,
+                                                         resume=resume, overwrite=not resume,
+                                                         config=config or MapperConfig()))
+    map_seconds = time.perf_counter() - start
+    with timed(f"eval {cell.name}"):
+        run = load_run(run_dir, device)
+        results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every,
+                           parts_dir=run_dir / PARTS_FOLDER if resume else None)
+        write_json(run_dir / RESULTS_FILE, results)
+    return {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start, "results": results}
+
+
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
                  holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
-                 mapped_every: int = 1) -> dict:
+                 mapped_every: int = 1, resume: bool = False, stages=None) -> dict:
     """Map and score every available cell into ``out_dir/runs/<cell>/`` (each with its ``eval.json``);
     returns and writes ``out_dir/ablation.json``: ``{"cells": [{"cell", "available", "reason",
     "run_dir", "wall_seconds", "results"}]}`` (``results`` is :func:`~.evaluate.evaluate`'s dict, with
-    the views of every ``mapped_every``-th mapped frame scored)."""
+    the views of every ``mapped_every``-th mapped frame scored). Without ``resume`` every cell is
+    mapped afresh; with it each goes on from what its folder holds (see :func:`_map_and_score`).
+    ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's mapping and scoring."""
     out_dir = Path(out_dir)
     cells = ablation_grid() if cells is None else cells
     if not all(isinstance(c, Cell) for c in cells):
@@ -93,18 +122,9 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             if progress:
                 print(f"[ablation] {cell.depth_kind} depth ({cell.depth_source}) x {cell.segmentation_kind} "
                       f"segmentation ({cell.semantic_source}) -> {run_dir}", flush=True)
-            start = time.perf_counter()
-            run_mapping(dataset_dir, run_dir, RunOptions(depth_source=cell.depth_source,
-                                                         semantic_source=cell.semantic_source, device=device,
-                                                         holdout_every=holdout_every, progress=progress,
-                                                         overwrite=True,  # a cell is mapped afresh each time
-                                                         config=config or MapperConfig()))
-            map_seconds = time.perf_counter() - start
-            run = load_run(run_dir, device)
-            results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every)
-            write_json(run_dir / RESULTS_FILE, results)
-            entry.update({"run_dir": str(run_dir), "map_seconds": map_seconds,
-                          "wall_seconds": time.perf_counter() - start, "results": results})
+            entry.update({"run_dir": str(run_dir), **_map_and_score(cell, dataset_dir, run_dir, config, device,
+                                                                   holdout_every, progress, mapped_every, resume,
+                                                                   stages)})
         entries.append(entry)
     summary = {"dataset": str(dataset_dir), "cells": entries}
     out_dir.mkdir(parents=True, exist_ok=True)

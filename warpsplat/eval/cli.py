@@ -18,6 +18,9 @@ def add_parser(sub) -> None:
     add_device_option(p)
     p.add_argument("--mapped-every", type=int, default=1,
                    help="score the views of every n-th mapped frame (held-out frames: all)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep each scored part in RUN/eval_parts/ and skip the parts already there (an evaluation "
+                        "cut off part way goes on)")
     p.add_argument("--no-figures", action="store_true", help="only the scores and the tables")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -33,7 +36,7 @@ def run(args) -> int:
 
 def _run(args, device: str) -> int:
     from ..mapping.outputs import write_json
-    from .evaluate import RESULTS_FILE, evaluate, load_run, open_dataset
+    from .evaluate import PARTS_FOLDER, RESULTS_FILE, evaluate, load_run, open_dataset
     from .figures import run_figures
     from .report import entry_for, write_report
 
@@ -42,7 +45,8 @@ def _run(args, device: str) -> int:
     ds = open_dataset(loaded, args.dataset)
     out = Path(args.out) if args.out else loaded.run_dir
     out.mkdir(parents=True, exist_ok=True)
-    results = evaluate(loaded, ds, progress=not args.no_progress, mapped_every=args.mapped_every)
+    results = evaluate(loaded, ds, progress=not args.no_progress, mapped_every=args.mapped_every,
+                       parts_dir=loaded.run_dir / PARTS_FOLDER if args.resume else None)
     write_json(out / RESULTS_FILE, results)
     entry = entry_for(results, loaded.run_dir.name)
     figures = None if args.no_figures else {entry["name"]: run_figures(loaded, ds, out / "figures",

@@ -275,12 +275,36 @@ def run_frames(run: LoadedRun, ds: TraverseDataset) -> dict[str, list[int]]:
     return frames
 
 
+PARTS_FOLDER = "eval_parts"  # in the run folder: one JSON per scored part, so a resumed evaluation skips it
+
+
+def _part(parts_dir: Optional[Path], name: str, compute):
+    """``compute()``'s JSON-ready dict, or the one already stored as ``parts_dir/name.json``. Stored
+    parts are read back as JSON (NaN as None), so a resumed evaluation equals an uninterrupted one."""
+    if parts_dir is None:
+        return compute()
+    path = parts_dir / f"{name}.json"
+    if path.is_file():
+        try:
+            return _read_json(path)
+        except ValueError:  # cut off while writing it: score the part again
+            pass
+    parts_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    write_json(tmp, compute())
+    tmp.replace(path)
+    return _read_json(path)
+
+
 def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_MAX_RANGE,
-             progress: bool = False, mapped_every: int = 1) -> dict:
+             progress: bool = False, mapped_every: int = 1, parts_dir=None) -> dict:
     """Every score of a loaded run against its data set (see the module docstring). The views of the
-    mapped frames are scored on every ``mapped_every``-th of them (all held-out frames always)."""
+    mapped frames are scored on every ``mapped_every``-th of them (all held-out frames always).
+    ``parts_dir``: keep each scored part there (views, each method's surface, the density surface,
+    perception) and skip the parts already there (resuming an evaluation that was cut off)."""
     if isinstance(mapped_every, bool) or not isinstance(mapped_every, int) or mapped_every < 1:
         raise ValueError(f"mapped_every must be an int >= 1, got {mapped_every!r}")
+    parts_dir = Path(parts_dir) if parts_dir is not None else None
     frames = run_frames(run, ds)
     scored = {"held_out": frames["held_out"], "mapped": frames["mapped"][::mapped_every]}
     results = {"run": str(run.run_dir), "dataset": str(ds.root), "depth_source": run.settings.get("depth_source"),
@@ -288,26 +312,38 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "frames": frames, "scored_frames": scored, "max_range": max_range, "threshold": SURFACE_DISTANCE_THRESHOLD,
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
-               "methods": score_views(run, ds, scored, max_range, progress)}
-    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
-    dem = ds.gt_dem()
-    height_dem, lac_dem = natural_dem(dem, gt_xyz, gt_labels), natural_dem(dem, gt_xyz, gt_labels, seen_only=True)
+               "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
+    gt, natural = {}, {}
+
+    def ground_truth():  # read once, only when a part needs it
+        if not gt:
+            gt["xyz"], gt["labels"] = (t.numpy() for t in ds.gt_points())
+            dem = ds.gt_dem()
+            natural["height"] = natural_dem(dem, gt["xyz"], gt["labels"])
+            natural["lac"] = natural_dem(dem, gt["xyz"], gt["labels"], seen_only=True)
+        return gt["xyz"], gt["labels"], natural["height"], natural["lac"]
+
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
             "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}
     memory = {"3dgs": run.memory.get("gaussians") or run.mapper.memory_report(),
               "point_cloud": run.memory.get("baseline") or run.baseline.memory_report()}
     for m, (xyz, lab) in recs.items():
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
-        results["methods"][m].update(score_surface(xyz, lab, gt_xyz, gt_labels, height_dem, lac_dem))
+        results["methods"][m].update(_part(parts_dir, f"surface_{m}",
+                                           lambda: score_surface(xyz, lab, *ground_truth())))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
-    xyz, lab = density_surface(run.mapper, [ds[i] for i in frames["mapped"]])
-    density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), gt_xyz, gt_labels, height_dem, lac_dem)
-    results["methods"]["3dgs"]["density_surface"] = {"surface": density["surface"], "count": int(len(xyz))}
+
+    def score_density():
+        xyz, lab = density_surface(run.mapper, [ds[i] for i in frames["mapped"]])
+        density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth())
+        return {"surface": density["surface"], "count": int(len(xyz))}
+
+    results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density)
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
     depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
     if depth_source and semantic_source:
-        results["perception"] = score_perception(ds, depth_source, semantic_source,
-                                                 sorted(frames["held_out"] + frames["mapped"]), max_range, progress)
+        results["perception"] = _part(parts_dir, "perception", lambda: score_perception(
+            ds, depth_source, semantic_source, sorted(frames["held_out"] + frames["mapped"]), max_range, progress))
     return results
 
 

@@ -36,7 +36,8 @@ from .outputs import NOVEL_VIEWS_TEXT, novel_cameras, plot_losses, view_row, wri
 
 CHECKPOINT = "checkpoint.pt"
 RUN_ENTRIES = ("map.ply", "map_points.ply", "baseline_points.ply", CHECKPOINT, "losses.csv", "losses.png",
-               "renders", "timings.json", "memory.json", "run.json")  # what --overwrite removes
+               "renders", "timings.json", "memory.json", "run.json",
+               "eval.json", "eval_parts")  # what --overwrite removes (with the scores of the run it replaces)
 
 
 class DamagedFrameWarning(UserWarning):
