@@ -194,3 +194,51 @@ def test_nearest_distances_backends_agree_with_brute_force(backend):
 def test_nearest_distances_rejects_an_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
         nearest_distances(np.ones((2, 3)), np.ones((2, 3)), backend="faiss")
+
+
+class _Column:
+    """A column that records the longest slice read from it (to show what is in memory at once)."""
+
+    def __init__(self, values, reads):
+        self.values, self.reads = values, reads
+
+    def __len__(self):
+        return len(self.values)
+
+    def __getitem__(self, s):
+        out = self.values[s]
+        self.reads.append(len(out))
+        return out
+
+
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_chunked_ground_truth_equals_unchunked_on_a_long_traverse(shuffle):
+    """A 200 m strip of ground truth read 3000 samples at a time scores exactly as read whole (and as
+    a brute-force k-d tree), far-off reconstructed points included."""
+    from scipy.spatial import cKDTree
+
+    from warpsplat.eval.surface_metrics import PointChunks
+
+    rng = np.random.default_rng(7)
+    m = 40_000
+    gt = np.column_stack([np.sort(rng.uniform(0, 200, m)), rng.uniform(0, 3, m), rng.normal(0, 0.05, m)])
+    cls = rng.integers(0, 3, m)
+    if shuffle:  # chunks then span the whole strip: slower, still exact
+        order = rng.permutation(m)
+        gt, cls = gt[order], cls[order]
+    rec = gt[rng.choice(m, 3000)] + rng.normal(0, 0.04, (3000, 3))
+    rec[:20, 2] += rng.uniform(1.0, 5.0, 20)  # beyond the chunk margin: found by the second pass
+    whole = surface_scores(rec, gt, cls, threshold=0.05)
+    reads = []
+    chunks = PointChunks(*(_Column(gt[:, k], reads) for k in range(3)), _Column(cls, reads), chunk_points=3000)
+    chunked = surface_scores(rec, chunks, threshold=0.05)
+    assert max(reads) <= 3000 and len(reads) > 4 * (m // 3000)
+    d_rec, nn = cKDTree(gt).query(rec)
+    d_gt, _ = cKDTree(rec).query(gt)
+    assert whole.overall.accuracy == pytest.approx(d_rec.mean(), rel=1e-12)
+    assert whole.overall.completeness == pytest.approx(d_gt.mean(), rel=1e-12)
+    for a, b in [(whole.overall, chunked.overall)] + [(whole.per_class[k], chunked.per_class[k]) for k in whole.per_class]:
+        for name in ("accuracy", "completeness", "precision", "recall", "fscore"):
+            assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-12), name
+        assert (a.n_rec, a.n_gt) == (b.n_rec, b.n_gt)
+    assert chunked.per_class[CLASS_NAMES[1]].n_rec == int((cls[nn] == 1).sum())

@@ -46,6 +46,12 @@ RIGID_TOLERANCE = 1.0e-4
 DEPTH_EVAL_MAX_RANGE = 20.0  # m; depth metrics score ground truth up to this range (the seed paper's)
 DEPTH_DELTA_THRESHOLD = 1.25  # "delta < 1.25" accuracy: max(pred / gt, gt / pred) below this
 SURFACE_DISTANCE_THRESHOLD = 0.05  # m; precision / recall / F-score threshold on NN distances
+# The surface metrics read the ground truth in chunks of this many consecutive samples (48 MB of
+# float32 x, y, z on disk, 96 MB as float64): a 120 m traverse's tens of millions never all in memory.
+GT_CHUNK_POINTS = 4_000_000
+# A reconstructed point is matched against a chunk when it lies within this margin of the chunk's box;
+# the few whose nearest sample is farther are searched again over every chunk (exact either way).
+GT_CHUNK_MARGIN = 0.5  # m
 LAC_CELL_SIZE = 0.15  # m; side of a Lunar Autonomy Challenge map cell
 LAC_HEIGHT_TOLERANCE = 0.05  # m; a LAC cell counts as correct when its height error is under this
 DENSITY_SURFACE_STRIDE = 2  # px; the density surface back-projects every n-th rendered pixel in x and y

@@ -276,6 +276,21 @@ class TraverseDataset(_Frames):
             _fail(path, f"labels must be class ids < {NUM_CLASSES}")
         return torch.from_numpy(xyz), torch.from_numpy(cols["label"].copy())
 
+    def gt_point_columns(self) -> dict:
+        """The ground-truth samples as memory-mapped columns ``x, y, z`` (float32) and ``label`` (uint8),
+        read from disk as used (a long traverse's samples need not fit in memory).  # {name: [P]}"""
+        path = self.root / self._gt_entry("gt_points")["file"]
+        if not path.is_file():
+            _fail(path, "missing file")
+        try:
+            cols = read_ply(path, mmap=True)
+        except (ValueError, OSError) as exc:
+            _fail(path, f"cannot be read as PLY ({exc})")
+        for name, dtype in (("x", np.float32), ("y", np.float32), ("z", np.float32), ("label", np.uint8)):
+            if name not in cols or cols[name].dtype != dtype:
+                _fail(path, f"needs a {np.dtype(dtype).name} column {name!r}, has {sorted(cols)}")
+        return cols
+
     def _dem(self, key: str) -> Dem:
         entry = self._gt_entry(key)
         meta_path = self.root / META_FILE

@@ -47,8 +47,9 @@ def write_ply(path, columns: dict) -> None:
         f.write(record.tobytes())
 
 
-def read_ply(path) -> dict:
-    """Read the ``vertex`` element of a binary little-endian PLY into ``{name: [N] array}``."""
+def read_ply(path, mmap: bool = False) -> dict:
+    """Read the ``vertex`` element of a binary little-endian PLY into ``{name: [N] array}``; with
+    ``mmap`` the columns are read-only views of a memory map of the file (read from disk as used)."""
     path = Path(path)
     with open(path, "rb") as f:
         if f.readline().strip() != b"ply":
@@ -76,6 +77,12 @@ def read_ply(path) -> dict:
         if fmt != "binary_little_endian" or count is None:
             raise ValueError(f"{path}: expected a binary_little_endian PLY with a vertex element")
         dtype = np.dtype(fields)
+        offset = f.tell()
+        if mmap and count > 0:
+            if path.stat().st_size - offset < count * dtype.itemsize:
+                raise ValueError(f"{path}: truncated, expected {count} vertices")
+            record = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(count,))
+            return {name: record[name] for name, _ in fields}
         data = f.read(count * dtype.itemsize)
     if len(data) != count * dtype.itemsize:
         raise ValueError(f"{path}: truncated, expected {count} vertices")

@@ -55,7 +55,7 @@ from ..perception.semantics import make_semantic_source
 from .density_surface import density_surface
 from .depth_metrics import DepthAccumulator, FpsTimer
 from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
-from .surface_metrics import lac_map_score, nearest_distances, surface_scores
+from .surface_metrics import PointChunks, lac_map_score, surface_scores_and_classes
 
 RESULTS_FILE = "eval.json"
 VIEW_SEGMENTATION_RULE = (
@@ -138,28 +138,38 @@ def cloud_view(points: torch.Tensor, labels: torch.Tensor, frame: Frame) -> tupl
 
 # -- ground-truth height grids -------------------------------------------------------------------------
 
-def _within(points_xy: np.ndarray, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
-    """[Q] bool: a point of ``points_xy [P, 2]`` lies within ``radius`` of each node ``[Q, 2]``."""
-    if len(points_xy) == 0:
-        return np.zeros(len(nodes_xy), dtype=bool)
-    dist, _ = cKDTree(points_xy).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
-    return np.isfinite(dist)
+def _within(points_xy, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
+    """[Q] bool: a point of ``points_xy`` (``[P, 2]``, or an iterable of such chunks) lies within
+    ``radius`` of each node ``[Q, 2]``."""
+    found = np.zeros(len(nodes_xy), dtype=bool)
+    for chunk in ([points_xy] if isinstance(points_xy, np.ndarray) else points_xy):
+        if len(chunk):
+            dist, _ = cKDTree(chunk).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
+            found |= np.isfinite(dist)
+    return found
 
 
-def natural_dem(dem: Dem, gt_xyz: np.ndarray, gt_labels: np.ndarray, radius: float = DEM_MASK_RADIUS,
+def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
                 natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
     """The ground-truth DEM (natural surface) with object footprints unknown: nodes within ``radius``
     (x, y) of a ground-truth sample whose class is not ``natural`` (the lander, rover, astronaut) are
     NaN. With ``seen_only`` the nodes farther than ``radius`` from every sample are NaN too (the area
-    the cameras saw, over which the LAC score is counted)."""
+    the cameras saw, over which the LAC score is counted). ``gt_xyz [M, 3]`` with ``gt_labels [M]``,
+    or a :class:`~.surface_metrics.PointChunks` read a chunk at a time."""
+    chunks = gt_xyz if isinstance(gt_xyz, PointChunks) else PointChunks.from_array(gt_xyz, gt_labels)
     nodes = dem.xy().reshape(-1, 2).numpy()
-    gt_xy = gt_xyz[:, :2]
-    unknown = _within(gt_xy[~np.isin(gt_labels, natural)], nodes, radius)
+    unknown = _within((xyz[~np.isin(lab, natural), :2] for xyz, lab in chunks), nodes, radius)
     if seen_only:
-        unknown |= ~_within(gt_xy, nodes, radius)
+        unknown |= ~_within((xyz[:, :2] for xyz, _ in chunks), nodes, radius)
     heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
     heights[unknown] = np.nan
     return Dem(heights.reshape(dem.shape), dem.x0, dem.y0, dem.spacing)
+
+
+def ground_truth_chunks(ds: TraverseDataset) -> PointChunks:
+    """The data set's ground-truth samples, memory-mapped and read a chunk at a time."""
+    cols = ds.gt_point_columns()
+    return PointChunks(cols["x"], cols["y"], cols["z"], cols["label"])
 
 
 # -- scoring -------------------------------------------------------------------------------------------
@@ -219,17 +229,17 @@ def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]
             for m in METHODS}
 
 
-def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz: np.ndarray, gt_labels: np.ndarray,
+def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz, gt_labels,
                   height_dem: Dem, lac_dem: Dem, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
     """Surface metrics (overall, per class), 3-D semantic IoU and LAC score of one reconstruction.
 
-    ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]``."""
-    report = surface_scores(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
+    ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]`` (or
+    ``gt_xyz`` a :class:`~.surface_metrics.PointChunks` holding the classes, ``gt_labels`` None)."""
+    report, nearest_class = surface_scores_and_classes(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
     out = {"surface": report.as_dict(), "lac": asdict(lac_map_score(rec_xyz, lac_dem))}
     if len(rec_xyz):
-        _, nn = nearest_distances(rec_xyz, gt_xyz)
         conf = confusion_matrix(torch.from_numpy(rec_labels.astype(np.int64)),
-                                torch.from_numpy(gt_labels[nn].astype(np.int64)), NUM_CLASSES)
+                                torch.from_numpy(nearest_class), NUM_CLASSES)
         out["semantics_3d"] = segmentation_dict(scores_from_confusion(conf), len(rec_xyz))
     else:
         out["semantics_3d"] = segmentation_dict(scores_from_confusion(np.zeros((NUM_CLASSES,) * 2, np.int64)), 0)
@@ -313,15 +323,15 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
                "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
-    gt, natural = {}, {}
+    gt = {}
 
-    def ground_truth():  # read once, only when a part needs it
+    def ground_truth():  # memory-mapped chunks (never all in memory); the DEMs made once, when needed
         if not gt:
-            gt["xyz"], gt["labels"] = (t.numpy() for t in ds.gt_points())
+            gt["chunks"] = ground_truth_chunks(ds)
             dem = ds.gt_dem()
-            natural["height"] = natural_dem(dem, gt["xyz"], gt["labels"])
-            natural["lac"] = natural_dem(dem, gt["xyz"], gt["labels"], seen_only=True)
-        return gt["xyz"], gt["labels"], natural["height"], natural["lac"]
+            gt["height"] = natural_dem(dem, gt["chunks"])
+            gt["lac"] = natural_dem(dem, gt["chunks"], seen_only=True)
+        return gt["chunks"], None, gt["height"], gt["lac"]
 
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
             "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}

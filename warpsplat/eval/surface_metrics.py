@@ -18,6 +18,10 @@ accuracy, precision and height error of class c are means over the points of R n
 sample; completeness and recall of class c are means over the class-c samples of G. A class with no
 points on one side has NaN for the metrics of that side (and a NaN F-score).
 
+The ground truth is read in chunks (:class:`PointChunks`, e.g. memory-mapped from the data set's
+PLY), so a traverse's tens of millions of samples never sit in memory at once; the result equals
+the unchunked one (sums of the same distances).
+
 Nearest neighbours come from a Warp hash grid on the GPU when one is present
 (:func:`warpsplat.mapping.neighbours.nearest_neighbour`, float32, exact up to its rounding) and from
 ``scipy.spatial.cKDTree`` on all CPU cores otherwise; both are O(N + M) to O((N + M) log) and fine for
@@ -35,7 +39,8 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from ..constants import CLASS_NAMES, LAC_CELL_SIZE, LAC_HEIGHT_TOLERANCE, SURFACE_DISTANCE_THRESHOLD
+from ..constants import (CLASS_NAMES, GT_CHUNK_MARGIN, GT_CHUNK_POINTS, LAC_CELL_SIZE, LAC_HEIGHT_TOLERANCE,
+                         SURFACE_DISTANCE_THRESHOLD)
 from ..dem import Dem
 
 
@@ -114,26 +119,76 @@ def _mean(x: np.ndarray) -> float:
     return float(x.mean()) if len(x) else float("nan")
 
 
-def _scores(d_rec: np.ndarray, d_gt: np.ndarray, h_err: np.ndarray, threshold: float) -> SurfaceScores:
-    """Metrics from NN distances rec -> GT [N], GT -> rec [M] and height errors [N] (NaN = none)."""
-    precision = _mean(d_rec < threshold)
-    recall = _mean(d_gt < threshold)
-    if math.isnan(precision) or math.isnan(recall):
-        fscore = float("nan")
-    else:
-        fscore = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-    h = h_err[np.isfinite(h_err)]
-    return SurfaceScores(
-        accuracy=_mean(d_rec),
-        completeness=_mean(d_gt),
-        precision=precision,
-        recall=recall,
-        fscore=fscore,
-        height_error=_mean(h),
-        n_rec=len(d_rec),
-        n_gt=len(d_gt),
-        n_height=len(h),
-    )
+class PointChunks:
+    """A ground-truth cloud read in chunks of consecutive samples: columns ``x, y, z [M]`` and class ids
+    ``labels [M]`` (or None), numpy arrays or memory maps (:func:`warpsplat.ply.read_ply` with
+    ``mmap=True``), so only one chunk at a time is in memory as float64."""
+
+    def __init__(self, x, y, z, labels=None, chunk_points: int = GT_CHUNK_POINTS):
+        if isinstance(chunk_points, bool) or not isinstance(chunk_points, int) or chunk_points < 1:
+            raise ValueError(f"chunk_points must be an int >= 1, got {chunk_points!r}")
+        self.columns = (x, y, z)
+        if not len(x) == len(y) == len(z):
+            raise ValueError("x, y, z must have one length")
+        self.labels = labels
+        self.chunk_points = chunk_points
+
+    @classmethod
+    def from_array(cls, points, labels=None, chunk_points: int = GT_CHUNK_POINTS) -> "PointChunks":
+        """From ``points [M, 3]`` (array or tensor) and ``labels [M]``."""
+        if isinstance(points, torch.Tensor):
+            points = points.detach().cpu().numpy()
+        if not isinstance(points, np.ndarray):
+            raise TypeError(f"gt must be a torch.Tensor, numpy.ndarray or PointChunks, got {type(points).__name__}")
+        if points.ndim != 2 or points.shape[1] < 3:
+            raise ValueError(f"gt must have shape [M, 3], got {points.shape}")
+        if isinstance(labels, torch.Tensor):
+            labels = labels.cpu().numpy()
+        return cls(points[:, 0], points[:, 1], points[:, 2], labels, chunk_points)
+
+    def __len__(self) -> int:
+        return len(self.columns[0])
+
+    def __iter__(self):
+        """``(points [C, 3] float64, labels [C] int64 or None)`` per chunk, in order."""
+        for start in range(0, len(self), self.chunk_points):
+            end = start + self.chunk_points
+            xyz = np.stack([np.asarray(c[start:end], dtype=np.float64) for c in self.columns], axis=1)
+            if not np.isfinite(xyz).all():
+                raise ValueError("gt contains non-finite values")
+            yield xyz, None if self.labels is None else np.asarray(self.labels[start:end]).astype(np.int64)
+
+
+def _check_classes(cls, n: int, num_classes: int) -> None:
+    if cls.shape != (n,) or not np.issubdtype(cls.dtype, np.integer):
+        raise ValueError(f"gt_classes must be integer class ids of shape ({n},), got {cls.dtype} {cls.shape}")
+
+
+def _nearest_to_gt(rec: np.ndarray, gt: PointChunks, margin: float = GT_CHUNK_MARGIN):
+    """Each reconstructed point's nearest ground-truth distance and that sample's class (-1: no
+    labels), over the chunks of ``gt``: a point is searched in the chunks whose box (plus ``margin``)
+    holds it, then, if nothing was found within ``margin``, in every chunk (so the result is exact).
+    ``rec [N, 3]`` -> ``[N]``, ``[N]``."""
+    best = np.full(len(rec), np.inf)
+    best_cls = np.full(len(rec), -1, dtype=np.int64)
+
+    def search(sel: np.ndarray, xyz: np.ndarray, lab) -> None:
+        if len(sel) == 0:
+            return
+        d, i = nearest_distances(rec[sel], xyz)
+        better = d < best[sel]
+        best[sel[better]] = d[better]
+        if lab is not None:
+            best_cls[sel[better]] = lab[i[better]]
+
+    for xyz, lab in gt:
+        lo, hi = xyz.min(axis=0) - margin, xyz.max(axis=0) + margin
+        search(np.nonzero(((rec >= lo) & (rec <= hi)).all(axis=1))[0], xyz, lab)
+    far = np.nonzero(~(best <= margin))[0]
+    if len(far):
+        for xyz, lab in gt:
+            search(far, xyz, lab)
+    return best, best_cls
 
 
 def surface_scores(
@@ -147,34 +202,77 @@ def surface_scores(
     """Accuracy, completeness, precision/recall/F-score and height error, overall and per GT class.
 
     ``rec [N, 3]`` reconstructed points (e.g. Gaussian means of the dense map), ``gt [M, 3]`` ground-truth
-    surface samples, ``gt_classes [M]`` their class ids (indices into ``class_names``; optional),
+    surface samples (or a :class:`PointChunks`, read a chunk at a time: the result is the same),
+    ``gt_classes [M]`` their class ids (indices into ``class_names``; optional, or in the chunks),
     ``dem`` the ground-truth height grid (optional: height errors are NaN without it). Per-class
     entries are given for the classes present in ``gt_classes``.
     """
+    return surface_scores_and_classes(rec, gt, gt_classes, dem, threshold, class_names)[0]
+
+
+def surface_scores_and_classes(rec, gt, gt_classes=None, dem: Dem | None = None,
+                               threshold: float = SURFACE_DISTANCE_THRESHOLD, class_names=CLASS_NAMES):
+    """:func:`surface_scores` and the class of each reconstructed point's nearest ground-truth sample
+    (``[N]`` int64; -1 without classes)."""
     rec = _as_array(rec, "rec")
-    gt = _as_array(gt, "gt")
     if dem is not None and not isinstance(dem, Dem):
         raise TypeError(f"dem must be a Dem or None, got {type(dem).__name__}")
+    if not isinstance(gt, PointChunks):
+        if gt_classes is not None:
+            cls = np.asarray(gt_classes.cpu() if isinstance(gt_classes, torch.Tensor) else gt_classes)
+            _check_classes(cls, len(gt), len(class_names))
+        gt = PointChunks.from_array(gt, gt_classes)
+    elif gt_classes is not None:
+        raise ValueError("gt_classes: give the classes inside the PointChunks")
     if len(gt) == 0:
         raise ValueError("gt must hold at least one point")
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be a finite positive distance, got {threshold}")
-    d_rec, nn = nearest_distances(rec, gt)  # [N]
-    d_gt, _ = nearest_distances(gt, rec)  # [M]
+    K = len(class_names)
+    gt_sum, gt_hits, gt_n = np.zeros(K), np.zeros(K, np.int64), np.zeros(K, np.int64)  # per class, GT -> rec
+    for xyz, lab in gt:
+        if lab is not None and len(lab) and (lab.min() < 0 or lab.max() >= K):
+            raise ValueError(f"gt_classes holds ids outside [0, {K}) (class_names has {K})")
+        d, _ = nearest_distances(xyz, rec)  # [C]
+        lab = np.zeros(len(xyz), np.int64) if lab is None else lab
+        gt_sum += np.bincount(lab, weights=d, minlength=K)
+        gt_hits += np.bincount(lab[d < threshold], minlength=K)
+        gt_n += np.bincount(lab, minlength=K)
+    d_rec, rec_cls = _nearest_to_gt(rec, gt)  # [N]
     h_err = np.abs(rec[:, 2] - dem.sample(rec[:, :2])) if dem is not None else np.full(len(rec), np.nan)
-    report = SurfaceReport(overall=_scores(d_rec, d_gt, h_err, threshold), threshold=float(threshold))
-    if gt_classes is None:
-        return report
-    cls = np.asarray(gt_classes.cpu() if isinstance(gt_classes, torch.Tensor) else gt_classes)
-    if cls.shape != (len(gt),) or not np.issubdtype(cls.dtype, np.integer):
-        raise ValueError(f"gt_classes must be integer class ids of shape ({len(gt)},), got {cls.dtype} {cls.shape}")
-    if cls.min() < 0 or cls.max() >= len(class_names):
-        raise ValueError(f"gt_classes holds ids outside [0, {len(class_names)}) (class_names has {len(class_names)})")
-    rec_cls = cls[nn]  # class of each reconstructed point's nearest ground-truth point
-    for c in np.unique(cls):
-        on_rec, on_gt = rec_cls == c, cls == c
-        report.per_class[class_names[c]] = _scores(d_rec[on_rec], d_gt[on_gt], h_err[on_rec], threshold)
-    return report
+    overall = (gt_sum.sum(), gt_hits.sum(), gt_n.sum())
+    report = SurfaceReport(overall=_scores(d_rec, overall, h_err, threshold), threshold=float(threshold))
+    if gt.labels is None:
+        return report, rec_cls
+    for c in np.nonzero(gt_n)[0]:
+        on_rec = rec_cls == c
+        report.per_class[class_names[c]] = _scores(d_rec[on_rec], (gt_sum[c], gt_hits[c], gt_n[c]), h_err[on_rec],
+                                                   threshold)
+    return report, rec_cls
+
+
+def _scores(d_rec: np.ndarray, gt_side: tuple, h_err: np.ndarray, threshold: float) -> SurfaceScores:
+    """Metrics from NN distances rec -> GT [N], the GT side's (sum of GT -> rec distances, count under
+    the threshold, count) and height errors [N] (NaN = none)."""
+    gt_sum, gt_hits, n_gt = gt_side
+    precision = _mean(d_rec < threshold)
+    recall = gt_hits / n_gt if n_gt else float("nan")
+    if math.isnan(precision) or math.isnan(recall):
+        fscore = float("nan")
+    else:
+        fscore = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    h = h_err[np.isfinite(h_err)]
+    return SurfaceScores(
+        accuracy=_mean(d_rec),
+        completeness=float(gt_sum / n_gt) if n_gt else float("nan"),
+        precision=precision,
+        recall=float(recall),
+        fscore=fscore,
+        height_error=_mean(h),
+        n_rec=len(d_rec),
+        n_gt=int(n_gt),
+        n_height=len(h),
+    )
 
 
 @dataclass(frozen=True)
