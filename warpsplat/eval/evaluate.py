@@ -122,18 +122,19 @@ def cloud_view(points: torch.Tensor, labels: torch.Tensor, frame: Frame) -> tupl
     """Z-buffer projection of a point cloud, one pixel a point: depth (inf: no point) and class ids
     (sky: no point) at a frame's pose.  # points [N, 3], labels [N] -> [H, W] x2"""
     H, W = frame.height, frame.width
-    pts = points.detach().to("cpu", torch.float64)
-    viewmat = viewmat_from_c2w(frame.c2w.to(torch.float64))
-    uv, z = project(pts, viewmat, frame.K.to(torch.float64))
+    dev = points.device  # float64 on the points' own device (the GPU's, for a long traverse's cloud)
+    pts = points.detach().to(torch.float64)
+    viewmat = viewmat_from_c2w(frame.c2w.to(dev, torch.float64))
+    uv, z = project(pts, viewmat, frame.K.to(dev, torch.float64))
     u, v = torch.floor(uv[:, 0]), torch.floor(uv[:, 1])  # pixel (u, v) spans [u, u + 1) x [v, v + 1)
     inside = (z > NEAR_PLANE) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
     pix = (v[inside] * W + u[inside]).long()
     z = z[inside]
-    zbuf = torch.full((H * W,), math.inf, dtype=torch.float64).scatter_reduce(0, pix, z, "amin")
+    zbuf = torch.full((H * W,), math.inf, dtype=torch.float64, device=dev).scatter_reduce(0, pix, z, "amin")
     nearest = z == zbuf[pix]
-    lab = torch.full((H * W,), SKY, dtype=torch.uint8)
-    lab[pix[nearest]] = labels.detach().cpu()[inside][nearest].to(torch.uint8)
-    return zbuf.reshape(H, W).numpy(), lab.reshape(H, W).numpy()
+    lab = torch.full((H * W,), SKY, dtype=torch.uint8, device=dev)
+    lab[pix[nearest]] = labels.detach().to(dev)[inside][nearest].to(torch.uint8)
+    return zbuf.reshape(H, W).cpu().numpy(), lab.reshape(H, W).cpu().numpy()
 
 
 # -- ground-truth height grids -------------------------------------------------------------------------
@@ -344,7 +345,7 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
 
     def score_density():
-        xyz, lab = density_surface(run.mapper, [ds[i] for i in frames["mapped"]])
+        xyz, lab = density_surface(run.mapper, (ds[i] for i in frames["mapped"]))  # one frame in memory at a time
         density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth())
         return {"surface": density["surface"], "count": int(len(xyz))}
 
