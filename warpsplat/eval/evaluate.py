@@ -29,6 +29,7 @@ mapper was given), with their FPS. Results are a JSON-ready dict (NaN as ``None`
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -165,6 +166,15 @@ def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIU
     heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
     heights[unknown] = np.nan
     return Dem(heights.reshape(dem.shape), dem.x0, dem.y0, dem.spacing)
+
+
+@functools.lru_cache(maxsize=2)
+def _natural_dems(root: str, gt_version: int) -> tuple[Dem, Dem]:
+    """The height and LAC DEMs of a data set (``gt_version``: its samples' file time, so a new data set
+    in the same folder is not served from the cache): every run of one data set shares them."""
+    ds = TraverseDataset(root, check_files=False)
+    chunks, dem = ground_truth_chunks(ds), ds.gt_dem()
+    return natural_dem(dem, chunks), natural_dem(dem, chunks, seen_only=True)
 
 
 def ground_truth_chunks(ds: TraverseDataset) -> PointChunks:
@@ -324,15 +334,9 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
                "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
-    gt = {}
-
-    def ground_truth():  # memory-mapped chunks (never all in memory); the DEMs made once, when needed
-        if not gt:
-            gt["chunks"] = ground_truth_chunks(ds)
-            dem = ds.gt_dem()
-            gt["height"] = natural_dem(dem, gt["chunks"])
-            gt["lac"] = natural_dem(dem, gt["chunks"], seen_only=True)
-        return gt["chunks"], None, gt["height"], gt["lac"]
+    def ground_truth():  # memory-mapped chunks (never all in memory); the DEMs made once per data set
+        chunks = ground_truth_chunks(ds)
+        return (chunks, None, *_natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns))
 
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
             "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}
