@@ -14,7 +14,6 @@ from warpsplat.eval.evaluate import PARTS_FOLDER, RESULTS_FILE
 from warpsplat.sim.simulate import simulate
 
 CONFIG = demo_config(iterations_per_frame=1, final_iterations=2)
-RUN = "runs/depth-gt_seg-gt"
 
 
 class Killed(RuntimeError):
@@ -43,16 +42,20 @@ def test_a_cut_off_map_and_evaluation_resume_to_the_uninterrupted_scores(tmp_pat
         shutil.copytree(data, out / DATASET_FOLDER)
     _demo(whole)
 
+    cells = [e["name"] for e in json.loads((whole / "ablation.json").read_text())["cells"] if e["available"]]
     mapping = ablation.run_mapping
+    first = []
 
     def killed_map(dataset_dir, run_dir, options):  # checkpoint every frame, then die after 2 frames
         options.checkpoint_every, options.stop_after = 1, 2
+        first.append(run_dir)
         mapping(dataset_dir, run_dir, options)
         raise Killed("map")
 
     monkeypatch.setattr(ablation, "run_mapping", killed_map)
     with pytest.raises(Killed):
         _demo(cut)
+    RUN = first[0].relative_to(cut)
     assert (cut / RUN / "checkpoint.pt").is_file() and not (cut / RUN / "timings.json").exists()
     monkeypatch.setattr(ablation, "run_mapping", mapping)
 
@@ -71,13 +74,15 @@ def test_a_cut_off_map_and_evaluation_resume_to_the_uninterrupted_scores(tmp_pat
     surface = evaluate.score_surface
     monkeypatch.setattr(evaluate, "score_surface", lambda *a, **k: scored.append(1) or surface(*a, **k))
     _demo(cut)
-    assert len(scored) == 1  # only the density surface was scored again
-    want = json.loads((whole / RUN / RESULTS_FILE).read_text())
-    got = json.loads((cut / RUN / RESULTS_FILE).read_text())
-    assert _comparable(got) == _comparable(want)
+    # the first cell's density surface only, then every other cell's three surfaces (never scored yet)
+    assert len(scored) == 1 + 3 * (len(cells) - 1)
+    for name in cells:
+        want = json.loads((whole / "runs" / name / RESULTS_FILE).read_text())
+        got = json.loads((cut / "runs" / name / RESULTS_FILE).read_text())
+        assert _comparable(got) == _comparable(want), name
     stages = json.loads((cut / STAGES_FILE).read_text())
-    assert stages["map depth-gt_seg-gt"]["runs"] == 2 and stages["map depth-gt_seg-gt"]["done"]
-    assert stages["eval depth-gt_seg-gt"]["runs"] == 2 and stages["eval depth-gt_seg-gt"]["done"]
+    assert stages[f"map {RUN.name}"]["runs"] == 2 and stages[f"map {RUN.name}"]["done"]
+    assert stages[f"eval {RUN.name}"]["runs"] == 2 and stages[f"eval {RUN.name}"]["done"]
     assert "| **all stages** |" in (cut / "report.md").read_text()
 
     before = (cut / RUN / RESULTS_FILE).stat().st_mtime_ns

@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from .constants import (DEM_MASK_RADIUS, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY, DEMO_ITERATIONS_PER_FRAME,
-                        DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE, PAPER_DEPTH_SOURCES,
-                        PAPER_SCORE_MAPPED_EVERY)
+from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY,
+                        DEMO_ITERATIONS_PER_FRAME, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE,
+                        PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
@@ -44,7 +44,7 @@ def preset_defaults(preset: str) -> dict:
     if preset == "paper":
         return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
                 "mapped_every": PAPER_SCORE_MAPPED_EVERY}
-    return {"config": demo_config(), "depth_sources": None, "mapped_every": DEMO_SCORE_MAPPED_EVERY}
+    return {"config": demo_config(), "depth_sources": list(DEMO_DEPTH_SOURCES), "mapped_every": DEMO_SCORE_MAPPED_EVERY}
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
@@ -100,7 +100,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
              holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None,
              progress: bool = True) -> Path:
     """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
-    grid to those depth sources (default: every registered one; the paper preset: gt and raft).
+    grid to those depth sources (default, None: the preset's, ground truth and SGBM; paper: ground truth
+    and RAFT-Stereo), each with every segmentation source.
 
     Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
     resumed); when the runs there were made with the same settings, each is resumed (a scored run is
@@ -197,8 +198,9 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
         "seen natural cells only.",
         "3-D mIoU: each Gaussian's / point's class against the class of its nearest ground-truth sample (the "
         "same rule for both maps). View mIoU: rendered (3DGS) or projected (point cloud) labels against the "
-        "label images, sky not scored (the rule is stated beside the tables); the ground-truth semantic source "
-        "makes the inputs perfect, so these measure the map.",
+        "label images, sky not scored (the rule is stated beside the tables); with the ground-truth semantic "
+        "source the inputs are perfect, so these measure the map; with a segmentation model (estimated "
+        "segmentation) they measure the model and the map together.",
         "Views/s: rendering (3DGS) or z-buffer projection (point cloud) of one view on this device. The "
         "run times the 3DGS mapper only (front-end + optimiser); the point cloud shares the front-end and has "
         "no optimiser, so no separate mapping FPS is given for it.",
@@ -217,7 +219,8 @@ def add_parser(sub) -> None:
     add_device_option(p)
     p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
     p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
-                   help="map only with these depth sources (default: every registered one; paper: gt raft)")
+                   help="map with these registered depth sources, e.g. gt sgbm bm raft (default: "
+                        f"{' '.join(DEMO_DEPTH_SOURCES)}; paper: {' '.join(PAPER_DEPTH_SOURCES)})")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
