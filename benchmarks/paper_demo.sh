@@ -6,7 +6,8 @@
 # between runs: same machine). Each invocation packs the report, figures and JSON into one tar in $OUT.
 #
 #   OUT=/tmp/out bash benchmarks/paper_demo.sh            # defaults: runs/paper, 500 s, cuda
-#   PYTHON=python3 RUN_DIR=runs/paper LIMIT_S=500 DEVICE=cuda OUT=... bash benchmarks/paper_demo.sh
+#   PYTHON=python3 RUN_DIR=runs/paper LIMIT_S=500 DEVICE=cuda OUT=... bash benchmarks/paper_demo.sh [--depth gt]
+# (extra arguments go to `warpsplat demo`; a run with fewer depth sources is reused by a later full one)
 set -u
 PYTHON=${PYTHON:-.venv/bin/python}
 RUN_DIR=${RUN_DIR:-runs/paper}
@@ -20,7 +21,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$RUN_DIR/gpu.t
 start=$(date +%s)
 # SIGTERM at the limit: the demo turns it into an orderly exit (stage times kept, checkpoints on disk)
 timeout -s TERM -k 20 "$LIMIT_S" "$PYTHON" -m warpsplat demo --preset "$PRESET" --out "$RUN_DIR" \
-  --device "$DEVICE" --no-progress 2>&1 | tee -a "$RUN_DIR/demo.log" | tail -n 40
+  --device "$DEVICE" --no-progress "$@" 2>&1 | tee -a "$RUN_DIR/demo.log" | tail -n 40
 rc=${PIPESTATUS[0]}
 echo "demo exit code $rc after $(( $(date +%s) - start )) s" | tee -a "$RUN_DIR/demo.log"
 

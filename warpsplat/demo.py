@@ -130,7 +130,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     stages = StageLog(out / STAGES_FILE)
     with stages.stage("simulate"):
         ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
-    resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(), "cells": [c.name for c in cells],
+    # the cells are not part of it: each has its own run folder, so a run with fewer cells is reused later
+    resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(),
                               "holdout_every": holdout_every, "mapped_every": mapped_every})
     if not resume:  # the runs are mapped afresh: only the data set's time carries over
         stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
