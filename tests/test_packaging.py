@@ -28,9 +28,11 @@ def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
     subpackages = [p.parent.name for p in (ROOT / "warpsplat").glob("*/__init__.py")]
     missing = [name for name in subpackages if not (target / "warpsplat" / name / "__init__.py").is_file()]
     assert not missing, f"subpackages not installed (list them in pyproject.toml): {missing}"
-    shipped = Path("warpsplat/perception/segmentation/models/manet")
-    for name in ("card.json", "model.safetensors"):  # the default segmentation model ships as package data
-        assert (target / shipped / name).is_file() == (ROOT / shipped / name).is_file()
+    # every shipped model (segmentation and depth: weights + card) is installed as package data
+    shipped = [p.relative_to(ROOT) for ext in ("json", "pt", "safetensors")
+               for p in (ROOT / "warpsplat").glob(f"**/models/*/*.{ext}")]
+    assert shipped, "no shipped model found in the checkout"
+    assert [str(p) for p in shipped if not (target / p).is_file()] == []
     code = ("import warpsplat, warpsplat.kernels.projection as k; "
             "print(warpsplat.__file__); print(k.__file__)")
     env = {**os.environ, "PYTHONPATH": str(target)}
