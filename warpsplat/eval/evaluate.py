@@ -32,6 +32,7 @@ mapper was given), with their FPS. Results are a JSON-ready dict (NaN as ``None`
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -58,7 +59,7 @@ from ..perception.semantics import make_semantic_source
 from .density_surface import density_surface
 from .depth_metrics import DepthAccumulator, FpsTimer
 from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
-from .surface_metrics import lac_map_score, nearest_distances, surface_scores
+from .surface_metrics import PointChunks, lac_map_score, surface_scores_and_classes
 
 RESULTS_FILE = "eval.json"
 VIEW_SEGMENTATION_RULE = (
@@ -125,44 +126,64 @@ def cloud_view(points: torch.Tensor, labels: torch.Tensor, frame: Frame) -> tupl
     """Z-buffer projection of a point cloud, one pixel a point: depth (inf: no point) and class ids
     (sky: no point) at a frame's pose.  # points [N, 3], labels [N] -> [H, W] x2"""
     H, W = frame.height, frame.width
-    pts = points.detach().to("cpu", torch.float64)
-    viewmat = viewmat_from_c2w(frame.c2w.to(torch.float64))
-    uv, z = project(pts, viewmat, frame.K.to(torch.float64))
+    dev = points.device  # float64 on the points' own device (the GPU's, for a long traverse's cloud)
+    pts = points.detach().to(torch.float64)
+    viewmat = viewmat_from_c2w(frame.c2w.to(dev, torch.float64))
+    uv, z = project(pts, viewmat, frame.K.to(dev, torch.float64))
     u, v = torch.floor(uv[:, 0]), torch.floor(uv[:, 1])  # pixel (u, v) spans [u, u + 1) x [v, v + 1)
     inside = (z > NEAR_PLANE) & (u >= 0) & (u < W) & (v >= 0) & (v < H)
     pix = (v[inside] * W + u[inside]).long()
     z = z[inside]
-    zbuf = torch.full((H * W,), math.inf, dtype=torch.float64).scatter_reduce(0, pix, z, "amin")
+    zbuf = torch.full((H * W,), math.inf, dtype=torch.float64, device=dev).scatter_reduce(0, pix, z, "amin")
     nearest = z == zbuf[pix]
-    lab = torch.full((H * W,), SKY, dtype=torch.uint8)
-    lab[pix[nearest]] = labels.detach().cpu()[inside][nearest].to(torch.uint8)
-    return zbuf.reshape(H, W).numpy(), lab.reshape(H, W).numpy()
+    lab = torch.full((H * W,), SKY, dtype=torch.uint8, device=dev)
+    lab[pix[nearest]] = labels.detach().to(dev)[inside][nearest].to(torch.uint8)
+    return zbuf.reshape(H, W).cpu().numpy(), lab.reshape(H, W).cpu().numpy()
 
 
 # -- ground-truth height grids -------------------------------------------------------------------------
 
-def _within(points_xy: np.ndarray, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
-    """[Q] bool: a point of ``points_xy [P, 2]`` lies within ``radius`` of each node ``[Q, 2]``."""
-    if len(points_xy) == 0:
-        return np.zeros(len(nodes_xy), dtype=bool)
-    dist, _ = cKDTree(points_xy).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
-    return np.isfinite(dist)
+def _within(points_xy, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
+    """[Q] bool: a point of ``points_xy`` (``[P, 2]``, or an iterable of such chunks) lies within
+    ``radius`` of each node ``[Q, 2]``."""
+    found = np.zeros(len(nodes_xy), dtype=bool)
+    for chunk in ([points_xy] if isinstance(points_xy, np.ndarray) else points_xy):
+        if len(chunk):
+            dist, _ = cKDTree(chunk).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
+            found |= np.isfinite(dist)
+    return found
 
 
-def natural_dem(dem: Dem, gt_xyz: np.ndarray, gt_labels: np.ndarray, radius: float = DEM_MASK_RADIUS,
+def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
                 natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
     """The ground-truth DEM (natural surface) with object footprints unknown: nodes within ``radius``
     (x, y) of a ground-truth sample whose class is not ``natural`` (the lander, rover, astronaut) are
     NaN. With ``seen_only`` the nodes farther than ``radius`` from every sample are NaN too (the area
-    the cameras saw, over which the LAC score is counted)."""
+    the cameras saw, over which the LAC score is counted). ``gt_xyz [M, 3]`` with ``gt_labels [M]``,
+    or a :class:`~.surface_metrics.PointChunks` read a chunk at a time."""
+    chunks = gt_xyz if isinstance(gt_xyz, PointChunks) else PointChunks.from_array(gt_xyz, gt_labels)
     nodes = dem.xy().reshape(-1, 2).numpy()
-    gt_xy = gt_xyz[:, :2]
-    unknown = _within(gt_xy[~np.isin(gt_labels, natural)], nodes, radius)
+    unknown = _within((xyz[~np.isin(lab, natural), :2] for xyz, lab in chunks), nodes, radius)
     if seen_only:
-        unknown |= ~_within(gt_xy, nodes, radius)
+        unknown |= ~_within((xyz[:, :2] for xyz, _ in chunks), nodes, radius)
     heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
     heights[unknown] = np.nan
     return Dem(heights.reshape(dem.shape), dem.x0, dem.y0, dem.spacing)
+
+
+@functools.lru_cache(maxsize=2)
+def _natural_dems(root: str, gt_version: int) -> tuple[Dem, Dem]:
+    """The height and LAC DEMs of a data set (``gt_version``: its samples' file time, so a new data set
+    in the same folder is not served from the cache): every run of one data set shares them."""
+    ds = TraverseDataset(root, check_files=False)
+    chunks, dem = ground_truth_chunks(ds), ds.gt_dem()
+    return natural_dem(dem, chunks), natural_dem(dem, chunks, seen_only=True)
+
+
+def ground_truth_chunks(ds: TraverseDataset) -> PointChunks:
+    """The data set's ground-truth samples, memory-mapped and read a chunk at a time."""
+    cols = ds.gt_point_columns()
+    return PointChunks(cols["x"], cols["y"], cols["z"], cols["label"])
 
 
 # -- scoring -------------------------------------------------------------------------------------------
@@ -222,17 +243,17 @@ def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]
             for m in METHODS}
 
 
-def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz: np.ndarray, gt_labels: np.ndarray,
+def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz, gt_labels,
                   height_dem: Dem, lac_dem: Dem, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
     """Surface metrics (overall, per class), 3-D semantic IoU and LAC score of one reconstruction.
 
-    ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]``."""
-    report = surface_scores(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
+    ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]`` (or
+    ``gt_xyz`` a :class:`~.surface_metrics.PointChunks` holding the classes, ``gt_labels`` None)."""
+    report, nearest_class = surface_scores_and_classes(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
     out = {"surface": report.as_dict(), "lac": asdict(lac_map_score(rec_xyz, lac_dem))}
     if len(rec_xyz):
-        _, nn = nearest_distances(rec_xyz, gt_xyz)
         conf = confusion_matrix(torch.from_numpy(rec_labels.astype(np.int64)),
-                                torch.from_numpy(gt_labels[nn].astype(np.int64)), NUM_CLASSES)
+                                torch.from_numpy(nearest_class), NUM_CLASSES)
         out["semantics_3d"] = segmentation_dict(scores_from_confusion(conf), len(rec_xyz))
     else:
         out["semantics_3d"] = segmentation_dict(scores_from_confusion(np.zeros((NUM_CLASSES,) * 2, np.int64)), 0)
@@ -278,12 +299,36 @@ def run_frames(run: LoadedRun, ds: TraverseDataset) -> dict[str, list[int]]:
     return frames
 
 
+PARTS_FOLDER = "eval_parts"  # in the run folder: one JSON per scored part, so a resumed evaluation skips it
+
+
+def _part(parts_dir: Optional[Path], name: str, compute):
+    """``compute()``'s JSON-ready dict, or the one already stored as ``parts_dir/name.json``. Stored
+    parts are read back as JSON (NaN as None), so a resumed evaluation equals an uninterrupted one."""
+    if parts_dir is None:
+        return compute()
+    path = parts_dir / f"{name}.json"
+    if path.is_file():
+        try:
+            return _read_json(path)
+        except ValueError:  # cut off while writing it: score the part again
+            pass
+    parts_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    write_json(tmp, compute())
+    tmp.replace(path)
+    return _read_json(path)
+
+
 def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_MAX_RANGE,
-             progress: bool = False, mapped_every: int = 1) -> dict:
+             progress: bool = False, mapped_every: int = 1, parts_dir=None) -> dict:
     """Every score of a loaded run against its data set (see the module docstring). The views of the
-    mapped frames are scored on every ``mapped_every``-th of them (all held-out frames always)."""
+    mapped frames are scored on every ``mapped_every``-th of them (all held-out frames always).
+    ``parts_dir``: keep each scored part there (views, each method's surface, the density surface,
+    perception) and skip the parts already there (resuming an evaluation that was cut off)."""
     if isinstance(mapped_every, bool) or not isinstance(mapped_every, int) or mapped_every < 1:
         raise ValueError(f"mapped_every must be an int >= 1, got {mapped_every!r}")
+    parts_dir = Path(parts_dir) if parts_dir is not None else None
     frames = run_frames(run, ds)
     scored = {"held_out": frames["held_out"], "mapped": frames["mapped"][::mapped_every]}
     results = {"run": str(run.run_dir), "dataset": str(ds.root), "depth_source": run.settings.get("depth_source"),
@@ -291,31 +336,40 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "frames": frames, "scored_frames": scored, "max_range": max_range, "threshold": SURFACE_DISTANCE_THRESHOLD,
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
-               "methods": score_views(run, ds, scored, max_range, progress)}
-    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
-    dem = ds.gt_dem()
-    height_dem, lac_dem = natural_dem(dem, gt_xyz, gt_labels), natural_dem(dem, gt_xyz, gt_labels, seen_only=True)
+               "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
+    def natural_dems():  # made once per data set
+        return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
+
+    def ground_truth():  # memory-mapped chunks (never all in memory) and the DEMs
+        return (ground_truth_chunks(ds), None, *natural_dems())
+
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
             "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}
     memory = {"3dgs": run.memory.get("gaussians") or run.mapper.memory_report(),
               "point_cloud": run.memory.get("baseline") or run.baseline.memory_report()}
     for m, (xyz, lab) in recs.items():
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
-        results["methods"][m].update(score_surface(xyz, lab, gt_xyz, gt_labels, height_dem, lac_dem))
+        results["methods"][m].update(_part(parts_dir, f"surface_{m}",
+                                           lambda: score_surface(xyz, lab, *ground_truth())))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
-    xyz, lab = density_surface(run.mapper, [ds[i] for i in frames["mapped"]])
-    density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), gt_xyz, gt_labels, height_dem, lac_dem)
-    results["methods"]["3dgs"]["density_surface"] = {"surface": density["surface"], "count": int(len(xyz))}
+
+    def score_density():
+        xyz, lab = density_surface(run.mapper, (ds[i] for i in frames["mapped"]))  # one frame in memory at a time
+        density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth())
+        return {"surface": density["surface"], "count": int(len(xyz))}
+
+    results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density)
     from .dem_eval import score_dems  # DEM error and LAC score from the map products' rasters
 
     results["methods"]["3dgs"]["lac_means"] = results["methods"]["3dgs"]["lac"]  # the means per cell, for comparison
-    for m, scores in score_dems(run, height_dem, lac_dem).items():
+    dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems()))
+    for m, scores in dems.items():
         results["methods"][m].update(scores)
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
     depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
     if depth_source and semantic_source:
-        results["perception"] = score_perception(ds, depth_source, semantic_source,
-                                                 sorted(frames["held_out"] + frames["mapped"]), max_range, progress)
+        results["perception"] = _part(parts_dir, "perception", lambda: score_perception(
+            ds, depth_source, semantic_source, sorted(frames["held_out"] + frames["mapped"]), max_range, progress))
     return results
 
 
