@@ -71,15 +71,20 @@ class SurfaceReport:
         return asdict(self)
 
 
-def _as_array(x, name: str) -> np.ndarray:
-    """A finite float64 point array.  # [N, 3]"""
+def _point_array(x, name: str, kinds: str = "a torch.Tensor or numpy.ndarray", rows: str = "N") -> np.ndarray:
+    """``x`` (array or tensor) as a numpy point array, its type and shape checked.  # [N, >=3]"""
     if isinstance(x, torch.Tensor):
         x = x.detach().cpu().numpy()
     if not isinstance(x, np.ndarray):
-        raise TypeError(f"{name} must be a torch.Tensor or numpy.ndarray, got {type(x).__name__}")
+        raise TypeError(f"{name} must be {kinds}, got {type(x).__name__}")
     if x.ndim != 2 or x.shape[1] < 3:
-        raise ValueError(f"{name} must have shape [N, 3], got {x.shape}")
-    x = x.astype(np.float64, copy=False)
+        raise ValueError(f"{name} must have shape [{rows}, 3], got {x.shape}")
+    return x
+
+
+def _as_array(x, name: str) -> np.ndarray:
+    """A finite float64 point array.  # [N, 3]"""
+    x = _point_array(x, name).astype(np.float64, copy=False)
     if not np.isfinite(x).all():
         raise ValueError(f"{name} contains non-finite values")
     return x
@@ -136,12 +141,7 @@ class PointChunks:
     @classmethod
     def from_array(cls, points, labels=None, chunk_points: int = GT_CHUNK_POINTS) -> "PointChunks":
         """From ``points [M, 3]`` (array or tensor) and ``labels [M]``."""
-        if isinstance(points, torch.Tensor):
-            points = points.detach().cpu().numpy()
-        if not isinstance(points, np.ndarray):
-            raise TypeError(f"gt must be a torch.Tensor, numpy.ndarray or PointChunks, got {type(points).__name__}")
-        if points.ndim != 2 or points.shape[1] < 3:
-            raise ValueError(f"gt must have shape [M, 3], got {points.shape}")
+        points = _point_array(points, "gt", "a torch.Tensor, numpy.ndarray or PointChunks", "M")
         if isinstance(labels, torch.Tensor):
             labels = labels.cpu().numpy()
         return cls(points[:, 0], points[:, 1], points[:, 2], labels, chunk_points)
