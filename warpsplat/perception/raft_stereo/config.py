@@ -75,11 +75,11 @@ REFERENCE = RaftStereoConfig(hidden_dims=(128, 128, 128), n_downsample=2, n_gru_
                              context_norm="batch", slow_fast_gru=False, train_iters=22, valid_iters=32)
 REFERENCE_REALTIME = RaftStereoConfig(hidden_dims=(128, 128, 128), n_downsample=3, n_gru_layers=2,
                                       shared_backbone=True, slow_fast_gru=True, valid_iters=7)
-# warpsplat's default, the reference's realtime layout with narrower GRUs: 6.5 M parameters (13 MB in
-# fp16), fields at 1/8 (the full-resolution encoder stage runs at 1/2), 2 GRU levels, 7 iterations
+# warpsplat's default (and the shipped model), the reference's realtime layout with narrower GRUs: 6.5 M
+# parameters (13 MB in fp16), fields at 1/8 (the full-resolution encoder stage runs at 1/2), 2 GRU levels, 7 iterations
 SMALL = RaftStereoConfig()
 FAST = RaftStereoConfig(hidden_dims=(48, 48, 48), n_downsample=3, n_gru_layers=2, train_iters=8,
-                        valid_iters=6)  # fields at 1/8: the CPU-trained shipped model
+                        valid_iters=6)  # fields at 1/8: for CPU training
 TINY = RaftStereoConfig(hidden_dims=(16, 16, 16), n_downsample=2, n_gru_layers=2, corr_levels=2, corr_radius=2,
                         train_iters=4, valid_iters=4)  # tests
 PRESETS = {"reference": REFERENCE, "realtime": REFERENCE_REALTIME, "small": SMALL, "fast": FAST, "tiny": TINY}
