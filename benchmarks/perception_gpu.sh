@@ -10,8 +10,8 @@
 # Usage (repository root, on the GPU machine):  bash benchmarks/perception_gpu.sh
 # Knobs (environment): J (default /tmp/job), R (runs folder, default runs), PY (python), SCENES,
 # WORKERS, DD_ARGS, SEG_ARCH, SEG_ENCODER, SEG_EXTRA, SEG_MINUTES, RAFT_ARGS, RAFT_MINUTES, MONO_ARGS,
-# MONO_MINUTES, ZOO_ARGS, BENCH_FRAMES, TRAVERSE_PRESET, SPIRALS_PRESET. Not yet run on a GPU: a dry run
-# at tiny scale on the CPU (SPIRALS_PRESET=tiny TRAVERSE_PRESET=tiny ...) ran every stage.
+# MONO_MINUTES, ZOO_ARGS, BENCH_FRAMES, TRAVERSE_PRESET, SPIRALS_PRESET. Ran once on an H200 (2026-12-15,
+# 4-minute trainings, 409 s in all: benchmarks/RESULTS.md); a tiny dry run works on the CPU too.
 set -u
 J=${J:-/tmp/job}; mkdir -p $J/out; W="${PY:-python3} -m warpsplat"; R=${R:-runs}
 SEG_ARCH=${SEG_ARCH:-manet}; SEG_ENCODER=${SEG_ENCODER:-efficientnet-b0}
