@@ -337,9 +337,11 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
                "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
+
     def natural_dems():  # made once per data set
         return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
 
+    @functools.cache  # opened at most once, and only if a part still needs it
     def ground_truth():  # memory-mapped chunks (never all in memory) and the DEMs
         return (ground_truth_chunks(ds), None, *natural_dems())
 
