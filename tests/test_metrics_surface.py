@@ -29,7 +29,7 @@ def test_brute_force_distances_fscore_and_per_class():
     cls[cls == 1] = 5  # classes 0, 2 and 5 (lander) present
     rec = gt[rng.choice(300, 150)] + rng.normal(0, 0.03, (150, 3))
     t = 0.04
-    report = surface_scores(torch.from_numpy(rec), gt, cls, threshold=t)
+    report = surface_scores(torch.from_numpy(rec), gt, cls, threshold=t, backend="kdtree")  # float64 on any host
     D = cdist(rec, gt)  # [N, M]
     d_rec, d_gt, nn = D.min(axis=1), D.min(axis=0), D.argmin(axis=1)
     P, R = np.mean(d_rec < t), np.mean(d_gt < t)
@@ -228,10 +228,10 @@ def test_chunked_ground_truth_equals_unchunked_on_a_long_traverse(shuffle):
         gt, cls = gt[order], cls[order]
     rec = gt[rng.choice(m, 3000)] + rng.normal(0, 0.04, (3000, 3))
     rec[:20, 2] += rng.uniform(1.0, 5.0, 20)  # beyond the chunk margin: found by the second pass
-    whole = surface_scores(rec, gt, cls, threshold=0.05)
+    whole = surface_scores(rec, gt, cls, threshold=0.05, backend="kdtree")  # float64 on any host
     reads = []
     chunks = PointChunks(*(_Column(gt[:, k], reads) for k in range(3)), _Column(cls, reads), chunk_points=3000)
-    chunked = surface_scores(rec, chunks, threshold=0.05)
+    chunked = surface_scores(rec, chunks, threshold=0.05, backend="kdtree")
     assert max(reads) <= 3000 and len(reads) > 4 * (m // 3000)
     d_rec, nn = cKDTree(gt).query(rec)
     d_gt, _ = cKDTree(rec).query(gt)

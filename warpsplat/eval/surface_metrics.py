@@ -93,31 +93,53 @@ def _as_array(x, name: str) -> np.ndarray:
 NEAREST_BACKENDS = ("auto", "kdtree", "grid")
 
 
+def nearest_index(points, backend: str = "auto"):
+    """A search structure over ``points [P, 3]``, built once: ``query(q [Q, 3]) -> (distances [Q],
+    indices [Q])``, the nearest of ``points`` to each query point (inf and index P with no points).
+    ``backend``: "kdtree" (scipy, float64, all cores), "grid" (Warp hash grid on the GPU when present,
+    else on the CPU; float32) or "auto" (the grid on a GPU, else the k-d tree)."""
+    if backend not in NEAREST_BACKENDS:
+        raise ValueError(f"backend must be one of {NEAREST_BACKENDS}, got {backend!r}")
+    p = _as_array(points, "points")
+    if backend == "grid" or (backend == "auto" and torch.cuda.is_available()):
+        from ..mapping.neighbours import nearest_neighbour
+
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+        p_dev = torch.from_numpy(p).to(device, torch.float32)
+
+        def query_grid(q: np.ndarray):
+            if len(p) == 0:
+                return np.full(len(q), np.inf), np.full(len(q), len(p), dtype=np.int64)
+            dist, idx = nearest_neighbour(torch.from_numpy(q).to(device, torch.float32), p_dev)
+            return dist.double().cpu().numpy(), idx.cpu().numpy()
+
+        search = query_grid
+    else:
+        tree = cKDTree(p, balanced_tree=False, compact_nodes=False)  # fast build for large clouds
+
+        def search(q: np.ndarray):
+            dist, idx = tree.query(q, k=1, workers=-1)
+            return dist, idx.astype(np.int64)
+
+    def query(q) -> tuple[np.ndarray, np.ndarray]:
+        q = _as_array(q, "query")
+        if len(q) == 0:
+            return np.zeros(0), np.zeros(0, dtype=np.int64)
+        return search(q)
+
+    return query
+
+
 def nearest_distances(query, points, backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Distance from each query point to its nearest neighbour in ``points``, and that neighbour's index.
 
     ``query [Q, 3], points [P, 3] -> (distances [Q], indices [Q])``; with no points the distances are
-    inf (and the indices P). ``backend``: "kdtree" (scipy, float64, all cores), "grid" (Warp hash grid
-    on the GPU when present, else on the CPU; float32) or "auto" (the grid on a GPU, else the k-d tree).
+    inf (and the indices P). ``backend`` as in :func:`nearest_index`.
     """
     if backend not in NEAREST_BACKENDS:
         raise ValueError(f"backend must be one of {NEAREST_BACKENDS}, got {backend!r}")
     q = _as_array(query, "query")
-    p = _as_array(points, "points")
-    if len(q) == 0:
-        return np.zeros(0), np.zeros(0, dtype=np.int64)
-    if backend == "grid" or (backend == "auto" and torch.cuda.is_available()):
-        if len(p) == 0:
-            return np.full(len(q), np.inf), np.full(len(q), len(p), dtype=np.int64)
-        from ..mapping.neighbours import nearest_neighbour
-
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-        dist, idx = nearest_neighbour(torch.from_numpy(q).to(device, torch.float32),
-                                      torch.from_numpy(p).to(device, torch.float32))
-        return dist.double().cpu().numpy(), idx.cpu().numpy()
-    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)  # fast build for large clouds
-    dist, idx = tree.query(q, k=1, workers=-1)
-    return dist, idx.astype(np.int64)
+    return nearest_index(points, backend)(q)
 
 
 def _mean(x: np.ndarray) -> float:
@@ -159,12 +181,12 @@ class PointChunks:
             yield xyz, None if self.labels is None else np.asarray(self.labels[start:end]).astype(np.int64)
 
 
-def _check_classes(cls, n: int, num_classes: int) -> None:
+def _check_classes(cls, n: int) -> None:
     if cls.shape != (n,) or not np.issubdtype(cls.dtype, np.integer):
         raise ValueError(f"gt_classes must be integer class ids of shape ({n},), got {cls.dtype} {cls.shape}")
 
 
-def _nearest_to_gt(rec: np.ndarray, gt: PointChunks, margin: float = GT_CHUNK_MARGIN):
+def _nearest_to_gt(rec: np.ndarray, gt: PointChunks, margin: float = GT_CHUNK_MARGIN, backend: str = "auto"):
     """Each reconstructed point's nearest ground-truth distance and that sample's class (-1: no
     labels), over the chunks of ``gt``: a point is searched in the chunks whose box (plus ``margin``)
     holds it, then, if nothing was found within ``margin``, in every chunk (so the result is exact).
@@ -175,7 +197,7 @@ def _nearest_to_gt(rec: np.ndarray, gt: PointChunks, margin: float = GT_CHUNK_MA
     def search(sel: np.ndarray, xyz: np.ndarray, lab) -> None:
         if len(sel) == 0:
             return
-        d, i = nearest_distances(rec[sel], xyz)
+        d, i = nearest_distances(rec[sel], xyz, backend)
         better = d < best[sel]
         best[sel[better]] = d[better]
         if lab is not None:
@@ -198,6 +220,7 @@ def surface_scores(
     dem: Dem | None = None,
     threshold: float = SURFACE_DISTANCE_THRESHOLD,
     class_names=CLASS_NAMES,
+    backend: str = "auto",
 ) -> SurfaceReport:
     """Accuracy, completeness, precision/recall/F-score and height error, overall and per GT class.
 
@@ -205,13 +228,15 @@ def surface_scores(
     surface samples (or a :class:`PointChunks`, read a chunk at a time: the result is the same),
     ``gt_classes [M]`` their class ids (indices into ``class_names``; optional, or in the chunks),
     ``dem`` the ground-truth height grid (optional: height errors are NaN without it). Per-class
-    entries are given for the classes present in ``gt_classes``.
+    entries are given for the classes present in ``gt_classes``. ``backend``: the nearest-neighbour
+    search (:func:`nearest_index`; "kdtree" for float64 distances on any host).
     """
-    return surface_scores_and_classes(rec, gt, gt_classes, dem, threshold, class_names)[0]
+    return surface_scores_and_classes(rec, gt, gt_classes, dem, threshold, class_names, backend)[0]
 
 
 def surface_scores_and_classes(rec, gt, gt_classes=None, dem: Dem | None = None,
-                               threshold: float = SURFACE_DISTANCE_THRESHOLD, class_names=CLASS_NAMES):
+                               threshold: float = SURFACE_DISTANCE_THRESHOLD, class_names=CLASS_NAMES,
+                               backend: str = "auto"):
     """:func:`surface_scores` and the class of each reconstructed point's nearest ground-truth sample
     (``[N]`` int64; -1 without classes)."""
     rec = _as_array(rec, "rec")
@@ -220,7 +245,7 @@ def surface_scores_and_classes(rec, gt, gt_classes=None, dem: Dem | None = None,
     if not isinstance(gt, PointChunks):
         if gt_classes is not None:
             cls = np.asarray(gt_classes.cpu() if isinstance(gt_classes, torch.Tensor) else gt_classes)
-            _check_classes(cls, len(gt), len(class_names))
+            _check_classes(cls, len(gt))
         gt = PointChunks.from_array(gt, gt_classes)
     elif gt_classes is not None:
         raise ValueError("gt_classes: give the classes inside the PointChunks")
@@ -229,16 +254,17 @@ def surface_scores_and_classes(rec, gt, gt_classes=None, dem: Dem | None = None,
     if not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be a finite positive distance, got {threshold}")
     K = len(class_names)
+    to_rec = nearest_index(rec, backend)  # built once, queried chunk by chunk
     gt_sum, gt_hits, gt_n = np.zeros(K), np.zeros(K, np.int64), np.zeros(K, np.int64)  # per class, GT -> rec
     for xyz, lab in gt:
         if lab is not None and len(lab) and (lab.min() < 0 or lab.max() >= K):
             raise ValueError(f"gt_classes holds ids outside [0, {K}) (class_names has {K})")
-        d, _ = nearest_distances(xyz, rec)  # [C]
+        d, _ = to_rec(xyz)  # [C]
         lab = np.zeros(len(xyz), np.int64) if lab is None else lab
         gt_sum += np.bincount(lab, weights=d, minlength=K)
         gt_hits += np.bincount(lab[d < threshold], minlength=K)
         gt_n += np.bincount(lab, minlength=K)
-    d_rec, rec_cls = _nearest_to_gt(rec, gt)  # [N]
+    d_rec, rec_cls = _nearest_to_gt(rec, gt, backend=backend)  # [N]
     h_err = np.abs(rec[:, 2] - dem.sample(rec[:, :2])) if dem is not None else np.full(len(rec), np.nan)
     overall = (gt_sum.sum(), gt_hits.sum(), gt_n.sum())
     report = SurfaceReport(overall=_scores(d_rec, overall, h_err, threshold), threshold=float(threshold))
