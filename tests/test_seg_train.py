@@ -54,7 +54,6 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tiny_spirals, tmp_path):
     a, b = (load_checkpoint(tmp_path / d / STATE_FILE) for d in ("whole", "parts"))
     for k in a["model"]:
         assert torch.equal(a["model"][k], b["model"][k]), k
-    assert a["history"] == [{**r, "seconds": r["seconds"]} for r in a["history"]]
     strip = [{k: v for k, v in r.items() if k != "seconds"} for r in a["history"]]
     assert strip == [{k: v for k, v in r.items() if k != "seconds"} for r in b["history"]]
     assert torch.equal(a["rng"], b["rng"])

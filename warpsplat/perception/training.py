@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,9 @@ from typing import Callable
 import numpy as np
 import torch
 from tqdm import tqdm
+
+from ..checkpoint import load as load_checkpoint
+from ..checkpoint import save_atomic
 
 STATE_FILE = "train_state.pt"
 CURVE_FILE = "losses.png"
@@ -122,11 +124,7 @@ def train(out_dir, model: torch.nn.Module, data: torch.utils.data.Dataset, loss_
     gen = torch.Generator().manual_seed(settings.seed)
     state_path = out / STATE_FILE
     if state_path.is_file():
-        try:
-            state = torch.load(state_path, map_location=device, weights_only=False)
-        except Exception as exc:
-            raise ValueError(f"{state_path}: not a readable training state ({type(exc).__name__}: {exc}); "
-                             f"delete it to start over") from exc
+        state = load_checkpoint(state_path)  # ValueError naming the file if truncated or foreign
         if state.get("settings", {}).get("steps") != settings.steps:
             raise ValueError(f"{state_path} was written for steps={state.get('settings', {}).get('steps')}, "
                              f"now steps={settings.steps}: use the same steps or another --out")
@@ -140,13 +138,11 @@ def train(out_dir, model: torch.nn.Module, data: torch.utils.data.Dataset, loss_
                                                                        for k, v in dataclasses.asdict(settings).items()}}}
 
     def checkpoint():
-        tmp = out / (STATE_FILE + ".tmp")
-        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+        save_atomic({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "scaler": scaler.state_dict(), "generator": gen.get_state(), "step": step, "losses": losses,
                     "seconds": seconds + time.perf_counter() - start_time,
                     "settings": {k: list(v) if isinstance(v, tuple) else v
-                                 for k, v in dataclasses.asdict(settings).items()}}, tmp)
-        os.replace(tmp, state_path)
+                                 for k, v in dataclasses.asdict(settings).items()}}, state_path)
 
     loader = torch.utils.data.DataLoader(
         data, batch_size=settings.batch_size, sampler=_StepSampler(len(data), step * settings.batch_size,

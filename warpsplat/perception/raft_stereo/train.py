@@ -4,11 +4,14 @@ photometric augmentation, through the resumable loop of :mod:`..training`."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 
 from ...constants import STEREO_LOSS_GAMMA as LOSS_GAMMA
 from ...constants import STEREO_MAX_DISPARITY as MAX_DISPARITY
 from ...eval.depth_metrics import DepthAccumulator
+from ..base import depth_from_disparity
 from ..training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
 from . import io
@@ -67,8 +70,7 @@ def validate(model: RAFTStereo, sequences: list, device, frames: int = VAL_FRAME
         e = (d - gt).abs()[valid]
         epe, n = epe + float(e.sum()), n + int(valid.sum())
         out1, out3 = out1 + int((e > 1).sum()), out3 + int((e > 3).sum())
-        fb = float(f.K[0, 0]) * f.baseline
-        acc.update(torch.where(d > 0, fb / d.clamp_min(1e-6), torch.full_like(d, float("nan"))), f.depth)
+        acc.update(depth_from_disparity(d, float(f.K[0, 0]), f.baseline), f.depth)
     scores = acc.compute().as_dict()
     return {"frames": min(frames, len(items[::step])), "epe_px": epe / max(n, 1), "bad1": out1 / max(n, 1),
             "bad3": out3 / max(n, 1), **{f"depth_{k}": v for k, v in scores.items()}}
@@ -85,7 +87,7 @@ def train_stereo(data, out_dir, preset: str | RaftStereoConfig = "small", settin
     torch.manual_seed(settings.seed)
     model = RAFTStereo(cfg)
     card = {"description": "RAFT-Stereo trained from scratch on warpsplat's synthetic lunar stereo pairs",
-            "training": {"data": [str(d) for d in ([data] if isinstance(data, (str, bytes)) else data)],
+            "training": {"data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],
                          "train_frames": sum(len(s) for s in train_seqs), "val_frames": sum(len(s) for s in val_seqs),
                          "loss": f"sequence L1 disparity loss, gamma {LOSS_GAMMA}", "optimizer": "AdamW + OneCycle",
                          "augmentation": "random crops, kornia colour jitter + gamma + noise per image"}}
