@@ -9,6 +9,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from ..._warp import default_device
 from ...constants import (SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_BENCH_SIZE, SEG_CE_WEIGHT, SEG_DICE_WEIGHT,
                           SEG_EPOCHS, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA, SEG_FOCAL_WEIGHT, SEG_LR, SEG_MIN_LR,
                           SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
@@ -38,12 +39,6 @@ def option_arg(text: str) -> tuple:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value
-
-
-def _default_device() -> str:
-    import torch
-
-    return "cuda" if torch.cuda.is_available() else "cpu"
 
 
 def _add_recipe(p: argparse.ArgumentParser) -> None:
@@ -160,7 +155,7 @@ def _report(r: dict) -> None:
 def run_train(args) -> int:
     from .train import finish_training, train_segmentation
 
-    device = args.device or _default_device()
+    device = args.device or default_device()
     cfg = _config(args, args.arch, args.encoder)
     r = train_segmentation(args.dataset, args.out, cfg, device, args.max_minutes, not args.no_progress,
                            args.overwrite, _command(args))
@@ -176,7 +171,7 @@ def run_zoo(args) -> int:
     from .zoo_run import train_zoo
 
     template = _config(args, args.archs[0], None)
-    results = train_zoo(args.dataset, args.out, args.archs, template, args.device or _default_device(),
+    results = train_zoo(args.dataset, args.out, args.archs, template, args.device or default_device(),
                         args.max_minutes, not args.no_progress, _command(args), dict(args.encoder))
     for arch, r in results.items():
         print(f"{arch}: {'complete' if r['complete'] else 'not complete'}"
@@ -194,7 +189,7 @@ def run_bench(args) -> int:
     from .data import load_split
     from .model import SegmentationModel
 
-    device = torch.device(args.device or _default_device())
+    device = torch.device(args.device or default_device())
     candidates = model_candidates(args.archs, args.models_root, args.models)
     if not candidates:
         raise ValueError("archs / models: name at least one architecture or model directory")

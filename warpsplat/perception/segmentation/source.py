@@ -16,6 +16,7 @@ from typing import Optional
 
 import torch
 
+from ..._warp import default_device
 from ...constants import NUM_CLASSES
 from ...frame import Frame
 from ..semantics import Semantics, SemanticSource
@@ -31,10 +32,6 @@ def shipped_model_available() -> bool:
     return (SHIPPED_MODEL_DIR / CARD_FILE).is_file() and (SHIPPED_MODEL_DIR / WEIGHTS_FILE).is_file()
 
 
-def _default_device() -> str:
-    return "cuda" if torch.cuda.is_available() else "cpu"
-
-
 class ModelSemantics(SemanticSource):
     """The segmentation model in ``model_dir``, on ``device`` (default: CUDA when available)."""
 
@@ -46,7 +43,7 @@ class ModelSemantics(SemanticSource):
         if not isinstance(model_dir, (str, Path)) or not str(model_dir):
             raise TypeError(f"model_dir must be a path, got {model_dir!r}")
         self.model_dir = Path(model_dir)
-        self.model = SegmentationModel.load(self.model_dir, device or _default_device())
+        self.model = SegmentationModel.load(self.model_dir, device or default_device())
         if self.model.num_classes != num_classes:
             raise ValueError(f"model_dir {self.model_dir}: the model has {self.model.num_classes} classes, "
                              f"not num_classes={num_classes}")
