@@ -10,23 +10,18 @@ warm-up runs, synchronised.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Optional
 
 import torch
 
 from ...constants import CLASS_NAMES, SEG_BENCH_SIZE, SEG_FPS_WARMUP_RUNS
+from ...eval.depth_metrics import FpsTimer
 from .data import SplitImages
 from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
 from .scoring import score_split
 
 BENCH_JSON_KEYS = ("model", "arch", "encoder", "parameters", "size_mb", "fps", "fps_size")  # in every row
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 @torch.no_grad()
@@ -37,12 +32,11 @@ def measure_fps(model: SegmentationModel, size=SEG_BENCH_SIZE, runs: int = 50, b
     images = torch.randint(0, 256, (batch, H, W, 3), dtype=torch.uint8, device=device)
     for _ in range(min(SEG_FPS_WARMUP_RUNS, runs)):
         model.probabilities(images)
-    _sync(device)
-    t0 = time.perf_counter()
-    for _ in range(runs):
-        model.probabilities(images)
-    _sync(device)
-    return runs * batch / (time.perf_counter() - t0)
+    timer = FpsTimer(device)
+    with timer.measure(runs * batch):
+        for _ in range(runs):
+            model.probabilities(images)
+    return timer.fps
 
 
 def bench_row(name: str, model: SegmentationModel, test: Optional[SplitImages], device, fps_runs: int,
