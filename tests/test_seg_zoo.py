@@ -49,8 +49,9 @@ def test_normalisation_and_padding_are_done_inside():
 
 def test_default_encoders_build_offline():
     for arch in ("manet", "segformer", "dpt"):
-        net = build_network(arch)
-        assert net.network.encoder is not None
+        net = build_network(arch).eval()
+        with torch.no_grad():
+            assert net(torch.rand(1, 3, 40, 56)).shape == (1, 6, 40, 56), arch
     assert default_encoder("segformer") == "mit_b0" and default_encoder("manet") == "resnet34"
 
 
