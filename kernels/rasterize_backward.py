@@ -15,11 +15,8 @@ and the 2D mean through ``splat_depth_vjp``.
 
 import warp as wp
 
-from .constants import ALPHA_MAX, ALPHA_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_depth_vjp, splat_power
-
-_ALPHA_MIN = wp.constant(ALPHA_MIN)
-_ALPHA_MAX = wp.constant(ALPHA_MAX)
+from .rasterize_common import (SplatGrads, SplatList, pixel_tile, splat_alpha_at, splat_alpha_vjp, splat_depth,
+                               splat_depth_vjp)
 
 
 @wp.kernel
@@ -32,13 +29,7 @@ def rasterize_bwd(
     v_out_features: wp.array2d(dtype=float),  # [H*W, C] output gradients
     v_out_depth: wp.array(dtype=float),
     v_out_alpha: wp.array(dtype=float),
-    # outputs (zero-initialised, accumulated atomically)
-    v_means2d: wp.array(dtype=wp.vec2),
-    v_conics: wp.array(dtype=wp.vec3),
-    v_opacities: wp.array(dtype=float),
-    v_features: wp.array2d(dtype=float),
-    v_depths: wp.array(dtype=float),
-    v_depth_slopes: wp.array(dtype=wp.vec2),
+    v: SplatGrads,  # output
 ):
     py, px = wp.tid()
     pix = py * s.width + px
@@ -65,13 +56,9 @@ def rasterize_bwd(
         dx = fx - m[0]
         dy = fy - m[1]
         cn = s.conics[g]
-        power = splat_power(cn, dx, dy)
-        if power < 0.0:
-            continue
         o = s.opacities[g]
-        G = wp.exp(-power)
-        alpha = splat_alpha(o, power)
-        if alpha < _ALPHA_MIN:
+        alpha = splat_alpha_at(cn, o, dx, dy)
+        if alpha == 0.0:  # skipped at this pixel, as in the forward
             continue
         w = alpha * T
         z_c = s.depths[g]
@@ -80,18 +67,14 @@ def rasterize_bwd(
         for c in range(C):
             vc = v_out_features[pix, c]
             vf += vc * s.features[g, c]
-            wp.atomic_add(v_features, g, c, w * vc)
+            wp.atomic_add(v.features, g, c, w * vc)
         vz = splat_depth_vjp(z_c, slope, dx, dy, w * vd)
-        wp.atomic_add(v_depths, g, vz[0])
-        wp.atomic_add(v_depth_slopes, g, wp.vec2(vz[1], vz[2]))
-        v_mean = wp.vec2(-vz[3], -vz[4])  # d = pixel - mean
+        wp.atomic_add(v.depths, g, vz[0])
+        wp.atomic_add(v.depth_slopes, g, wp.vec2(vz[1], vz[2]))
         P += w * vf
         v_alpha = T * vf - (Q - P) / (1.0 - alpha)
         T = T * (1.0 - alpha)
-        if o * G < _ALPHA_MAX:  # alpha was not clamped: it depends on o and power
-            wp.atomic_add(v_opacities, g, v_alpha * G)
-            v_power = -v_alpha * alpha
-            # power = 0.5 (a dx^2 + c dy^2) + b dx dy with d = pixel - mean
-            v_mean += wp.vec2(-(cn[0] * dx + cn[1] * dy) * v_power, -(cn[2] * dy + cn[1] * dx) * v_power)
-            wp.atomic_add(v_conics, g, wp.vec3(0.5 * dx * dx * v_power, dx * dy * v_power, 0.5 * dy * dy * v_power))
-        wp.atomic_add(v_means2d, g, v_mean)
+        ga = splat_alpha_vjp(cn, o, dx, dy, v_alpha)
+        wp.atomic_add(v.opacities, g, ga[0])
+        wp.atomic_add(v.means2d, g, wp.vec2(ga[1] - vz[3], ga[2] - vz[4]))  # d = pixel - mean
+        wp.atomic_add(v.conics, g, wp.vec3(ga[3], ga[4], ga[5]))

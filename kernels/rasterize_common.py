@@ -2,13 +2,15 @@
 
 import warp as wp
 
-from .constants import ALPHA_MAX, PLANE_DEPTH_RATIO, TILE_SIZE
+from .constants import ALPHA_MAX, ALPHA_MIN, PLANE_DEPTH_RATIO, TILE_SIZE
 
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
+_ALPHA_MIN = wp.constant(ALPHA_MIN)
 TILE = wp.constant(TILE_SIZE)
 _RATIO_MAX = wp.constant(PLANE_DEPTH_RATIO)
 _RATIO_MIN = wp.constant(1.0 / PLANE_DEPTH_RATIO)
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
+vec6 = wp.types.vector(length=6, dtype=wp.float32)
 
 
 @wp.struct
@@ -27,6 +29,18 @@ class SplatList:
     tiles_x: int
 
 
+@wp.struct
+class SplatGrads:
+    """The blending's gradients w.r.t. the splats of a SplatList (zero-initialised, accumulated atomically)."""
+
+    means2d: wp.array(dtype=wp.vec2)  # [N]
+    conics: wp.array(dtype=wp.vec3)  # [N]
+    opacities: wp.array(dtype=float)  # [N]
+    features: wp.array2d(dtype=float)  # [N, C]
+    depths: wp.array(dtype=float)  # [N]
+    depth_slopes: wp.array(dtype=wp.vec2)  # [N]
+
+
 @wp.func
 def splat_power(conic: wp.vec3, dx: float, dy: float):
     """0.5 d^T C^-1 d for the offset d = pixel centre - 2D mean."""
@@ -37,6 +51,31 @@ def splat_power(conic: wp.vec3, dx: float, dy: float):
 def splat_alpha(opacity: float, power: float):
     """alpha = min(ALPHA_MAX, opacity * exp(-power))."""
     return wp.min(_ALPHA_MAX, opacity * wp.exp(-power))
+
+
+@wp.func
+def splat_alpha_at(conic: wp.vec3, opacity: float, dx: float, dy: float):
+    """The splat's alpha at the offset d, or 0 where the pixel skips it (power < 0 or alpha < ALPHA_MIN)."""
+    power = splat_power(conic, dx, dy)
+    if power < 0.0:
+        return 0.0
+    alpha = splat_alpha(opacity, power)
+    if alpha < _ALPHA_MIN:
+        return 0.0
+    return alpha
+
+
+@wp.func
+def splat_alpha_vjp(conic: wp.vec3, opacity: float, dx: float, dy: float, v_alpha: float):
+    """(d/dopacity, d/dmean_x, d/dmean_y, d/dconic a, b, c) of v_alpha * alpha at the offset
+    d = pixel centre - 2D mean, packed in a vec6; all 0 where alpha is clamped at ALPHA_MAX."""
+    G = wp.exp(-splat_power(conic, dx, dy))
+    if opacity * G >= _ALPHA_MAX:
+        return vec6()
+    v_power = -v_alpha * opacity * G
+    # power = 0.5 (a dx^2 + c dy^2) + b dx dy, and d moves against the mean
+    return vec6(v_alpha * G, -(conic[0] * dx + conic[1] * dy) * v_power, -(conic[2] * dy + conic[1] * dx) * v_power,
+                0.5 * dx * dx * v_power, dx * dy * v_power, 0.5 * dy * dy * v_power)
 
 
 @wp.func

@@ -10,10 +10,9 @@ the number of list entries the pixel walked.
 
 import warp as wp
 
-from .constants import ALPHA_MIN, TRANSMITTANCE_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_power
+from .constants import TRANSMITTANCE_MIN
+from .rasterize_common import SplatList, pixel_tile, splat_alpha_at, splat_depth
 
-_ALPHA_MIN = wp.constant(ALPHA_MIN)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
 
 
@@ -45,11 +44,8 @@ def rasterize_fwd(
         m = s.means2d[g]
         dx = fx - m[0]
         dy = fy - m[1]
-        power = splat_power(s.conics[g], dx, dy)
-        if power < 0.0:
-            continue
-        alpha = splat_alpha(s.opacities[g], power)
-        if alpha < _ALPHA_MIN:
+        alpha = splat_alpha_at(s.conics[g], s.opacities[g], dx, dy)
+        if alpha == 0.0:  # skipped at this pixel
             continue
         next_T = T * (1.0 - alpha)
         if next_T < _T_MIN:

@@ -142,6 +142,34 @@ def on_torch_stream(device: torch.device):
         yield
 
 
+_cpu_blocks_lock = threading.Lock()
+
+
+def cpu_blocks_supported() -> bool:
+    """Whether this Warp runs blocks of several threads on the CPU (cooperative fibers, warp >= 1.20)."""
+    return hasattr(wp.config, "enable_cpu_blocks")
+
+
+def launch_tiled(kernel, num_blocks: int, block_dim: int, inputs, outputs, device) -> None:
+    """``wp.launch_tiled`` of ``num_blocks`` blocks of ``block_dim`` threads. On the CPU it turns on
+    ``wp.config.enable_cpu_blocks`` for this launch only (restored after; other CPU launches keep one
+    thread per block), and raises ``RuntimeError`` where this Warp cannot run such blocks there."""
+    init()
+    if not device.is_cpu:
+        wp.launch_tiled(kernel, dim=num_blocks, block_dim=block_dim, inputs=inputs, outputs=outputs, device=device)
+        return
+    if not cpu_blocks_supported():
+        raise RuntimeError(f"warp {wp.__version__} runs one thread per block on the CPU; tiled kernels need >= 1.20")
+    with _cpu_blocks_lock:
+        before = wp.config.enable_cpu_blocks
+        wp.config.enable_cpu_blocks = True
+        try:
+            wp.launch_tiled(kernel, dim=num_blocks, block_dim=block_dim, inputs=inputs, outputs=outputs,
+                            device=device)
+        finally:
+            wp.config.enable_cpu_blocks = before
+
+
 def to_wp(t: torch.Tensor, dtype=None) -> wp.array:
     """Zero-copy Warp view of a contiguous tensor (``dtype`` e.g. ``wp.vec3`` for ``[N, 3]``)."""
     init()

@@ -1,15 +1,67 @@
-"""``RasterizeGaussians``: the per-pixel blending kernels as a torch autograd op."""
+"""``RasterizeGaussians``: the blending kernels as a torch autograd op, on one of two paths.
+
+"tile" (``kernels.rasterize_tiled``): one block per 16x16 tile, batches of the tile's list in shared
+memory, block-wide early exit and gradient reduction; the default on CUDA. "pixel"
+(``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per pixel; the default on the
+CPU. Both give the same images and gradients (to float32 rounding). The path is chosen here and only
+here: the op's ``path`` argument, else the innermost :func:`rasterizer_path`, else the device's default.
+"""
 
 from __future__ import annotations
+
+import contextlib
+import contextvars
 
 import torch
 import warp as wp
 
-from .._warp import device_of, on_torch_stream, to_wp
+from .._warp import cpu_blocks_supported, device_of, launch_tiled, on_torch_stream, to_wp
 from ..kernels import rasterize_backward as krb
 from ..kernels import rasterize_forward as krf
-from ..kernels.rasterize_common import SplatList
+from ..kernels import rasterize_tiled as krt
+from ..kernels.rasterize_common import SplatGrads, SplatList
 from .binning import tile_grid
+
+PATHS = ("tile", "pixel")
+_path_choice = contextvars.ContextVar("rasterizer_path", default=None)
+
+
+def check_path(path) -> str:
+    """``path`` if it names a rasterizer path; ``ValueError`` naming the argument otherwise."""
+    if path not in PATHS:
+        raise ValueError(f"path must be one of {PATHS}, got {path!r}")
+    return path
+
+
+def default_path(device: torch.device) -> str:
+    """"tile" on CUDA, "pixel" on the CPU."""
+    return "tile" if device.type == "cuda" else "pixel"
+
+
+def tile_path_available(device: torch.device) -> bool:
+    """Whether the tiled kernels run on ``device`` (always on CUDA; on the CPU with warp >= 1.20)."""
+    return device.type == "cuda" or cpu_blocks_supported()
+
+
+@contextlib.contextmanager
+def rasterizer_path(path: str):
+    """Render with ``path`` ("tile" or "pixel") meanwhile, on every device (tests, benchmarks)."""
+    token = _path_choice.set(check_path(path))
+    try:
+        yield
+    finally:
+        _path_choice.reset(token)
+
+
+def resolve_path(path, device: torch.device) -> str:
+    """The path a launch on ``device`` takes: ``path``, else the current :func:`rasterizer_path`, else
+    :func:`default_path`. ``ValueError`` for an unknown name or "tile" where it cannot run."""
+    path = path if path is not None else _path_choice.get()
+    if path is None:
+        return default_path(device)
+    if check_path(path) == "tile" and not tile_path_available(device):
+        raise ValueError(f"path 'tile' needs warp >= 1.20 on the CPU (this is {wp.__version__}); use 'pixel'")
+    return path
 
 
 def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
@@ -24,44 +76,54 @@ def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, 
     return s
 
 
+def _vectors(t: torch.Tensor) -> wp.array:
+    """[P, C] (or [C]: one row) as a Warp array of P length-C vectors, the tiled kernels' layout."""
+    t = t.reshape(-1, t.shape[-1])
+    return to_wp(t, wp.types.vector(length=t.shape[1], dtype=wp.float32))
+
+
 class RasterizeGaussians(torch.autograd.Function):
     """Blend depth-sorted 2D Gaussians into an image.
 
     Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
     slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
-    the binning (tile_ranges [T, 2], gaussian_ids [M]) and the image size. Outputs: features
-    [H, W, C], expected depth [H, W], alpha [H, W].
+    the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size and optionally the path
+    ("tile" | "pixel"; None: see :func:`resolve_path`). Outputs: features [H, W, C], expected depth
+    [H, W], alpha [H, W].
     """
 
     @staticmethod
     def forward(ctx, means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
-                width, height):
+                width, height, path=None):
         dev = means2d.device
         C = features.shape[1]
+        path = resolve_path(path, dev) if C > 0 else "pixel"  # no channels: nothing to keep in registers
         P = width * height
         out_features = torch.zeros(P, C, device=dev)
         out_depth = torch.zeros(P, device=dev)
         out_alpha = torch.zeros(P, device=dev)
         final_T = torch.zeros(P, device=dev)
         n_walked = torch.zeros(P, dtype=torch.int32, device=dev)
+        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width)
+        outputs = [to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)]
+        wdev = device_of(means2d)
         with on_torch_stream(dev):
-            wp.launch(
-                krf.rasterize_fwd,
-                dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-                                   width),
-                        to_wp(background)],
-                outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
-                device=device_of(means2d),
-            )
-        ctx.save_for_backward(means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
-                              out_features, out_depth, out_alpha, final_T, n_walked)
+            if path == "tile":
+                launch_tiled(krt.forward_kernel(C), tile_ranges.shape[0], krt.BLOCK_SIZE,
+                             inputs=[s, _vectors(features), _vectors(background), height],
+                             outputs=[_vectors(out_features), *outputs], device=wdev)
+            else:
+                wp.launch(krf.rasterize_fwd, dim=(height, width), inputs=[s, to_wp(background)],
+                          outputs=[to_wp(out_features), *outputs], device=wdev)
+        ctx.save_for_backward(means2d, conics, opacities, features, depths, slopes, background, tile_ranges,
+                              gaussian_ids, out_features, out_depth, out_alpha, final_T, n_walked)
         ctx.size = (width, height)
+        ctx.path = path
         return out_features.view(height, width, C), out_depth.view(height, width), out_alpha.view(height, width)
 
     @staticmethod
     def backward(ctx, v_features_out, v_depth_out, v_alpha_out):
-        (means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
+        (means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
          out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
         width, height = ctx.size
         P, C = out_features.shape
@@ -74,20 +136,25 @@ class RasterizeGaussians(torch.autograd.Function):
         v_features = torch.zeros_like(features)
         v_depths = torch.zeros_like(depths)
         v_slopes = torch.zeros_like(slopes)
+        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width)
+        v = SplatGrads()
+        v.means2d, v.conics, v.opacities = to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities)
+        v.features, v.depths, v.depth_slopes = to_wp(v_features), to_wp(v_depths), to_wp(v_slopes, wp.vec2)
+        wdev = device_of(means2d)
         with on_torch_stream(means2d.device):
-            wp.launch(
-                krb.rasterize_bwd,
-                dim=(height, width),
-                inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-                                   width),
-                        to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
-                        to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
-                outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
-                         to_wp(v_features), to_wp(v_depths), to_wp(v_slopes, wp.vec2)],
-                device=device_of(means2d),
-            )
+            if ctx.path == "tile":
+                launch_tiled(krt.backward_kernel(C), tile_ranges.shape[0], krt.BLOCK_SIZE,
+                             inputs=[s, _vectors(features), _vectors(background), height, to_wp(final_T),
+                                     to_wp(n_walked), _vectors(v_features_out), to_wp(v_depth_out),
+                                     to_wp(v_alpha_out)],
+                             outputs=[v], device=wdev)
+            else:
+                wp.launch(krb.rasterize_bwd, dim=(height, width),
+                          inputs=[s, to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
+                                  to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
+                          outputs=[v], device=wdev)
         v_background = None
         if ctx.needs_input_grad[6]:
             v_background = final_T @ v_features_out  # [C]: d out / d bg = T_final per pixel
         return (v_means2d, v_conics, v_opacities, v_features, v_depths, v_slopes, v_background,
-                None, None, None, None)
+                None, None, None, None, None)
