@@ -202,3 +202,32 @@ def test_loss_config_rejects_bad_values_naming_the_field():
         L.LossConfig(max_depth=float("nan"))
     with pytest.raises(TypeError, match="use_normalized_depth"):
         L.LossConfig(use_normalized_depth=1)
+
+
+def test_ssim_gradient_matches_finite_differences():
+    gen = torch.Generator().manual_seed(3)
+    a = torch.rand(12, 13, 2, generator=gen, dtype=torch.float64, requires_grad=True)
+    b = torch.rand(12, 13, 2, generator=gen, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda x: L.ssim(x, b), (a,), eps=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_a_prepared_target_gives_the_same_terms_and_checks_its_labels_once(device):
+    gen = torch.Generator().manual_seed(4)
+    h, w = 16, 20
+    out = fake_render(h, w, gen, device)
+    depth = (torch.rand(h, w, generator=gen) * 30.0).to(device)
+    depth[0, :5] = float("nan")
+    rgb = torch.randint(0, 256, (h, w, 3), generator=gen, dtype=torch.uint8).to(device)
+    ids = torch.randint(0, NUM_CLASSES, (h, w), generator=gen).to(torch.uint8).to(device)
+    probs = torch.softmax(torch.randn(h, w, NUM_CLASSES, generator=gen), -1).to(device)
+    for labels in (ids, probs, None):
+        raw = L.LossTarget(rgb, depth, labels)
+        prepared = L.prepare_target(raw, 20.0, NUM_CLASSES)
+        assert prepared.prepared and not raw.prepared
+        want = L.dense_and_empty_masks(depth, labels, 20.0)
+        assert torch.equal(prepared.dense, want[0]) and torch.equal(prepared.empty, want[1])
+        a, b = L.loss_terms(out, raw), L.loss_terms(out, prepared)
+        assert list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="labels"):
+        L.prepare_target(L.LossTarget(rgb, depth, ids + NUM_CLASSES), 20.0, NUM_CLASSES)

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Optional
 
-import kornia
 import torch
+import torch.nn.functional as F
 
 from ..constants import DSSIM_LAMBDA, MAPPING_MAX_DEPTH, SEMANTIC_PROB_EPS, SKY, SSIM_WINDOW
 
@@ -61,11 +61,21 @@ class LossConfig:
 @dataclass
 class LossTarget:
     """What one view is fitted to. ``rgb [H, W, 3]`` uint8 or float in [0, 1]; ``depth [H, W]`` metric
-    z-depth (0/NaN/inf = none) or None; ``labels [H, W]`` class ids or ``[H, W, K]`` probabilities, or None."""
+    z-depth (0/NaN/inf = none) or None; ``labels [H, W]`` class ids or ``[H, W, K]`` probabilities, or None.
+
+    ``dense``/``empty [H, W]`` bool: the masks of :func:`dense_and_empty_masks`, set by
+    :func:`prepare_target` (which also checks the class ids once); then :func:`loss_terms` neither
+    recomputes them nor checks the labels again (no host sync in an optimiser's loop)."""
 
     rgb: torch.Tensor
     depth: Optional[torch.Tensor] = None
     labels: Optional[torch.Tensor] = None
+    dense: Optional[torch.Tensor] = None
+    empty: Optional[torch.Tensor] = None
+
+    @property
+    def prepared(self) -> bool:
+        return self.dense is not None
 
 
 _POW_FLOOR = 1.0e-12  # bases of x^a are clamped to [floor, 1]: the gradient stays finite for a < 1
@@ -132,18 +142,43 @@ def l1_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (pred - target).abs().mean()
 
 
+def gaussian_window(window: int, sigma: float, dtype: torch.dtype, device) -> torch.Tensor:
+    """The sampled 1-D Gaussian of ``window`` taps, normalised to sum 1.  # [window]"""
+    x = torch.arange(window, dtype=torch.float64) - window // 2
+    g = torch.exp(-(x**2) / (2.0 * sigma**2))
+    return (g / g.sum()).to(device=device, dtype=dtype)
+
+
+def _blur(x: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+    """Separable blur of every channel by the 1-D window ``g``, reflect padding.  # [C, H, W] -> [C, H, W]"""
+    c, w, r = x.shape[0], g.shape[0], g.shape[0] // 2
+    x = F.conv2d(F.pad(x[None], (r, r, 0, 0), mode="reflect"), g.view(1, 1, 1, w).expand(c, 1, 1, w), groups=c)
+    return F.conv2d(F.pad(x, (0, 0, r, r), mode="reflect"), g.view(1, 1, w, 1).expand(c, 1, w, 1), groups=c)[0]
+
+
 def ssim(pred: torch.Tensor, target: torch.Tensor, window: int = SSIM_WINDOW) -> torch.Tensor:
     """Mean SSIM (Gaussian window of side ``window``, sigma 1.5, reflect padding, data range 1).
 
-    ``pred, target [H, W, C]`` in [0, 1] -> ``[]``. Uses ``kornia.metrics.ssim`` with ``eps = 0`` (its
-    constants c1 = 0.01^2, c2 = 0.03^2 keep the ratio finite), so identical images score exactly 1.
+    ``pred, target [H, W, C]`` in [0, 1] -> ``[]``; constants c1 = 0.01^2, c2 = 0.03^2 and no other
+    epsilon, so identical images score exactly 1. The local moments are blurred in two batches of
+    channels, each two depthwise 1-D convolutions (rows, then columns): the target's mean and second
+    moment without gradient, the prediction's and the cross moment with it.
     """
     _check_same_shape("pred", pred, "target", target)
     if pred.dim() != 3:
         raise ValueError(f"pred must be an [H, W, C] image, got {tuple(pred.shape)}")
-    a = pred.permute(2, 0, 1)[None]
-    b = target.to(pred.dtype).permute(2, 0, 1)[None]
-    return kornia.metrics.ssim(a.contiguous(), b.contiguous(), window, max_val=1.0, eps=0.0).mean()
+    C = pred.shape[2]
+    a = pred.permute(2, 0, 1)
+    b = target.to(pred.dtype).permute(2, 0, 1).detach()
+    g = gaussian_window(window, 1.5, pred.dtype, pred.device)
+    with torch.no_grad():
+        mu_b, bb = _blur(torch.cat([b, b * b]), g).split(C)
+    mu_a, aa, ab = _blur(torch.cat([a, a * a, a * b]), g).split(C)
+    c1, c2 = 0.01**2, 0.03**2
+    mu_ab, mu_aa, mu_bb = mu_a * mu_b, mu_a * mu_a, mu_b * mu_b
+    num = (2.0 * mu_ab + c1) * (2.0 * (ab - mu_ab) + c2)
+    den = (mu_aa + mu_bb + c1) * ((aa - mu_aa) + (bb - mu_bb) + c2)
+    return (num / den).mean()
 
 
 def reconstruction_terms(pred_rgb: torch.Tensor, target_rgb: torch.Tensor,
@@ -190,12 +225,19 @@ def dense_loss(alpha: torch.Tensor, dense: torch.Tensor, exponent: float) -> tor
     return _masked_mean((1.0 - alpha).clamp(_POW_FLOOR, 1.0) ** exponent, dense)
 
 
+def check_class_ids(name: str, ids: torch.Tensor, num_classes: int) -> None:
+    """Raise ``ValueError`` naming ``name`` unless every id lies in ``[0, num_classes)`` (one host sync)."""
+    if bool(((ids < 0) | (ids >= num_classes)).any()):
+        raise ValueError(f"{name} class ids must lie in [0, {num_classes})")
+
+
 def semantic_nll_loss(pred_semantics: torch.Tensor, target: torch.Tensor, dense: torch.Tensor,
-                      eps: float = SEMANTIC_PROB_EPS) -> torch.Tensor:
+                      eps: float = SEMANTIC_PROB_EPS, check_ids: bool = True) -> torch.Tensor:
     """Negative log-likelihood of the target classes on the dense mask, probabilities clamped to [eps, 1].
 
     ``pred_semantics [H, W, K]`` (blended class probabilities), ``target [H, W]`` class ids -> mean of
     ``-log p[label]``, or ``[H, W, K]`` probabilities q -> mean of ``-sum_k q_k log p_k``; ``dense [H, W]``.
+    ``check_ids`` False skips the id range check (a host sync) for ids checked before.
     """
     if not isinstance(pred_semantics, torch.Tensor) or pred_semantics.dim() != 3:
         raise ValueError(f"pred_semantics must be an [H, W, K] tensor, got {getattr(pred_semantics, 'shape', None)}")
@@ -208,8 +250,8 @@ def semantic_nll_loss(pred_semantics: torch.Tensor, target: torch.Tensor, dense:
         _check_same_shape("target", target, "dense", dense)
         num_classes = pred_semantics.shape[-1]
         ids = target.long()
-        if bool(((ids < 0) | (ids >= num_classes)).any()):
-            raise ValueError(f"target class ids must lie in [0, {num_classes})")
+        if check_ids:
+            check_class_ids("target", ids, num_classes)
         nll = -log_p.gather(-1, ids[..., None])[..., 0]
     return _masked_mean(nll, dense)
 
@@ -219,14 +261,28 @@ def target_rgb_float(rgb: torch.Tensor) -> torch.Tensor:
     return rgb.float() / 255.0 if rgb.dtype == torch.uint8 else rgb
 
 
-def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = None,
-               log_scales: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, dict]:
-    """Weighted sum of the terms; returns ``(total, {name: float})`` with the unweighted terms and total.
+def prepare_target(target: LossTarget, max_depth: float = MAPPING_MAX_DEPTH,
+                   num_classes: Optional[int] = None) -> LossTarget:
+    """``target`` with its dense/empty masks computed (when it has depth) and its class ids checked
+    against ``num_classes`` (when given): the once-per-keyframe work of :func:`loss_terms`."""
+    labels = target.labels
+    if num_classes is not None and labels is not None and not labels.dtype.is_floating_point:
+        check_class_ids("labels", labels, num_classes)
+    if target.depth is None:
+        return target
+    dense, empty = dense_and_empty_masks(target.depth, labels, max_depth)
+    return LossTarget(target.rgb, target.depth, labels, dense, empty)
+
+
+def loss_terms(render_out, target: LossTarget, config: Optional[LossConfig] = None,
+               log_scales: Optional[torch.Tensor] = None) -> dict[str, torch.Tensor]:
+    """The unweighted terms and their weighted ``"total"`` as 0-d tensors (no host sync).
 
     ``render_out`` has ``rgb [H, W, 3]``, ``depth``/``depth_normalized``/``alpha [H, W]``,
     ``semantics [H, W, K]``. Depth, empty and dense terms need ``target.depth``; the semantic term
     needs ``target.labels`` and ``target.depth`` (its dense mask); the scale-ratio term needs
-    ``log_scales [N, 3]`` (the map's). ``config`` defaults to ``LossConfig()``.
+    ``log_scales [N, 3]`` (the map's). ``config`` defaults to ``LossConfig()``. A prepared target
+    (:func:`prepare_target`) brings its masks and checked labels.
     """
     config = LossConfig() if config is None else config
     terms: dict[str, torch.Tensor] = {}
@@ -238,7 +294,10 @@ def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = No
     if target.depth is not None:
         target_depth = target.depth.to(render_out.depth)
         labels = None if target.labels is None else target.labels.to(render_out.depth.device)
-        dense, empty = dense_and_empty_masks(target_depth, labels, config.max_depth)
+        if target.prepared:
+            dense, empty = target.dense, target.empty
+        else:
+            dense, empty = dense_and_empty_masks(target_depth, labels, config.max_depth)
         if config.depth_weight > 0:
             pred = render_out.depth_normalized if config.use_normalized_depth else render_out.depth
             terms["depth"] = depth_l1_loss(pred, target_depth, dense)
@@ -250,12 +309,20 @@ def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = No
             terms["dense"] = dense_loss(render_out.alpha, dense, config.alpha_exponent)
             total = total + config.dense_weight * terms["dense"]
         if config.semantic_weight > 0 and labels is not None:
-            terms["semantic"] = semantic_nll_loss(render_out.semantics, labels, dense, config.semantic_eps)
+            terms["semantic"] = semantic_nll_loss(render_out.semantics, labels, dense, config.semantic_eps,
+                                                  check_ids=not target.prepared)
             total = total + config.semantic_weight * terms["semantic"]
     if config.scale_ratio_weight > 0 and log_scales is not None:
         terms["scale_ratio"] = scale_ratio_loss(log_scales, config.max_scale_ratio)
         total = total + config.scale_ratio_weight * terms["scale_ratio"]
-    names = [*terms, "total"]
-    values = torch.stack([v.detach().float() for v in terms.values()] + [total.detach().float()]).tolist()
-    logged = dict(zip(names, values))  # one host sync for all the terms
-    return total, logged
+    terms["total"] = total
+    return terms
+
+
+def total_loss(render_out, target: LossTarget, config: Optional[LossConfig] = None,
+               log_scales: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, dict]:
+    """Weighted sum of the terms; returns ``(total, {name: float})`` with the unweighted terms and total
+    (one host sync for all of them). See :func:`loss_terms` for the inputs."""
+    terms = loss_terms(render_out, target, config, log_scales)
+    values = torch.stack([v.detach().float() for v in terms.values()]).tolist()
+    return terms["total"], dict(zip(terms, values))
