@@ -201,3 +201,42 @@ def test_sampling_while_another_thread_adds_frames():
         buf.add(make_frame(i, position=(float(i), 0.0, 0.0)))
     thread.join()
     assert not errors and len(buf) == 8 and seen  # no sampler error while the buffer changed under it
+
+
+class _View:
+    """A stand-in prepared view: the frame's index and rgb, its nbytes those of the rgb."""
+
+    def __init__(self, frame, calls):
+        self.index, self.rgb = frame.index, frame.rgb.clone()
+        self.nbytes = self.rgb.numel()
+        calls.append(frame.index)
+
+
+def test_prepared_views_stay_within_their_budget_and_follow_the_keyframes():
+    calls = []
+    per_view = H * W * 3
+    buf = KeyframeBuffer(capacity=4, recent_window=1, prepare=lambda f: _View(f, calls), prepared_bytes=3 * per_view)
+    for i in range(3):
+        buf.add(make_frame(i, position=(float(i), 0.0, 0.0)))
+    assert buf.num_views == 3 and buf.views_nbytes == 3 * per_view and calls == [0, 1, 2]
+    buf.add(make_frame(3, position=(3.0, 0.0, 0.0)))  # over budget: prepared, not kept
+    assert buf.num_views == 3 and calls == [0, 1, 2, 3]
+    # the same draws as sample(); kept views come back as they are, the other one is prepared anew
+    views = buf.sample_prepared(40, torch.Generator().manual_seed(1))
+    frames = buf.sample(40, torch.Generator().manual_seed(1))
+    assert [v.index for v in views] == [f.index for f in frames]
+    assert all(torch.equal(v.rgb, f.rgb) for v, f in zip(views, frames))
+    assert len(calls) == 4 + sum(f.index == 3 for f in frames)
+    # an eviction drops the evicted view and frees room for the newest keyframe's
+    dropped = buf.add(make_frame(4, position=(3.0, 0.0, 0.0)))
+    assert dropped is not None and len(buf) == 4 and buf.num_views == 3
+    kept = {v.index for v in buf.sample_prepared(60, torch.Generator().manual_seed(2))}
+    assert dropped not in kept and 4 in kept
+    # a load rebuilds the views (never saved), newest first, within the budget
+    again = KeyframeBuffer(capacity=4, recent_window=1, prepare=lambda f: _View(f, calls), prepared_bytes=per_view)
+    again.load_state_dict(buf.state_dict())
+    assert again.num_views == 1 and again.frame_indices == buf.frame_indices
+    with pytest.raises(ValueError, match="prepared_bytes"):
+        KeyframeBuffer(capacity=4, recent_window=1, prepared_bytes=-1)
+    with pytest.raises(ValueError, match="prepare"):
+        KeyframeBuffer(capacity=4, recent_window=1).sample_prepared(1)

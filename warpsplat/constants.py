@@ -90,6 +90,9 @@ MAPPING_MAX_DEPTH = 20.0  # m; mapping range: farther depths are "empty space" f
 SSIM_WINDOW = 11  # px, side of the Gaussian window (sigma 1.5) of the D-SSIM term
 DSSIM_LAMBDA = 0.2  # reconstruction = (1 - lambda) L1 + lambda (1 - SSIM) / 2
 SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 1] before the log
+# bytes of prepared keyframes (targets, masks, camera) the mapper keeps on its device; the ones past it
+# are prepared again (uploaded) whenever drawn. 1024x768 with 6-class probabilities: ~33 MB a keyframe
+KEYFRAME_DEVICE_BYTES = 2 * 2**30
 
 # --- Mapping front-end: voxel hash set and neighbour scales (warpsplat.mapping) ---------------------
 VOXEL_HASH_INITIAL_CAPACITY = 1 << 16  # slots a new VoxelHashSet starts with (a power of two)

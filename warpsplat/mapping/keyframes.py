@@ -1,4 +1,5 @@
-"""A capped buffer of past frames for the optimiser to replay, kept off the GPU.
+"""A capped buffer of past frames for the optimiser to replay, kept off the GPU (their prepared views
+may be kept on it).
 
 Eviction (when a frame arrives at a full buffer): the newest ``recent_window`` keyframes always
 stay; among the older ones, drop the one the others cover best: the smallest sum of pose distances
@@ -15,6 +16,12 @@ replayed with probability ``(1 - recent_prob) / len`` per draw. Draws come from 
 
 The buffer locks itself: a background optimiser may sample while the main thread adds frames.
 
+Prepared keyframes: given ``prepare(frame) -> view`` (anything with an ``nbytes``), the buffer keeps
+each keyframe's view (the mapper's: its targets and camera on the GPU) beside it while their bytes
+stay within ``prepared_bytes``, so :meth:`KeyframeBuffer.sample_prepared` uploads nothing; a keyframe
+past that budget is prepared again whenever drawn. Views are dropped with their keyframe and rebuilt
+on load; they are never saved.
+
 Class probabilities (a segmentation network's, ``Frame.probs``) are kept quantised to uint8
 (:func:`quantize_probs`, 1 byte per class and pixel) and turned back into probabilities that sum to
 1 for the semantic loss (:func:`dequantize_probs`).
@@ -23,11 +30,11 @@ Class probabilities (a segmentation network's, ``Frame.probs``) are kept quantis
 from __future__ import annotations
 
 import threading
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import torch
 
-from ..constants import SEG_PROB_LEVELS
+from ..constants import KEYFRAME_DEVICE_BYTES, SEG_PROB_LEVELS
 from ..frame import Frame
 
 _FORMAT = "warpsplat.KeyframeBuffer"
@@ -73,6 +80,14 @@ def eviction_choice(c2w: torch.Tensor, candidates: int, rotation_weight: float) 
     return int(torch.argmin(cost))  # argmin returns the first (oldest) of equal minima
 
 
+def moved(frame: Frame, device, non_blocking: bool = False) -> Frame:
+    """A keyframe with its tensors on ``device`` (``non_blocking``: asynchronous from pinned memory)."""
+    def move(t):
+        return None if t is None else t.to(device, non_blocking=non_blocking)
+
+    return Frame(index=frame.index, timestamp=frame.timestamp, **{name: move(getattr(frame, name)) for name in _TENSOR_FIELDS})
+
+
 class KeyframeBuffer:
     """At most ``capacity`` keyframes (``Frame``s without the right image) on ``storage_device``.
 
@@ -80,11 +95,16 @@ class KeyframeBuffer:
     ``recent_prob``; ``rotation_weight`` (m per rad) weighs rotation against translation in the pose
     distance. ``storage_device`` defaults to the CPU, where tensors are pinned when CUDA is available
     (or as ``pin_memory`` says) so that :meth:`sample` can copy them to the GPU asynchronously.
+    ``prepare`` and ``prepared_bytes``: the prepared views (module docstring).
     """
 
     def __init__(self, capacity: int, recent_window: int = 8, recent_prob: float = 0.5,
-                 rotation_weight: float = 1.0, storage_device="cpu", pin_memory: Optional[bool] = None):
+                 rotation_weight: float = 1.0, storage_device="cpu", pin_memory: Optional[bool] = None,
+                 prepare: Optional[Callable[[Frame], Any]] = None, prepared_bytes: int = KEYFRAME_DEVICE_BYTES):
         self._configure(capacity, recent_window, recent_prob, rotation_weight)
+        if isinstance(prepared_bytes, bool) or not isinstance(prepared_bytes, int) or prepared_bytes < 0:
+            raise ValueError(f"prepared_bytes must be an int >= 0, got {prepared_bytes!r}")
+        self.prepare, self.prepared_bytes = prepare, prepared_bytes
         self.storage_device = torch.device(storage_device)
         if pin_memory is None:
             pin_memory = self.storage_device.type == "cpu" and torch.cuda.is_available()
@@ -93,6 +113,7 @@ class KeyframeBuffer:
         self.pin_memory = bool(pin_memory)
         self._lock = threading.RLock()
         self._frames: list[Frame] = []
+        self._views: list = []  # the prepared view of each keyframe, None past the budget
         self.num_added = 0
         self.num_evicted = 0
 
@@ -139,13 +160,42 @@ class KeyframeBuffer:
                        **{name: self._stored(getattr(frame, name)) for name in _TENSOR_FIELDS})
         with self._lock:
             self._frames.append(stored)
+            self._views.append(None)
             self.num_added += 1
-            if len(self._frames) <= self.capacity:
-                return None
-            poses = torch.stack([f.c2w.to(torch.float64).cpu() for f in self._frames])
-            drop = eviction_choice(poses, len(self._frames) - self.recent_window, self.rotation_weight)
-            self.num_evicted += 1
-            return self._frames.pop(drop).index
+            dropped = None
+            if len(self._frames) > self.capacity:
+                poses = torch.stack([f.c2w.to(torch.float64).cpu() for f in self._frames])
+                drop = eviction_choice(poses, len(self._frames) - self.recent_window, self.rotation_weight)
+                self.num_evicted += 1
+                self._views.pop(drop)
+                dropped = self._frames.pop(drop).index
+            self._fill_views()
+            return dropped
+
+    # -- prepared views ---------------------------------------------------------------------------
+
+    @property
+    def views_nbytes(self) -> int:
+        """Bytes of the prepared views kept."""
+        return sum(v.nbytes for v in self._views if v is not None)
+
+    @property
+    def num_views(self) -> int:
+        """How many keyframes have their prepared view kept."""
+        return sum(v is not None for v in self._views)
+
+    def _fill_views(self) -> None:
+        """Prepare the keyframes without a view, newest first, while the budget allows (caller locks)."""
+        if self.prepare is None:
+            return
+        used = self.views_nbytes
+        for i in range(len(self._frames) - 1, -1, -1):
+            if self._views[i] is None:
+                view = self.prepare(self._frames[i])
+                if used + view.nbytes > self.prepared_bytes:
+                    return
+                self._views[i] = view
+                used += view.nbytes
 
     # -- sampling -------------------------------------------------------------------------------
 
@@ -169,14 +219,18 @@ class KeyframeBuffer:
             frames = [self._frames[int(i)] for i in self.sample_positions(n, generator)]
         if device is None:
             return frames
-        return [self._moved(f, torch.device(device)) for f in frames]
+        return [moved(f, device, non_blocking=self.pin_memory) for f in frames]
 
-    def _moved(self, frame: Frame, device: torch.device) -> Frame:
-        def move(t):
-            return None if t is None else t.to(device, non_blocking=self.pin_memory)
-
-        return Frame(index=frame.index, timestamp=frame.timestamp,
-                     **{name: move(getattr(frame, name)) for name in _TENSOR_FIELDS})
+    def sample_prepared(self, n: int, generator: Optional[torch.Generator] = None) -> list:
+        """``n`` prepared views drawn like :meth:`sample` (the same positions for the same generator
+        state); a keyframe without a kept view is prepared now."""
+        if self.prepare is None:
+            raise ValueError("sample_prepared needs a KeyframeBuffer built with prepare")
+        with self._lock:
+            positions = self.sample_positions(n, generator).tolist()  # a CPU tensor: no device sync
+            kept = [self._views[i] for i in positions]
+            frames = [self._frames[i] for i in positions]
+        return [self.prepare(f) if v is None else v for v, f in zip(kept, frames)]
 
     # -- checkpoints ----------------------------------------------------------------------------
 
@@ -212,4 +266,6 @@ class KeyframeBuffer:
             restored.append(frame)
         with self._lock:
             self._frames = restored
+            self._views = [None] * len(restored)
             self.num_added, self.num_evicted = int(state["num_added"]), int(state["num_evicted"])
+            self._fill_views()
