@@ -201,3 +201,114 @@ def test_point_cloud_baseline_uses_the_same_voxel_filter(device):
     b2 = PointCloudMapper(cfg, device=device)
     b2.load_state_dict(state)
     assert b2.add_frame(ground_frame(2, 0.6)) == 0  # its voxel set came back too
+
+
+_READS = ("item", "tolist", "__bool__", "__int__", "__float__", "__index__", "nonzero", "cpu", "numpy", "unique")
+
+
+def _count_reads(monkeypatch):
+    """Patch the Tensor methods that read device values on the host (a sync on a GPU): each call is
+    counted under the name of the function that made it. Also counts boolean-mask indexing."""
+    import sys
+    from collections import Counter
+
+    calls = Counter()
+    for name in _READS:
+        original = getattr(torch.Tensor, name)
+
+        def counted(self, *args, __original=original, **kw):
+            calls[sys._getframe(1).f_code.co_name] += 1
+            return __original(self, *args, **kw)
+
+        monkeypatch.setattr(torch.Tensor, name, counted)
+    getitem = torch.Tensor.__getitem__
+
+    def indexed(self, key):
+        if isinstance(key, torch.Tensor) and key.dtype == torch.bool:
+            calls[sys._getframe(1).f_code.co_name] += 1
+        return getitem(self, key)
+
+    monkeypatch.setattr(torch.Tensor, "__getitem__", indexed)
+    return calls
+
+
+def test_the_optimiser_loop_reads_the_device_once_per_iteration(device, monkeypatch):
+    """Issue 13: per iteration only the intersection count (bin_gaussians) is read back, plus the
+    keyframe draw's CPU random numbers; the loss terms of a whole optimize call come back at once."""
+    m = _mapper(device, iterations_per_frame=0, prune=PruneConfig(every=0))
+    for f in ground_traverse(3):
+        m.add_frame(f)
+    m.optimize(1)  # first launches (Warp compiles) outside the count
+    assert m.keyframes.num_views == len(m.keyframes)  # every keyframe's view is kept on the device
+    calls = _count_reads(monkeypatch)
+    iterations = 6
+    if device.type == "cuda":
+        import warnings
+
+        torch.cuda.synchronize()
+        torch.cuda.set_sync_debug_mode("warn")
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                rows = m.optimize(iterations)
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+        syncs = [w for w in caught if "synchroniz" in str(w.message)]
+        assert len(syncs) == iterations + 1, [str(w.message) for w in syncs]
+    else:
+        rows = m.optimize(iterations)
+    monkeypatch.undo()
+    assert len(rows) == iterations and all(isinstance(r["total"], float) for r in rows)
+    assert calls.pop("bin_gaussians") == iterations and calls.pop("_flush_log") == 1
+    assert calls.pop("sample_prepared") == iterations  # tolist of the CPU draw
+    if device.type == "cpu":  # torch's CPU Adam reads its step counter (a CPU tensor) once per attribute
+        assert calls.pop("_get_value") == iterations * len(PARAM_NAMES)
+    assert not calls, calls
+
+
+def _reference_totals(m: Mapper, iterations: int) -> list[float]:
+    """The loop as it was before issue 13, on a copy of ``m``'s map: upload a sampled keyframe, masks,
+    label checks and float logs every iteration, torch's default Adam."""
+    from warpsplat.camera import Camera, viewmat_from_c2w
+    from warpsplat.mapping.losses import LossTarget, scale_ratio_loss, total_loss
+    from warpsplat.mapping.mapper import semantic_target
+    from warpsplat.render import render
+
+    c = m.config
+    params = {name: getattr(m.map, name).detach().clone().requires_grad_(True) for name in PARAM_NAMES}
+    opt = torch.optim.Adam([{"params": [params[n]], "lr": getattr(c.lr, n)} for n in PARAM_NAMES], eps=1e-15)
+    gen = torch.Generator()
+    gen.set_state(m.generator.get_state())
+    totals = []
+    for _ in range(iterations):
+        view = m.keyframes.sample(1, gen, device=m.device)[0]
+        cam = Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width, view.height)
+        out = render(params["means"], params["quats"], params["log_scales"], params["opacity_logits"],
+                     params["colors"], cam.viewmat, cam.K, cam.width, cam.height,
+                     semantic_logits=params["semantic_logits"], depth_mode=c.depth_mode)
+        loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, semantic_target(view)), c.loss)
+        ratio = scale_ratio_loss(params["log_scales"], c.loss.max_scale_ratio)
+        (loss + c.loss.scale_ratio_weight * ratio).backward()
+        opt.step()
+        opt.zero_grad()
+        with torch.no_grad():
+            params["colors"].clamp_(0.0, 1.0)
+        totals.append(logged["total"] + c.loss.scale_ratio_weight * ratio.item())
+    return totals
+
+
+def test_the_optimiser_loop_follows_the_plain_reference_loop(device):
+    m = _mapper(device, iterations_per_frame=0, prune=PruneConfig(every=0))
+    for f in ground_traverse(3):
+        m.add_frame(f)
+    want = _reference_totals(m, 12)
+    got = [r["total"] for r in m.optimize(12)]
+    # CPU: the same arithmetic; CUDA: fused Adam and atomics reorder the sums
+    rel = 1e-5 if device.type == "cpu" else 1e-2
+    assert got == pytest.approx(want, rel=rel)
+    # no keyframe kept on the device (each prepared when drawn): the same steps
+    lean = _mapper(device, iterations_per_frame=0, prune=PruneConfig(every=0), keyframe_device_bytes=0)
+    for f in ground_traverse(3):
+        lean.add_frame(f)
+    assert lean.keyframes.num_views == 0
+    assert [r["total"] for r in lean.optimize(12)] == pytest.approx(got, rel=rel)

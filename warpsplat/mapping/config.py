@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
-from ..constants import KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
+from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
 from .losses import LossConfig
 
 
@@ -101,6 +101,7 @@ class MapperConfig:
     keyframe_capacity: int = 64
     keyframe_recent_window: int = 8
     keyframe_recent_prob: float = 0.5
+    keyframe_device_bytes: int = KEYFRAME_DEVICE_BYTES  # prepared keyframes kept on the map's device (0: none)
     seed: int = 0
     lr: LearningRates = field(default_factory=LearningRates)
     loss: LossConfig = field(default_factory=LossConfig)
@@ -123,6 +124,9 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        v = self.keyframe_device_bytes
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"MapperConfig.keyframe_device_bytes must be an int >= 0, got {v!r}")
         if self.depth_mode not in ("plane", "center"):
             raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
         if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:

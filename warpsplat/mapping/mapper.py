@@ -6,6 +6,11 @@
     mapper.finish()                         # final optimisation pass and prune
     out = mapper.render(camera)             # RGB, depth, alpha, semantics of any view
 
+Per iteration the host waits for the device once, for the intersection count that sizes the
+rasterizer's buffers: keyframes are checked and prepared (targets, masks, camera) when inserted and
+kept on the device within ``keyframe_device_bytes``, and the loss terms of an ``optimize`` call are
+read back together at its end.
+
 Threading: one re-entrant lock guards the map, the voxel set and the optimiser (the keyframe buffer
 locks itself). ``add_frame`` checks its inputs and back-projects outside it and takes it only to
 insert voxels and Gaussians; every optimiser iteration holds it from render to step. So with the background worker
@@ -15,11 +20,13 @@ iterations and no Gaussian, gradient or Adam moment is lost or misaligned.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, ContextManager, Optional
 
 import torch
 
@@ -33,8 +40,8 @@ from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .insertions import InsertionLog
-from .keyframes import KeyframeBuffer, dequantize_probs, quantize_probs
-from .losses import LossTarget, scale_ratio_loss, total_loss
+from .keyframes import KeyframeBuffer, dequantize_probs, moved, quantize_probs
+from .losses import LossTarget, loss_terms, prepare_target, scale_ratio_loss
 from .neighbours import knn_mean_distance
 from .normals import flat_rotations
 from .pruning import keep_mask
@@ -69,6 +76,26 @@ def semantic_target(view: Frame) -> Optional[torch.Tensor]:
     return view.labels if view.probs is None else dequantize_probs(view.probs)
 
 
+@dataclass
+class View:
+    """A keyframe as the optimiser draws it: its camera and prepared loss target on the map's device."""
+
+    index: int  # Frame.index
+    camera: Camera
+    target: LossTarget
+
+    @property
+    def nbytes(self) -> int:
+        t = self.target
+        parts = (self.camera.viewmat, self.camera.K, t.rgb, t.depth, t.labels, t.dense, t.empty)
+        return sum(x.numel() * x.element_size() for x in parts if x is not None)
+
+
+def no_section(name: str) -> ContextManager:
+    """The default ``section`` of :meth:`Mapper.optimize`: times nothing."""
+    return contextlib.nullcontext()
+
+
 class Mapper:
     """Grows and refines one global semantic Gaussian map from posed frames with depth and labels.
 
@@ -89,7 +116,8 @@ class Mapper:
         self.voxels = VoxelHashSet(self.config.voxel_size, device=self.device)
         c = self.config
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
-                                        c.keyframe_recent_prob)
+                                        c.keyframe_recent_prob, prepare=self._prepare_view,
+                                        prepared_bytes=c.keyframe_device_bytes)
         self.generator = torch.Generator().manual_seed(c.seed)
         self.optimizer = self._make_optimizer()
         self.iteration = 0
@@ -97,17 +125,29 @@ class Mapper:
         self.last_frame_index = -1
         self.finished = False  # the final pass has run
         self.loss_log: list[dict] = []  # one row per iteration
+        self._pending: list[tuple[dict, torch.Tensor]] = []  # rows whose loss terms are still on the device
         self.frame_log: list[dict] = []  # one row per frame
         self.timings = {"frontend_s": 0.0, "optimise_s": 0.0, "iterations": 0, "frames": 0}
 
     # -- construction helpers -------------------------------------------------------------------
 
+    def _optimizer_flags(self) -> dict:
+        """Adam's implementation: fused (one kernel per attribute) on CUDA, torch's default elsewhere."""
+        return {"fused": True if self.device.type == "cuda" else None, "foreach": None}
+
     def _make_optimizer(self) -> torch.optim.Adam:
         lr = self.config.lr
         groups = [{"params": [getattr(self.map, name)], "lr": getattr(lr, name), "name": name} for name in PARAM_NAMES]
-        opt = torch.optim.Adam(groups, eps=1e-15)
+        opt = torch.optim.Adam(groups, eps=1e-15, **self._optimizer_flags())
         self._optimizer_handle = attach_optimizer(self.map, opt)
         return opt
+
+    def _prepare_view(self, keyframe: Frame) -> View:
+        """A stored keyframe's :class:`View` on the map's device (its class ids checked once, here)."""
+        f = moved(keyframe, self.device, non_blocking=True)
+        target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth,
+                                self.num_classes)
+        return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -169,49 +209,73 @@ class Mapper:
 
     # -- optimisation ---------------------------------------------------------------------------
 
-    def optimize(self, iterations: int) -> list[dict]:
-        """Run ``iterations`` optimiser steps over sampled keyframes; returns their loss rows."""
+    def optimize(self, iterations: int, section: Callable[[str], ContextManager] = no_section) -> list[dict]:
+        """Run ``iterations`` optimiser steps over sampled keyframes; returns their loss rows. Their loss
+        terms are read back from the device once, at the end. ``section(name)`` wraps each part of an
+        iteration ("keyframes", "render", "loss", "backward", "adam", "prune"; a profiler's timer)."""
         rows = []
         for _ in range(int(iterations)):
             with self.lock:
                 t0 = time.perf_counter()
                 if len(self.map) == 0 or len(self.keyframes) == 0:
                     break
-                row = self._step()
+                row = self._step(section)
                 if self.config.prune.every and self.iteration % self.config.prune.every == 0:
-                    row["pruned"] = self.prune()
-                row["seconds"] = time.perf_counter() - t0
+                    with section("prune"):
+                        row["pruned"] = self.prune()
+                row["seconds"] = time.perf_counter() - t0  # host time; the device may still run it
                 self.timings["optimise_s"] += row["seconds"]
                 self.timings["iterations"] += 1
-                self.loss_log.append(row)
             rows.append(row)
+        with self.lock:
+            t0 = time.perf_counter()
+            self._flush_log()
+            self.timings["optimise_s"] += time.perf_counter() - t0  # what the device had left
         return rows
 
-    def _step(self) -> dict:
-        """One Adam step on ``views_per_iteration`` sampled keyframes (the caller holds the lock)."""
-        views = self.keyframes.sample(self.config.views_per_iteration, self.generator, device=self.device)
-        total, terms = None, []
+    def _flush_log(self) -> None:
+        """Read the pending rows' loss terms back (one host sync) and append the rows to the log."""
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        for (row, _), values in zip(pending, torch.stack([v for _, v in pending]).tolist()):
+            row.update(zip([k for k, v in row.items() if v is None], values))
+            self.loss_log.append(row)
+
+    def _step(self, section: Callable[[str], ContextManager] = no_section) -> dict:
+        """One Adam step on ``views_per_iteration`` sampled keyframes (the caller holds the lock); the
+        row's loss terms are None until :meth:`_flush_log`."""
+        c = self.config
+        with section("keyframes"):
+            views = self.keyframes.sample_prepared(c.views_per_iteration, self.generator)
+        total, logged = None, []
         for view in views:
-            out = render_map(self.map, Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width,
-                                              view.height), validate=False, depth_mode=self.config.depth_mode)
-            loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, semantic_target(view)), self.config.loss)
-            total = loss if total is None else total + loss
-            terms.append(logged)
-        if self.config.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view
-            ratio = scale_ratio_loss(self.map.log_scales, self.config.loss.max_scale_ratio)
-            total = total + len(views) * self.config.loss.scale_ratio_weight * ratio
-            for logged in terms:
-                logged["scale_ratio"] = ratio.detach()
-                logged["total"] = logged["total"] + self.config.loss.scale_ratio_weight * ratio.detach()
-        total.backward()
-        self.optimizer.step()
-        self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
-        self.map.clamp_colors_()
+            with section("render"):
+                out = render_map(self.map, view.camera, validate=False, depth_mode=c.depth_mode)
+            with section("loss"):
+                terms = loss_terms(out, view.target, c.loss)
+                total = terms["total"] if total is None else total + terms["total"]
+                logged.append(torch.stack([v.detach().float() for v in terms.values()]))
+        names = list(terms)
+        with section("loss"):
+            values = torch.stack(logged).mean(0) if len(logged) > 1 else logged[0]
+            if c.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view
+                ratio = scale_ratio_loss(self.map.log_scales, c.loss.max_scale_ratio)
+                total = total + len(views) * c.loss.scale_ratio_weight * ratio
+                r = ratio.detach().float()[None]
+                values = torch.cat([values[:-1], values[-1:] + c.loss.scale_ratio_weight * r, r])
+                names.append("scale_ratio")
+        with section("backward"):
+            total.backward()
+        with section("adam"):
+            self.optimizer.step()
+            self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
+            self.map.clamp_colors_()
         self.iteration += 1
-        names = list(terms[0])
-        means = [sum(float(t[k]) for t in terms) / len(terms) for k in names]
-        return {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
-                "views": [v.index for v in views], **dict(zip(names, means))}
+        row = {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
+               "views": [v.index for v in views], **dict.fromkeys(names)}
+        self._pending.append((row, values))
+        return row
 
     def prune(self) -> int:
         """Remove faint, huge and DEM-inconsistent Gaussians; returns how many went."""
@@ -258,6 +322,7 @@ class Mapper:
 
     def state_dict(self) -> dict:
         with self.lock:
+            self._flush_log()
             return {
                 "format": _CHECKPOINT_FORMAT, "version": _CHECKPOINT_VERSION,
                 "config": self.config.to_dict(), "num_classes": self.num_classes,
@@ -284,7 +349,9 @@ class Mapper:
         if "insertion_frames" in state:  # absent in older checkpoints: frames stay unknown
             fresh.insertions.load(state["insertion_frames"])
         fresh.keyframes.load_state_dict(state["keyframes"])
-        fresh.optimizer.load_state_dict(state["optimizer"])
+        flags = fresh._optimizer_flags()  # this device's Adam, whichever device saved the state
+        fresh.optimizer.load_state_dict({**state["optimizer"],
+                                         "param_groups": [{**g, **flags} for g in state["optimizer"]["param_groups"]]})
         fresh.generator.set_state(state["generator"])
         fresh.iteration = int(state["iteration"])
         fresh.frames_added = int(state["frames_added"])
