@@ -147,15 +147,20 @@ def fake_render(h, w, gen, device):
                            alpha=alpha, semantics=leaf(h, w, NUM_CLASSES))
 
 
-@pytest.mark.parametrize("device", DEVICES)
-def test_total_loss_is_the_weighted_sum_of_the_terms(device):
-    gen = torch.Generator().manual_seed(2)
-    h, w = 16, 20
+def fake_view(seed, device, h=16, w=20):
+    """A fake render and a random target for it: (render, depth with NaNs, class ids, rgb uint8, generator)."""
+    gen = torch.Generator().manual_seed(seed)
     out = fake_render(h, w, gen, device)
     depth = (torch.rand(h, w, generator=gen) * 30.0).to(device)
     depth[0, :5] = float("nan")
     labels = torch.randint(0, NUM_CLASSES, (h, w), generator=gen).to(torch.uint8).to(device)
     rgb = torch.randint(0, 256, (h, w, 3), generator=gen, dtype=torch.uint8).to(device)
+    return out, depth, labels, rgb, gen
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_total_loss_is_the_weighted_sum_of_the_terms(device):
+    out, depth, labels, rgb, gen = fake_view(2, device)
     log_scales = torch.randn(50, 3, generator=gen).to(device).requires_grad_(True)
     cfg = L.LossConfig(rgb_weight=1.0, depth_weight=0.5, empty_weight=0.3, dense_weight=0.2, semantic_weight=0.7,
                        scale_ratio_weight=0.1, max_scale_ratio=2.0, alpha_exponent=2.0, max_depth=20.0,
@@ -213,14 +218,8 @@ def test_ssim_gradient_matches_finite_differences():
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_a_prepared_target_gives_the_same_terms_and_checks_its_labels_once(device):
-    gen = torch.Generator().manual_seed(4)
-    h, w = 16, 20
-    out = fake_render(h, w, gen, device)
-    depth = (torch.rand(h, w, generator=gen) * 30.0).to(device)
-    depth[0, :5] = float("nan")
-    rgb = torch.randint(0, 256, (h, w, 3), generator=gen, dtype=torch.uint8).to(device)
-    ids = torch.randint(0, NUM_CLASSES, (h, w), generator=gen).to(torch.uint8).to(device)
-    probs = torch.softmax(torch.randn(h, w, NUM_CLASSES, generator=gen), -1).to(device)
+    out, depth, ids, rgb, gen = fake_view(4, device)
+    probs = torch.softmax(torch.randn(*ids.shape, NUM_CLASSES, generator=gen), -1).to(device)
     for labels in (ids, probs, None):
         raw = L.LossTarget(rgb, depth, labels)
         prepared = L.prepare_target(raw, 20.0, NUM_CLASSES)
