@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from planar_world import ground_frame, ground_traverse
+from warpsplat.benchmarking import counting_host_reads
 from warpsplat.constants import SKY
 from warpsplat.mapping.background import BackgroundOptimizer
 from warpsplat.mapping.baseline import PointCloudMapper
@@ -203,36 +204,7 @@ def test_point_cloud_baseline_uses_the_same_voxel_filter(device):
     assert b2.add_frame(ground_frame(2, 0.6)) == 0  # its voxel set came back too
 
 
-_READS = ("item", "tolist", "__bool__", "__int__", "__float__", "__index__", "nonzero", "cpu", "numpy", "unique")
-
-
-def _count_reads(monkeypatch):
-    """Patch the Tensor methods that read device values on the host (a sync on a GPU): each call is
-    counted under the name of the function that made it. Also counts boolean-mask indexing."""
-    import sys
-    from collections import Counter
-
-    calls = Counter()
-    for name in _READS:
-        original = getattr(torch.Tensor, name)
-
-        def counted(self, *args, __original=original, **kw):
-            calls[sys._getframe(1).f_code.co_name] += 1
-            return __original(self, *args, **kw)
-
-        monkeypatch.setattr(torch.Tensor, name, counted)
-    getitem = torch.Tensor.__getitem__
-
-    def indexed(self, key):
-        if isinstance(key, torch.Tensor) and key.dtype == torch.bool:
-            calls[sys._getframe(1).f_code.co_name] += 1
-        return getitem(self, key)
-
-    monkeypatch.setattr(torch.Tensor, "__getitem__", indexed)
-    return calls
-
-
-def test_the_optimiser_loop_reads_the_device_once_per_iteration(device, monkeypatch):
+def test_the_optimiser_loop_reads_the_device_once_per_iteration(device):
     """Issue 13: per iteration only the intersection count (bin_gaussians) is read back, plus the
     keyframe draw's CPU random numbers; the loss terms of a whole optimize call come back at once."""
     m = _mapper(device, iterations_per_frame=0, prune=PruneConfig(every=0))
@@ -240,24 +212,23 @@ def test_the_optimiser_loop_reads_the_device_once_per_iteration(device, monkeypa
         m.add_frame(f)
     m.optimize(1)  # first launches (Warp compiles) outside the count
     assert m.keyframes.num_views == len(m.keyframes)  # every keyframe's view is kept on the device
-    calls = _count_reads(monkeypatch)
     iterations = 6
-    if device.type == "cuda":
-        import warnings
+    with counting_host_reads() as calls:
+        if device.type == "cuda":
+            import warnings
 
-        torch.cuda.synchronize()
-        torch.cuda.set_sync_debug_mode("warn")
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                rows = m.optimize(iterations)
-        finally:
-            torch.cuda.set_sync_debug_mode("default")
-        syncs = [w for w in caught if "synchroniz" in str(w.message)]
-        assert len(syncs) == iterations + 1, [str(w.message) for w in syncs]
-    else:
-        rows = m.optimize(iterations)
-    monkeypatch.undo()
+            torch.cuda.synchronize()
+            torch.cuda.set_sync_debug_mode("warn")
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    rows = m.optimize(iterations)
+            finally:
+                torch.cuda.set_sync_debug_mode("default")
+            syncs = [w for w in caught if "synchroniz" in str(w.message)]
+            assert len(syncs) == iterations + 1, [str(w.message) for w in syncs]
+        else:
+            rows = m.optimize(iterations)
     assert len(rows) == iterations and all(isinstance(r["total"], float) for r in rows)
     assert calls.pop("bin_gaussians") == iterations and calls.pop("_flush_log") == 1
     assert calls.pop("sample_prepared") == iterations  # tolist of the CPU draw
