@@ -363,6 +363,7 @@ class Mapper:
         with self.lock:
             self._optimizer_handle.remove()
             self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
+            self.keyframes.prepare = self._prepare_view  # not the fresh mapper's
 
     @classmethod
     def from_state_dict(cls, state: dict, device="cpu", prior_height=None) -> "Mapper":
