@@ -10,6 +10,7 @@ no depth value (0, negative, NaN, inf: the data sets' "none") that are not sky a
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 from typing import Optional
 
@@ -142,8 +143,10 @@ def l1_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (pred - target).abs().mean()
 
 
-def gaussian_window(window: int, sigma: float, dtype: torch.dtype, device) -> torch.Tensor:
-    """The sampled 1-D Gaussian of ``window`` taps, normalised to sum 1.  # [window]"""
+@functools.lru_cache(maxsize=16)
+def gaussian_window(window: int, sigma: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """The sampled 1-D Gaussian of ``window`` taps, normalised to sum 1 (cached per device: made and
+    uploaded once, not every call; do not write to it).  # [window]"""
     x = torch.arange(window, dtype=torch.float64) - window // 2
     g = torch.exp(-(x**2) / (2.0 * sigma**2))
     return (g / g.sum()).to(device=device, dtype=dtype)
