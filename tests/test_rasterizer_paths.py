@@ -15,7 +15,8 @@ import warp as wp
 import warpsplat as ws
 from warpsplat.constants import ALPHA_MAX, TILE_SIZE, TRANSMITTANCE_MIN
 from warpsplat.kernels.rasterize_tiled import BLOCK_SIZE
-from warpsplat.ops.rasterize import default_path, rasterizer_path, resolve_path, tile_path_available
+from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, default_path, rasterizer_path, resolve_path,
+                                    tile_path_available)
 from warpsplat.reference import render_reference
 from scenes import ARG_ORDER, DIFF_INPUTS, random_scene
 
@@ -171,3 +172,17 @@ def test_path_selection():
         with rasterizer_path("gpu"):
             pass
 
+
+
+def test_environment_variable_overrides_the_default_path(monkeypatch):
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    monkeypatch.setenv(RASTERIZER_PATH_ENV, "pixel")
+    assert default_path(cuda) == "pixel" and resolve_path(None, cuda) == "pixel"
+    with rasterizer_path("tile"):
+        assert resolve_path(None, cuda) == "tile", "the context wins over the environment"
+    monkeypatch.setenv(RASTERIZER_PATH_ENV, "tile")
+    assert default_path(cuda) == "tile"
+    assert default_path(cpu) == ("tile" if tile_path_available(cpu) else "pixel")
+    monkeypatch.setenv(RASTERIZER_PATH_ENV, "fast")
+    with pytest.raises(ValueError, match=RASTERIZER_PATH_ENV):
+        default_path(cuda)

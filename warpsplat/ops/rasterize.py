@@ -10,6 +10,7 @@ here: the op's ``path`` argument, else the innermost :func:`rasterizer_path`, el
 from __future__ import annotations
 
 import contextlib
+import os
 import contextvars
 
 import torch
@@ -23,6 +24,7 @@ from ..kernels.rasterize_common import SplatGrads, SplatList
 from .binning import tile_grid
 
 PATHS = ("tile", "pixel")
+RASTERIZER_PATH_ENV = "WARPSPLAT_RASTERIZER"  # overrides the device's default path (whole runs, benchmarks)
 _path_choice = contextvars.ContextVar("rasterizer_path", default=None)
 
 
@@ -34,7 +36,13 @@ def check_path(path) -> str:
 
 
 def default_path(device: torch.device) -> str:
-    """"tile" on CUDA, "pixel" on the CPU."""
+    """The ``WARPSPLAT_RASTERIZER`` environment variable ("tile" | "pixel") where set, else "tile" on
+    CUDA and "pixel" on the CPU."""
+    chosen = os.environ.get(RASTERIZER_PATH_ENV)
+    if chosen:
+        if chosen not in PATHS:
+            raise ValueError(f"{RASTERIZER_PATH_ENV} must be one of {PATHS}, got {chosen!r}")
+        return chosen if tile_path_available(device) else "pixel"
     return "tile" if device.type == "cuda" else "pixel"
 
 
