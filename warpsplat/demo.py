@@ -110,6 +110,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     from .eval.ablation import ablation_grid, run_ablation
     from .eval.evaluate import load_run
     from .eval.figures import run_figures
+    from .eval.paper_reference import paper_table
     from .eval.report import write_report
     from .stages import StageLog
 
@@ -149,6 +150,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
                               intro=_intro(ds, preset, seed, device), figures=figures,
                               notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset))
     with open(report, "a") as f:
+        if preset == "paper":
+            f.write(f"\n## The seed paper's figures beside ours\n\n{paper_table(summary['cells'])}\n")
         f.write("\n## Wall time and peak memory of each stage\n\nSummed over the invocations that ran it "
                 f"(a job cut off by a time limit resumes where it stopped); memory: this process's peak.\n\n"
                 f"{stages.table()}\n")

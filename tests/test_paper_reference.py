@@ -1,0 +1,33 @@
+"""The seed paper's figures beside a run's: each row takes ours from the right ablation cell."""
+
+from warpsplat.eval.paper_reference import paper_table
+
+
+def _entry(depth, seg, height_3dgs, height_pc, f_3dgs, delta1=0.8, miou=0.7):
+    surface = lambda h, f: {"surface": {"overall": {"height_error": h, "fscore": f}}}  # noqa: E731
+    return {"cell": {"depth_source": depth, "semantic_source": seg}, "available": True,
+            "results": {"methods": {"3dgs": surface(height_3dgs, f_3dgs), "point_cloud": surface(height_pc, 0.1)},
+                        "perception": {"depth": {"delta1": delta1, "fps": 25.0},
+                                       "segmentation": {"mean_iou": miou, "pixel_accuracy": 0.97, "fps": 120.0}}}}
+
+
+def _row(table: str, start: str) -> list[str]:
+    line = next(ln for ln in table.splitlines() if ln.startswith(f"| {start}"))
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+def test_rows_come_from_the_estimated_cells():
+    entries = [_entry("gt", "gt", 0.01, 0.02, 0.9), _entry("raft", "gt", 0.03, 0.05, 0.60),
+               _entry("raft", "manet", 0.0312, 0.0456, 0.55, delta1=0.912, miou=0.801)]
+    t = paper_table(entries)
+    assert _row(t, "3DGS height error")[1:] == ["≈ 3 (abstract)", "3.12"]
+    assert _row(t, "Point cloud height error")[2] == "4.56"
+    assert _row(t, "F-score lost")[2] == "5.0", "F(raft x gt) - F(raft x manet) in points"
+    assert _row(t, "Learned stereo δ")[2] == "0.912"
+    assert _row(t, "MANet mean IoU")[2] == "80.1"
+
+
+def test_missing_cells_show_a_dash():
+    t = paper_table([_entry("gt", "gt", 0.01, 0.02, 0.9)])
+    assert _row(t, "3DGS height error")[2] == "—"
+    assert _row(t, "F-score lost")[2] == "—"

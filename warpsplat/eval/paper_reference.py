@@ -1,0 +1,69 @@
+"""The seed paper's own figures beside ours (Casadesus Vila, Dai, Gao: "Semantic Segmentation and Depth
+Estimation for Real-Time Lunar Surface Mapping Using 3D Gaussian Splatting", arXiv:2603.18218).
+
+Only figures we could read are quoted: the abstract's height accuracy and the numbers the tracker's
+issues quote from its Tables 2 and 4; the paper's full Table 5 was not reachable offline, so its other
+cells are not invented here. Its data (LuPNT renders) and ours (warpsplat's simulator) differ, so the
+comparison is of orders of magnitude and of which method wins, not of decimals.
+
+``paper_table(entries)`` is a Markdown table: one row per quoted figure, with ours from the ablation
+entries of the run (the estimated-depth x estimated-segmentation cell where the paper's row is one).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+from .report import _table, fmt
+
+PAPER_CITATION = "Casadesus Vila, Dai, Gao, arXiv:2603.18218 (2026)"
+
+
+def _cell(entries: list[dict], depth_gt: bool, seg_gt: bool) -> Optional[dict]:
+    """The scored entry whose depth / segmentation is (not) ground truth, or None."""
+    for e in entries:
+        c = e["cell"]
+        if e["available"] and (c.get("depth_source") == "gt") == depth_gt and (c.get("semantic_source") == "gt") == seg_gt:
+            return e
+    return None
+
+
+def _surface(e: Optional[dict], method: str, key: str):
+    return e["results"]["methods"][method]["surface"]["overall"].get(key) if e else None
+
+
+def _perception(e: Optional[dict], kind: str, key: str):
+    return ((e or {}).get("results", {}).get("perception") or {}).get(kind, {}).get(key)
+
+
+def _sub(a, b):
+    return a - b if isinstance(a, (int, float)) and isinstance(b, (int, float)) else None
+
+
+# (what, the paper's figure as written, ours from the entries, how ours is formatted)
+ROWS: list[tuple[str, str, Callable[[list[dict]], object], Callable[[object], str]]] = [
+    ("3DGS height error, estimated depth and segmentation [cm]", "≈ 3 (abstract)",
+     lambda es: _surface(_cell(es, False, False), "3dgs", "height_error"), lambda x: fmt(x, 100, 2)),
+    ("Point cloud height error, same inputs [cm] (the paper: the 3DGS map beats it)", "> 3DGS's",
+     lambda es: _surface(_cell(es, False, False), "point_cloud", "height_error"), lambda x: fmt(x, 100, 2)),
+    ("F-score lost to estimated segmentation, 3DGS, estimated depth [points]", "≈ 1",
+     lambda es: _sub(_surface(_cell(es, False, True), "3dgs", "fscore"), _surface(_cell(es, False, False), "3dgs", "fscore")),
+     lambda x: fmt(x, 100)),
+    ("Learned stereo δ<1.25 (the paper: its own metric; ours: over all valid ground-truth pixels)", "0.45 (SGBM 0.39)",
+     lambda es: _perception(_cell(es, False, False), "depth", "delta1"), lambda x: fmt(x, 1, 3)),
+    ("Learned stereo frames/s", "4.4",
+     lambda es: _perception(_cell(es, False, False), "depth", "fps"), lambda x: fmt(x, 1, 1)),
+    ("MANet mean IoU on the traverse's frames [%] (the paper: its spirals test split)", "83.1",
+     lambda es: _perception(_cell(es, False, False), "segmentation", "mean_iou"), lambda x: fmt(x, 100)),
+    ("MANet pixel accuracy [%] (the paper: its spirals test split)", "98.8",
+     lambda es: _perception(_cell(es, False, False), "segmentation", "pixel_accuracy"), lambda x: fmt(x, 100)),
+    ("MANet frames/s", "154",
+     lambda es: _perception(_cell(es, False, False), "segmentation", "fps"), lambda x: fmt(x, 1, 1)),
+]
+
+
+def paper_table(entries: list[dict]) -> str:
+    """The quoted figures of the seed paper beside this run's ("—" where the run has no such cell)."""
+    rows = [[what, paper, show(ours(entries))] for what, paper, ours, show in ROWS]
+    return (f"The seed paper ({PAPER_CITATION}) beside this run. Different simulators and data: compare "
+            "which method wins and the order of magnitude.\n\n" + _table(["Figure", "Paper", "warpsplat"], rows))
