@@ -4,7 +4,12 @@ Kernels turn them into ``wp.constant``s; the torch reference and the library imp
 (through ``warpsplat.constants``), so the tiled kernels and the dense oracle can never disagree.
 """
 
-TILE_SIZE = 16  # pixels per tile side
+TILE_SIZE = 16  # pixels per tile side (3DGS's), the default on a CUDA device
+# pixels per tile side on the CPU device: Warp's CPU backend runs one pixel after another, so nothing
+# is shared across a tile and a pixel's cost is the length of its tile's list; a Gaussian of extent
+# r px is listed in ~ N (tile + 2 r)^2 / image area of the tiles, so smaller tiles walk fewer entries
+# (the image and its gradients are the same for any tile size). Measured: benchmarks/RESULTS.md
+CPU_TILE_SIZE = 4
 BLUR_2D = 0.3  # px^2 added to the 2D covariance diagonal (low-pass filter)
 NEAR_PLANE = 0.01  # m; Gaussians closer than this (or behind the camera) are culled
 FAR_PLANE = 1.0e10  # m; default far plane

@@ -19,14 +19,13 @@ mean, the quaternion, the log-scales and the world-to-camera matrix (rotation an
 
 import warp as wp
 
-from .constants import ALPHA_MIN, BLUR_2D, FOV_CLAMP, PLANE_DEPTH_EPS, TILE_SIZE
+from .constants import ALPHA_MIN, BLUR_2D, FOV_CLAMP, PLANE_DEPTH_EPS
 
 mat23 = wp.types.matrix(shape=(2, 3), dtype=wp.float32)
 
 _BLUR = wp.constant(BLUR_2D)
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _FOV_CLAMP = wp.constant(FOV_CLAMP)
-_TILE = wp.constant(TILE_SIZE)
 _PLANE_EPS2 = wp.constant(PLANE_DEPTH_EPS * PLANE_DEPTH_EPS)
 
 
@@ -174,6 +173,7 @@ def project_gaussians_fwd(
     near: float,
     far: float,
     plane_depth: int,
+    tile_size: int,  # px per tile side of the binning
     # outputs
     means2d: wp.array(dtype=wp.vec2),
     conics: wp.array(dtype=wp.vec3),
@@ -231,13 +231,13 @@ def project_gaussians_fwd(
     t = wp.log(o / _ALPHA_MIN)
     ext_x = wp.sqrt(2.0 * t * a) + 1.0  # +1 px: a margin for rounding at the ellipse's edge
     ext_y = wp.sqrt(2.0 * t * c) + 1.0
-    tiles_x = (width + _TILE - 1) / _TILE
-    tiles_y = (height + _TILE - 1) / _TILE
+    tiles_x = (width + tile_size - 1) / tile_size
+    tiles_y = (height + tile_size - 1) / tile_size
     # a pixel (px, py) is centred at (px + 0.5, py + 0.5); clamp in float before int conversion
-    x0 = int(wp.clamp(wp.floor((u - ext_x - 0.5) / float(_TILE)), 0.0, float(tiles_x)))
-    x1 = int(wp.clamp(wp.floor((u + ext_x - 0.5) / float(_TILE)) + 1.0, 0.0, float(tiles_x)))
-    y0 = int(wp.clamp(wp.floor((v - ext_y - 0.5) / float(_TILE)), 0.0, float(tiles_y)))
-    y1 = int(wp.clamp(wp.floor((v + ext_y - 0.5) / float(_TILE)) + 1.0, 0.0, float(tiles_y)))
+    x0 = int(wp.clamp(wp.floor((u - ext_x - 0.5) / float(tile_size)), 0.0, float(tiles_x)))
+    x1 = int(wp.clamp(wp.floor((u + ext_x - 0.5) / float(tile_size)) + 1.0, 0.0, float(tiles_x)))
+    y0 = int(wp.clamp(wp.floor((v - ext_y - 0.5) / float(tile_size)), 0.0, float(tiles_y)))
+    y1 = int(wp.clamp(wp.floor((v + ext_y - 0.5) / float(tile_size)) + 1.0, 0.0, float(tiles_y)))
     if x1 <= x0 or y1 <= y0:
         return
 

@@ -45,7 +45,7 @@ def rasterize_bwd(
     n = n_walked[pix]
     if n == 0:
         return
-    tile = pixel_tile(px, py, s.tiles_x)
+    tile = pixel_tile(px, py, s.tiles_x, s.tile_size)
     start = s.tile_ranges[tile, 0]
     fx = float(px) + 0.5
     fy = float(py) + 0.5

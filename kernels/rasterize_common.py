@@ -2,10 +2,9 @@
 
 import warp as wp
 
-from .constants import ALPHA_MAX, PLANE_DEPTH_RATIO, TILE_SIZE
+from .constants import ALPHA_MAX, PLANE_DEPTH_RATIO
 
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
-TILE = wp.constant(TILE_SIZE)
 _RATIO_MAX = wp.constant(PLANE_DEPTH_RATIO)
 _RATIO_MIN = wp.constant(1.0 / PLANE_DEPTH_RATIO)
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
@@ -25,6 +24,7 @@ class SplatList:
     depth_slopes: wp.array(dtype=wp.vec2)  # [N] inverse-depth slopes g (0: the centre depth everywhere)
     width: int
     tiles_x: int
+    tile_size: int  # px per tile side
 
 
 @wp.func
@@ -40,8 +40,8 @@ def splat_alpha(opacity: float, power: float):
 
 
 @wp.func
-def pixel_tile(px: int, py: int, tiles_x: int):
-    return (py / TILE) * tiles_x + px / TILE
+def pixel_tile(px: int, py: int, tiles_x: int, tile_size: int):
+    return (py / tile_size) * tiles_x + px / tile_size
 
 
 @wp.func

@@ -30,7 +30,7 @@ def rasterize_fwd(
 ):
     py, px = wp.tid()
     pix = py * s.width + px
-    tile = pixel_tile(px, py, s.tiles_x)
+    tile = pixel_tile(px, py, s.tiles_x, s.tile_size)
     start = s.tile_ranges[tile, 0]
     end = s.tile_ranges[tile, 1]
     fx = float(px) + 0.5

@@ -7,8 +7,8 @@ import torch
 
 import warpsplat as ws
 from warpsplat.camera import intrinsics
-from warpsplat.constants import TILE_SIZE, TRANSMITTANCE_MIN
-from warpsplat.ops.binning import bin_gaussians, tile_grid
+from warpsplat.constants import CPU_TILE_SIZE, TILE_SIZE, TRANSMITTANCE_MIN
+from warpsplat.ops.binning import bin_gaussians, default_tile_size, tile_grid
 from warpsplat.reference import render_reference
 from scenes import ARG_ORDER, random_scene
 
@@ -87,7 +87,7 @@ def test_one_huge_gaussian_covers_every_tile(device):
     s["log_scales"] = torch.full((1, 3), math.log(5.0))
     s["opacity_logits"] = torch.tensor([4.0])
     r, ref = _both(s, device)
-    tx, ty = tile_grid(W, H)
+    tx, ty = tile_grid(W, H, default_tile_size(device))
     assert r.num_intersections == tx * ty
     assert r.alpha.min() > 0.9
     _close(r, ref)
@@ -109,6 +109,46 @@ def test_hundreds_of_gaussians_in_one_tile_stop_at_min_transmittance(device):
     # the early stop was reached: blending ended before T fell below the threshold
     assert tile0.max() > 1 - 10 * TRANSMITTANCE_MIN and tile0.max() <= 1 - TRANSMITTANCE_MIN + 1e-6
     _close(r, ref)
+
+
+def test_the_tile_size_changes_the_lists_not_the_image_or_its_gradients(device):
+    """Each pixel blends the same Gaussians in the same order whatever the tile side (every Gaussian
+    with alpha >= ALPHA_MIN at a pixel is in its tile's list, sorted by depth, ties by index), so the
+    images agree bit for bit, and so do the gradients on the CPU (pixels run in the same order; on CUDA
+    the atomic sums of the backward come in any order); only the list lengths change."""
+    s = random_scene(6, n=300, width=45, height=29, channels=4)
+    s["log_scales"] = s["log_scales"] - 1.0  # small splats, as a map of many Gaussians has
+    results = {}
+    for tile in sorted({1, CPU_TILE_SIZE, 5, TILE_SIZE}):
+        a = _on(s, device)
+        for k in ("means", "quats", "log_scales", "opacity_logits", "features"):
+            a[k].requires_grad_(True)
+        r = ws.rasterize_features(*[a[k] for k in ARG_ORDER], background=a["background"], tile_size=tile)
+        (r.features.square().sum() + r.depth.sum() + r.alpha.sum()).backward()
+        results[tile] = (r, [a[k].grad for k in ("means", "quats", "log_scales", "opacity_logits", "features")])
+    first_r, first_g = results[1]
+    assert first_r.alpha.max() > 0.5
+    for tile, (r, grads) in results.items():
+        for got, want in zip((r.features, r.depth, r.alpha), (first_r.features, first_r.depth, first_r.alpha)):
+            assert torch.equal(got, want), f"tile {tile}"
+        for got, want in zip(grads, first_g):
+            same = torch.equal(got, want) if got.is_cpu else torch.allclose(got, want, rtol=1e-5, atol=1e-7)
+            assert same, f"tile {tile}"
+    counts = [results[t][0].num_intersections for t in sorted(results)]
+    assert counts == sorted(counts, reverse=True) and counts[0] > counts[-1]  # smaller tiles: more pairs
+    b = _on(s, "cpu", torch.float64)
+    _close(first_r, render_reference(*[b[k] for k in ARG_ORDER], background=b["background"]))
+
+
+def test_default_tile_size_follows_the_device():
+    assert default_tile_size("cpu") == CPU_TILE_SIZE and default_tile_size(torch.device("cuda", 0)) == TILE_SIZE
+
+
+@pytest.mark.parametrize("bad", [0, -4, 2.5, True, "4"])
+def test_bad_tile_size_is_a_value_error(bad):
+    s = random_scene(7, n=3, width=8, height=8)
+    with pytest.raises(ValueError, match="tile_size"):
+        ws.rasterize_features(*[s[k] for k in ARG_ORDER], tile_size=bad)
 
 
 def test_zero_gaussians_render_the_background(device):

@@ -8,6 +8,7 @@ from warpsplat.kernels.constants import (  # noqa: F401  (re-exported)
     ALPHA_MAX,
     ALPHA_MIN,
     BLUR_2D,
+    CPU_TILE_SIZE,
     FAR_PLANE,
     FOV_CLAMP,
     NEAR_PLANE,

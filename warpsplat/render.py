@@ -8,7 +8,7 @@ from typing import Optional
 import torch
 
 from .constants import FAR_PLANE, NEAR_PLANE
-from .ops.binning import bin_gaussians
+from .ops.binning import bin_gaussians, check_tile_size, default_tile_size
 from .ops.checks import check_finite, check_image_size, check_tensor
 from .ops.projection import ProjectGaussians
 from .ops.rasterize import RasterizeGaussians
@@ -59,7 +59,7 @@ class RenderOutput:
 
 def rasterize_features(means, quats, log_scales, opacity_logits, features, viewmat, K, width, height,
                        background=None, near=NEAR_PLANE, far=FAR_PLANE, validate=True,
-                       depth_mode="plane") -> Rasterization:
+                       depth_mode="plane", tile_size=None) -> Rasterization:
     """Project, bin, sort and blend N Gaussians with a feature vector each (any channel count C).
 
     ``depth_mode`` "plane": a splat's depth at a pixel is where the pixel's ray meets the Gaussian's
@@ -70,7 +70,9 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     means [N, 3], quats [N, 4] (w, x, y, z; normalised inside), log_scales [N, 3],
     opacity_logits [N], features [N, C], viewmat [4, 4] world-to-camera, K [3, 3], background [C]
     (default zeros). Runs on the inputs' device (CPU or CUDA); computes in float32 and returns
-    gradients in the inputs' dtypes. Differentiable in every floating input but K.
+    gradients in the inputs' dtypes. Differentiable in every floating input but K. ``tile_size``: the
+    binning's tile side in px (None: the device's, ``ops.binning.default_tile_size``); it changes the
+    speed only, not the result.
     """
     width, height = check_image_size(width, height)
     plane_depth = check_depth_mode(depth_mode)
@@ -84,6 +86,7 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     check_tensor("viewmat", viewmat, (4, 4), dev)
     check_tensor("K", K, (3, 3), dev)
     C = features.shape[1]
+    tile_size = default_tile_size(means.device) if tile_size is None else check_tile_size(tile_size)
     if background is None:
         background = torch.zeros(C, device=dev)
     check_tensor("background", background, (C,), dev)
@@ -99,24 +102,25 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     means, quats, log_scales, opacity_logits, features, viewmat, K, background = f32
     opacities = torch.sigmoid(opacity_logits)
     means2d, conics, depths, slopes, radii, tile_min, tile_max, tiles_touched = ProjectGaussians.apply(
-        means, quats, log_scales, viewmat, opacities.detach(), K, width, height, near, far, plane_depth
+        means, quats, log_scales, viewmat, opacities.detach(), K, width, height, near, far, plane_depth, tile_size
     )
     with torch.no_grad():
-        tile_ranges, gaussian_ids = bin_gaussians(tile_min, tile_max, depths, tiles_touched, width, height)
+        tile_ranges, gaussian_ids = bin_gaussians(tile_min, tile_max, depths, tiles_touched, width, height, tile_size)
     out, depth, alpha = RasterizeGaussians.apply(
-        means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids, width, height
+        means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids, width, height,
+        tile_size
     )
     return Rasterization(out, depth, alpha, means2d, depths, radii, int(gaussian_ids.shape[0]))
 
 
 def render(means, quats, log_scales, opacity_logits, colors, viewmat, K, width, height, *,
            semantic_logits=None, extra_features=None, background=None, near=NEAR_PLANE, far=FAR_PLANE,
-           validate=True, depth_mode="plane") -> RenderOutput:
+           validate=True, depth_mode="plane", tile_size=None) -> RenderOutput:
     """Render colours, depth, alpha and semantic probabilities of N Gaussians in one pass.
 
     colors [N, 3] (linear RGB), semantic_logits [N, K] (softmax inside, blended as probabilities),
     extra_features [N, E]; background [3] is the RGB behind everything (default black; semantics and
-    extra features have a zero background); ``depth_mode`` "plane" | "center". See
+    extra features have a zero background); ``depth_mode`` "plane" | "center"; ``tile_size`` px or None. See
     :func:`rasterize_features` for the other inputs.
     """
     check_tensor("colors", colors, (None, 3))
@@ -135,7 +139,8 @@ def render(means, quats, log_scales, opacity_logits, colors, viewmat, K, width, 
         bg = torch.cat([background.float(), bg[3:]])
     feats = torch.cat([p.float() for p in parts], dim=1)
     r = rasterize_features(means, quats, log_scales, opacity_logits, feats, viewmat, K, width, height,
-                           background=bg, near=near, far=far, validate=validate, depth_mode=depth_mode)
+                           background=bg, near=near, far=far, validate=validate, depth_mode=depth_mode,
+                           tile_size=tile_size)
     chunks = list(torch.split(r.features, sizes, dim=-1))
     rgb = chunks.pop(0)
     semantics = chunks.pop(0) if semantic_logits is not None else None

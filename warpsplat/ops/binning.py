@@ -1,4 +1,8 @@
-"""Tile binning and depth sorting (no gradients): which Gaussians each 16x16 tile blends, in order."""
+"""Tile binning and depth sorting (no gradients): which Gaussians each square tile blends, in order.
+
+The tile side is ``TILE_SIZE`` (16 px) on a CUDA device and ``CPU_TILE_SIZE`` on the CPU
+(:func:`default_tile_size`); the image and its gradients are the same for any tile side.
+"""
 
 from __future__ import annotations
 
@@ -6,19 +10,31 @@ import torch
 import warp as wp
 
 from .._warp import device_of, on_torch_stream, to_wp
-from ..constants import TILE_SIZE
+from ..constants import CPU_TILE_SIZE, TILE_SIZE
 from ..kernels import binning as kb
 
 INT32_MAX = 2**31 - 1
 
 
-def tile_grid(width: int, height: int) -> tuple[int, int]:
+def default_tile_size(device) -> int:
+    """Tile side (px) on ``device``: ``TILE_SIZE`` on CUDA, ``CPU_TILE_SIZE`` on the CPU."""
+    return TILE_SIZE if torch.device(device).type == "cuda" else CPU_TILE_SIZE
+
+
+def check_tile_size(tile_size) -> int:
+    """``tile_size`` as an int >= 1; ValueError (naming it) otherwise."""
+    if isinstance(tile_size, bool) or not isinstance(tile_size, int) or tile_size < 1:
+        raise ValueError(f"tile_size must be an int >= 1, got {tile_size!r}")
+    return tile_size
+
+
+def tile_grid(width: int, height: int, tile_size: int = TILE_SIZE) -> tuple[int, int]:
     """Number of tiles along x and y."""
-    return (width + TILE_SIZE - 1) // TILE_SIZE, (height + TILE_SIZE - 1) // TILE_SIZE
+    return (width + tile_size - 1) // tile_size, (height + tile_size - 1) // tile_size
 
 
-def bin_gaussians(tile_min, tile_max, depths, tiles_touched, width: int, height: int):
-    """Sorted (tile, depth) intersections.
+def bin_gaussians(tile_min, tile_max, depths, tiles_touched, width: int, height: int, tile_size: int = TILE_SIZE):
+    """Sorted (tile, depth) intersections on tiles of ``tile_size`` px (the one the projection used).
 
     Returns ``tile_ranges`` [tiles_y * tiles_x, 2] int32 ([start, end) into the list) and
     ``gaussian_ids`` [M] int32, the Gaussians of every tile front to back.
@@ -26,7 +42,7 @@ def bin_gaussians(tile_min, tile_max, depths, tiles_touched, width: int, height:
     wraps silently).
     """
     dev = depths.device
-    tiles_x, tiles_y = tile_grid(width, height)
+    tiles_x, tiles_y = tile_grid(width, height, tile_size)
     num_tiles = tiles_x * tiles_y
     if num_tiles > INT32_MAX >> 1:
         raise OverflowError(f"image of {width}x{height} has too many tiles ({num_tiles}) for 32-bit tile ids")

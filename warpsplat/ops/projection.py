@@ -6,13 +6,14 @@ import torch
 import warp as wp
 
 from .._warp import device_of, on_torch_stream, to_wp
+from ..constants import TILE_SIZE
 from ..kernels import projection as kp
 
 
 class ProjectGaussians(torch.autograd.Function):
     """3D Gaussians -> 2D means [N, 2], conics [N, 3], depths [N], inverse-depth slopes [N, 2]
     (differentiable; 0 unless ``plane_depth``), plus radii [N], tile rectangles [N, 2] x2 and tiles
-    touched [N] (integer, not differentiable).
+    touched [N] (integer, not differentiable) on tiles of ``tile_size`` px.
 
     Differentiable in means [N, 3], quats [N, 4], log_scales [N, 3] and viewmat [4, 4]. ``opacities``
     [N] (already activated) only sets the opacity-aware extent; its gradient flows through the
@@ -20,7 +21,8 @@ class ProjectGaussians(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, means, quats, log_scales, viewmat, opacities, K, width, height, near, far, plane_depth=False):
+    def forward(ctx, means, quats, log_scales, viewmat, opacities, K, width, height, near, far, plane_depth=False,
+                tile_size=TILE_SIZE):
         n = means.shape[0]
         dev = means.device
         means2d = torch.zeros(n, 2, device=dev)
@@ -38,7 +40,7 @@ class ProjectGaussians(torch.autograd.Function):
                 inputs=[
                     to_wp(means, wp.vec3), to_wp(quats, wp.vec4), to_wp(log_scales, wp.vec3), to_wp(opacities),
                     to_wp(viewmat.reshape(1, 4, 4), wp.mat44), to_wp(K.reshape(1, 3, 3), wp.mat33),
-                    width, height, float(near), float(far), int(bool(plane_depth)),
+                    width, height, float(near), float(far), int(bool(plane_depth)), int(tile_size),
                 ],
                 outputs=[
                     to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3), to_wp(depths), to_wp(slopes, wp.vec2),
@@ -81,4 +83,4 @@ class ProjectGaussians(torch.autograd.Function):
                 device=device_of(means),
             )
         v_viewmat = v_viewmats.sum(0) if want_viewmat else None
-        return v_means, v_quats, v_log_scales, v_viewmat, None, None, None, None, None, None, None
+        return v_means, v_quats, v_log_scales, v_viewmat, None, None, None, None, None, None, None, None

@@ -13,14 +13,14 @@ from .binning import tile_grid
 
 
 def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-               width: int) -> SplatList:
+               width: int, tile_size: int) -> SplatList:
     """The kernels' view of the sorted splats (zero-copy)."""
     s = SplatList()
     s.tile_ranges, s.gaussian_ids = to_wp(tile_ranges), to_wp(gaussian_ids)
     s.means2d, s.conics = to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3)
     s.opacities, s.features, s.depths = to_wp(opacities), to_wp(features), to_wp(depths)
     s.depth_slopes = to_wp(slopes, wp.vec2)
-    s.width, s.tiles_x = width, tile_grid(width, 1)[0]
+    s.width, s.tiles_x, s.tile_size = width, tile_grid(width, 1, tile_size)[0], tile_size
     return s
 
 
@@ -29,13 +29,14 @@ class RasterizeGaussians(torch.autograd.Function):
 
     Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
     slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
-    the binning (tile_ranges [T, 2], gaussian_ids [M]) and the image size. Outputs: features
+    the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size and the binning's tile side
+    (px). Outputs: features
     [H, W, C], expected depth [H, W], alpha [H, W].
     """
 
     @staticmethod
     def forward(ctx, means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
-                width, height):
+                width, height, tile_size):
         dev = means2d.device
         C = features.shape[1]
         P = width * height
@@ -49,21 +50,21 @@ class RasterizeGaussians(torch.autograd.Function):
                 krf.rasterize_fwd,
                 dim=(height, width),
                 inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-                                   width),
+                                   width, tile_size),
                         to_wp(background)],
                 outputs=[to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)],
                 device=device_of(means2d),
             )
         ctx.save_for_backward(means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
                               out_features, out_depth, out_alpha, final_T, n_walked)
-        ctx.size = (width, height)
+        ctx.size = (width, height, tile_size)
         return out_features.view(height, width, C), out_depth.view(height, width), out_alpha.view(height, width)
 
     @staticmethod
     def backward(ctx, v_features_out, v_depth_out, v_alpha_out):
         (means2d, conics, opacities, features, depths, slopes, tile_ranges, gaussian_ids,
          out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
-        width, height = ctx.size
+        width, height, tile_size = ctx.size
         P, C = out_features.shape
         v_features_out = v_features_out.reshape(P, C).contiguous()
         v_depth_out = v_depth_out.reshape(P).contiguous()
@@ -79,7 +80,7 @@ class RasterizeGaussians(torch.autograd.Function):
                 krb.rasterize_bwd,
                 dim=(height, width),
                 inputs=[splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-                                   width),
+                                   width, tile_size),
                         to_wp(out_features), to_wp(out_depth), to_wp(out_alpha), to_wp(n_walked),
                         to_wp(v_features_out), to_wp(v_depth_out), to_wp(v_alpha_out)],
                 outputs=[to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities),
@@ -90,4 +91,4 @@ class RasterizeGaussians(torch.autograd.Function):
         if ctx.needs_input_grad[6]:
             v_background = final_T @ v_features_out  # [C]: d out / d bg = T_final per pixel
         return (v_means2d, v_conics, v_opacities, v_features, v_depths, v_slopes, v_background,
-                None, None, None, None)
+                None, None, None, None, None)
