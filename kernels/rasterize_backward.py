@@ -16,7 +16,8 @@ and the 2D mean through ``splat_depth_vjp``.
 import warp as wp
 
 from .constants import ALPHA_MAX, ALPHA_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_depth_vjp, splat_power
+from .rasterize_common import (SplatList, pixel_tile, splat_alpha, splat_depth, splat_depth_vjp, splat_power,
+                               splat_skipped)
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
@@ -66,7 +67,7 @@ def rasterize_bwd(
         dy = fy - m[1]
         cn = s.conics[g]
         power = splat_power(cn, dx, dy)
-        if power < 0.0:
+        if splat_skipped(power):
             continue
         o = s.opacities[g]
         G = wp.exp(-power)

@@ -1,13 +1,19 @@
 """What the forward and backward rasterizers share: one Gaussian evaluated at one pixel centre."""
 
+import math
+
 import warp as wp
 
-from .constants import ALPHA_MAX, PLANE_DEPTH_RATIO
+from .constants import ALPHA_MAX, ALPHA_MIN, PLANE_DEPTH_RATIO
 
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
 _RATIO_MAX = wp.constant(PLANE_DEPTH_RATIO)
 _RATIO_MIN = wp.constant(1.0 / PLANE_DEPTH_RATIO)
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
+# beyond this power, alpha = opacity * exp(-power) < ALPHA_MIN for every opacity <= 1 (the 0.1% margin
+# covers float32 exp's rounding), so a pixel skips the splat without evaluating exp: the same skip
+# as the alpha test, cheaper
+_POWER_SKIP = wp.constant(-math.log(ALPHA_MIN) * 1.001)
 
 
 @wp.struct
@@ -31,6 +37,13 @@ class SplatList:
 def splat_power(conic: wp.vec3, dx: float, dy: float):
     """0.5 d^T C^-1 d for the offset d = pixel centre - 2D mean."""
     return 0.5 * (conic[0] * dx * dx + conic[2] * dy * dy) + conic[1] * dx * dy
+
+
+@wp.func
+def splat_skipped(power: float):
+    """True where the splat adds nothing whatever its opacity (<= 1): behind its centre's power 0
+    (degenerate conic) or farther out than ``_POWER_SKIP``."""
+    return power < 0.0 or power > _POWER_SKIP
 
 
 @wp.func

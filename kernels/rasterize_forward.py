@@ -1,6 +1,7 @@
 """Front-to-back blending, one thread per pixel, over the depth-sorted list of the pixel's tile.
 
-Per pixel: alpha = min(ALPHA_MAX, o * exp(-power)); Gaussians with alpha < ALPHA_MIN are skipped; the
+Per pixel: alpha = min(ALPHA_MAX, o * exp(-power)) (opacities o in [0, 1]); Gaussians with alpha <
+ALPHA_MIN are skipped (those far out without evaluating exp: ``splat_skipped``); the
 loop stops before the Gaussian that would bring the transmittance T below TRANSMITTANCE_MIN. Blends a
 feature vector of any channel count (RGB, semantic probabilities, ...) plus the background, the
 expected depth sum(w_i z_i) (z_i the splat's depth at the pixel: its centre's, or its plane's where
@@ -11,7 +12,7 @@ the number of list entries the pixel walked.
 import warp as wp
 
 from .constants import ALPHA_MIN, TRANSMITTANCE_MIN
-from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_power
+from .rasterize_common import SplatList, pixel_tile, splat_alpha, splat_depth, splat_power, splat_skipped
 
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
@@ -46,7 +47,7 @@ def rasterize_fwd(
         dx = fx - m[0]
         dy = fy - m[1]
         power = splat_power(s.conics[g], dx, dy)
-        if power < 0.0:
+        if splat_skipped(power):
             continue
         alpha = splat_alpha(s.opacities[g], power)
         if alpha < _ALPHA_MIN:

@@ -27,7 +27,7 @@ def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, 
 class RasterizeGaussians(torch.autograd.Function):
     """Blend depth-sorted 2D Gaussians into an image.
 
-    Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
+    Inputs: means2d [N, 2], conics [N, 3], opacities [N] in [0, 1], features [N, C], depths [N], inverse-depth
     slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
     the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size and the binning's tile side
     (px). Outputs: features
