@@ -194,3 +194,20 @@ def test_a_resumed_run_keeps_the_frames_it_skipped_before(tmp_path, tiny_travers
     assert [k["frame"] for k in summary["skipped_frames"]] == [1, 3]
     assert [k["frame"] for k in json.loads((run / "run.json").read_text())["skipped_frames"]] == [1, 3]
     assert summary["frames_mapped"] == 3
+
+
+def test_each_command_is_added_by_the_module_the_table_names_and_only_it_is_imported():
+    """``warpsplat <command>`` builds the parser from that command's module alone (SUBCOMMANDS), so
+    the table must match what the modules add; and a fresh interpreter that builds the ``map`` parser
+    has not imported the simulator (trimesh) or the evaluation (SciPy)."""
+    from warpsplat.cli import SUBCOMMANDS
+
+    assert set(_commands()) == set(SUBCOMMANDS)
+    for command in SUBCOMMANDS:
+        sub = next(a for a in build_parser(command)._actions if isinstance(a, argparse._SubParsersAction))
+        assert command in sub.choices, command
+    code = ("import sys; from warpsplat.cli import build_parser; build_parser('map'); "
+            "print(sorted(m for m in ('warpsplat.sim.simulate', 'warpsplat.eval', 'trimesh', 'scipy.spatial') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out

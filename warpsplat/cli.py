@@ -1,7 +1,9 @@
 """The ``warpsplat`` command line: one sub-command per job, each defined next to the code it runs.
 
-Each module in ``SUBCOMMANDS`` exposes ``add_parser(subparsers)``, which adds its sub-command and sets
-``func(args) -> int`` (the exit code) as the parser default.
+Each module in ``SUBCOMMANDS`` exposes ``add_parser(subparsers)``, which adds its sub-commands and sets
+``func(args) -> int`` (the exit code) as each parser's default. A command line that names a command
+imports only that command's module (the others pull in the simulator, SciPy, the segmentation
+models, ...: about a second and a half of imports); the top-level help imports them all.
 """
 
 from __future__ import annotations
@@ -11,20 +13,23 @@ import importlib
 import re
 import sys
 import warnings
+from typing import Optional
 
-SUBCOMMANDS = (
-    "warpsplat.demo",
-    "warpsplat.eval.cli",
-    "warpsplat.mapping.cli",
-    "warpsplat.perception.segmentation.cli",
-    "warpsplat.products.cli",
-    "warpsplat.sim.cli",
-    "warpsplat.perception.depth_data",
-    "warpsplat.perception.raft_stereo.cli",
-    "warpsplat.perception.mono.cli",
-    "warpsplat.perception.depth_bench",
-    "warpsplat.viewer.cli",
-)
+SUBCOMMANDS = {  # command -> the module that adds it (in the order of the top-level help)
+    "demo": "warpsplat.demo",
+    "eval": "warpsplat.eval.cli",
+    "map": "warpsplat.mapping.cli",
+    "train-seg": "warpsplat.perception.segmentation.cli",
+    "train-seg-zoo": "warpsplat.perception.segmentation.cli",
+    "bench-seg": "warpsplat.perception.segmentation.cli",
+    "export": "warpsplat.products.cli",
+    "simulate": "warpsplat.sim.cli",
+    "make-depth-data": "warpsplat.perception.depth_data",
+    "train-stereo": "warpsplat.perception.raft_stereo.cli",
+    "train-mono": "warpsplat.perception.mono.cli",
+    "bench-depth": "warpsplat.perception.depth_bench",
+    "view": "warpsplat.viewer.cli",
+}
 
 
 _REST_ROLES = re.compile(r":[a-z]+:`~?([^`]+)`")  # :func:`x` -> x
@@ -84,7 +89,9 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
+    """The parser of every command, or, for a ``command`` in ``SUBCOMMANDS``, of that one (and any
+    other its module adds) only."""
     parser = Parser(
         prog="warpsplat",
         description="Real-time semantic 3D Gaussian Splatting mapping for planetary rovers.",
@@ -93,9 +100,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"warpsplat {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
-    for name in SUBCOMMANDS:
+    modules = [SUBCOMMANDS[command]] if command in SUBCOMMANDS else dict.fromkeys(SUBCOMMANDS.values())
+    for name in modules:
         importlib.import_module(name).add_parser(sub)
     return parser
+
+
+def named_command(argv: list) -> Optional[str]:
+    """The command a command line names: its first word that is not an option (the top-level options,
+    --help and --version, take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def _format_warning(message, category, filename, lineno, line=None) -> str:
@@ -104,9 +118,10 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(named_command(argv))
     args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for records (model cards)
+    args.argv = argv  # the command line, for records (model cards)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
