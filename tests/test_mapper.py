@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from planar_world import ground_frame, ground_traverse
-from warpsplat.constants import SKY
+from warpsplat.constants import CPU_TILE_SIZE, SKY, TILE_SIZE
 from warpsplat.mapping.background import BackgroundOptimizer
 from warpsplat.mapping.baseline import PointCloudMapper
 from warpsplat.mapping.config import MapperConfig, PruneConfig
@@ -22,6 +22,36 @@ FAST = MapperConfig(voxel_size=0.1, iterations_per_frame=3, final_iterations=5, 
 
 def _mapper(device, **kw):
     return Mapper(dataclasses.replace(FAST, **kw), device=device)
+
+
+def test_on_the_cpu_the_mapper_bins_on_small_tiles_and_walks_far_shorter_lists(monkeypatch):
+    """The CPU's speed of an optimiser iteration is the pixels' walk through their tiles' lists (Warp
+    runs one pixel after another): every render of the mapper on the CPU bins on CPU_TILE_SIZE tiles,
+    and on a map of many small Gaussians that walk is well under half of what 16 px tiles list."""
+    import sys
+
+    render_module = sys.modules["warpsplat.render"]
+    binned = []
+    bin_gaussians = render_module.bin_gaussians
+
+    def recording(tile_min, tile_max, depths, tiles_touched, width, height, tile_size):
+        ranges, ids = bin_gaussians(tile_min, tile_max, depths, tiles_touched, width, height, tile_size)
+        tiles_x = (width + tile_size - 1) // tile_size
+        tile_of = (torch.arange(height)[:, None] // tile_size) * tiles_x + torch.arange(width)[None] // tile_size
+        binned.append((tile_size, int((ranges[:, 1] - ranges[:, 0])[tile_of].sum())))  # entries walked, all pixels
+        return ranges, ids
+
+    monkeypatch.setattr(render_module, "bin_gaussians", recording)
+    m = _mapper("cpu", voxel_size=0.05, iterations_per_frame=2)
+    f = ground_frame(0, 0.0)
+    m.add_frame(f)
+    cam = m.camera_for(f.c2w, f.K, f.width, f.height)
+    m.render(cam)
+    assert len(binned) == 3 and {t for t, _ in binned} == {CPU_TILE_SIZE}
+    m.tile_size = TILE_SIZE
+    m.render(cam)
+    assert binned[-1][0] == TILE_SIZE
+    assert binned[-2][1] < 0.5 * binned[-1][1], binned
 
 
 def test_same_frame_twice_adds_nothing_the_second_time(device):

@@ -45,12 +45,12 @@ _CHECKPOINT_VERSION = 1
 
 
 def render_map(gmap: GaussianMap, camera: Camera, background: Optional[torch.Tensor] = None,
-               validate: bool = True, depth_mode: str = "plane") -> RenderOutput:
-    """Render a Gaussian map from a camera (on the map's device)."""
+               validate: bool = True, depth_mode: str = "plane", tile_size: Optional[int] = None) -> RenderOutput:
+    """Render a Gaussian map from a camera (on the map's device; ``tile_size`` None: the device's)."""
     cam = camera.to(gmap.device)
     return render(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.colors, cam.viewmat,
                   cam.K, cam.width, cam.height, semantic_logits=gmap.semantic_logits, background=background,
-                  validate=validate, depth_mode=depth_mode)
+                  validate=validate, depth_mode=depth_mode, tile_size=tile_size)
 
 
 def keyframe_of(inputs: FrameInputs) -> Frame:
@@ -91,6 +91,9 @@ class Mapper:
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
                                         c.keyframe_recent_prob)
         self.generator = torch.Generator().manual_seed(c.seed)
+        # the binning's tile side (px) of every render; None: the device's (ops.binning.default_tile_size).
+        # Speed only: the renders are the same for any tile side, so it is no setting of the method
+        self.tile_size: Optional[int] = None
         self.optimizer = self._make_optimizer()
         self.iteration = 0
         self.frames_added = 0
@@ -193,7 +196,8 @@ class Mapper:
         total, terms = None, []
         for view in views:
             out = render_map(self.map, Camera(viewmat_from_c2w(view.c2w.float()), view.K.float(), view.width,
-                                              view.height), validate=False, depth_mode=self.config.depth_mode)
+                                              view.height), validate=False, depth_mode=self.config.depth_mode,
+                             tile_size=self.tile_size)
             loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, semantic_target(view)), self.config.loss)
             total = loss if total is None else total + loss
             terms.append(logged)
@@ -234,7 +238,7 @@ class Mapper:
     def render(self, camera: Camera, background: Optional[torch.Tensor] = None) -> RenderOutput:
         """Render the current map (no gradients)."""
         with self.lock, torch.no_grad():
-            return render_map(self.map, camera, background, depth_mode=self.config.depth_mode)
+            return render_map(self.map, camera, background, depth_mode=self.config.depth_mode, tile_size=self.tile_size)
 
     def camera_for(self, c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> Camera:
         check_rigid(c2w, "c2w")
@@ -295,7 +299,7 @@ class Mapper:
         fresh.timings = dict(state["timings"])
         with self.lock:
             self._optimizer_handle.remove()
-            self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
+            self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k not in ("lock", "tile_size")})
 
     @classmethod
     def from_state_dict(cls, state: dict, device="cpu", prior_height=None) -> "Mapper":
