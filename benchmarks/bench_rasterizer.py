@@ -217,7 +217,7 @@ def warpsplat_raster_runner(path):
             f, d, _ = RasterizeGaussians.apply(leaves["means2d"], leaves["conics"], leaves["opacities"],
                                                leaves["features"], leaves["depths"], leaves["slopes"], bg,
                                                q["tile_ranges"], q["gaussian_ids"], scene["width"],
-                                               scene["height"], path)
+                                               scene["height"], TILE_SIZE, path)
             if backward:
                 (f.sum() + d.sum()).backward()
 

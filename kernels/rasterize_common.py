@@ -1,16 +1,21 @@
 """What the forward and backward rasterizers share: one Gaussian evaluated at one pixel centre."""
 
+import math
+
 import warp as wp
 
-from .constants import ALPHA_MAX, ALPHA_MIN, PLANE_DEPTH_RATIO, TILE_SIZE
+from .constants import ALPHA_MAX, ALPHA_MIN, PLANE_DEPTH_RATIO
 
 _ALPHA_MAX = wp.constant(ALPHA_MAX)
 _ALPHA_MIN = wp.constant(ALPHA_MIN)
-TILE = wp.constant(TILE_SIZE)
 _RATIO_MAX = wp.constant(PLANE_DEPTH_RATIO)
 _RATIO_MIN = wp.constant(1.0 / PLANE_DEPTH_RATIO)
 vec5 = wp.types.vector(length=5, dtype=wp.float32)
 vec6 = wp.types.vector(length=6, dtype=wp.float32)
+# beyond this power, alpha = opacity * exp(-power) < ALPHA_MIN for every opacity <= 1 (the 0.1% margin
+# covers float32 exp's rounding), so a pixel skips the splat without evaluating exp: the same skip
+# as the alpha test, cheaper
+_POWER_SKIP = wp.constant(-math.log(ALPHA_MIN) * 1.001)
 
 
 @wp.struct
@@ -27,6 +32,7 @@ class SplatList:
     depth_slopes: wp.array(dtype=wp.vec2)  # [N] inverse-depth slopes g (0: the centre depth everywhere)
     width: int
     tiles_x: int
+    tile_size: int  # px per tile side
 
 
 @wp.struct
@@ -55,9 +61,10 @@ def splat_alpha(opacity: float, power: float):
 
 @wp.func
 def splat_alpha_at(conic: wp.vec3, opacity: float, dx: float, dy: float):
-    """The splat's alpha at the offset d, or 0 where the pixel skips it (power < 0 or alpha < ALPHA_MIN)."""
+    """The splat's alpha at the offset d (opacity in [0, 1]), or 0 where the pixel skips it: power < 0
+    (degenerate conic) or alpha < ALPHA_MIN, tested without exp where power > ``_POWER_SKIP``."""
     power = splat_power(conic, dx, dy)
-    if power < 0.0:
+    if power < 0.0 or power > _POWER_SKIP:
         return 0.0
     alpha = splat_alpha(opacity, power)
     if alpha < _ALPHA_MIN:
@@ -79,8 +86,8 @@ def splat_alpha_vjp(conic: wp.vec3, opacity: float, dx: float, dy: float, v_alph
 
 
 @wp.func
-def pixel_tile(px: int, py: int, tiles_x: int):
-    return (py / TILE) * tiles_x + px / TILE
+def pixel_tile(px: int, py: int, tiles_x: int, tile_size: int):
+    return (py / tile_size) * tiles_x + px / tile_size
 
 
 @wp.func

@@ -1,6 +1,7 @@
 """Front-to-back blending, one thread per pixel, over the depth-sorted list of the pixel's tile.
 
-Per pixel: alpha = min(ALPHA_MAX, o * exp(-power)); Gaussians with alpha < ALPHA_MIN are skipped; the
+Per pixel: alpha = min(ALPHA_MAX, o * exp(-power)) (opacities o in [0, 1]); Gaussians with alpha <
+ALPHA_MIN are skipped (those far out without evaluating exp: ``splat_alpha_at``); the
 loop stops before the Gaussian that would bring the transmittance T below TRANSMITTANCE_MIN. Blends a
 feature vector of any channel count (RGB, semantic probabilities, ...) plus the background, the
 expected depth sum(w_i z_i) (z_i the splat's depth at the pixel: its centre's, or its plane's where
@@ -29,7 +30,7 @@ def rasterize_fwd(
 ):
     py, px = wp.tid()
     pix = py * s.width + px
-    tile = pixel_tile(px, py, s.tiles_x)
+    tile = pixel_tile(px, py, s.tiles_x, s.tile_size)
     start = s.tile_ranges[tile, 0]
     end = s.tile_ranges[tile, 1]
     fx = float(px) + 0.5

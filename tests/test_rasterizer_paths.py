@@ -13,9 +13,9 @@ import torch
 import warp as wp
 
 import warpsplat as ws
-from warpsplat.constants import ALPHA_MAX, TILE_SIZE, TRANSMITTANCE_MIN
+from warpsplat.constants import ALPHA_MAX, CPU_TILE_SIZE, TILE_SIZE, TRANSMITTANCE_MIN
 from warpsplat.kernels.rasterize_tiled import BLOCK_SIZE
-from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, default_path, rasterizer_path, resolve_path,
+from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, default_path, rasterizer_path, resolve_path, resolve_tiling,
                                     tile_path_available)
 from warpsplat.reference import render_reference
 from scenes import ARG_ORDER, DIFF_INPUTS, random_scene
@@ -171,6 +171,42 @@ def test_path_selection():
     with pytest.raises(ValueError, match="path"):
         with rasterizer_path("gpu"):
             pass
+
+
+def test_tile_side_follows_the_path():
+    """The "tile" path bins on TILE_SIZE tiles (its blocks are TILE_SIZE^2 threads) and takes no other
+    side; "pixel" takes any, by default the device's."""
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    assert resolve_tiling("pixel", None, cpu) == ("pixel", CPU_TILE_SIZE)
+    assert resolve_tiling("pixel", None, cuda) == ("pixel", TILE_SIZE)
+    assert resolve_tiling("pixel", 5, cuda) == ("pixel", 5)
+    assert resolve_tiling("tile", None, cuda) == ("tile", TILE_SIZE) == resolve_tiling("tile", TILE_SIZE, cuda)
+    with rasterizer_path("tile"):
+        assert resolve_tiling(None, None, cuda) == ("tile", TILE_SIZE)
+        with pytest.raises(ValueError, match="tile_size"):
+            resolve_tiling(None, CPU_TILE_SIZE, cuda)
+    with pytest.raises(ValueError, match="tile_size"):
+        resolve_tiling("pixel", 0, cpu)
+
+
+def test_the_tile_path_bins_on_its_own_tiles(device):
+    """Under rasterizer_path("tile") a render with no tile_size bins on TILE_SIZE tiles (as many
+    intersections as "pixel" at TILE_SIZE; on the CPU "pixel" would take CPU_TILE_SIZE) and gives the
+    same image; asking "tile" for another side is a ValueError naming tile_size."""
+    _needs_tile(device)
+    s = random_scene(12, n=60, width=37, height=29)
+    a = {k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in s.items()}
+    args = [a[k] for k in ARG_ORDER]
+    with rasterizer_path("pixel"):
+        want = ws.rasterize_features(*args, background=a["background"], tile_size=TILE_SIZE)
+        small = ws.rasterize_features(*args, background=a["background"], tile_size=CPU_TILE_SIZE)
+    with rasterizer_path("tile"):
+        got = ws.rasterize_features(*args, background=a["background"])
+        with pytest.raises(ValueError, match="tile_size"):
+            ws.rasterize_features(*args, background=a["background"], tile_size=CPU_TILE_SIZE)
+    assert got.num_intersections == want.num_intersections != small.num_intersections
+    _close(got.features, want.features, 1e-6, "tile vs pixel features")
+    _close(got.depth, want.depth, 1e-6, "tile vs pixel depth")
 
 
 

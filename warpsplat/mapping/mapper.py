@@ -52,12 +52,13 @@ _CHECKPOINT_VERSION = 1
 
 
 def render_map(gmap: GaussianMap, camera: Camera, background: Optional[torch.Tensor] = None,
-               validate: bool = True, depth_mode: str = "plane") -> RenderOutput:
-    """Render a Gaussian map from a camera (on the map's device)."""
+               validate: bool = True, depth_mode: str = "plane", tile_size: Optional[int] = None) -> RenderOutput:
+    """Render a Gaussian map from a camera (on the map's device; ``tile_size`` None: the rasterizer
+    path's, see ``ops.rasterize.resolve_tiling``)."""
     cam = camera.to(gmap.device)
     return render(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.colors, cam.viewmat,
                   cam.K, cam.width, cam.height, semantic_logits=gmap.semantic_logits, background=background,
-                  validate=validate, depth_mode=depth_mode)
+                  validate=validate, depth_mode=depth_mode, tile_size=tile_size)
 
 
 def keyframe_of(inputs: FrameInputs) -> Frame:
@@ -119,6 +120,10 @@ class Mapper:
                                         c.keyframe_recent_prob, prepare=self._prepare_view,
                                         prepared_bytes=c.keyframe_device_bytes)
         self.generator = torch.Generator().manual_seed(c.seed)
+        # the binning's tile side (px) of every render; None: the path's (ops.rasterize.resolve_tiling:
+        # 16 px on the 'tile' path, which takes no other, CPU_TILE_SIZE on the CPU's 'pixel' path).
+        # Speed only: the renders are the same for any tile side, so it is no setting of the method
+        self.tile_size: Optional[int] = None
         self.optimizer = self._make_optimizer()
         self.iteration = 0
         self.frames_added = 0
@@ -251,7 +256,8 @@ class Mapper:
         total, logged = None, []
         for view in views:
             with section("render"):
-                out = render_map(self.map, view.camera, validate=False, depth_mode=c.depth_mode)
+                out = render_map(self.map, view.camera, validate=False, depth_mode=c.depth_mode,
+                                 tile_size=self.tile_size)
             with section("loss"):
                 terms = loss_terms(out, view.target, c.loss)
                 total = terms["total"] if total is None else total + terms["total"]
@@ -298,7 +304,7 @@ class Mapper:
     def render(self, camera: Camera, background: Optional[torch.Tensor] = None) -> RenderOutput:
         """Render the current map (no gradients)."""
         with self.lock, torch.no_grad():
-            return render_map(self.map, camera, background, depth_mode=self.config.depth_mode)
+            return render_map(self.map, camera, background, depth_mode=self.config.depth_mode, tile_size=self.tile_size)
 
     def camera_for(self, c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> Camera:
         check_rigid(c2w, "c2w")
@@ -362,7 +368,7 @@ class Mapper:
         fresh.timings = dict(state["timings"])
         with self.lock:
             self._optimizer_handle.remove()
-            self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k != "lock"})
+            self.__dict__.update({k: v for k, v in fresh.__dict__.items() if k not in ("lock", "tile_size")})
             self.keyframes.prepare = self._prepare_view  # not the fresh mapper's
 
     @classmethod

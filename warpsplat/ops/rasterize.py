@@ -1,10 +1,12 @@
 """``RasterizeGaussians``: the blending kernels as a torch autograd op, on one of two paths.
 
 "tile" (``kernels.rasterize_tiled``): one block per 16x16 tile, batches of the tile's list in shared
-memory, block-wide early exit and gradient reduction; the default on CUDA. "pixel"
-(``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per pixel; the default on the
-CPU. Both give the same images and gradients (to float32 rounding). The path is chosen here and only
-here: the op's ``path`` argument, else the innermost :func:`rasterizer_path`, else the device's default.
+memory, block-wide early exit and gradient reduction; the default on CUDA; it needs a binning on
+TILE_SIZE tiles. "pixel" (``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per
+pixel, on a binning of any tile side (the CPU's default: CPU_TILE_SIZE); the default on the CPU. Both
+give the same images and gradients (to float32 rounding). The path is chosen here and only here: the
+op's ``path`` argument, else the innermost :func:`rasterizer_path`, else the device's default; the
+tile side with it (:func:`resolve_tiling`).
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ import torch
 import warp as wp
 
 from .._warp import cpu_blocks_supported, device_of, launch_tiled, on_torch_stream, to_wp
+from ..constants import TILE_SIZE
 from ..kernels import rasterize_backward as krb
 from ..kernels import rasterize_forward as krf
 from ..kernels import rasterize_tiled as krt
 from ..kernels.rasterize_common import SplatGrads, SplatList
-from .binning import tile_grid
+from .binning import check_tile_size, default_tile_size, tile_grid
 
 PATHS = ("tile", "pixel")
 RASTERIZER_PATH_ENV = "WARPSPLAT_RASTERIZER"  # overrides the device's default path (whole runs, benchmarks)
@@ -72,15 +75,29 @@ def resolve_path(path, device: torch.device) -> str:
     return path
 
 
+def resolve_tiling(path, tile_size, device: torch.device) -> tuple[str, int]:
+    """(path, tile side in px) of a launch on ``device``: the path as :func:`resolve_path` picks it;
+    ``tile_size`` None: ``TILE_SIZE`` on "tile" (one block of TILE_SIZE^2 threads per tile, compile-time),
+    the device's (``binning.default_tile_size``) on "pixel", which honours any side. ``ValueError``
+    naming ``tile_size`` for a bad one, or for any side but ``TILE_SIZE`` on "tile"."""
+    path = resolve_path(path, device)
+    if tile_size is None:
+        return path, TILE_SIZE if path == "tile" else default_tile_size(device)
+    if check_tile_size(tile_size) != TILE_SIZE and path == "tile":
+        raise ValueError(f"tile_size must be {TILE_SIZE} on the 'tile' rasterizer path (its blocks are "
+                         f"{TILE_SIZE}x{TILE_SIZE} px), got {tile_size}; other sides need the 'pixel' path")
+    return path, tile_size
+
+
 def splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes,
-               width: int) -> SplatList:
+               width: int, tile_size: int) -> SplatList:
     """The kernels' view of the sorted splats (zero-copy)."""
     s = SplatList()
     s.tile_ranges, s.gaussian_ids = to_wp(tile_ranges), to_wp(gaussian_ids)
     s.means2d, s.conics = to_wp(means2d, wp.vec2), to_wp(conics, wp.vec3)
     s.opacities, s.features, s.depths = to_wp(opacities), to_wp(features), to_wp(depths)
     s.depth_slopes = to_wp(slopes, wp.vec2)
-    s.width, s.tiles_x = width, tile_grid(width, 1)[0]
+    s.width, s.tiles_x, s.tile_size = width, tile_grid(width, 1, tile_size)[0], tile_size
     return s
 
 
@@ -93,26 +110,29 @@ def _vectors(t: torch.Tensor) -> wp.array:
 class RasterizeGaussians(torch.autograd.Function):
     """Blend depth-sorted 2D Gaussians into an image.
 
-    Inputs: means2d [N, 2], conics [N, 3], opacities [N], features [N, C], depths [N], inverse-depth
+    Inputs: means2d [N, 2], conics [N, 3], opacities [N] in [0, 1], features [N, C], depths [N], inverse-depth
     slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
-    the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size and optionally the path
-    ("tile" | "pixel"; None: see :func:`resolve_path`). Outputs: features [H, W, C], expected depth
-    [H, W], alpha [H, W].
+    the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size, the binning's tile side (px)
+    and optionally the path ("tile" | "pixel"; None: see :func:`resolve_path`; "tile" needs a
+    TILE_SIZE side, :func:`resolve_tiling`). Outputs: features [H, W, C], expected depth [H, W],
+    alpha [H, W].
     """
 
     @staticmethod
     def forward(ctx, means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
-                width, height, path=None):
+                width, height, tile_size, path=None):
         dev = means2d.device
         C = features.shape[1]
-        path = resolve_path(path, dev) if C > 0 else "pixel"  # no channels: nothing to keep in registers
+        # no channels: nothing to keep in registers
+        path, tile_size = resolve_tiling(path if C > 0 else "pixel", tile_size, dev)
         P = width * height
         out_features = torch.zeros(P, C, device=dev)
         out_depth = torch.zeros(P, device=dev)
         out_alpha = torch.zeros(P, device=dev)
         final_T = torch.zeros(P, device=dev)
         n_walked = torch.zeros(P, dtype=torch.int32, device=dev)
-        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width)
+        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width,
+                       tile_size)
         outputs = [to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)]
         wdev = device_of(means2d)
         with on_torch_stream(dev):
@@ -125,7 +145,7 @@ class RasterizeGaussians(torch.autograd.Function):
                           outputs=[to_wp(out_features), *outputs], device=wdev)
         ctx.save_for_backward(means2d, conics, opacities, features, depths, slopes, background, tile_ranges,
                               gaussian_ids, out_features, out_depth, out_alpha, final_T, n_walked)
-        ctx.size = (width, height)
+        ctx.size = (width, height, tile_size)
         ctx.path = path
         return out_features.view(height, width, C), out_depth.view(height, width), out_alpha.view(height, width)
 
@@ -133,7 +153,7 @@ class RasterizeGaussians(torch.autograd.Function):
     def backward(ctx, v_features_out, v_depth_out, v_alpha_out):
         (means2d, conics, opacities, features, depths, slopes, background, tile_ranges, gaussian_ids,
          out_features, out_depth, out_alpha, final_T, n_walked) = ctx.saved_tensors
-        width, height = ctx.size
+        width, height, tile_size = ctx.size
         P, C = out_features.shape
         v_features_out = v_features_out.reshape(P, C).contiguous()
         v_depth_out = v_depth_out.reshape(P).contiguous()
@@ -144,7 +164,8 @@ class RasterizeGaussians(torch.autograd.Function):
         v_features = torch.zeros_like(features)
         v_depths = torch.zeros_like(depths)
         v_slopes = torch.zeros_like(slopes)
-        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width)
+        s = splat_list(tile_ranges, gaussian_ids, means2d, conics, opacities, features, depths, slopes, width,
+                       tile_size)
         v = SplatGrads()
         v.means2d, v.conics, v.opacities = to_wp(v_means2d, wp.vec2), to_wp(v_conics, wp.vec3), to_wp(v_opacities)
         v.features, v.depths, v.depth_slopes = to_wp(v_features), to_wp(v_depths), to_wp(v_slopes, wp.vec2)
@@ -165,4 +186,4 @@ class RasterizeGaussians(torch.autograd.Function):
         if ctx.needs_input_grad[6]:
             v_background = final_T @ v_features_out  # [C]: d out / d bg = T_final per pixel
         return (v_means2d, v_conics, v_opacities, v_features, v_depths, v_slopes, v_background,
-                None, None, None, None, None)
+                None, None, None, None, None, None)
