@@ -13,7 +13,7 @@ import torch
 import warp as wp
 
 import warpsplat as ws
-from warpsplat.constants import ALPHA_MAX, CPU_TILE_SIZE, TILE_SIZE, TRANSMITTANCE_MIN
+from warpsplat.constants import DEFAULT_RASTERIZER_PATHS, ALPHA_MAX, CPU_TILE_SIZE, TILE_SIZE, TRANSMITTANCE_MIN
 from warpsplat.kernels.rasterize_tiled import BLOCK_SIZE
 from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, default_path, rasterizer_path, resolve_path, resolve_tiling,
                                     tile_path_available)
@@ -158,8 +158,8 @@ def test_tile_launch_on_the_cpu_leaves_warp_config_as_it_was():
 
 def test_path_selection():
     cpu, cuda = torch.device("cpu"), torch.device("cuda")
-    assert default_path(cpu) == "pixel" and default_path(cuda) == "tile"
-    assert resolve_path(None, cpu) == "pixel" and resolve_path(None, cuda) == "tile"
+    for dev in (cpu, cuda):
+        assert default_path(dev) == DEFAULT_RASTERIZER_PATHS[dev.type] == resolve_path(None, dev)
     with rasterizer_path("pixel"):
         assert resolve_path(None, cuda) == "pixel"
         with rasterizer_path("tile"):

@@ -32,6 +32,11 @@ CLASS_COLORS = (
     (60, 200, 90),  # lander
 )
 
+# The rasterizer path a device takes unless told otherwise (warpsplat.ops.rasterize; WARPSPLAT_RASTERIZER
+# overrides it). CUDA stays on the per-pixel kernels until the tiled ones have passed their CUDA tests on
+# a GPU (issue 13: written and checked against the reference on the CPU only, no GPU came).
+DEFAULT_RASTERIZER_PATHS = {"cpu": "pixel", "cuda": "pixel"}
+
 # torch's intra-op threads on the CPU device (warpsplat._warp.limit_cpu_threads): Warp's CPU backend runs
 # each kernel on one thread, and more torch threads spin against it instead of helping.
 CPU_TORCH_THREADS = 1

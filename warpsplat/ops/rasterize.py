@@ -1,10 +1,10 @@
 """``RasterizeGaussians``: the blending kernels as a torch autograd op, on one of two paths.
 
 "tile" (``kernels.rasterize_tiled``): one block per 16x16 tile, batches of the tile's list in shared
-memory, block-wide early exit and gradient reduction; the default on CUDA; it needs a binning on
-TILE_SIZE tiles. "pixel" (``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per
-pixel, on a binning of any tile side (the CPU's default: CPU_TILE_SIZE); the default on the CPU. Both
-give the same images and gradients (to float32 rounding). The path is chosen here and only here: the
+memory, block-wide early exit and gradient reduction, for CUDA; it needs a binning on TILE_SIZE tiles,
+and is opt-in until it has run on a GPU (``DEFAULT_RASTERIZER_PATHS``). "pixel"
+(``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per pixel, on a binning of any
+tile side (the CPU's default: CPU_TILE_SIZE); the default everywhere for now. Both give the same images and gradients (to float32 rounding). The path is chosen here and only here: the
 op's ``path`` argument, else the innermost :func:`rasterizer_path`, else the device's default; the
 tile side with it (:func:`resolve_tiling`).
 """
@@ -12,14 +12,14 @@ tile side with it (:func:`resolve_tiling`).
 from __future__ import annotations
 
 import contextlib
-import os
 import contextvars
+import os
 
 import torch
 import warp as wp
 
 from .._warp import cpu_blocks_supported, device_of, launch_tiled, on_torch_stream, to_wp
-from ..constants import TILE_SIZE
+from ..constants import DEFAULT_RASTERIZER_PATHS, TILE_SIZE
 from ..kernels import rasterize_backward as krb
 from ..kernels import rasterize_forward as krf
 from ..kernels import rasterize_tiled as krt
@@ -39,14 +39,14 @@ def check_path(path) -> str:
 
 
 def default_path(device: torch.device) -> str:
-    """The ``WARPSPLAT_RASTERIZER`` environment variable ("tile" | "pixel") where set, else "tile" on
-    CUDA and "pixel" on the CPU."""
+    """The ``WARPSPLAT_RASTERIZER`` environment variable ("tile" | "pixel") where set, else the
+    device type's entry of ``DEFAULT_RASTERIZER_PATHS``."""
     chosen = os.environ.get(RASTERIZER_PATH_ENV)
     if chosen:
         if chosen not in PATHS:
             raise ValueError(f"{RASTERIZER_PATH_ENV} must be one of {PATHS}, got {chosen!r}")
         return chosen if tile_path_available(device) else "pixel"
-    return "tile" if device.type == "cuda" else "pixel"
+    return DEFAULT_RASTERIZER_PATHS.get(device.type, "pixel")
 
 
 def tile_path_available(device: torch.device) -> bool:
