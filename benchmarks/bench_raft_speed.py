@@ -3,7 +3,7 @@ resolution, for each preset and number of update iterations, fp16 autocast on CU
 left-right check's second view (batch of 2). Pick the preset that meets 20 frames/s at 1024x768 before
 training it.
 
-    python benchmarks/bench_raft_speed.py --size 1024 768 --presets small fast realtime --iters 4 7 12
+    python benchmarks/bench_raft_speed.py --size 1024x768 --presets small fast realtime --iters 4 7 12
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import time
 import torch
 
 from warpsplat.benchmarking import write_results
+from warpsplat.cli import image_size
 from warpsplat.perception.raft_stereo.config import PRESETS
 from warpsplat.perception.raft_stereo.model import RAFTStereo
 
@@ -35,7 +36,7 @@ def fps(model, batch: int, size: tuple, iters: int, device, repeats: int) -> flo
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--size", type=int, nargs=2, default=[1024, 768], metavar=("W", "H"), help="(default: %(default)s)")
+    p.add_argument("--size", type=image_size, default="1024x768", metavar="WxH", help="(default: %(default)s)")
     p.add_argument("--presets", nargs="+", default=["small", "fast"], choices=sorted(PRESETS), help="(default: %(default)s)")
     p.add_argument("--iters", type=int, nargs="+", default=[4, 7], help="update iterations (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=20, help="timed calls per cell (default: %(default)s)")

@@ -32,6 +32,7 @@ import torch
 import warpsplat as ws
 from warpsplat.benchmarking import write_results
 from warpsplat.camera import intrinsics
+from warpsplat.cli import image_size
 from warpsplat.constants import NUM_CLASSES, TILE_SIZE
 from warpsplat.ops.binning import bin_gaussians, tile_grid
 from warpsplat.ops.projection import ProjectGaussians
@@ -301,7 +302,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench_rasterizer.json", help="JSON output path")
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per cell (median reported)")
     ap.add_argument("--cpu-counts", type=float, nargs="+", default=[1e3, 1e4])
-    ap.add_argument("--cpu-size", type=int, nargs=2, default=[256, 192], metavar=("W", "H"))
+    ap.add_argument("--cpu-size", type=image_size, default="256x192", metavar="WxH")
     ap.add_argument("--cuda-counts", type=float, nargs="+", default=[1e4, 1e5, 1e6, 4e6])
     ap.add_argument("--skip-cpu", action="store_true", help="only the CUDA part")
     args = ap.parse_args(argv)

@@ -15,6 +15,7 @@ import torch
 
 import warpsplat as ws
 from warpsplat.camera import intrinsics
+from warpsplat.cli import image_size
 
 
 def random_gaussians(n: int, seed: int, device) -> dict:
@@ -31,7 +32,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="fit.png")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--gaussians", type=int, default=200)
-    ap.add_argument("--size", type=int, nargs=2, default=(96, 72), metavar=("W", "H"))
+    ap.add_argument("--size", type=image_size, default="96x72", metavar="WxH")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = ap.parse_args(argv)
     W, H = args.size

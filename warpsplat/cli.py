@@ -54,6 +54,25 @@ def argument_type(check):
     return parse
 
 
+def image_size(text: str) -> tuple:
+    """``WxH`` (width x height, as in 1024x768) -> ``(W, H)``: the argparse type of every option that
+    takes an image size; a command whose library wants ``(h, w)`` swaps the pair itself."""
+    try:
+        w, h = (int(v) for v in text.strip().lower().split("x"))
+    except ValueError:  # not two integers around one "x"
+        w = h = 0
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"expected WxH (width x height, positive integers), e.g. 512x384, "
+                                         f"got {text!r}")
+    return w, h
+
+
+def format_size(size) -> str:
+    """``(W, H)`` -> ``"WxH"``, the way :func:`image_size` reads it (for defaults and help)."""
+    w, h = size
+    return f"{int(w)}x{int(h)}"
+
+
 def port_number(text: str) -> int:
     """``text`` as a TCP port (0: any free one); an argparse type."""
     try:

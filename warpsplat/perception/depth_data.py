@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import image_size
 from ..constants import DEPTH_DATA_BASELINE_RANGE as BASELINE_RANGE
 from ..constants import DEPTH_DATA_SUN_ELEVATION as SUN_ELEVATION_RANGE
 from ..dataset import META_FILE
@@ -62,7 +63,7 @@ def add_parser(sub) -> None:
     p.add_argument("--spirals", type=int, default=2, help="spirals sets (default: %(default)s)")
     p.add_argument("--traverses", type=int, default=0, help="traverses (default: %(default)s)")
     p.add_argument("--seed", type=int, default=100, help="seed of the first set; the others count up (default: %(default)s)")
-    p.add_argument("--size", type=int, nargs=2, default=None, metavar=("W", "H"),
+    p.add_argument("--size", type=image_size, default=None, metavar="WxH",
                    help="image size (default: the preset's)")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 if available)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

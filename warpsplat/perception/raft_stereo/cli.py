@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ...cli import format_size, image_size
 from ..training import TrainSettings
 from .config import PRESETS
 
@@ -13,8 +14,9 @@ def add_training_options(p, defaults: TrainSettings) -> None:
     p.add_argument("--steps", type=int, default=defaults.steps, help="total steps (default: %(default)s)")
     p.add_argument("--batch-size", type=int, default=defaults.batch_size, help="(default: %(default)s)")
     p.add_argument("--lr", type=float, default=defaults.lr, help="one-cycle peak (default: %(default)s)")
-    p.add_argument("--crop", type=int, nargs=2, default=list(defaults.crop), metavar=("H", "W"),
-                   help="random crop size (default: %(default)s)")
+    h, w = defaults.crop  # TrainSettings.crop is (h, w); the command line writes WxH like every size
+    p.add_argument("--crop", type=image_size, default=format_size((w, h)), metavar="WxH",
+                   help="random crop size, width x height (default: %(default)s)")
     p.add_argument("--max-minutes", type=float, default=defaults.max_minutes,
                    help="stop after this many minutes with a checkpoint; re-run to continue (default: %(default)s)")
     p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every, help="(default: %(default)s)")
@@ -25,7 +27,8 @@ def add_training_options(p, defaults: TrainSettings) -> None:
 
 
 def settings_from_args(args) -> TrainSettings:
-    return TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, crop=tuple(args.crop),
+    w, h = args.crop  # --crop WxH -> TrainSettings.crop (h, w)
+    return TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, crop=(h, w),
                          max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
                          seed=args.seed, num_workers=args.workers)
 

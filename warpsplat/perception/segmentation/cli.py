@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from ..._warp import default_device
+from ...cli import format_size, image_size
 from ...constants import (SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_BENCH_SIZE, SEG_CE_WEIGHT, SEG_DICE_WEIGHT,
                           SEG_EPOCHS, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA, SEG_FOCAL_WEIGHT, SEG_LR, SEG_MIN_LR,
                           SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
@@ -17,17 +18,6 @@ from .zoo import ARCHITECTURES
 
 BENCH_JSON = "bench_seg.json"
 BENCH_MD = "bench_seg.md"
-
-
-def size_arg(text: str) -> tuple:
-    """``WxH`` -> (W, H)."""
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT (e.g. 512x384), got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"width and height must be positive, got {text!r}")
-    return w, h
 
 
 def option_arg(text: str) -> tuple:
@@ -51,9 +41,9 @@ def _add_recipe(p: argparse.ArgumentParser) -> None:
                    help="decoder channels, comma separated (e.g. 128,64,32,16,16; default: the arch's)")
     p.add_argument("--arch-option", type=option_arg, action="append", default=[], metavar="KEY=VALUE",
                    help="any other option of the smp architecture, VALUE as JSON (repeatable)")
-    p.add_argument("--size", "--resolution", type=size_arg, default=None, metavar="WxH",
+    p.add_argument("--size", "--resolution", type=image_size, default=None, metavar="WxH",
                    help="train at this size (frames resized once; default: the data set's)")
-    p.add_argument("--crop", type=size_arg, default=None, metavar="WxH",
+    p.add_argument("--crop", type=image_size, default=None, metavar="WxH",
                    help="train on random windows of this size, validate on whole frames (default: none)")
     p.add_argument("--epochs", type=int, default=SEG_EPOCHS, help=f"epochs (default: {SEG_EPOCHS})")
     p.add_argument("--batch-size", type=int, default=SEG_BATCH_SIZE, help=f"images per batch (default: {SEG_BATCH_SIZE})")
@@ -136,8 +126,8 @@ def add_parser(sub) -> None:
     b.add_argument("--models-root", default=None, help="folder of trained models, one per architecture")
     b.add_argument("--models", nargs="*", default=[], help="further model directories")
     b.add_argument("--out", default=".", help=f"folder for {BENCH_MD} and {BENCH_JSON} (default: .)")
-    b.add_argument("--fps-size", type=size_arg, default=SEG_BENCH_SIZE, metavar="WxH",
-                   help=f"image size of the FPS timing (default: {SEG_BENCH_SIZE[0]}x{SEG_BENCH_SIZE[1]})")
+    b.add_argument("--fps-size", type=image_size, default=format_size(SEG_BENCH_SIZE), metavar="WxH",
+                   help="image size of the FPS timing (default: %(default)s)")
     b.add_argument("--fps-runs", type=int, default=50, help="timed runs per model (default: 50)")
     b.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     b.add_argument("--no-progress", action="store_true", help="no progress bars")
