@@ -150,10 +150,11 @@ def test_make_depth_data_and_train_stereo_cli(tmp_path):
     assert main(["make-depth-data", "--out", str(data), "--preset", "tiny", "--spirals", "1", "--no-progress"]) == 0
     assert (data / "spirals_00" / "meta.json").stat().st_mtime_ns == stamp  # written sets are kept
     args = ["train-stereo", str(data), "--out", str(tmp_path / "m"), "--preset", "tiny", "--steps", "3",
-            "--batch-size", "1", "--crop", "32", "48", "--workers", "0", "--device", "cpu", "--no-progress"]
+            "--batch-size", "1", "--crop", "48x32", "--workers", "0", "--device", "cpu", "--no-progress"]
     assert main(args + ["--max-minutes", "1e-9"]) == 0  # the budget ends before the first step
     card = json.loads((tmp_path / "m" / "card.json").read_text())
     assert card["training"]["steps_done"] == 0 and not card["training"]["complete"]
+    assert card["training"]["crop"] == [32, 48]  # --crop WxH, kept as (h, w)
     assert main(args) == 0
     card = json.loads((tmp_path / "m" / "card.json").read_text())
     assert card["training"]["steps_done"] == 3 and card["training"]["complete"]
