@@ -62,6 +62,28 @@ def test_total_is_the_weighted_sum_and_checks_its_inputs():
         SegLossConfig(dice_weight=-1.0)
 
 
+def test_total_normalises_the_logits_once_and_its_terms_equal_the_functions(monkeypatch):
+    g = torch.Generator().manual_seed(0)
+    logits = torch.randn(2, 4, 5, 6, generator=g, dtype=torch.float64, requires_grad=True)
+    target = torch.randint(0, 4, (2, 5, 6), generator=g)
+    cfg = SegLossConfig(focal_gamma=1.5, focal_alpha=0.5)
+    alone = {"ce": cross_entropy_loss(logits, target), "dice": dice_loss(logits, target),
+             "focal": focal_loss(logits, target, cfg.focal_gamma, cfg.focal_alpha)}
+    calls = []
+    F, T = torch.nn.functional, torch.Tensor
+    # F.log_softmax and F.softmax call the tensor methods; F.cross_entropy normalises in C++
+    for owner, name in ((F, "cross_entropy"), (T, "log_softmax"), (T, "softmax")):
+        original = getattr(owner, name)
+        monkeypatch.setattr(owner, name, lambda *a, _f=original, _n=name, **k: calls.append(_n) or _f(*a, **k))
+    total, terms = segmentation_loss(logits, target, cfg)
+    assert calls == ["log_softmax"]  # one normalisation shared by CE, Dice and focal
+    monkeypatch.undo()
+    for k, v in alone.items():
+        assert terms[k].item() == pytest.approx(v.item(), rel=1e-12), k
+    total.backward()  # the gradient still reaches the logits
+    assert torch.isfinite(logits.grad).all() and logits.grad.abs().sum() > 0
+
+
 def test_a_perfect_prediction_costs_almost_nothing():
     target = torch.randint(0, 4, (2, 5, 7))
     logits = 50.0 * torch.nn.functional.one_hot(target, 4).permute(0, 3, 1, 2).float()

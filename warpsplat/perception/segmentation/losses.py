@@ -29,17 +29,18 @@ def _check(logits: torch.Tensor, target: torch.Tensor) -> None:
         raise TypeError(f"target must hold integer class ids, got {target.dtype}")
 
 
-def cross_entropy_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Mean ``-log p_t`` over pixels.  # [B, K, H, W], [B, H, W] -> []"""
+def _log_probs(logits: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Checked inputs -> ``log p`` and ``log p_t``, the one log-softmax every term derives from.
+    # [B, K, H, W], [B, H, W] -> [B, K, H, W], [B, H, W]"""
     _check(logits, target)
-    return F.cross_entropy(logits.float(), target.long())
+    log_p = F.log_softmax(logits.float(), dim=1)
+    return log_p, log_p.gather(1, target.long()[:, None])[:, 0]
 
 
-def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = SEG_DICE_EPS) -> torch.Tensor:
-    """Soft multi-class Dice loss over the classes present in ``target``.  # [B, K, H, W], [B, H, W] -> []"""
-    _check(logits, target)
-    K = logits.shape[1]
-    p = logits.float().softmax(dim=1).transpose(0, 1).reshape(K, -1)  # [K, B*H*W]
+def _dice_of(log_p: torch.Tensor, target: torch.Tensor, eps: float) -> torch.Tensor:
+    """Soft Dice of ``p = exp(log_p)`` over the classes present.  # [B, K, H, W], [B, H, W] -> []"""
+    K = log_p.shape[1]
+    p = log_p.exp().transpose(0, 1).reshape(K, -1)  # [K, B*H*W]
     y = F.one_hot(target.long().reshape(-1), K).T.to(p.dtype)  # [K, B*H*W]
     inter = (p * y).sum(dim=1)
     denom = (p.sum(dim=1) + y.sum(dim=1)).clamp_min(eps)
@@ -48,12 +49,25 @@ def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = SEG_DICE_
     return (per_class * present).sum() / present.sum().clamp_min(1)
 
 
+def _focal_of(log_pt: torch.Tensor, gamma: float, alpha: float) -> torch.Tensor:
+    """Mean ``-alpha (1 - p_t)^gamma log p_t``.  # [B, H, W] -> []"""
+    return (-alpha * (1.0 - log_pt.exp()).pow(gamma) * log_pt).mean()
+
+
+def cross_entropy_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean ``-log p_t`` over pixels.  # [B, K, H, W], [B, H, W] -> []"""
+    return -_log_probs(logits, target)[1].mean()
+
+
+def dice_loss(logits: torch.Tensor, target: torch.Tensor, eps: float = SEG_DICE_EPS) -> torch.Tensor:
+    """Soft multi-class Dice loss over the classes present in ``target``.  # [B, K, H, W], [B, H, W] -> []"""
+    return _dice_of(_log_probs(logits, target)[0], target, eps)
+
+
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, gamma: float = SEG_FOCAL_GAMMA,
                alpha: float = SEG_FOCAL_ALPHA) -> torch.Tensor:
     """Mean ``-alpha (1 - p_t)^gamma log p_t`` over pixels.  # [B, K, H, W], [B, H, W] -> []"""
-    _check(logits, target)
-    log_pt = F.log_softmax(logits.float(), dim=1).gather(1, target.long()[:, None])[:, 0]
-    return (-alpha * (1.0 - log_pt.exp()).pow(gamma) * log_pt).mean()
+    return _focal_of(_log_probs(logits, target)[1], gamma, alpha)
 
 
 @dataclass
@@ -74,8 +88,10 @@ class SegLossConfig:
 
 def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, config: SegLossConfig = SegLossConfig()
                       ) -> tuple[torch.Tensor, dict]:
-    """``ce_weight CE + dice_weight Dice + focal_weight focal``; returns (total, {term: tensor})."""
-    terms = {"ce": cross_entropy_loss(logits, target), "dice": dice_loss(logits, target),
-             "focal": focal_loss(logits, target, config.focal_gamma, config.focal_alpha)}
+    """``ce_weight CE + dice_weight Dice + focal_weight focal``; returns (total, {term: tensor}). The
+    three terms share one log-softmax of the logits."""
+    log_p, log_pt = _log_probs(logits, target)
+    terms = {"ce": -log_pt.mean(), "dice": _dice_of(log_p, target, SEG_DICE_EPS),
+             "focal": _focal_of(log_pt, config.focal_gamma, config.focal_alpha)}
     total = config.ce_weight * terms["ce"] + config.dice_weight * terms["dice"] + config.focal_weight * terms["focal"]
     return total, terms
