@@ -276,6 +276,29 @@ def test_score_surface_known_cases_and_brute_force_semantics():
     assert empty["semantics_3d"]["n_pixels"] == 0 and empty["surface"]["overall"]["n_rec"] == 0
 
 
+def test_evaluate_scores_the_point_cloud_lac_once_on_the_raster_of_its_points(demo, monkeypatch):
+    from dataclasses import asdict
+
+    from warpsplat.eval import evaluate as evaluate_module
+    from warpsplat.eval.surface_metrics import lac_map_score
+
+    e = next(e for e in _entries(demo[0]) if e["available"] and e["cell"]["depth_source"] == "gt")
+    run = load_run(e["run_dir"])
+    ds = evaluate_module.open_dataset(run)
+    scored = []
+    monkeypatch.setattr(evaluate_module, "lac_map_score", lambda rec, dem: scored.append(len(rec)) or lac_map_score(rec, dem))
+    methods = evaluate_module.evaluate(run, ds, mapped_every=MAPPED_EVERY)["methods"]
+    assert scored == [len(run.mapper.map)]  # the 3DGS means (lac_means) only: not the points, nor the density surface
+    assert "lac" not in methods["3dgs"]["density_surface"]
+    # the point cloud's LAC (from score_dems) is the score of its points per cell, as lac_map_score gives it
+    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
+    lac_dem = natural_dem(ds.gt_dem(), gt_xyz, gt_labels, seen_only=True)
+    points = run.baseline.cloud.points.cpu().numpy().astype(np.float64)
+    assert methods["point_cloud"]["lac"] == asdict(lac_map_score(points, lac_dem))
+    means = run.mapper.map.means.detach().cpu().numpy().astype(np.float64)
+    assert methods["3dgs"]["lac_means"] == asdict(lac_map_score(means, lac_dem))
+
+
 # -- the commands --------------------------------------------------------------------------------------
 
 def test_demo_command_on_the_tiny_preset(demo, tmp_path, capsys):

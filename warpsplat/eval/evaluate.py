@@ -244,13 +244,16 @@ def score_views(run: LoadedRun, ds: TraverseDataset, frames: dict[str, list[int]
 
 
 def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz, gt_labels,
-                  height_dem: Dem, lac_dem: Dem, threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
-    """Surface metrics (overall, per class), 3-D semantic IoU and LAC score of one reconstruction.
+                  height_dem: Dem, lac_dem: Optional[Dem], threshold: float = SURFACE_DISTANCE_THRESHOLD) -> dict:
+    """Surface metrics (overall, per class), 3-D semantic IoU and (unless ``lac_dem`` is None) the LAC
+    score of the points per cell, of one reconstruction.
 
     ``rec_xyz [N, 3]``, ``rec_labels [N]`` (class ids), ``gt_xyz [M, 3]``, ``gt_labels [M]`` (or
     ``gt_xyz`` a :class:`~.surface_metrics.PointChunks` holding the classes, ``gt_labels`` None)."""
     report, nearest_class = surface_scores_and_classes(rec_xyz, gt_xyz, gt_labels, height_dem, threshold)
-    out = {"surface": report.as_dict(), "lac": asdict(lac_map_score(rec_xyz, lac_dem))}
+    out = {"surface": report.as_dict()}
+    if lac_dem is not None:
+        out["lac"] = asdict(lac_map_score(rec_xyz, lac_dem))
     if len(rec_xyz):
         conf = confusion_matrix(torch.from_numpy(rec_labels.astype(np.int64)),
                                 torch.from_numpy(nearest_class), NUM_CLASSES)
@@ -342,22 +345,28 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
 
     @functools.cache  # opened at most once, and only if a part still needs it
-    def ground_truth():  # memory-mapped chunks (never all in memory) and the DEMs
-        return (ground_truth_chunks(ds), None, *natural_dems())
+    def chunks():  # memory-mapped (never all in memory)
+        return ground_truth_chunks(ds)
+
+    def ground_truth(lac: bool):  # score_surface's ground truth; the LAC DEM only if its LAC score is kept
+        height_dem, lac_dem = natural_dems()
+        return chunks(), None, height_dem, lac_dem if lac else None
 
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
             "point_cloud": (run.baseline.cloud.points, run.baseline.cloud.labels)}
     memory = {"3dgs": run.memory.get("gaussians") or run.mapper.memory_report(),
               "point_cloud": run.memory.get("baseline") or run.baseline.memory_report()}
+    # LAC of the points per cell: kept for the 3DGS means (lac_means); the point cloud's is score_dems'
+    # (the same raster of its points on the LAC cells), so it is not scored here as well
     for m, (xyz, lab) in recs.items():
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
         results["methods"][m].update(_part(parts_dir, f"surface_{m}",
-                                           lambda: score_surface(xyz, lab, *ground_truth())))
+                                           lambda: score_surface(xyz, lab, *ground_truth(lac=m == "3dgs"))))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
 
     def score_density():
         xyz, lab = density_surface(run.mapper, (ds[i] for i in frames["mapped"]))  # one frame in memory at a time
-        density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth())
+        density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth(lac=False))
         return {"surface": density["surface"], "count": int(len(xyz))}
 
     results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density)
