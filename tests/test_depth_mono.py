@@ -121,6 +121,43 @@ def test_mono_estimator_is_metric_on_a_rendered_traverse(traverse, tmp_path):
             est(traverse[i])
 
 
+class _CountingOracle(_Oracle):
+    """The oracle, counting the frames it is run on."""
+
+    def __init__(self):
+        self.seen = []
+
+    def __call__(self, rgb):
+        self.seen.append(self.frame.index)
+        return super().__call__(rgb)
+
+
+def test_mono_network_runs_once_per_frame_and_only_where_a_fit_can_use_it(traverse, tmp_path):
+    est = MonoDepth(_tiny_da(tmp_path), device="cpu")
+    est.net = _CountingOracle()
+
+    def depth(f):
+        est.net.frame = f
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return est(f)
+
+    for i in range(len(traverse)):
+        depth(traverse[i])
+    assert est.net.seen == list(range(1, len(traverse)))  # the first frame has no fit: not run on it
+    # a blank frame has no keypoints to triangulate: no fit, so no network
+    est.reset()
+    depth(traverse[0])
+    blank = traverse[1]
+    blank.rgb = torch.zeros_like(blank.rgb)
+    d = depth(blank)
+    assert torch.isnan(d).all() and est.last_fit.samples == 0 and "triangulated keypoints" in est.last_fit.reason
+    assert est.net.seen == list(range(1, len(traverse)))
+    depth(traverse[2])  # after a blank frame: nothing to match with, not run either
+    depth(traverse[3])
+    assert est.net.seen == [*range(1, len(traverse)), 3] and est.last_fit.ok
+
+
 def _tiny_da(tmp_path):
     path = tmp_path / "da_tiny"
     if not path.is_dir():

@@ -15,7 +15,7 @@ from ...frame import Frame
 from ..base import DepthEstimator, check_frame
 from ..model_dir import packaged_model
 from .adapter import TransformersDepthModel
-from .scale_fit import ScaleFit, fit_scale_offset, match_keypoints, triangulate
+from .scale_fit import ScaleFit, fit_scale_offset, match_keypoints, min_samples, triangulate
 
 SHIPPED = {"small": MONO_MODEL}  # short names of the shipped monocular models
 
@@ -39,7 +39,8 @@ class MonoDepth(DepthEstimator):
     Depth Anything and DPT, depth for GLPN). The frame's depth is ``theta D + gamma`` (inverted for
     inverse models), NaN where that is not positive. The first frame of a sequence has no previous
     frame, and a fit with too few inliers fails: then the whole depth is NaN and a warning says why
-    (:attr:`last_fit` keeps the fit). ``model``: ``"small"`` (the shipped model, trained from scratch
+    (:attr:`last_fit` keeps the fit). The network runs only on frames with enough triangulated
+    keypoints for a fit (the fit needs this frame's output only, at its keypoints). ``model``: ``"small"`` (the shipped model, trained from scratch
     on warpsplat's synthetic spirals data) or a folder with a transformers depth model.
     """
 
@@ -81,14 +82,16 @@ class MonoDepth(DepthEstimator):
     def __call__(self, frame: Frame) -> torch.Tensor:
         check_frame(frame)
         gray = cv2.cvtColor(np.ascontiguousarray(frame.rgb.cpu().numpy()), cv2.COLOR_RGB2GRAY)
-        rel = self.net(frame.rgb).cpu()  # [H, W]
         first = self._previous is None or self._previous[0] != frame.index - 1
         uv, z = self.sparse_depth(frame, gray)
         self._previous = (frame.index, gray, frame.c2w.detach().cpu(), frame.K.detach().cpu())
         nan = torch.full((frame.height, frame.width), float("nan"))
         if first:
             fit = ScaleFit(math.nan, math.nan, 0, 0, "no previous frame of this sequence to triangulate with")
+        elif len(z) < min_samples():  # no fit possible: the network's output would be thrown away
+            fit = ScaleFit(math.nan, math.nan, 0, len(z), f"only {len(z)} triangulated keypoints (need {min_samples()})")
         else:
+            rel = self.net(frame.rgb).cpu()  # [H, W]
             d = rel[uv[:, 1], uv[:, 0]].double().numpy()
             fit = fit_scale_offset(d, 1.0 / z if self.net.inverse else z)
         self.last_fit = fit

@@ -44,6 +44,11 @@ def _lstsq(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return float(theta), float(gamma)
 
 
+def min_samples(min_inliers: int = MONO_MIN_INLIERS) -> int:
+    """The fewest valid samples :func:`fit_scale_offset` can succeed with."""
+    return max(2, min_inliers)
+
+
 def fit_scale_offset(pred, target, threshold: float = MONO_RANSAC_THRESHOLD, iterations: int = MONO_RANSAC_ITERATIONS,
                      min_inliers: int = MONO_MIN_INLIERS, min_fraction: float = MONO_MIN_INLIER_FRACTION,
                      seed: int = 0) -> ScaleFit:
@@ -59,8 +64,8 @@ def fit_scale_offset(pred, target, threshold: float = MONO_RANSAC_THRESHOLD, ite
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
     n = x.size
-    if n < max(2, min_inliers):
-        return ScaleFit(math.nan, math.nan, 0, n, f"only {n} valid samples (need {max(2, min_inliers)})")
+    if n < min_samples(min_inliers):
+        return ScaleFit(math.nan, math.nan, 0, n, f"only {n} valid samples (need {min_samples(min_inliers)})")
     min_inliers = max(min_inliers, int(np.ceil(min_fraction * n)))
     rng = np.random.default_rng(seed)
     best, best_count = None, -1
