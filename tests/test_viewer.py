@@ -54,6 +54,65 @@ def test_any_3dgs_ply_loads_with_its_colours_and_covariances(tmp_path):
     assert (s.labels == -1).all() and (s.frames == -1).all()
 
 
+
+def _rotmat(q):
+    """Rotation matrices of quaternions ``q [N, 4]`` (w, x, y, z; normalised here), float64 numpy."""
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1).reshape(-1, 3, 3)
+
+
+def test_a_run_folders_map_shows_what_the_library_loads(tmp_path):
+    """A random map saved as a run's map.ply (with the mapper's ``frame`` column): the viewer's splats are
+    the library's loaded map (and the map that was saved), covariances R diag(s^2) R^T from numpy."""
+    from warpsplat.constants import NUM_CLASSES
+    from warpsplat.mapping.gaussian_map import GaussianMap
+    from warpsplat.mapfile import load_map
+
+    gen = torch.Generator().manual_seed(3)
+    n = 200
+    gmap = GaussianMap()
+    gmap.add(means=torch.randn(n, 3, generator=gen) * 5, colors=torch.rand(n, 3, generator=gen),
+             log_scales=torch.randn(n, 3, generator=gen) - 3, semantic_logits=torch.randn(n, NUM_CLASSES, generator=gen),
+             opacity_logits=torch.randn(n, generator=gen) * 2, quats=torch.randn(n, 4, generator=gen))
+    frames = torch.randint(0, 50, (n,), generator=gen).numpy().astype(np.int32)
+    write_ply(tmp_path / "map.ply", {**gmap.ply_columns(), "frame": frames})
+
+    s = load_splats(tmp_path)  # the run folder
+    loaded = load_map(tmp_path)
+    for want in (loaded, gmap):
+        np.testing.assert_array_equal(s.centers, want.means.detach().numpy())
+        np.testing.assert_array_equal(s.raw["log_scales"], want.log_scales.detach().numpy())
+        np.testing.assert_array_equal(s.raw["quats"], want.quats.detach().numpy())
+        np.testing.assert_array_equal(s.raw["opacity_logits"], want.opacity_logits.detach().numpy())
+        np.testing.assert_array_equal(s.labels, want.labels().numpy())
+    np.testing.assert_array_equal(s.rgb, loaded.colors.detach().numpy())
+    np.testing.assert_allclose(s.rgb, gmap.colors.detach().numpy(), rtol=0, atol=1e-6)  # through f_dc and back
+    q, log_s = gmap.quats.detach().double().numpy(), gmap.log_scales.detach().double().numpy()
+    R = _rotmat(q)
+    cov = R @ (np.exp(2 * log_s)[:, :, None] * R.transpose(0, 2, 1))
+    np.testing.assert_allclose(s.covariances, cov, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(s.opacity, 1 / (1 + np.exp(-gmap.opacity_logits.detach().double().numpy())), rtol=1e-6)
+    np.testing.assert_array_equal(s.frames, frames)
+    assert len(set(s.labels.tolist())) > 1  # the labels are the map's argmax, not one constant
+
+
+def test_another_tools_ply_loads_alike_in_the_viewer_and_the_map(tmp_path):
+    """Standard property names only, with f_rest_* (ignored): the same Gaussians both ways; warpsplat's
+    ``label`` column alone (no sem_*) labels the splats."""
+    from warpsplat.mapfile import load_map
+
+    for extra in (False, True):
+        foreign_ply(tmp_path / "other.ply", n_side=8, extra=extra)
+        s, gmap = load_splats(tmp_path / "other.ply"), load_map(tmp_path / "other.ply")
+        assert len(s) == len(gmap) == 32
+        np.testing.assert_array_equal(s.centers, gmap.means.detach().numpy())
+        np.testing.assert_array_equal(s.rgb, gmap.colors.detach().numpy())
+        np.testing.assert_array_equal(s.raw["opacity_logits"], gmap.opacity_logits.detach().numpy())
+        want_labels = np.where(s.centers[:, 0] < 0, ROCK, LANDER) if extra else np.full(32, -1)
+        np.testing.assert_array_equal(s.labels, want_labels)
+
 def test_bad_files_fail_with_the_file_named_and_no_server(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothing.ply"):
         load_run_scene(tmp_path / "nothing.ply")

@@ -26,8 +26,4 @@ def load_map(path, device="cpu"):
     ``ValueError`` naming the file if it is no 3DGS PLY."""
     from .mapping.gaussian_map import GaussianMap
 
-    ply = resolve_map(path)
-    try:
-        return GaussianMap.load_ply(ply, device=device)
-    except (UnicodeDecodeError, KeyError, IndexError) as exc:
-        raise ValueError(f"{ply}: not a readable 3DGS PLY ({exc})") from exc
+    return GaussianMap.load_ply(resolve_map(path), device=device)

@@ -166,6 +166,46 @@ def write_points_ply(path, xyz: torch.Tensor, rgb: torch.Tensor, labels: torch.T
     write_ply(path, columns)
 
 
+SPLAT_PROPERTIES = ("x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
+                    "rot_0", "rot_1", "rot_2", "rot_3")  # what every 3DGS PLY holds (nx..nz, f_rest_* optional)
+
+
+def read_map_ply(path) -> dict:
+    """The Gaussians of a 3DGS PLY (ours or another tool's; SH degree 0 is used, ``f_rest_*`` ignored) in
+    the map's parametrisation, float64 CPU tensors: ``means [N, 3]``, ``quats [N, 4]`` (w, x, y, z from
+    ``rot_0..3``), ``log_scales [N, 3]``, ``opacity_logits [N]``, ``colors [N, 3]`` (``f_dc * SH_C0 + 0.5``
+    clamped to ``[0, 1]``), ``semantic_logits [N, K]`` (None without ``sem_*``), ``labels [N]`` int64 (argmax
+    of ``sem_*``, else the ``label`` column, else None) and ``columns`` (every property as read, e.g.
+    ``frame``). The one reader of map PLYs (the map, the products, the viewer); ValueError naming the file."""
+    try:
+        cols = read_ply(path)
+    except (UnicodeDecodeError, KeyError, IndexError) as exc:
+        raise ValueError(f"{path}: not a readable 3DGS PLY ({exc})") from exc
+    missing = [name for name in SPLAT_PROPERTIES if name not in cols]
+    if missing:
+        raise ValueError(f"{path}: not a 3DGS PLY, missing properties {missing}")
+
+    def stack(names):
+        return torch.from_numpy(np.stack([cols[name].astype(np.float64) for name in names], axis=1))
+
+    num_classes = sum(1 for name in cols if name.startswith("sem_"))
+    sem_names = [f"sem_{k}" for k in range(num_classes)]
+    if any(name not in cols for name in sem_names):
+        raise ValueError(f"{path}: semantic properties must be sem_0..sem_{num_classes - 1}")
+    semantic = stack(sem_names) if num_classes else None
+    if semantic is not None:
+        labels = semantic.argmax(dim=1)
+    elif "label" in cols:
+        labels = torch.from_numpy(cols["label"].astype(np.int64))
+    else:
+        labels = None
+    return {"means": stack(["x", "y", "z"]), "quats": stack(["rot_0", "rot_1", "rot_2", "rot_3"]),
+            "log_scales": stack(["scale_0", "scale_1", "scale_2"]),
+            "opacity_logits": torch.from_numpy(cols["opacity"].astype(np.float64)),
+            "colors": (stack(["f_dc_0", "f_dc_1", "f_dc_2"]) * SH_C0 + 0.5).clamp(0.0, 1.0),
+            "semantic_logits": semantic, "labels": labels, "columns": cols}
+
+
 # ---------------------------------------------------------------------------------------------
 # Change events and the optimiser-state remap
 # ---------------------------------------------------------------------------------------------
@@ -455,33 +495,13 @@ class GaussianMap:
 
     @classmethod
     def load_ply(cls, path, device="cpu", dtype: torch.dtype = torch.float32) -> "GaussianMap":
-        """Read a 3DGS PLY (ours or another tool's, SH degree 0 is used). Colours are clamped to
-        ``[0, 1]``; a file without ``sem_*`` gets ``NUM_CLASSES`` zero logits (uniform)."""
-        cols = read_ply(path)
-        required = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
-                    "rot_0", "rot_1", "rot_2", "rot_3"]
-        missing = [name for name in required if name not in cols]
-        if missing:
-            raise ValueError(f"{path}: not a 3DGS PLY, missing properties {missing}")
-
-        def stack(names):
-            return torch.from_numpy(np.stack([cols[name].astype(np.float64) for name in names], axis=1))
-
-        num_classes = sum(1 for name in cols if name.startswith("sem_"))
-        sem_names = [f"sem_{k}" for k in range(num_classes)]
-        if any(name not in cols for name in sem_names):
-            raise ValueError(f"{path}: semantic properties must be sem_0..sem_{num_classes - 1}")
-        n = len(cols["x"])
-        semantic = stack(sem_names) if num_classes else torch.zeros((n, NUM_CLASSES), dtype=torch.float64)
-        gmap = cls(num_classes=num_classes or NUM_CLASSES, device=device, dtype=dtype)
-        gmap.add(
-            means=stack(["x", "y", "z"]),
-            colors=(stack(["f_dc_0", "f_dc_1", "f_dc_2"]) * SH_C0 + 0.5).clamp(0.0, 1.0),
-            log_scales=stack(["scale_0", "scale_1", "scale_2"]),
-            semantic_logits=semantic,
-            opacity_logits=torch.from_numpy(cols["opacity"].astype(np.float64)),
-            quats=stack(["rot_0", "rot_1", "rot_2", "rot_3"]),
-        )
+        """The map of a 3DGS PLY, read by :func:`read_map_ply`; a file without ``sem_*`` gets
+        ``NUM_CLASSES`` zero logits (uniform)."""
+        rows = read_map_ply(path)
+        if rows["semantic_logits"] is None:
+            rows["semantic_logits"] = torch.zeros((len(rows["means"]), NUM_CLASSES), dtype=torch.float64)
+        gmap = cls(num_classes=rows["semantic_logits"].shape[1], device=device, dtype=dtype)
+        gmap.add(**{name: rows[name] for name in PARAM_NAMES})
         return gmap
 
     def export_points_ply(self, path) -> None:

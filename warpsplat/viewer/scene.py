@@ -14,13 +14,12 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..constants import CLASS_COLORS, NUM_CLASSES, SH_C0
+from ..constants import CLASS_COLORS, NUM_CLASSES
 from ..mapfile import resolve_map
+from ..mapping.gaussian_map import read_map_ply
 from ..ply import read_ply
 from ..reference import quat_to_rotmat
 
-SPLAT_FIELDS = ("x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
-                "rot_0", "rot_1", "rot_2", "rot_3")
 COLOR_MODES = ("rgb", "class", "height", "depth")
 FRAME_COLUMN = "frame"  # insertion frame index of each Gaussian (warpsplat's runs write it)
 
@@ -85,26 +84,15 @@ def splats_from_arrays(means, quats, log_scales, opacity_logits, rgb, labels=Non
 
 
 def load_splats(path) -> Splats:
-    """Splats of any standard 3DGS PLY (degree-0 colour), or of a run folder's ``map.ply``. Labels come
-    from ``label`` or the argmax of ``sem_*`` when present, insertion frames from ``frame``."""
+    """Splats of any standard 3DGS PLY (degree-0 colour), or of a run folder's ``map.ply``, read as the map
+    reads it (:func:`~warpsplat.mapping.gaussian_map.read_map_ply`: labels from ``sem_*`` or ``label`` when
+    present); insertion frames from ``frame``."""
     ply = resolve_map(path)
-    cols = read_ply(ply)
-    missing = [f for f in SPLAT_FIELDS if f not in cols]
-    if missing:
-        raise ValueError(f"{ply}: not a 3DGS PLY, missing properties {missing}")
-    if len(cols["x"]) == 0:
+    rows = read_map_ply(ply)
+    if len(rows["means"]) == 0:
         raise ValueError(f"{ply}: holds no Gaussians (the map is empty)")
-
-    def stack(names):
-        return np.stack([cols[n].astype(np.float64) for n in names], 1)
-
-    labels = cols.get("label")
-    sem = sorted((k for k in cols if k.startswith("sem_")), key=lambda k: int(k[4:]))
-    if labels is None and sem:
-        labels = stack(sem).argmax(1)
-    return splats_from_arrays(stack(["x", "y", "z"]), stack(["rot_0", "rot_1", "rot_2", "rot_3"]),
-                              stack(["scale_0", "scale_1", "scale_2"]), cols["opacity"],
-                              stack(["f_dc_0", "f_dc_1", "f_dc_2"]) * SH_C0 + 0.5, labels, cols.get(FRAME_COLUMN))
+    return splats_from_arrays(rows["means"], rows["quats"], rows["log_scales"], rows["opacity_logits"],
+                              rows["colors"], rows["labels"], rows["columns"].get(FRAME_COLUMN))
 
 
 @dataclass
