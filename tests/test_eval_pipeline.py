@@ -12,9 +12,11 @@ from __future__ import annotations
 import re
 import shutil
 
+import cv2
 import numpy as np
 import pytest
 import torch
+from chunk_helpers import record_chunk_reads
 
 from warpsplat.camera import intrinsics, look_at, project, viewmat_from_c2w
 from warpsplat.cli import main
@@ -119,6 +121,34 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
         for name in ("top_down", "depth_errors"):
             path = out / FIGURES_FOLDER / f"{e['name']}_{name}.png"
             assert path.read_bytes()[:8] == PNG_MAGIC and f"{FIGURES_FOLDER}/{path.name}" in links
+
+
+def test_run_figures_read_the_ground_truth_in_chunks_and_draw_the_demos_top_down(demo, tmp_path, monkeypatch):
+    from warpsplat.eval import evaluate as evaluate_module
+    from warpsplat.eval import figures as figures_module
+    from warpsplat.eval.figures import run_figures
+
+    out, _ = demo
+    e = next(e for e in _entries(out) if e["available"])
+    run = load_run(e["run_dir"])
+    ds = evaluate_module.open_dataset(run)
+    whole_reader = evaluate_module.ground_truth_chunks
+    size = len(whole_reader(ds)) // 4 + 1  # four chunks
+
+    def small_chunks(d):
+        chunks = whole_reader(d)
+        chunks.chunk_points = size
+        return chunks
+
+    for module in (evaluate_module, figures_module):
+        monkeypatch.setattr(module, "ground_truth_chunks", small_chunks)
+    sizes = record_chunk_reads(monkeypatch)
+    evaluate_module._natural_dems.cache_clear()  # the DEM masks are read in chunks again too
+    figs = run_figures(run, ds, tmp_path, prefix=f"{e['name']}_", title=e["name"])
+    assert sizes and max(sizes) <= size and len(sizes) > 4
+    for name in ("top_down", "dem_error_and_hazards"):  # the same pictures as the demo's (one chunk)
+        demo_png = out / FIGURES_FOLDER / figs[name].name
+        np.testing.assert_array_equal(cv2.imread(str(figs[name])), cv2.imread(str(demo_png)))
 
 
 def test_unavailable_cells_are_listed_under_the_table_without_numbers(demo):

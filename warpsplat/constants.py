@@ -120,6 +120,9 @@ FIGURE_TOP_DOWN_PIXELS = 700  # longest side (cells) of the top-down point-cloud
 FIGURE_DEPTH_ERROR_MAX = 1.0  # m; colour-scale top of the per-pixel depth-error maps
 FIGURE_ERROR_FRAMES = 3  # frames shown in the depth-error figure
 FIGURE_TOP_DOWN_MIN_POINT_PX = 3  # a map element is drawn at least this many cells wide from above
+# The top-down figure reads the ground truth a chunk at a time (GT_CHUNK_POINTS); its height shading
+# spans the 2nd..98th percentile of the samples' heights, found from a histogram of this many bins.
+FIGURE_HEIGHT_BINS = 4096
 # The novel views of a run (warpsplat.mapping.outputs.novel_cameras), around a camera pose on the path:
 NOVEL_CHASE_BACK, NOVEL_CHASE_UP = 3.0, 2.0  # m; "chase": behind the camera and above it
 NOVEL_SIDE_OFFSET = 1.5  # m; "side": to the camera's left

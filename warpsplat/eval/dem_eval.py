@@ -52,10 +52,9 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
 def dem_figures(run, ds, out_dir, prefix: str = "", title: str = "") -> dict:
     """``{"dem_error_and_hazards": png}``: the 3DGS DEM minus the ground-truth DEM, beside its hazard map."""
     from ..products.pictures import dem_error_figure, hazard_image
-    from .evaluate import natural_dem
+    from .evaluate import natural_dems
 
-    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
-    height_dem = natural_dem(ds.gt_dem(), gt_xyz, gt_labels)
+    height_dem, _ = natural_dems(ds)  # its ground truth read a chunk at a time
     grid = eval_grid(run, height_dem)
     raster = method_rasters(run, grid)["3dgs"]
     err, _ = dem_error(raster.height, grid, height_dem)

@@ -180,6 +180,12 @@ def _natural_dems(root: str, gt_version: int) -> tuple[Dem, Dem]:
     return natural_dem(dem, chunks), natural_dem(dem, chunks, seen_only=True)
 
 
+def natural_dems(ds: TraverseDataset) -> tuple[Dem, Dem]:
+    """The data set's height and LAC DEMs (:func:`natural_dem`, plain and ``seen_only``), made once
+    per data set from its ground truth read a chunk at a time."""
+    return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
+
+
 def ground_truth_chunks(ds: TraverseDataset) -> PointChunks:
     """The data set's ground-truth samples, memory-mapped and read a chunk at a time."""
     cols = ds.gt_point_columns()
@@ -341,15 +347,12 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
                "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
 
-    def natural_dems():  # made once per data set
-        return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
-
     @functools.cache  # opened at most once, and only if a part still needs it
     def chunks():  # memory-mapped (never all in memory)
         return ground_truth_chunks(ds)
 
     def ground_truth(lac: bool):  # score_surface's ground truth; the LAC DEM only if its LAC score is kept
-        height_dem, lac_dem = natural_dems()
+        height_dem, lac_dem = natural_dems(ds)
         return chunks(), None, height_dem, lac_dem if lac else None
 
     recs = {"3dgs": (run.mapper.map.means.detach(), run.mapper.map.labels()),
@@ -373,7 +376,7 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
     from .dem_eval import score_dems  # DEM error and LAC score from the map products' rasters
 
     results["methods"]["3dgs"]["lac_means"] = results["methods"]["3dgs"]["lac"]  # the means per cell, for comparison
-    dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems()))
+    dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems(ds)))
     for m, scores in dems.items():
         results["methods"][m].update(scores)
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")

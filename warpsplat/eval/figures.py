@@ -13,63 +13,136 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_TOP_DOWN_MIN_POINT_PX,  # noqa: E402
-                         FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, SKY)
+from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_HEIGHT_BINS,  # noqa: E402
+                         FIGURE_TOP_DOWN_MIN_POINT_PX, FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, SKY)
 from ..dataset import TraverseDataset  # noqa: E402
 from ..viz import class_legend, colour_labels, depth_colormap, save_figure  # noqa: E402
-from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
+from .evaluate import LoadedRun, cloud_view, ground_truth_chunks, map_view, run_frames  # noqa: E402
+from .surface_metrics import PointChunks  # noqa: E402
 
 BACKGROUND = 0.08  # grey level of cells holding no point
 
 
+class TopDownRaster:
+    """The top-most point of each cell, gathered a chunk of points at a time (memory: the image, not
+    the points); each point covers ``point_cells x point_cells`` cells (odd; > 1 makes sparse maps
+    legible). ``extent = (xmin, ymin, xmax, ymax)``, square cells of side ``cell``; row 0 at ``ymin``."""
+
+    def __init__(self, extent: tuple, cell: float, point_cells: int = 1):
+        xmin, ymin, xmax, ymax = extent
+        self.origin, self.cell = (xmin, ymin), cell
+        self.nx, self.ny = max(1, int(np.ceil((xmax - xmin) / cell))), max(1, int(np.ceil((ymax - ymin) / cell)))
+        r = max(int(point_cells), 1) // 2
+        self.offsets = [(di, dj) for di in range(-r, r + 1) for dj in range(-r, r + 1)]
+        self.top = np.full(self.ny * self.nx, -np.inf)  # [ny * nx] height of each cell's top-most point
+        self.label = np.zeros(self.ny * self.nx, dtype=np.int64)  # [ny * nx] its class
+
+    def add(self, xyz: np.ndarray, labels: np.ndarray) -> "TopDownRaster":
+        """Add ``xyz [N, 3]`` with ``labels [N]``; on equal heights a later point wins (as in one pass)."""
+        xyz = np.asarray(xyz, np.float64)
+        j0 = np.floor((xyz[:, 0] - self.origin[0]) / self.cell).astype(np.int64)
+        i0 = np.floor((xyz[:, 1] - self.origin[1]) / self.cell).astype(np.int64)
+        i = np.concatenate([i0 + di for di, _ in self.offsets])
+        j = np.concatenate([j0 + dj for _, dj in self.offsets])
+        z_all, lab_all = np.tile(xyz[:, 2], len(self.offsets)), np.tile(np.asarray(labels), len(self.offsets))
+        inside = (j >= 0) & (j < self.nx) & (i >= 0) & (i < self.ny)
+        idx, z, lab = (i * self.nx + j)[inside], z_all[inside], lab_all[inside]
+        order = np.lexsort((z, idx))  # by cell, then height: the last of each cell is its top-most point
+        idx, z, lab = idx[order], z[order], lab[order]
+        last = np.append(idx[1:] != idx[:-1], True) if len(idx) else np.zeros(0, dtype=bool)
+        idx, z, lab = idx[last], z[last], lab[last]
+        higher = z >= self.top[idx]
+        self.top[idx[higher]], self.label[idx[higher]] = z[higher], lab[higher]
+        return self
+
+    def image(self, z_range: tuple[float, float]) -> np.ndarray:
+        """``[ny, nx, 3]`` float in [0, 1]: the class colour shaded by height (low dark, high light)
+        over ``z_range``; ``BACKGROUND`` grey where no point fell (draw with ``origin="lower"``)."""
+        image = np.full((self.ny * self.nx, 3), BACKGROUND)
+        hit = np.isfinite(self.top)
+        lo, hi = z_range
+        shade = 0.45 + 0.55 * np.clip((self.top[hit] - lo) / max(hi - lo, 1e-9), 0, 1)
+        image[hit] = colour_labels(self.label[hit]).astype(np.float64) / 255.0 * shade[:, None]
+        return image.reshape(self.ny, self.nx, 3)
+
+
 def top_down_raster(xyz: np.ndarray, labels: np.ndarray, extent: tuple, cell: float,
                     z_range: tuple[float, float], point_cells: int = 1) -> np.ndarray:
-    """The top-most point of each cell, in its class colour shaded by height (low dark, high light);
-    each point covers ``point_cells x point_cells`` cells (odd; > 1 makes sparse maps legible).
-
-    ``xyz [N, 3]``, ``labels [N]``, ``extent = (xmin, ymin, xmax, ymax)`` -> ``[ny, nx, 3]`` float in
-    [0, 1], row 0 at ``ymin`` (draw with ``origin="lower"``)."""
-    xmin, ymin, xmax, ymax = extent
-    nx, ny = max(1, int(np.ceil((xmax - xmin) / cell))), max(1, int(np.ceil((ymax - ymin) / cell)))
-    image = np.full((ny * nx, 3), BACKGROUND)
-    j0 = np.floor((xyz[:, 0] - xmin) / cell).astype(np.int64)
-    i0 = np.floor((xyz[:, 1] - ymin) / cell).astype(np.int64)
-    r = max(int(point_cells), 1) // 2
-    offsets = [(di, dj) for di in range(-r, r + 1) for dj in range(-r, r + 1)]
-    i = np.concatenate([i0 + di for di, _ in offsets])
-    j = np.concatenate([j0 + dj for _, dj in offsets])
-    z_all, lab_all = np.tile(xyz[:, 2], len(offsets)), np.tile(labels, len(offsets))
-    inside = (j >= 0) & (j < nx) & (i >= 0) & (i < ny)
-    idx, z, lab = (i * nx + j)[inside], z_all[inside], lab_all[inside]
-    order = np.lexsort((z, idx))  # by cell, then height: the last of each cell is its top-most point
-    idx, z, lab = idx[order], z[order], lab[order]
-    last = np.append(idx[1:] != idx[:-1], True) if len(idx) else np.zeros(0, dtype=bool)
-    lo, hi = z_range
-    shade = 0.45 + 0.55 * np.clip((z[last] - lo) / max(hi - lo, 1e-9), 0, 1)
-    image[idx[last]] = colour_labels(lab[last]).astype(np.float64) / 255.0 * shade[:, None]
-    return image.reshape(ny, nx, 3)
+    """:class:`TopDownRaster` of ``xyz [N, 3]``, ``labels [N]`` in one pass -> ``[ny, nx, 3]``."""
+    return TopDownRaster(extent, cell, point_cells).add(xyz, labels).image(z_range)
 
 
-def top_down_figure(path, gt: tuple, reconstructions: list, camera_xy: np.ndarray,
+class HeightHistogram:
+    """Heights within ``z_lo..z_hi`` counted in ``bins`` bins, a chunk at a time, for percentiles off
+    by at most one bin from np.percentile's (whatever the chunks: the counts are integers)."""
+
+    def __init__(self, z_lo: float, z_hi: float, bins: int = FIGURE_HEIGHT_BINS):
+        self.edges = np.linspace(z_lo, z_hi, bins + 1)  # [bins + 1]
+        self.counts = np.zeros(bins, dtype=np.int64)  # [bins]
+
+    def add(self, z: np.ndarray) -> "HeightHistogram":
+        """Count heights ``z [N]``."""
+        if self.edges[-1] > self.edges[0]:
+            self.counts += np.histogram(z, self.edges)[0]
+        return self
+
+    def percentiles(self, q=(2, 98)) -> tuple[float, ...]:
+        """The ``q`` percentiles (linear interpolation between order statistics, as np.percentile's),
+        each order statistic placed evenly within its bin; ``(z_lo, ...)`` for a flat or empty range."""
+        cum, edges = np.cumsum(self.counts), self.edges
+        if edges[-1] <= edges[0] or not cum[-1]:
+            return tuple(float(edges[0]) for _ in q)
+
+        def sorted_sample(e: int) -> float:  # the e-th lowest height
+            k = min(int(np.searchsorted(cum, e, side="right")), len(self.counts) - 1)
+            before = cum[k - 1] if k else 0
+            return float(edges[k] + (e - before + 0.5) / max(self.counts[k], 1) * (edges[k + 1] - edges[k]))
+
+        out = []
+        for rank in np.asarray(q, np.float64) / 100 * (cum[-1] - 1):
+            lo, frac = int(np.floor(rank)), rank - np.floor(rank)
+            out.append(sorted_sample(lo) + frac * (sorted_sample(min(lo + 1, int(cum[-1]) - 1)) - sorted_sample(lo)))
+        return tuple(out)
+
+
+def _bounds(chunks: PointChunks) -> np.ndarray:
+    """``[2, 3]``: the samples' lowest and highest x, y, z, read a chunk at a time."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for xyz, _ in chunks:
+        if len(xyz):
+            lo, hi = np.minimum(lo, xyz.min(0)), np.maximum(hi, xyz.max(0))
+    return np.stack([lo, hi])
+
+
+def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
                     held_out_xy: Optional[np.ndarray] = None, title: str = "", min_cell: float = 0.0) -> Path:
-    """Panels from above: ground truth, then each ``(title, xyz [N, 3], labels [N])``, all with the
-    camera path ``camera_xy [F, 2]`` (held-out poses ``[H, 2]`` marked). Cells are at least
-    ``min_cell`` wide (give 1.5x the ground-truth sample spacing, or its grid shows as stripes); a
+    """Panels from above: ground truth (``(xyz [M, 3], labels [M])`` or a :class:`PointChunks`, read a
+    chunk at a time: two passes, never all in memory), then each ``(title, xyz [N, 3], labels [N])``,
+    all with the camera path ``camera_xy [F, 2]`` (held-out poses ``[H, 2]`` marked). Cells are at
+    least ``min_cell`` wide (give 1.5x the ground-truth sample spacing, or its grid shows as stripes); a
     reconstruction's element covers ``FIGURE_TOP_DOWN_MIN_POINT_PX`` cells a side, so sparse maps read."""
-    gt_xyz, gt_labels = gt
-    xy = np.concatenate([gt_xyz[:, :2], camera_xy])
+    chunks = gt if isinstance(gt, PointChunks) else PointChunks.from_array(*gt)
+    if chunks.labels is None:
+        raise ValueError("gt: the ground truth needs its class labels")
+    bounds = _bounds(chunks)
+    xy = np.concatenate([bounds[:, :2], camera_xy]) if len(chunks) else camera_xy
     pad = 0.5
     extent = (xy[:, 0].min() - pad, xy[:, 1].min() - pad, xy[:, 0].max() + pad, xy[:, 1].max() + pad)
     cell = max(max(extent[2] - extent[0], extent[3] - extent[1]) / FIGURE_TOP_DOWN_PIXELS, min_cell)
-    z_range = tuple(np.percentile(gt_xyz[:, 2], [2, 98])) if len(gt_xyz) else (0.0, 1.0)
-    panels = [(f"ground truth ({len(gt_xyz):,} samples)", gt_xyz, gt_labels)] + list(reconstructions)
+    gt_raster = TopDownRaster(extent, cell)  # the ground truth is dense already: one cell a sample
+    heights = HeightHistogram(bounds[0, 2], bounds[1, 2]) if len(chunks) else None
+    for xyz, labels in chunks:  # the second pass
+        gt_raster.add(xyz, labels)
+        heights.add(xyz[:, 2])
+    z_range = heights.percentiles((2, 98)) if len(chunks) else (0.0, 1.0)
+    panels = [(f"ground truth ({len(chunks):,} samples)", gt_raster.image(z_range))]
+    panels += [(name, top_down_raster(xyz, labels, extent, cell, z_range, FIGURE_TOP_DOWN_MIN_POINT_PX))
+               for name, xyz, labels in reconstructions]
     aspect = (extent[3] - extent[1]) / (extent[2] - extent[0])
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.6 * aspect + 1.2), squeeze=False,
                              layout="constrained")
-    for k, (ax, (name, xyz, labels)) in enumerate(zip(axes[0], panels)):
-        size = 1 if k == 0 else FIGURE_TOP_DOWN_MIN_POINT_PX  # the ground truth is dense already
-        ax.imshow(top_down_raster(np.asarray(xyz, np.float64), np.asarray(labels), extent, cell, z_range, size),
-                  origin="lower", extent=(extent[0], extent[2], extent[1], extent[3]), interpolation="nearest")
+    for ax, (name, image) in zip(axes[0], panels):
+        ax.imshow(image, origin="lower", extent=(extent[0], extent[2], extent[1], extent[3]), interpolation="nearest")
         ax.plot(camera_xy[:, 0], camera_xy[:, 1], "-", color="cyan", lw=1.2, label="camera path")
         ax.plot(camera_xy[0, 0], camera_xy[0, 1], "o", color="lime", ms=4, label="start")
         if held_out_xy is not None and len(held_out_xy):
@@ -125,13 +198,12 @@ def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     frames = run_frames(run, ds)
-    gt_xyz, gt_labels = (t.numpy() for t in ds.gt_points())
     cams = ds.c2w[:, :2, 3].numpy()
     shown = sorted(frames["held_out"] + frames["mapped"])
     held = frames["held_out"]
     points, labels = run.baseline.cloud.points, run.baseline.cloud.labels
     figs = {"top_down": top_down_figure(
-        out_dir / f"{prefix}top_down.png", (gt_xyz, gt_labels),
+        out_dir / f"{prefix}top_down.png", ground_truth_chunks(ds),
         [(f"point cloud ({len(points):,} points)", points.cpu().numpy(), labels.cpu().numpy()),
          (f"3DGS means ({len(run.mapper.map):,} Gaussians)", run.mapper.map.means.detach().cpu().numpy(),
           run.mapper.map.labels().cpu().numpy())],
