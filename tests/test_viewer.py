@@ -212,3 +212,23 @@ def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
             assert ok, f"after the time slider: red, green = {_red_green(img2)}"
     finally:
         viewer.stop()
+
+
+def test_ground_truth_layer_is_a_strided_bounded_sample(tiny_traverse):
+    """The viewer's ground-truth layer reads every k-th sample of the memory-mapped cloud (no whole-
+    cloud load) and keeps at most the cap, in the classes' colours."""
+    from warpsplat.constants import CLASS_COLORS
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.viewer.scene import ground_truth_layer
+
+    ds = TraverseDataset(tiny_traverse)
+    cols = ds.gt_point_columns()
+    n = len(cols["x"])
+    everything = ground_truth_layer(ds, max_points=n)
+    assert len(everything.xyz) == n
+    cap = n // 3
+    layer = ground_truth_layer(ds, max_points=cap)
+    step = -(-n // cap)
+    assert len(layer.xyz) <= cap and len(layer.xyz) == len(range(0, n, step))
+    np.testing.assert_array_equal(layer.xyz[:, 2], np.asarray(cols["z"][::step], np.float32))
+    np.testing.assert_array_equal(layer.rgb, np.asarray(CLASS_COLORS, np.uint8)[np.asarray(cols["label"][::step])])

@@ -183,4 +183,5 @@ SLOPE_HAZARD_DEG = 20.0  # degrees; steeper cells are hazards
 KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
 
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
+VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot

@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..constants import CLASS_COLORS, NUM_CLASSES
+from ..constants import CLASS_COLORS, NUM_CLASSES, VIEWER_GT_POINTS
 from ..mapfile import resolve_map
 from ..mapping.gaussian_map import read_map_ply
 from ..ply import read_ply
@@ -167,12 +167,21 @@ def load_run_scene(path, with_layers: bool = True) -> RunScene:
         ds = TraverseDataset(dataset)
         scene.path = ds.c2w[:, :3, 3].double().numpy()
         if ds.has_ground_truth:
-            xyz, labels = ds.gt_points()
-            scene.layers["ground truth"] = Points(xyz.numpy().astype(np.float32),
-                                                  np.asarray(CLASS_COLORS, np.uint8)[labels.numpy()])
+            scene.layers["ground truth"] = ground_truth_layer(ds)
     if scene.path is None and scene.keyframes:
         scene.path = np.stack([k.c2w[:3, 3] for k in sorted(scene.keyframes, key=lambda k: k.index)])
     return scene
+
+
+def ground_truth_layer(ds, max_points: Optional[int] = None) -> Points:
+    """The data set's ground-truth samples, every k-th so that at most ``max_points`` (default
+    ``VIEWER_GT_POINTS``) reach the browser, read strided from the memory-mapped file: a long
+    traverse's 1 cm cloud never sits in memory whole."""
+    cap = VIEWER_GT_POINTS if max_points is None else max_points
+    cols = ds.gt_point_columns()
+    step = max(1, -(-len(cols["x"]) // cap))  # ceil
+    xyz = np.stack([np.asarray(cols[c][::step], np.float32) for c in "xyz"], axis=1)  # [P, 3]
+    return Points(xyz, np.asarray(CLASS_COLORS, np.uint8)[np.asarray(cols["label"][::step])])
 
 
 def _dataset_of(run_dir: Path) -> Optional[Path]:
