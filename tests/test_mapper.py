@@ -158,6 +158,23 @@ def test_prune_against_the_prior_elevation_model(device):
     assert m.prune() == 20 and len(m.map) == n - 20
 
 
+def test_keyframes_logging_different_terms_share_the_loss_log(device):
+    """A keyframe without labels logs no semantic term: steps on it and on labelled ones (alone and
+    together in one step) all reach the log, each with its own terms."""
+    frames = ground_traverse(3)
+    frames[1] = dataclasses.replace(frames[1], labels=None)
+    for views in (1, 2):
+        m = _mapper(device, iterations_per_frame=0, views_per_iteration=views)
+        for f in frames:
+            m.add_frame(f)
+        rows = m.optimize(30)
+        assert len(m.loss_log) == 30 and all(isinstance(r["total"], float) for r in rows)
+        if views == 1:
+            logged = [("semantic" in r, r["views"] == [1]) for r in m.loss_log]
+            assert (False, True) in logged and (True, False) in logged
+            assert all(has != unlabelled for has, unlabelled in logged)
+
+
 def _run(device, frames, stop_at=None, resume_from=None):
     m = Mapper.from_state_dict(resume_from, device=device) if resume_from else _mapper(device)
     for f in frames:

@@ -130,7 +130,7 @@ class Mapper:
         self.last_frame_index = -1
         self.finished = False  # the final pass has run
         self.loss_log: list[dict] = []  # one row per iteration
-        self._pending: list[tuple[dict, torch.Tensor]] = []  # rows whose loss terms are still on the device
+        self._pending: list[tuple[dict, list[str], torch.Tensor]] = []  # rows whose loss terms are still on the device
         self.frame_log: list[dict] = []  # one row per frame
         self.timings = {"frontend_s": 0.0, "optimise_s": 0.0, "iterations": 0, "frames": 0}
 
@@ -243,8 +243,11 @@ class Mapper:
         if not self._pending:
             return
         pending, self._pending = self._pending, []
-        for (row, _), values in zip(pending, torch.stack([v for _, v in pending]).tolist()):
-            row.update(zip([k for k, v in row.items() if v is None], values))
+        flat = torch.cat([values for _, _, values in pending]).tolist()  # rows may log different terms
+        start = 0
+        for row, names, _ in pending:
+            row.update(zip(names, flat[start:start + len(names)]))
+            start += len(names)
             self.loss_log.append(row)
 
     def _step(self, section: Callable[[str], ContextManager] = no_section) -> dict:
@@ -261,10 +264,11 @@ class Mapper:
             with section("loss"):
                 terms = loss_terms(out, view.target, c.loss)
                 total = terms["total"] if total is None else total + terms["total"]
-                logged.append(torch.stack([v.detach().float() for v in terms.values()]))
-        names = list(terms)
+                logged.append({k: v.detach().float() for k, v in terms.items()})
+        names = list(logged[0])  # views without labels or depth log fewer terms: each averages where it is
         with section("loss"):
-            values = torch.stack(logged).mean(0) if len(logged) > 1 else logged[0]
+            per_name = [[t[k] for t in logged if k in t] for k in names]
+            values = torch.stack([v[0] if len(v) == 1 else torch.stack(v).mean() for v in per_name])
             if c.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view
                 ratio = scale_ratio_loss(self.map.log_scales, c.loss.max_scale_ratio)
                 total = total + len(views) * c.loss.scale_ratio_weight * ratio
@@ -280,7 +284,7 @@ class Mapper:
         self.iteration += 1
         row = {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
                "views": [v.index for v in views], **dict.fromkeys(names)}
-        self._pending.append((row, values))
+        self._pending.append((row, names, values))
         return row
 
     def prune(self) -> int:
