@@ -5,7 +5,8 @@ from warpsplat.eval.paper_reference import paper_table
 
 def _entry(depth, seg, height_3dgs, height_pc, f_3dgs, delta1=0.8, miou=0.7):
     surface = lambda h, f: {"surface": {"overall": {"height_error": h, "fscore": f}}}  # noqa: E731
-    return {"cell": {"depth_source": depth, "semantic_source": seg}, "available": True,
+    kind = "ground truth" if seg == "gt" else "estimated"
+    return {"cell": {"depth_source": depth, "semantic_source": seg, "segmentation_kind": kind}, "available": True,
             "results": {"methods": {"3dgs": surface(height_3dgs, f_3dgs), "point_cloud": surface(height_pc, 0.1)},
                         "perception": {"depth": {"delta1": delta1, "fps": 25.0},
                                        "segmentation": {"mean_iou": miou, "pixel_accuracy": 0.97, "fps": 120.0}}}}
@@ -16,8 +17,10 @@ def _row(table: str, start: str) -> list[str]:
     return [c.strip() for c in line.strip("|").split("|")]
 
 
-def test_rows_come_from_the_estimated_cells():
-    entries = [_entry("gt", "gt", 0.01, 0.02, 0.9), _entry("raft", "gt", 0.03, 0.05, 0.60),
+def test_rows_come_from_the_learned_stereo_cells():
+    """RAFT-Stereo's cells, as the paper maps, even where other estimated depth sources ran (listed first)."""
+    entries = [_entry("gt", "gt", 0.01, 0.02, 0.9), _entry("bm", "manet", 0.2, 0.3, 0.1, delta1=0.2, miou=0.1),
+               _entry("bm", "gt", 0.2, 0.3, 0.3), _entry("raft:/models/raft", "gt", 0.03, 0.05, 0.60),
                _entry("raft", "manet", 0.0312, 0.0456, 0.55, delta1=0.912, miou=0.801)]
     t = paper_table(entries)
     assert _row(t, "3DGS height error")[1:] == ["≈ 3 (abstract)", "3.12"]

@@ -7,7 +7,8 @@ cells are not invented here. Its data (LuPNT renders) and ours (warpsplat's simu
 comparison is of orders of magnitude and of which method wins, not of decimals.
 
 ``paper_table(entries)`` is a Markdown table: one row per quoted figure, with ours from the ablation
-entries of the run (the estimated-depth x estimated-segmentation cell where the paper's row is one).
+entries of the run (the RAFT-Stereo x estimated-segmentation cell, as the paper maps; RAFT-Stereo x
+ground-truth segmentation for the cost of estimated labels).
 """
 
 from __future__ import annotations
@@ -19,11 +20,15 @@ from .report import _table, fmt
 PAPER_CITATION = "Casadesus Vila, Dai, Gao, arXiv:2603.18218 (2026)"
 
 
-def _cell(entries: list[dict], depth_gt: bool, seg_gt: bool) -> Optional[dict]:
-    """The scored entry whose depth / segmentation is (not) ground truth, or None."""
+LEARNED_STEREO = "raft"  # the paper's depth source (RAFT-Stereo); ``raft:DIR`` counts too
+
+
+def _cell(entries: list[dict], seg_gt: bool) -> Optional[dict]:
+    """The scored learned-stereo entry with ground-truth (or estimated) segmentation, or None."""
     for e in entries:
         c = e["cell"]
-        if e["available"] and (c.get("depth_source") == "gt") == depth_gt and (c.get("semantic_source") == "gt") == seg_gt:
+        if (e["available"] and (c.get("depth_source") or "").split(":")[0] == LEARNED_STEREO
+                and (c.get("segmentation_kind") == "ground truth") == seg_gt):
             return e
     return None
 
@@ -42,23 +47,23 @@ def _sub(a, b):
 
 # (what, the paper's figure as written, ours from the entries, how ours is formatted)
 ROWS: list[tuple[str, str, Callable[[list[dict]], object], Callable[[object], str]]] = [
-    ("3DGS height error, estimated depth and segmentation [cm]", "≈ 3 (abstract)",
-     lambda es: _surface(_cell(es, False, False), "3dgs", "height_error"), lambda x: fmt(x, 100, 2)),
+    ("3DGS height error, RAFT-Stereo depth and estimated segmentation [cm]", "≈ 3 (abstract)",
+     lambda es: _surface(_cell(es, False), "3dgs", "height_error"), lambda x: fmt(x, 100, 2)),
     ("Point cloud height error, same inputs [cm] (the paper: the 3DGS map beats it)", "> 3DGS's",
-     lambda es: _surface(_cell(es, False, False), "point_cloud", "height_error"), lambda x: fmt(x, 100, 2)),
-    ("F-score lost to estimated segmentation, 3DGS, estimated depth [points]", "≈ 1",
-     lambda es: _sub(_surface(_cell(es, False, True), "3dgs", "fscore"), _surface(_cell(es, False, False), "3dgs", "fscore")),
+     lambda es: _surface(_cell(es, False), "point_cloud", "height_error"), lambda x: fmt(x, 100, 2)),
+    ("F-score lost to estimated segmentation, 3DGS, RAFT-Stereo depth [points]", "≈ 1",
+     lambda es: _sub(_surface(_cell(es, True), "3dgs", "fscore"), _surface(_cell(es, False), "3dgs", "fscore")),
      lambda x: fmt(x, 100)),
     ("Learned stereo δ<1.25 (the paper: its own metric; ours: over all valid ground-truth pixels)", "0.45 (SGBM 0.39)",
-     lambda es: _perception(_cell(es, False, False), "depth", "delta1"), lambda x: fmt(x, 1, 3)),
+     lambda es: _perception(_cell(es, False), "depth", "delta1"), lambda x: fmt(x, 1, 3)),
     ("Learned stereo frames/s", "4.4",
-     lambda es: _perception(_cell(es, False, False), "depth", "fps"), lambda x: fmt(x, 1, 1)),
+     lambda es: _perception(_cell(es, False), "depth", "fps"), lambda x: fmt(x, 1, 1)),
     ("MANet mean IoU on the traverse's frames [%] (the paper: its spirals test split)", "83.1",
-     lambda es: _perception(_cell(es, False, False), "segmentation", "mean_iou"), lambda x: fmt(x, 100)),
+     lambda es: _perception(_cell(es, False), "segmentation", "mean_iou"), lambda x: fmt(x, 100)),
     ("MANet pixel accuracy [%] (the paper: its spirals test split)", "98.8",
-     lambda es: _perception(_cell(es, False, False), "segmentation", "pixel_accuracy"), lambda x: fmt(x, 100)),
+     lambda es: _perception(_cell(es, False), "segmentation", "pixel_accuracy"), lambda x: fmt(x, 100)),
     ("MANet frames/s", "154",
-     lambda es: _perception(_cell(es, False, False), "segmentation", "fps"), lambda x: fmt(x, 1, 1)),
+     lambda es: _perception(_cell(es, False), "segmentation", "fps"), lambda x: fmt(x, 1, 1)),
 ]
 
 
