@@ -148,10 +148,11 @@ class Mapper:
         return opt
 
     def _prepare_view(self, keyframe: Frame) -> View:
-        """A stored keyframe's :class:`View` on the map's device (its class ids checked once, here)."""
+        """A stored keyframe's :class:`View` on the map's device; its class ids were checked when the
+        frame was added (``prepare_inputs``), so none are checked here: a keyframe past the device budget
+        is prepared at every draw, and the check is a host sync."""
         f = moved(keyframe, self.device, non_blocking=True)
-        target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth,
-                                self.num_classes)
+        target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth)
         return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target)
 
     # -- frames ---------------------------------------------------------------------------------
