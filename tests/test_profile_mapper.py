@@ -21,5 +21,6 @@ def test_the_mapper_profile_runs_and_writes_its_sections(tmp_path, capsys):
         "keyframes": 4, "render": 4, "loss": 8, "backward": 4, "adam": 4, "prune": 2}
     assert {"ssim forward", "ssim backward", "semantic backward"} <= set(result["terms"])
     reads = result["syncs"]["host_reads_per_iteration"]
-    assert reads["bin_gaussians"] == 1.0 and "total_loss" not in reads
+    assert reads["bin_gaussians"] == 1.0
+    assert not {"loss_terms", "semantic_nll_loss", "check_class_ids", "prepare_target"} & set(reads), reads
     assert "plain loop" in capsys.readouterr().out

@@ -156,7 +156,8 @@ def test_tile_launch_on_the_cpu_leaves_warp_config_as_it_was():
     assert wp.config.enable_cpu_blocks == before
 
 
-def test_path_selection():
+def test_path_selection(monkeypatch):
+    monkeypatch.delenv(RASTERIZER_PATH_ENV, raising=False)  # the defaults, whatever the suite runs under
     cpu, cuda = torch.device("cpu"), torch.device("cuda")
     for dev in (cpu, cuda):
         assert default_path(dev) == DEFAULT_RASTERIZER_PATHS[dev.type] == resolve_path(None, dev)
@@ -207,7 +208,6 @@ def test_the_tile_path_bins_on_its_own_tiles(device):
     assert got.num_intersections == want.num_intersections != small.num_intersections
     _close(got.features, want.features, 1e-6, "tile vs pixel features")
     _close(got.depth, want.depth, 1e-6, "tile vs pixel depth")
-
 
 
 def test_environment_variable_overrides_the_default_path(monkeypatch):
