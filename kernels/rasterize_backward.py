@@ -74,7 +74,7 @@ def rasterize_bwd(
         P += w * vf
         v_alpha = T * vf - (Q - P) / (1.0 - alpha)
         T = T * (1.0 - alpha)
-        ga = splat_alpha_vjp(cn, o, dx, dy, v_alpha)
+        ga = splat_alpha_vjp(cn, o, alpha, dx, dy, v_alpha)
         wp.atomic_add(v.opacities, g, ga[0])
         wp.atomic_add(v.means2d, g, wp.vec2(ga[1] - vz[3], ga[2] - vz[4]))  # d = pixel - mean
         wp.atomic_add(v.conics, g, wp.vec3(ga[3], ga[4], ga[5]))

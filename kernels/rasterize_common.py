@@ -73,16 +73,17 @@ def splat_alpha_at(conic: wp.vec3, opacity: float, dx: float, dy: float):
 
 
 @wp.func
-def splat_alpha_vjp(conic: wp.vec3, opacity: float, dx: float, dy: float, v_alpha: float):
+def splat_alpha_vjp(conic: wp.vec3, opacity: float, alpha: float, dx: float, dy: float, v_alpha: float):
     """(d/dopacity, d/dmean_x, d/dmean_y, d/dconic a, b, c) of v_alpha * alpha at the offset
-    d = pixel centre - 2D mean, packed in a vec6; all 0 where alpha is clamped at ALPHA_MAX."""
-    G = wp.exp(-splat_power(conic, dx, dy))
-    if opacity * G >= _ALPHA_MAX:
+    d = pixel centre - 2D mean, packed in a vec6, from the pixel's ``alpha`` (> 0, as
+    :func:`splat_alpha_at` gave it: no second exp); all 0 where alpha is clamped at ALPHA_MAX."""
+    if alpha >= _ALPHA_MAX:
         return vec6()
-    v_power = -v_alpha * opacity * G
+    v_power = -v_alpha * alpha  # alpha = opacity * exp(-power) below the clamp
     # power = 0.5 (a dx^2 + c dy^2) + b dx dy, and d moves against the mean
-    return vec6(v_alpha * G, -(conic[0] * dx + conic[1] * dy) * v_power, -(conic[2] * dy + conic[1] * dx) * v_power,
-                0.5 * dx * dx * v_power, dx * dy * v_power, 0.5 * dy * dy * v_power)
+    return vec6(v_alpha * alpha / opacity, -(conic[0] * dx + conic[1] * dy) * v_power,
+                -(conic[2] * dy + conic[1] * dx) * v_power, 0.5 * dx * dx * v_power, dx * dy * v_power,
+                0.5 * dy * dy * v_power)
 
 
 @wp.func

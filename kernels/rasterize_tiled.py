@@ -205,7 +205,7 @@ def backward_kernel(C: int):
                         v_alpha = T * vf - R / (1.0 - alpha)
                         R += w * vf
                         vz = splat_depth_vjp(r[6], slope, dx, dy, w * vd)
-                        ga = splat_alpha_vjp(cn, r[5], dx, dy, v_alpha)
+                        ga = splat_alpha_vjp(cn, r[5], alpha, dx, dy, v_alpha)
                         grad[0] = ga[1] - vz[3]  # d = pixel - mean
                         grad[1] = ga[2] - vz[4]
                         grad[2] = ga[3]
