@@ -120,13 +120,10 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 1, got {v!r}")
-        for name in ("iterations_per_frame", "final_iterations"):
+        for name in ("iterations_per_frame", "final_iterations", "keyframe_device_bytes"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
-        v = self.keyframe_device_bytes
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ValueError(f"MapperConfig.keyframe_device_bytes must be an int >= 0, got {v!r}")
         if self.depth_mode not in ("plane", "center"):
             raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
         if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:

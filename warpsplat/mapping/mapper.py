@@ -92,11 +92,6 @@ class View:
         return sum(x.numel() * x.element_size() for x in parts if x is not None)
 
 
-def no_section(name: str) -> ContextManager:
-    """The default ``section`` of :meth:`Mapper.optimize`: times nothing."""
-    return contextlib.nullcontext()
-
-
 class Mapper:
     """Grows and refines one global semantic Gaussian map from posed frames with depth and labels.
 
@@ -215,7 +210,7 @@ class Mapper:
 
     # -- optimisation ---------------------------------------------------------------------------
 
-    def optimize(self, iterations: int, section: Callable[[str], ContextManager] = no_section) -> list[dict]:
+    def optimize(self, iterations: int, section: Callable[[str], ContextManager] = contextlib.nullcontext) -> list[dict]:
         """Run ``iterations`` optimiser steps over sampled keyframes; returns their loss rows. Their loss
         terms are read back from the device once, at the end. ``section(name)`` wraps each part of an
         iteration ("keyframes", "render", "loss", "backward", "adam", "prune"; a profiler's timer)."""
@@ -251,7 +246,7 @@ class Mapper:
             start += len(names)
             self.loss_log.append(row)
 
-    def _step(self, section: Callable[[str], ContextManager] = no_section) -> dict:
+    def _step(self, section: Callable[[str], ContextManager] = contextlib.nullcontext) -> dict:
         """One Adam step on ``views_per_iteration`` sampled keyframes (the caller holds the lock); the
         row's loss terms are None until :meth:`_flush_log`."""
         c = self.config

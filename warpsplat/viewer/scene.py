@@ -181,7 +181,8 @@ def ground_truth_layer(ds, max_points: Optional[int] = None) -> Points:
     cols = ds.gt_point_columns()
     step = max(1, -(-len(cols["x"]) // cap))  # ceil
     xyz = np.stack([np.asarray(cols[c][::step], np.float32) for c in "xyz"], axis=1)  # [P, 3]
-    return Points(xyz, np.asarray(CLASS_COLORS, np.uint8)[np.asarray(cols["label"][::step])])
+    labels = np.clip(np.asarray(cols["label"][::step]), 0, NUM_CLASSES - 1)  # as _points: a bad id gets a colour
+    return Points(xyz, np.asarray(CLASS_COLORS, np.uint8)[labels])
 
 
 def _dataset_of(run_dir: Path) -> Optional[Path]:

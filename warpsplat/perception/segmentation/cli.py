@@ -197,7 +197,7 @@ def run_bench(args) -> int:
     table = markdown_table(rows, device_name)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / BENCH_MD).write_text(f"Test split of `{args.dataset}`; FPS at {args.fps_size[0]}x{args.fps_size[1]} "
+    (out / BENCH_MD).write_text(f"Test split of `{args.dataset}`; FPS at {format_size(args.fps_size)} "
                                 f"on {device_name}.\n\n{table}\n")
     write_results(out / BENCH_JSON, dataset=str(args.dataset), device=device_name, rows=rows)
     print(table)
