@@ -68,7 +68,6 @@ def test_a_run_folders_map_shows_what_the_library_loads(tmp_path):
     the library's loaded map (and the map that was saved), covariances R diag(s^2) R^T from numpy."""
     from warpsplat.constants import NUM_CLASSES
     from warpsplat.mapping.gaussian_map import GaussianMap
-    from warpsplat.mapfile import load_map
 
     gen = torch.Generator().manual_seed(3)
     n = 200
@@ -79,15 +78,12 @@ def test_a_run_folders_map_shows_what_the_library_loads(tmp_path):
     frames = torch.randint(0, 50, (n,), generator=gen).numpy().astype(np.int32)
     write_ply(tmp_path / "map.ply", {**gmap.ply_columns(), "frame": frames})
 
-    s = load_splats(tmp_path)  # the run folder
-    loaded = load_map(tmp_path)
-    for want in (loaded, gmap):
-        np.testing.assert_array_equal(s.centers, want.means.detach().numpy())
-        np.testing.assert_array_equal(s.raw["log_scales"], want.log_scales.detach().numpy())
-        np.testing.assert_array_equal(s.raw["quats"], want.quats.detach().numpy())
-        np.testing.assert_array_equal(s.raw["opacity_logits"], want.opacity_logits.detach().numpy())
-        np.testing.assert_array_equal(s.labels, want.labels().numpy())
-    np.testing.assert_array_equal(s.rgb, loaded.colors.detach().numpy())
+    s = load_splats(tmp_path)  # the run folder (the viewer and load_map share one reader: compare to the saved map)
+    np.testing.assert_array_equal(s.centers, gmap.means.detach().numpy())
+    np.testing.assert_array_equal(s.raw["log_scales"], gmap.log_scales.detach().numpy())
+    np.testing.assert_array_equal(s.raw["quats"], gmap.quats.detach().numpy())
+    np.testing.assert_array_equal(s.raw["opacity_logits"], gmap.opacity_logits.detach().numpy())
+    np.testing.assert_array_equal(s.labels, gmap.labels().numpy())
     np.testing.assert_allclose(s.rgb, gmap.colors.detach().numpy(), rtol=0, atol=1e-6)  # through f_dc and back
     q, log_s = gmap.quats.detach().double().numpy(), gmap.log_scales.detach().double().numpy()
     R = _rotmat(q)
@@ -104,14 +100,19 @@ def test_another_tools_ply_loads_alike_in_the_viewer_and_the_map(tmp_path):
     from warpsplat.mapfile import load_map
 
     for extra in (False, True):
-        foreign_ply(tmp_path / "other.ply", n_side=8, extra=extra)
+        rgb = foreign_ply(tmp_path / "other.ply", n_side=8, extra=extra)
         s, gmap = load_splats(tmp_path / "other.ply"), load_map(tmp_path / "other.ply")
         assert len(s) == len(gmap) == 32
-        np.testing.assert_array_equal(s.centers, gmap.means.detach().numpy())
-        np.testing.assert_array_equal(s.rgb, gmap.colors.detach().numpy())
-        np.testing.assert_array_equal(s.raw["opacity_logits"], gmap.opacity_logits.detach().numpy())
+        for centers, colours, logits in ((s.centers, s.rgb, s.raw["opacity_logits"]),
+                                         (gmap.means.detach().numpy(), gmap.colors.detach().numpy(),
+                                          gmap.opacity_logits.detach().numpy())):
+            assert np.allclose(centers[:, 0].min(), -1) and np.allclose(centers[:, 0].max(), 1)  # what was written
+            assert (centers[:, 2] == 0).all()
+            np.testing.assert_allclose(colours, rgb, atol=1e-6)
+            np.testing.assert_array_equal(logits, np.full(32, 4.0, np.float32))
         want_labels = np.where(s.centers[:, 0] < 0, ROCK, LANDER) if extra else np.full(32, -1)
         np.testing.assert_array_equal(s.labels, want_labels)
+
 
 def test_bad_files_fail_with_the_file_named_and_no_server(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothing.ply"):
