@@ -219,14 +219,14 @@ def test_prepared_views_stay_within_their_budget_and_follow_the_keyframes():
     for i in range(3):
         buf.add(make_frame(i, position=(float(i), 0.0, 0.0)))
     assert buf.num_views == 3 and buf.views_nbytes == 3 * per_view and calls == [0, 1, 2]
-    buf.add(make_frame(3, position=(3.0, 0.0, 0.0)))  # over budget: prepared, not kept
-    assert buf.num_views == 3 and calls == [0, 1, 2, 3]
+    buf.add(make_frame(3, position=(3.0, 0.0, 0.0)))  # over budget: not prepared (a kept view's size tells)
+    assert buf.num_views == 3 and calls == [0, 1, 2]
     # the same draws as sample(); kept views come back as they are, the other one is prepared anew
     views = buf.sample_prepared(40, torch.Generator().manual_seed(1))
     frames = buf.sample(40, torch.Generator().manual_seed(1))
     assert [v.index for v in views] == [f.index for f in frames]
     assert all(torch.equal(v.rgb, f.rgb) for v, f in zip(views, frames))
-    assert len(calls) == 4 + sum(f.index == 3 for f in frames)
+    assert len(calls) == 3 + sum(f.index == 3 for f in frames)
     # an eviction drops the evicted view and frees room for the newest keyframe's
     dropped = buf.add(make_frame(4, position=(3.0, 0.0, 0.0)))
     assert dropped is not None and len(buf) == 4 and buf.num_views == 3

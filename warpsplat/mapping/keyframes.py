@@ -185,12 +185,17 @@ class KeyframeBuffer:
         return sum(v is not None for v in self._views)
 
     def _fill_views(self) -> None:
-        """Prepare the keyframes without a view, newest first, while the budget allows (caller locks)."""
-        if self.prepare is None:
+        """Prepare the keyframes without a view, newest first, while the budget allows (caller locks).
+        A kept view's size stands for the next one's (keyframes share a camera), so a view that would
+        not fit is not prepared only to be dropped."""
+        if self.prepare is None or self.prepared_bytes == 0:
             return
         used = self.views_nbytes
+        size = next((v.nbytes for v in self._views if v is not None), 0)
         for i in range(len(self._frames) - 1, -1, -1):
             if self._views[i] is None:
+                if used + size > self.prepared_bytes:
+                    return
                 view = self.prepare(self._frames[i])
                 if used + view.nbytes > self.prepared_bytes:
                     return
