@@ -329,4 +329,8 @@ def test_the_optimiser_loop_follows_the_plain_reference_loop(device):
     for f in ground_traverse(3):
         lean.add_frame(f)
     assert lean.keyframes.num_views == 0
-    assert [r["total"] for r in lean.optimize(12)] == pytest.approx(got, rel=rel)
+    lean_totals = [r["total"] for r in lean.optimize(12)]
+    if device.type == "cpu":  # the same kernels on the same inputs: bit for bit
+        assert lean_totals == got
+    else:
+        assert lean_totals == pytest.approx(got, rel=rel)
