@@ -25,16 +25,11 @@ from typing import Optional
 
 import torch
 
-from warpsplat.benchmarking import write_results
+from warpsplat.benchmarking import sync, write_results
 from warpsplat.dataset import META_FILE, TraverseDataset
 from warpsplat.mapping.baseline import PointCloudMapper
 from warpsplat.mapping.config import MapperConfig
 from warpsplat.mapping.mapper import Mapper
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 def ensure_traverse(preset: str, folder: Path, device: str) -> TraverseDataset:
@@ -54,10 +49,10 @@ class Clock:
     seconds: float = 0.0
 
     def time(self, fn, device: torch.device):
-        _sync(device)
+        sync(device)
         t = time.perf_counter()
         result = fn()
-        _sync(device)
+        sync(device)
         self.seconds += time.perf_counter() - t
         return result
 

@@ -30,7 +30,7 @@ import time
 import torch
 
 import warpsplat as ws
-from warpsplat.benchmarking import write_results
+from warpsplat.benchmarking import sync, write_results
 from warpsplat.camera import intrinsics
 from warpsplat.cli import image_size
 from warpsplat.constants import NUM_CLASSES, TILE_SIZE
@@ -68,27 +68,22 @@ def make_scene(n: int, width: int, height: int, device, seed: int = 0) -> dict:
     return scene
 
 
-def _sync(device):
-    if torch.device(device).type == "cuda":
-        torch.cuda.synchronize()
-
-
 def time_it(fn, device, repeats: int) -> tuple[float, float | None]:
     """(median wall time of fn() in ms after one warm-up run, peak CUDA memory of one run in MiB or None)."""
     fn()
-    _sync(device)
+    sync(device)
     peak = None
     if torch.device(device).type == "cuda":
         before = torch.cuda.memory_allocated()
         torch.cuda.reset_peak_memory_stats()
         fn()
-        _sync(device)
+        sync(device)
         peak = (torch.cuda.max_memory_allocated() - before) / 2**20
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
-        _sync(device)
+        sync(device)
         times.append((time.perf_counter() - t) * 1e3)
     return statistics.median(times), peak
 

@@ -25,22 +25,16 @@ import argparse
 import dataclasses
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import torch
 
-from warpsplat.benchmarking import SectionTimer, counting_host_reads, write_results
+from warpsplat.benchmarking import SectionTimer, counting_cuda_syncs, counting_host_reads, sync, write_results
 from warpsplat.mapping import losses as L
 from warpsplat.mapping.config import MapperConfig
 from warpsplat.mapping.mapper import Mapper, render_map
 
 SECTIONS = ("keyframes", "render", "loss", "backward", "adam", "prune")
-
-
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
 
 
 def plane_frames(width: int, height: int, step: float):
@@ -80,38 +74,26 @@ def build_mapper(config: MapperConfig, device: str, gaussians: int, frames, max_
 def time_sections(mapper: Mapper, iterations: int) -> dict:
     """Device seconds of each section of ``iterations`` real steps, and their wall time."""
     timer = SectionTimer(mapper.device)
-    _sync(mapper.device)
+    sync(mapper.device)
     t = time.perf_counter()
     mapper.optimize(iterations, section=timer.section)
-    _sync(mapper.device)
+    sync(mapper.device)
     return {"wall_s": time.perf_counter() - t, "sections": timer.totals()}
 
 
 def plain_loop(mapper: Mapper, iterations: int) -> float:
     """Iterations/s of ``optimize`` as the mapper runs it."""
-    _sync(mapper.device)
+    sync(mapper.device)
     t = time.perf_counter()
     mapper.optimize(iterations)
-    _sync(mapper.device)
+    sync(mapper.device)
     return iterations / (time.perf_counter() - t)
 
 
 def count_syncs(mapper: Mapper, iterations: int) -> dict:
     """Host reads by calling function, and (CUDA) torch's synchronising calls, per iteration."""
-    caught = []
-    with counting_host_reads() as reads:
-        if mapper.device.type == "cuda":
-            torch.cuda.synchronize(mapper.device)
-            torch.cuda.set_sync_debug_mode("warn")
-            try:
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always")
-                    mapper.optimize(iterations)
-            finally:
-                torch.cuda.set_sync_debug_mode("default")
-        else:
-            mapper.optimize(iterations)
-    cuda_syncs = [str(w.message) for w in caught if "synchroniz" in str(w.message)]
+    with counting_host_reads() as reads, counting_cuda_syncs(mapper.device) as cuda_syncs:
+        mapper.optimize(iterations)
     return {"host_reads_per_iteration": {k: v / iterations for k, v in sorted(reads.items())},
             "cuda_syncs_per_iteration": len(cuda_syncs) / iterations if mapper.device.type == "cuda" else None}
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from planar_world import ground_frame, ground_traverse
-from warpsplat.benchmarking import counting_host_reads
+from warpsplat.benchmarking import counting_cuda_syncs, counting_host_reads
 from warpsplat.constants import CPU_TILE_SIZE, SKY, TILE_SIZE
 from warpsplat.mapping.background import BackgroundOptimizer
 from warpsplat.mapping.baseline import PointCloudMapper
@@ -261,21 +261,10 @@ def test_the_optimiser_loop_reads_the_device_once_per_iteration(device):
     assert m.keyframes.num_views == len(m.keyframes)  # every keyframe's view is kept on the device
     iterations = 6
     with counting_host_reads() as calls:
-        if device.type == "cuda":
-            import warnings
-
-            torch.cuda.synchronize()
-            torch.cuda.set_sync_debug_mode("warn")
-            try:
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always")
-                    rows = m.optimize(iterations)
-            finally:
-                torch.cuda.set_sync_debug_mode("default")
-            syncs = [w for w in caught if "synchroniz" in str(w.message)]
-            assert len(syncs) == iterations + 1, [str(w.message) for w in syncs]
-        else:
+        with counting_cuda_syncs(device) as syncs:
             rows = m.optimize(iterations)
+        if device.type == "cuda":
+            assert len(syncs) == iterations + 1, syncs
     assert len(rows) == iterations and all(isinstance(r["total"], float) for r in rows)
     assert calls.pop("bin_gaussians") == iterations and calls.pop("_flush_log") == 1
     assert calls.pop("sample_prepared") == iterations  # tolist of the CPU draw

@@ -71,6 +71,34 @@ def counting_host_reads() -> Iterator[Counter]:
             setattr(torch.Tensor, name, original)
 
 
+def sync(device) -> None:
+    """Wait for ``device``'s queued work (CUDA); nothing on the CPU."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@contextlib.contextmanager
+def counting_cuda_syncs(device) -> Iterator[list]:
+    """On CUDA, the messages of the host syncs torch reports meanwhile (``set_sync_debug_mode("warn")``),
+    collected into the yielded list once the block ends; on the CPU the list stays empty."""
+    found: list = []
+    if torch.device(device).type != "cuda":
+        yield found
+        return
+    import warnings
+
+    sync(device)
+    torch.cuda.set_sync_debug_mode("warn")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield found
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    found += [str(w.message) for w in caught if "synchroniz" in str(w.message)]
+
+
 class SectionTimer:
     """Device time of named sections: ``with timer.section("render"): ...``. CUDA: events recorded on
     the current stream (no host sync until :meth:`totals`); CPU: wall time."""
