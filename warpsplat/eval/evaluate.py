@@ -154,21 +154,29 @@ def _within(points_xy, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
     return found
 
 
-def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
-                natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
-    """The ground-truth DEM (natural surface) with object footprints unknown: nodes within ``radius``
-    (x, y) of a ground-truth sample whose class is not ``natural`` (the lander, rover, astronaut) are
-    NaN. With ``seen_only`` the nodes farther than ``radius`` from every sample are NaN too (the area
-    the cameras saw, over which the LAC score is counted). ``gt_xyz [M, 3]`` with ``gt_labels [M]``,
-    or a :class:`~.surface_metrics.PointChunks` read a chunk at a time."""
+def natural_dem_pair(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
+                     natural=NATURAL_CLASSES) -> tuple[Dem, Dem]:
+    """The ground-truth DEM (natural surface) with object footprints unknown, and the same restricted
+    to the seen area, from one pass over the samples: nodes within ``radius`` (x, y) of a ground-truth
+    sample whose class is not ``natural`` (the lander, rover, astronaut) are NaN in both; in the second,
+    the nodes farther than ``radius`` from every sample are NaN too (the area the cameras saw, over
+    which the LAC score is counted). ``gt_xyz [M, 3]`` with ``gt_labels [M]``, or a
+    :class:`~.surface_metrics.PointChunks` read a chunk at a time."""
     chunks = gt_xyz if isinstance(gt_xyz, PointChunks) else PointChunks.from_array(gt_xyz, gt_labels)
     nodes = dem.xy().reshape(-1, 2).numpy()
-    unknown = _within((xyz[~np.isin(lab, natural), :2] for xyz, lab in chunks), nodes, radius)
-    if seen_only:
-        unknown |= ~_within((xyz[:, :2] for xyz, _ in chunks), nodes, radius)
+    objects, seen = np.zeros(len(nodes), dtype=bool), np.zeros(len(nodes), dtype=bool)
+    for xyz, lab in chunks:
+        objects |= _within(xyz[~np.isin(lab, natural), :2], nodes, radius)
+        seen |= _within(xyz[:, :2], nodes, radius)
     heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
-    heights[unknown] = np.nan
-    return Dem(heights.reshape(dem.shape), dem.x0, dem.y0, dem.spacing)
+    plain, seen_only = np.where(objects, np.nan, heights), np.where(objects | ~seen, np.nan, heights)
+    return tuple(Dem(h.reshape(dem.shape), dem.x0, dem.y0, dem.spacing) for h in (plain, seen_only))
+
+
+def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
+                natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
+    """One of :func:`natural_dem_pair`'s DEMs: the plain one, or with ``seen_only`` the seen area's."""
+    return natural_dem_pair(dem, gt_xyz, gt_labels, radius, natural)[1 if seen_only else 0]
 
 
 @functools.lru_cache(maxsize=2)
@@ -177,12 +185,12 @@ def _natural_dems(root: str, gt_version: int) -> tuple[Dem, Dem]:
     in the same folder is not served from the cache): every run of one data set shares them."""
     ds = TraverseDataset(root, check_files=False)
     chunks, dem = ground_truth_chunks(ds), ds.gt_dem()
-    return natural_dem(dem, chunks), natural_dem(dem, chunks, seen_only=True)
+    return natural_dem_pair(dem, chunks)
 
 
 def natural_dems(ds: TraverseDataset) -> tuple[Dem, Dem]:
-    """The data set's height and LAC DEMs (:func:`natural_dem`, plain and ``seen_only``), made once
-    per data set from its ground truth read a chunk at a time."""
+    """The data set's height and LAC DEMs (:func:`natural_dem_pair`), made once per data set from its
+    ground truth read a chunk at a time, in one pass."""
     return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
 
 
