@@ -12,6 +12,7 @@ import warp as wp
 from .._warp import device_of, on_torch_stream, to_wp
 from ..constants import CPU_TILE_SIZE, TILE_SIZE
 from ..kernels import binning as kb
+from .checks import check_positive_int
 
 INT32_MAX = 2**31 - 1
 
@@ -23,9 +24,7 @@ def default_tile_size(device) -> int:
 
 def check_tile_size(tile_size) -> int:
     """``tile_size`` as an int >= 1; ValueError (naming it) otherwise."""
-    if isinstance(tile_size, bool) or not isinstance(tile_size, int) or tile_size < 1:
-        raise ValueError(f"tile_size must be an int >= 1, got {tile_size!r}")
-    return tile_size
+    return check_positive_int("tile_size", tile_size)
 
 
 def tile_grid(width: int, height: int, tile_size: int = TILE_SIZE) -> tuple[int, int]:

@@ -30,8 +30,12 @@ def check_finite(named: dict) -> None:
             raise ValueError(f"{name} contains NaN or infinite values")
 
 
+def check_positive_int(name: str, v) -> int:
+    """``v`` if it is an int >= 1 (not a bool); ``ValueError`` naming ``name`` otherwise."""
+    if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+        raise ValueError(f"{name} must be a positive int, got {v!r}")
+    return v
+
+
 def check_image_size(width, height) -> tuple[int, int]:
-    for name, v in (("width", width), ("height", height)):
-        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-            raise ValueError(f"{name} must be a positive int, got {v!r}")
-    return width, height
+    return check_positive_int("width", width), check_positive_int("height", height)
