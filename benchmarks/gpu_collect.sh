@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Brings a gpu_session.sh run back through $OUT (at most 8 files of 16 MiB): logs, JSON and cards in one
+# tar, each trained model's fp16 weights and card as a file of its own. Safe to call at any time.
+set -u
+J=${J:-/tmp/job}; R=${R:-runs}; OUT=${OUT:-out}; mkdir -p "$OUT"
+tar czf "$OUT/results.tar.gz" --ignore-failed-read -C / $(cd / && ls -d tmp/jobs/*.log "${J#/}"/*.log "${J#/}"/*.done \
+  "${J#/}"/speed "${J#/}"/out 2>/dev/null) 2>/dev/null
+for m in seg_model raft_small mono_small; do
+  [ -d "$R/$m" ] && tar czf "$OUT/$m.tar.gz" --exclude='train_state.pt' -C "$R" "$m"
+done
+ls -la "$OUT"
