@@ -5,6 +5,8 @@ Methods, each on the same scene in the same process:
   gsplat                           gsplat.rasterization, render_mode "RGB+ED" (when importable);
   gswarp                           gswarp.GaussianRasterizer (diff-gaussian-rasterization API; RGB only);
   reference                        the dense torch reference (CPU, where pixels x N <= 6e7).
+Depth: warpsplat's default "plane" depth (where the ray meets the splat's plane); ``warpsplat_tile_center``
+is the tiled path with "center" depth (the splat centre's z, as gsplat's expected depth).
 Channels: 3 (RGB) and 10 (RGB + 6 class probabilities + depth, the mapper's render; gsplat blends the
 same 9 features plus its expected depth). "full" rows time the whole render (projection, binning,
 sort, blending; fwd+bwd: the backward of every input); "raster" rows time the blending alone on a
@@ -99,7 +101,8 @@ def _features(p, channels):
     return torch.cat([p["colors"], torch.softmax(p["semantic_logits"], -1)], -1)
 
 
-def warpsplat_runner(path):
+def warpsplat_runner(path, depth_mode="plane"):
+    """A full warpsplat render on ``path`` ("tile" | "pixel") with ``depth_mode`` ("plane" | "center")."""
     def make(scene, backward: bool, channels: int):
         p = _leaves(scene)
         semantic = p["semantic_logits"] if channels > 3 else None
@@ -108,7 +111,7 @@ def warpsplat_runner(path):
             with rasterizer_path(path):
                 out = ws.render(p["means"], p["quats"], p["log_scales"], p["opacity_logits"], p["colors"],
                                 scene["viewmat"], scene["K"], scene["width"], scene["height"],
-                                semantic_logits=semantic, validate=False)
+                                semantic_logits=semantic, validate=False, depth_mode=depth_mode)
             if backward:
                 loss = out.rgb.sum() + out.depth.sum()
                 if semantic is not None:
@@ -317,6 +320,7 @@ def main(argv=None) -> int:
     if torch.cuda.is_available():
         methods = {"gsplat": ("full", gsplat_runner, everywhere),
                    "warpsplat_tile": ("full", warpsplat_runner("tile"), everywhere),
+                   "warpsplat_tile_center": ("full", warpsplat_runner("tile", "center"), everywhere),
                    "warpsplat_pixel": ("full", warpsplat_runner("pixel"), everywhere),
                    "gswarp": ("full", gswarp_runner, lambda pixels, n, channels: channels == 3),
                    "gsplat_raster": ("raster", gsplat_raster_runner, everywhere),
