@@ -218,3 +218,31 @@ def test_mixed_devices_are_rejected():
     args[1] = args[1].to("meta")  # any second device will do; "meta" exists without a GPU
     with pytest.raises(ValueError, match="quats"):
         ws.rasterize_features(*args)
+
+
+def test_projection_writes_every_output_of_a_culled_gaussian(device, monkeypatch):
+    """The projection allocates its outputs uninitialised (no zero fill per render): the kernel itself must
+    write every output of every Gaussian, so dirty memory never reaches the binning or the rasterizer."""
+    from warpsplat.ops.projection import ProjectGaussians
+
+    scene = random_scene(2, n=30, width=32, height=24)
+    V = scene["viewmat"]
+    cam = scene["means"] @ V[:3, :3].T + V[:3, 3]
+    cam[:10, 2] = -1.0  # behind the camera
+    scene["means"] = (cam - V[:3, 3]) @ V[:3, :3]
+    opac = torch.sigmoid(scene["opacity_logits"])
+    opac[10:15] = 1e-4  # below the alpha threshold: culled too
+    empty = torch.empty
+
+    def dirty_empty(*args, **kwargs):  # what an uninitialised allocation may hold
+        t = empty(*args, **kwargs)
+        return t.fill_(float("nan") if t.is_floating_point() else -7)
+
+    a = _on(scene, device)
+    monkeypatch.setattr(torch, "empty", dirty_empty)
+    outs = ProjectGaussians.apply(a["means"], a["quats"], a["log_scales"], a["viewmat"], opac.to(device), a["K"],
+                                  a["width"], a["height"], 0.01, 1e10, True)
+    monkeypatch.setattr(torch, "empty", empty)
+    for out in outs:
+        assert torch.isfinite(out.float()).all() and (out[:15] == 0).all()
+    assert (outs[4][15:] > 0).any()  # the others are projected

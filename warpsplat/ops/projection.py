@@ -25,14 +25,15 @@ class ProjectGaussians(torch.autograd.Function):
                 tile_size=TILE_SIZE):
         n = means.shape[0]
         dev = means.device
-        means2d = torch.zeros(n, 2, device=dev)
-        conics = torch.zeros(n, 3, device=dev)
-        depths = torch.zeros(n, device=dev)
-        slopes = torch.zeros(n, 2, device=dev)
-        radii = torch.zeros(n, dtype=torch.int32, device=dev)
-        tile_min = torch.zeros(n, 2, dtype=torch.int32, device=dev)
-        tile_max = torch.zeros(n, 2, dtype=torch.int32, device=dev)
-        tiles_touched = torch.zeros(n, dtype=torch.int32, device=dev)
+        # empty, not zeros: the kernel writes every output of every Gaussian (culled ones get zeros)
+        means2d = torch.empty(n, 2, device=dev)
+        conics = torch.empty(n, 3, device=dev)
+        depths = torch.empty(n, device=dev)
+        slopes = torch.empty(n, 2, device=dev)
+        radii = torch.empty(n, dtype=torch.int32, device=dev)
+        tile_min = torch.empty(n, 2, dtype=torch.int32, device=dev)
+        tile_max = torch.empty(n, 2, dtype=torch.int32, device=dev)
+        tiles_touched = torch.empty(n, dtype=torch.int32, device=dev)
         with on_torch_stream(dev):
             wp.launch(
                 kp.project_gaussians_fwd,
