@@ -69,14 +69,21 @@ def resize_rows(t: torch.Tensor, rows: int) -> torch.Tensor:
     return buf[:rows]
 
 
+def select_rows(t: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+    """``t[keep]`` for ``keep [N]`` bool or ``[M]`` int64 row indices (on any device)."""
+    keep = keep.to(t.device)
+    return t[keep] if keep.dtype == torch.bool else t.index_select(0, keep)
+
+
 def compact_rows(t: torch.Tensor, keep: Optional[torch.Tensor] = None) -> torch.Tensor:
     """A fresh detached copy of ``t[keep]`` (all rows when ``keep`` is None) with spare capacity.
 
-    ``t [N, ...]``, ``keep [N]`` bool -> ``[keep.sum(), ...]``. Never writes into ``t``'s storage, so
-    tensors that still alias ``t`` (an old Parameter saved by autograd) keep their values.
+    ``t [N, ...]``, ``keep [N]`` bool or ``[M]`` int64 row indices -> ``[M, ...]``. Never writes into
+    ``t``'s storage, so tensors that still alias ``t`` (an old Parameter saved by autograd) keep their
+    values. Indices gather without the host sync a boolean mask costs on CUDA (its nonzero).
     """
     t = t.detach()
-    src = t if keep is None else t[keep.to(t.device)]
+    src = t if keep is None else select_rows(t, keep)
     buf = t.new_empty((_headroom(src.shape[0]), *t.shape[1:]))
     buf[: src.shape[0]].copy_(src)
     return buf[: src.shape[0]]
@@ -219,7 +226,7 @@ class MapChange:
 
     old: dict  # name -> the stale nn.Parameter
     new: dict  # name -> the nn.Parameter now in the map
-    keep: Optional[torch.Tensor] = None  # [N_old] bool
+    keep: Optional[torch.Tensor] = None  # [M] int64: the old rows kept, in order (or [N_old] bool)
     reset: bool = False
 
 
@@ -338,7 +345,7 @@ class GaussianMap:
             p = torch.nn.Parameter(rows[name], requires_grad=old[name].requires_grad)
             grad = old[name].grad
             if grad is not None and not reset:
-                grad = grad if keep is None else grad[keep]
+                grad = grad if keep is None else select_rows(grad, keep)
                 pad = grad.new_zeros((p.shape[0] - grad.shape[0], *grad.shape[1:]))
                 p.grad = torch.cat([grad, pad])
             new[name] = p
@@ -403,8 +410,9 @@ class GaussianMap:
             raise TypeError(f"keep_mask must be a bool tensor, got {getattr(keep_mask, 'dtype', type(keep_mask).__name__)}")
         if tuple(keep_mask.shape) != (len(self),):
             raise ValueError(f"keep_mask must have shape [{len(self)}], got {_shape(keep_mask)}")
-        keep = keep_mask.detach().to(self.device)
-        removed = len(self) - int(keep.sum())
+        # one nonzero (one host sync) for every attribute, its gradient and each optimiser state
+        keep = torch.nonzero(keep_mask.detach().to(self.device)).squeeze(1)
+        removed = len(self) - keep.shape[0]
         if removed == 0:
             return 0
         with torch.no_grad():
