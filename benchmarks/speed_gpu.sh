@@ -3,17 +3,18 @@
 # against gsplat and gswarp, the mapper's iteration by section, and mapping throughput on the paper
 # camera. Logs and JSON go to $OUT (default out/). gsplat JIT-compiles its CUDA code on first use
 # (nvcc + ninja; allow a minute); a benchmark row whose renderer is missing is skipped, not fatal.
-#   OUT=/tmp/out bash benchmarks/speed_gpu.sh        (PYTHON=python3 by default; ONLY=tests or ONLY=bench runs one half)
+#   OUT=/tmp/out bash benchmarks/speed_gpu.sh        (PYTHON=python3 by default; ONLY=tests or ONLY=bench runs one half;
+#   TESTS=... the test files, BENCH_ARGS=... extra bench_rasterizer.py arguments, FRAMES mapping frames)
 set -u
 PY=${PYTHON:-python3}; OUT=${OUT:-out}; mkdir -p "$OUT"
 run() { local name=$1; shift; echo "== $name"; "$@" > "$OUT/$name.log" 2>&1; echo "$name exit $?" | tee -a "$OUT/exit_codes.txt"; tail -n 30 "$OUT/$name.log"; }
 if [ "${ONLY:-}" != bench ]; then
-run raster_tests $PY -m pytest -q -p no:cacheprovider tests/test_rasterizer_paths.py tests/test_rasterizer.py \
-  tests/test_rasterizer_edges.py tests/test_plane_depth.py tests/test_render_api.py tests/test_mapper.py -k "not cpu"
+run raster_tests $PY -m pytest -q -p no:cacheprovider ${TESTS:-tests/test_rasterizer_paths.py tests/test_rasterizer.py \
+  tests/test_rasterizer_edges.py tests/test_plane_depth.py tests/test_render_api.py tests/test_mapper.py} -k "not cpu"
 fi
 [ "${ONLY:-}" = tests ] && exit 0
-run bench_rasterizer $PY benchmarks/bench_rasterizer.py --skip-cpu --out "$OUT/bench_rasterizer.json"
+run bench_rasterizer $PY benchmarks/bench_rasterizer.py --skip-cpu ${BENCH_ARGS:-} --out "$OUT/bench_rasterizer.json"
 run profile_mapper $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper.json"
 run profile_mapper_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper_tile.json"
-run bench_mapping $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames 40 --out "$OUT/bench_mapping.json"
-run bench_mapping_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames 40 --out "$OUT/bench_mapping_tile.json"
+run bench_mapping $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping.json"
+run bench_mapping_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping_tile.json"
