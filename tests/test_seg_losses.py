@@ -114,3 +114,33 @@ def test_learning_rate_at_chosen_steps_equals_the_formula():
     assert seen == pytest.approx([_formula(s, base, low, warm, total) for s in range(total)], rel=1e-9)
     with pytest.raises(ValueError, match="total_steps"):
         learning_rate(0, base, low, 1, 0)
+
+
+def test_class_weights_weight_ce_and_focal_as_torch_does_and_leave_dice():
+    g = torch.Generator().manual_seed(1)
+    logits = torch.randn(2, 6, 5, 7, generator=g, dtype=torch.float64)
+    target = torch.randint(0, 6, (2, 5, 7), generator=g)
+    w = (1.0, 3.0, 0.5, 1.0, 2.0, 1.0)
+    cfg = SegLossConfig(focal_gamma=2.0, focal_alpha=0.5, class_weights=w)
+    _, terms = segmentation_loss(logits, target, cfg)
+    _, plain = segmentation_loss(logits, target, SegLossConfig(focal_gamma=2.0, focal_alpha=0.5))
+    weight = torch.tensor(w, dtype=torch.float64)
+    ce = torch.nn.functional.cross_entropy(logits, target, weight=weight)  # independent reference
+    assert terms["ce"].item() == pytest.approx(ce.item(), rel=1e-6)  # the loss computes in float32
+    p_t = logits.softmax(1).gather(1, target[:, None])[:, 0]
+    w_t = weight[target]
+    focal = (w_t * -0.5 * (1 - p_t) ** 2 * p_t.log()).sum() / w_t.sum()
+    assert terms["focal"].item() == pytest.approx(focal.item(), rel=1e-6)
+    assert terms["dice"].item() == pytest.approx(plain["dice"].item(), rel=1e-7)
+    assert terms["ce"].item() != pytest.approx(plain["ce"].item(), rel=1e-3)  # the weights do change it
+    ones = SegLossConfig(focal_gamma=2.0, focal_alpha=0.5, class_weights=(1,) * 6)
+    assert segmentation_loss(logits, target, ones)[0].item() == pytest.approx(
+        segmentation_loss(logits, target, SegLossConfig(focal_gamma=2.0, focal_alpha=0.5))[0].item(), rel=1e-7)
+
+
+def test_class_weights_are_checked():
+    for bad in ((1.0, 2.0), (1, 1, 1, 1, 1, 0), (1, 1, 1, 1, 1, float("inf")), "1,2"):
+        with pytest.raises(ValueError, match="class_weights"):
+            SegLossConfig(class_weights=bad)
+    with pytest.raises(ValueError, match="class_weights"):
+        segmentation_loss(*_case(), SegLossConfig(class_weights=(1,) * 6))  # 3-class logits

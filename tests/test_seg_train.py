@@ -83,3 +83,43 @@ def test_train_seg_cli_writes_a_model_directory(tiny_spirals, tmp_path):
     scores = score_split(model, test, native=True)
     assert scores["mean_iou"] == pytest.approx(card["test"]["mean_iou"])
     assert main(["train-seg", str(tiny_spirals), "--out", str(out), "--epochs", "0", "--no-progress"]) == 1
+
+
+def test_init_starts_from_a_model_directory_with_a_fresh_optimiser(tiny_spirals, tmp_path):
+    first = _config(epochs=1)
+    train_segmentation(tiny_spirals, tmp_path / "first", first, progress=False)
+    source = SegmentationModel.load(tmp_path / "first")  # fp16 weights of the best epoch
+    cfg = _config(epochs=1, init=str(tmp_path / "first"), lr=1e-9, min_lr=0.0, warmup_epochs=0)
+    again = train_segmentation(tiny_spirals, tmp_path / "again", cfg, progress=False)
+    state = load_checkpoint(tmp_path / "again" / STATE_FILE)
+    assert again["step"] == 2 and state["step"] == 2 and state["config"]["init"] == str(tmp_path / "first")
+    theirs = source.net.network.state_dict()
+    for k, v in state["model"].items():  # lr 1e-9: two steps barely move the weights away from the source's
+        if v.is_floating_point() and "running" not in k:
+            assert torch.allclose(v, theirs[k], atol=1e-6), k
+    fresh = train_segmentation(tiny_spirals, tmp_path / "fresh", _config(epochs=1, lr=1e-9, min_lr=0.0,
+                                                                         warmup_epochs=0), progress=False)
+    far = load_checkpoint(tmp_path / "fresh" / STATE_FILE)["model"]
+    assert fresh["step"] == 2 and any(not torch.allclose(far[k], theirs[k], atol=1e-3) for k in far
+                                      if far[k].is_floating_point())
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        train_segmentation(tiny_spirals, tmp_path / "bad", _config(init=str(tmp_path / "nowhere")), progress=False)
+    other = dict(tiny_model_kwargs("manet"), arch_options={"decoder_channels": [16, 16, 8, 8, 4]})
+    with pytest.raises(ValueError, match="init"):
+        train_segmentation(tiny_spirals, tmp_path / "bad2", _config(**other, init=str(tmp_path / "first")),
+                           progress=False)
+
+
+def test_train_seg_cli_class_weights_and_init_reach_the_card(tiny_spirals, tmp_path):
+    kw = tiny_model_kwargs("manet")
+    base = ["train-seg", str(tiny_spirals), "--arch", "manet", "--encoder", kw["encoder"], "--decoder-channels",
+            "16,16,8,8,8", "--epochs", "1", "--batch-size", "3", "--accumulation", "1", "--warmup-epochs", "0",
+            "--no-progress", "--no-test"]
+    assert main(base + ["--out", str(tmp_path / "a"), "--class-weights", "1,3,1,1,1,1"]) == 0
+    assert main(base + ["--out", str(tmp_path / "b"), "--init", str(tmp_path / "a")]) == 0
+    a, b = (json.loads((tmp_path / d / CARD_FILE).read_text())["training"]["recipe"] for d in "ab")
+    assert a["loss"]["class_weights"] == [1, 3, 1, 1, 1, 1] and "init" not in a
+    assert b["init"] == str(tmp_path / "a") and "class_weights" not in b["loss"]
+    with pytest.raises(SystemExit):
+        main(base + ["--out", str(tmp_path / "c"), "--class-weights", "1,3"])
+    assert main(base + ["--out", str(tmp_path / "d"), "--init", str(tmp_path / "nowhere")]) == 1

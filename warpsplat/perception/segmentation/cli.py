@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..._warp import default_device
 from ...cli import format_size, image_size
-from ...constants import (SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_BENCH_SIZE, SEG_CE_WEIGHT, SEG_DICE_WEIGHT,
+from ...constants import (CLASS_NAMES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_BENCH_SIZE, SEG_CE_WEIGHT, SEG_DICE_WEIGHT,
                           SEG_EPOCHS, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA, SEG_FOCAL_WEIGHT, SEG_LR, SEG_MIN_LR,
                           SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
 from .zoo import ARCHITECTURES
@@ -29,6 +29,18 @@ def option_arg(text: str) -> tuple:
         return key, json.loads(value)
     except json.JSONDecodeError:
         return key, value
+
+
+def class_weights_arg(text: str) -> tuple:
+    """``W,W,...`` (one positive number per class) -> a tuple of floats."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != len(CLASS_NAMES) or not all(0 < v < float("inf") for v in values):
+        raise argparse.ArgumentTypeError(f"expected {len(CLASS_NAMES)} comma-separated numbers > 0 "
+                                         f"({', '.join(CLASS_NAMES)}), got {text!r}")
+    return values
 
 
 def _add_recipe(p: argparse.ArgumentParser) -> None:
@@ -60,8 +72,14 @@ def _add_recipe(p: argparse.ArgumentParser) -> None:
     p.add_argument("--focal-weight", type=float, default=SEG_FOCAL_WEIGHT, help=f"focal weight (default: {SEG_FOCAL_WEIGHT})")
     p.add_argument("--focal-gamma", type=float, default=SEG_FOCAL_GAMMA, help=f"focal gamma (default: {SEG_FOCAL_GAMMA})")
     p.add_argument("--focal-alpha", type=float, default=SEG_FOCAL_ALPHA, help=f"focal alpha (default: {SEG_FOCAL_ALPHA})")
+    p.add_argument("--class-weights", type=class_weights_arg, default=None, metavar="W,W,...",
+                   help=f"CE and focal weight of each class ({', '.join(CLASS_NAMES)}), e.g. 1,3,1,1,1,1 "
+                        "to count rock pixels three times (default: all 1)")
     p.add_argument("--no-augment", action="store_true", help="no augmentations (default: brightness, gamma, flip, crop)")
     p.add_argument("--no-amp", action="store_true", help="no bf16 autocast on CUDA (default: autocast)")
+    p.add_argument("--init", default=None, metavar="MODEL_DIR",
+                   help="start from the weights of this model directory (e.g. fp16 weights brought back from "
+                        "a GPU; a fresh optimiser and schedule; the architecture options must match)")
     p.add_argument("--seed", type=int, default=0, help="initialisation, order and augmentation seed (default: 0)")
     p.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     p.add_argument("--max-minutes", type=float, default=None,
@@ -87,8 +105,8 @@ def _config(args, arch: str, encoder):
                        accumulation=args.accumulation, lr=args.lr, min_lr=args.min_lr, weight_decay=args.weight_decay,
                        warmup_epochs=args.warmup_epochs,
                        loss=SegLossConfig(args.ce_weight, args.dice_weight, args.focal_weight, args.focal_gamma,
-                                          args.focal_alpha),
-                       augment=not args.no_augment, amp=not args.no_amp, seed=args.seed)
+                                          args.focal_alpha, args.class_weights),
+                       augment=not args.no_augment, amp=not args.no_amp, seed=args.seed, init=args.init)
 
 
 def _command(args) -> str:

@@ -6,16 +6,21 @@ and class ids ``[B, H, W]``.
   (sums over the batch's pixels, ``y`` one-hot), averaged over the classes present in the target
   (as smp's ``DiceLoss``: a class absent from the batch gives no signal);
 - focal: mean over pixels of ``-alpha (1 - p_t)^gamma log p_t`` (softmax focal loss).
+
+With ``class_weights`` ``w`` (one per class) CE and focal become weighted means over the pixels,
+``sum(w_t term) / sum(w_t)`` (as ``F.cross_entropy(weight=w)``), so a rare class such as rock counts
+more in them; Dice already gives each present class an equal share.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import torch
 import torch.nn.functional as F
 
-from ...constants import (SEG_CE_WEIGHT, SEG_DICE_EPS, SEG_DICE_WEIGHT, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA,
+from ...constants import (NUM_CLASSES, SEG_CE_WEIGHT, SEG_DICE_EPS, SEG_DICE_WEIGHT, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA,
                           SEG_FOCAL_WEIGHT)
 
 
@@ -49,9 +54,14 @@ def _dice_of(log_p: torch.Tensor, target: torch.Tensor, eps: float) -> torch.Ten
     return (per_class * present).sum() / present.sum().clamp_min(1)
 
 
-def _focal_of(log_pt: torch.Tensor, gamma: float, alpha: float) -> torch.Tensor:
-    """Mean ``-alpha (1 - p_t)^gamma log p_t``.  # [B, H, W] -> []"""
-    return (-alpha * (1.0 - log_pt.exp()).pow(gamma) * log_pt).mean()
+def _pixel_mean(values: torch.Tensor, weights: Optional[torch.Tensor]) -> torch.Tensor:
+    """Mean of ``values``, or ``sum(weights values) / sum(weights)``.  # [B, H, W], [B, H, W] -> []"""
+    return values.mean() if weights is None else (weights * values).sum() / weights.sum().clamp_min(SEG_DICE_EPS)
+
+
+def _focal_of(log_pt: torch.Tensor, gamma: float, alpha: float, weights: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """(Weighted) mean ``-alpha (1 - p_t)^gamma log p_t``.  # [B, H, W] -> []"""
+    return _pixel_mean(-alpha * (1.0 - log_pt.exp()).pow(gamma) * log_pt, weights)
 
 
 def cross_entropy_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -79,11 +89,27 @@ class SegLossConfig:
     focal_weight: float = SEG_FOCAL_WEIGHT
     focal_gamma: float = SEG_FOCAL_GAMMA
     focal_alpha: float = SEG_FOCAL_ALPHA
+    class_weights: Optional[tuple] = None  # one weight > 0 per class for CE and focal; None: all 1
 
     def __post_init__(self):
         for name, value in vars(self).items():
+            if name == "class_weights":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.class_weights is not None:
+            w = self.class_weights
+            if (not isinstance(w, (tuple, list)) or len(w) != NUM_CLASSES
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf")
+                               for v in w)):
+                raise ValueError(f"class_weights must be {NUM_CLASSES} finite numbers > 0, got {w!r}")
+            self.class_weights = tuple(float(v) for v in w)
+
+    def pixel_weights(self, target: torch.Tensor) -> Optional[torch.Tensor]:
+        """Each pixel's class weight, or None without class weights.  # [B, H, W] -> [B, H, W]"""
+        if self.class_weights is None:
+            return None
+        return torch.tensor(self.class_weights, device=target.device)[target.long()]
 
 
 def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, config: SegLossConfig = SegLossConfig()
@@ -91,7 +117,10 @@ def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, config: SegLos
     """``ce_weight CE + dice_weight Dice + focal_weight focal``; returns (total, {term: tensor}). The
     three terms share one log-softmax of the logits."""
     log_p, log_pt = _log_probs(logits, target)
-    terms = {"ce": -log_pt.mean(), "dice": _dice_of(log_p, target, SEG_DICE_EPS),
-             "focal": _focal_of(log_pt, config.focal_gamma, config.focal_alpha)}
+    if config.class_weights is not None and len(config.class_weights) != logits.shape[1]:
+        raise ValueError(f"class_weights has {len(config.class_weights)} weights for {logits.shape[1]} classes")
+    weights = config.pixel_weights(target)
+    terms = {"ce": _pixel_mean(-log_pt, weights), "dice": _dice_of(log_p, target, SEG_DICE_EPS),
+             "focal": _focal_of(log_pt, config.focal_gamma, config.focal_alpha, weights)}
     total = config.ce_weight * terms["ce"] + config.dice_weight * terms["dice"] + config.focal_weight * terms["focal"]
     return total, terms

@@ -36,7 +36,7 @@ from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
 from .losses import SegLossConfig, segmentation_loss
-from .model import SegmentationModel
+from .model import CARD_FILE, SegmentationModel, read_card
 from .schedule import make_scheduler
 from .scoring import score_split
 from .zoo import check_arch, default_encoder
@@ -69,6 +69,7 @@ class TrainConfig:
     augment: bool = True
     amp: bool = True  # bf16 autocast on CUDA (ignored on the CPU)
     seed: int = 0
+    init: Optional[str] = None  # a model directory whose weights start the run (fresh optimiser and schedule)
 
     def __post_init__(self):
         self.arch = check_arch(self.arch)
@@ -93,6 +94,10 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
+        if d["loss"]["class_weights"] is None:  # as runs before class weights and init existed saved it
+            del d["loss"]["class_weights"]
+        if d["init"] is None:
+            del d["init"]
         return json.loads(json.dumps(d))  # tuples -> lists, as they come back from a checkpoint
 
 
@@ -148,6 +153,17 @@ class _Run:
             torch.cuda.set_rng_state(state["cuda_rng"])
 
 
+def init_weights(model: SegmentationModel, model_dir) -> None:
+    """Copy the weights of the model directory ``model_dir`` (fp16 or fp32) into ``model``, whose
+    architecture, encoder, options and classes must be the same; errors name the directory."""
+    source = SegmentationModel.load(model_dir, "cpu")
+    keys = ("arch", "encoder", "num_classes", "arch_options")
+    theirs, ours = ({k: c[k] for k in keys} for c in (source.config, model.config))
+    if json.loads(json.dumps(theirs)) != json.loads(json.dumps(ours)):
+        raise ValueError(f"init: {model_dir} holds {theirs}, not the run's {ours}")
+    model.net.network.load_state_dict(source.net.network.state_dict())
+
+
 def _device_name(device: torch.device) -> str:
     return torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)"
 
@@ -171,6 +187,8 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     state_path = out / STATE_FILE
     if overwrite and state_path.exists():
         state_path.unlink()
+    if cfg.init is not None and not state_path.exists():
+        read_card(Path(cfg.init) / CARD_FILE)  # a bad --init fails before the data are read
     start = time.perf_counter()
     if data is None:
         data = {s: load_split(dataset_dir, s, cfg.size, progress) for s in ("train", "val")}
@@ -181,6 +199,8 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     run = _Run(cfg, device, len(train))
     if state_path.exists():
         run.load_state_dict(load_checkpoint(state_path), state_path)
+    elif cfg.init is not None:
+        init_weights(run.model, cfg.init)
     if run.epoch >= cfg.epochs:
         return _summary(run, out, True)
     images = train.images.to(device)  # uint8, once
