@@ -4,12 +4,14 @@ reference implementation's parameter layout, a fixed-seed forward, training step
 
 from __future__ import annotations
 
+import functools
 import json
 
 import pytest
 import torch
 import torch.nn.functional as F
 
+from warpsplat.cli import main
 from warpsplat.perception.raft_stereo import io
 from warpsplat.perception.raft_stereo.config import REFERENCE, REFERENCE_REALTIME, SMALL, TINY, RaftStereoConfig
 from warpsplat.perception.raft_stereo.corr import CorrBlock1D
@@ -225,3 +227,32 @@ def test_model_folder_errors_name_the_file(tmp_path):
         io.load(tmp_path / "m")
     with pytest.raises(ValueError, match="n_gru_layers"):
         RaftStereoConfig(n_gru_layers=4)
+
+
+def test_camera_augmented_training_lowers_the_loss(tmp_path):
+    torch.manual_seed(0)
+    model = RAFTStereo(TINY)
+    s = TrainSettings(steps=12, batch_size=2, lr=1e-3, crop=None, num_workers=0, checkpoint_every=100)
+    loss = functools.partial(stereo_loss, augment="camera")
+    train(tmp_path, model, _Pairs(), loss, lambda m, p, c: io.save(m, p, c), None, s, "cpu",
+          {"kind": "raft-stereo"}, progress=False)
+    losses = [v for _, v in json.loads((tmp_path / "losses.json").read_text())]
+    assert sum(losses[-4:]) / 4 < 0.8 * sum(losses[:4]) / 4
+    with pytest.raises(ValueError, match="augment"):
+        stereo_loss(model, _Pairs()[0], torch.Generator(), False, augment="strong")
+
+
+def test_train_stereo_init_continues_from_a_model_folder(tiny_spirals, tmp_path):
+    base = ["train-stereo", str(tiny_spirals), "--preset", "tiny", "--steps", "2", "--batch-size", "2",
+            "--crop", "64x48", "--workers", "0", "--device", "cpu", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path / "a"), "--seed", "1"]) == 0  # another seed: another initialisation
+    first, _ = io.load(tmp_path / "a")
+    assert main(base + ["--out", str(tmp_path / "b"), "--init", str(tmp_path / "a"), "--lr", "1e-9",
+                        "--augment", "none"]) == 0
+    again, card = io.load(tmp_path / "b")
+    assert card["training"]["init"] == str(tmp_path / "a") and "'none'" in card["training"]["augmentation"]
+    theirs = first.state_dict()
+    for k, v in again.state_dict().items():  # lr 1e-9: the run starts from the folder's weights and stays
+        if v.is_floating_point() and "running" not in k:
+            torch.testing.assert_close(v, theirs[k], rtol=0, atol=2e-3)
+    assert main(base + ["--out", str(tmp_path / "c"), "--init", str(tmp_path / "nowhere")]) == 1

@@ -85,6 +85,19 @@ STEREO_LOSS_GAMMA = 0.9  # RAFT-Stereo sequence loss: iteration i of N weighs ga
 STEREO_MAX_DISPARITY = 512.0  # px; ground truth beyond this is left out of the stereo loss
 DEPTH_DATA_BASELINE_RANGE = (0.15, 0.5)  # m; make-depth-data draws each set's stereo baseline from U(lo, hi)
 DEPTH_DATA_SUN_ELEVATION = (5.0, 40.0)  # degrees; ... and its sun elevation (the spirals scenes' range)
+STEREO_AUGMENTATIONS = ("camera", "photometric", "none")  # train-stereo --augment choices
+# train-stereo's camera augmentations (warpsplat.perception.stereo_augment), drawn apart for left and right
+STEREO_AUG_COLOUR = 0.2  # ColorJiggle brightness / contrast / saturation strength
+STEREO_AUG_HUE = 0.05  # ColorJiggle hue shift, fraction of the colour wheel
+STEREO_AUG_GAMMA = (0.8, 1.25)  # gamma U(lo, hi)
+STEREO_AUG_EXPOSURE = (0.6, 1.6)  # exposure gain U(lo, hi) (log-uniform)
+STEREO_AUG_VIGNETTE = 0.4  # brightness lost at the image corners: U(0, this)
+STEREO_AUG_BLUR_SIGMA = (0.1, 1.5)  # px; Gaussian defocus blur sigma U(lo, hi) ...
+STEREO_AUG_BLUR_PROB = 0.3  # ... applied with this probability
+STEREO_AUG_NOISE = 0.02  # read-noise std U(0, this) and shot-noise scale U(0, this), in [0, 1] units
+STEREO_AUG_SCALE = (1.0, 1.3)  # zoom of the whole pair U(lo, hi) (then cropped back): disparities scale alike
+STEREO_AUG_RECTIFY_SHIFT = 1.0  # px; vertical offset of the right image U(-a, a) (rectification error)
+STEREO_AUG_RECTIFY_ROTATION = 0.2  # degrees; in-plane rotation of the right image U(-a, a)
 BM_BLOCK_SIZE = 9  # px; StereoBM block side (odd, >= 5): no smoothness term, so larger than SGBM's
 
 # --- Mapping: Gaussian map, point-cloud baseline, losses, keyframes (warpsplat.mapping) ----------

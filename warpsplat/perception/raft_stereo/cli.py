@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ...cli import format_size, image_size
+from ...constants import STEREO_AUGMENTATIONS
 from ..training import TrainSettings
 from .config import PRESETS
 
@@ -47,6 +48,12 @@ def add_parser(sub) -> None:
                        description=__doc__.splitlines()[0])
     add_training_options(p, TrainSettings())
     p.add_argument("--preset", choices=sorted(PRESETS), default="small", help="network size (default: %(default)s)")
+    p.add_argument("--augment", choices=STEREO_AUGMENTATIONS, default="camera",
+                   help="camera: zoom, rectification error, colour, exposure, vignetting, blur, noise (left and "
+                        "right apart); photometric: colour, gamma, noise only (default: %(default)s)")
+    p.add_argument("--init", default=None, metavar="MODEL_DIR",
+                   help="start from this model folder's weights and config (e.g. fp16 weights brought back from a "
+                        "GPU; fresh optimiser and schedule; --preset ignored)")
     p.set_defaults(func=run)
 
 
@@ -55,5 +62,5 @@ def run(args) -> int:
     from .train import train_stereo
 
     summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args),
-                           args.device or default_device(), not args.no_progress)
+                           args.device or default_device(), not args.no_progress, args.augment, args.init)
     return report(summary, args.out)

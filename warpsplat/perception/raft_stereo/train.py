@@ -1,17 +1,20 @@
 """Training RAFT-Stereo on simulator stereo pairs: the sequence loss over the update iterations
-(weights ``gamma^(N - 1 - i)``, gamma 0.9) on the L1 disparity error, random crops and kornia
-photometric augmentation, through the resumable loop of :mod:`..training`."""
+(weights ``gamma^(N - 1 - i)``, gamma 0.9) on the L1 disparity error, random crops and camera
+augmentations (:mod:`..stereo_augment`), through the resumable loop of :mod:`..training`."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import torch
 
+from ...constants import STEREO_AUGMENTATIONS
 from ...constants import STEREO_LOSS_GAMMA as LOSS_GAMMA
 from ...constants import STEREO_MAX_DISPARITY as MAX_DISPARITY
 from ...eval.depth_metrics import DepthAccumulator
 from ..base import depth_from_disparity
+from ..stereo_augment import augment_stereo
 from ..training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
 from . import io
@@ -42,9 +45,16 @@ def sequence_loss(predictions: list, disparity: torch.Tensor, valid: torch.Tenso
     return total
 
 
-def stereo_loss(model: RAFTStereo, batch: dict, gen: torch.Generator, amp: bool, augment: bool = True):
+def stereo_loss(model: RAFTStereo, batch: dict, gen: torch.Generator, amp: bool, augment: str = "camera"):
+    """The sequence loss of one batch after its augmentation: ``camera`` (:mod:`..stereo_augment`: zoom,
+    rectification error, colour, exposure, vignetting, blur, noise), ``photometric`` (colour jitter,
+    gamma and noise only) or ``none``."""
+    if augment not in STEREO_AUGMENTATIONS:
+        raise ValueError(f"augment must be one of {STEREO_AUGMENTATIONS}, got {augment!r}")
+    if augment == "camera":
+        batch = augment_stereo(batch, gen)
     left, right = batch["left"].float(), batch["right"].float()
-    if augment:
+    if augment == "photometric":
         left, right = photometric(left, gen), photometric(right, gen)
     disp, valid = disparity_target(batch["depth"], batch["fx"], batch["baseline"])
     preds = model(left, right, iters=model.cfg.train_iters, amp=amp)
@@ -77,20 +87,31 @@ def validate(model: RAFTStereo, sequences: list, device, frames: int = VAL_FRAME
 
 
 def train_stereo(data, out_dir, preset: str | RaftStereoConfig = "small", settings: TrainSettings = TrainSettings(),
-                 device: str = "cpu", progress: bool = True) -> dict:
+                 device: str = "cpu", progress: bool = True, augment: str = "camera", init=None) -> dict:
     """Train (or continue training) a RAFT-Stereo model folder ``out_dir`` on the ``train`` split of
-    ``data`` (spirals sets / traverses), validate on their ``val`` split. Returns the summary."""
-    cfg = preset if isinstance(preset, RaftStereoConfig) else PRESETS.get(preset)
-    if cfg is None:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)} or a RaftStereoConfig, got {preset!r}")
+    ``data`` (spirals sets / traverses), validate on their ``val`` split. Returns the summary.
+    ``init``: a model folder whose (fp16) weights start a new run (fresh optimiser and schedule; its
+    config is used, ``preset`` ignored); a saved training state in ``out_dir`` still wins."""
+    if augment not in STEREO_AUGMENTATIONS:
+        raise ValueError(f"augment must be one of {STEREO_AUGMENTATIONS}, got {augment!r}")
+    if init is not None:
+        model, _ = io.load(init)
+        model.train()
+    else:
+        cfg = preset if isinstance(preset, RaftStereoConfig) else PRESETS.get(preset)
+        if cfg is None:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)} or a RaftStereoConfig, got {preset!r}")
     train_seqs, val_seqs = open_sequences(data, "train"), open_sequences(data, "val")
     torch.manual_seed(settings.seed)
-    model = RAFTStereo(cfg)
+    if init is None:
+        model = RAFTStereo(cfg)
     card = {"description": "RAFT-Stereo trained from scratch on warpsplat's synthetic lunar stereo pairs",
             "training": {"data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],
                          "train_frames": sum(len(s) for s in train_seqs), "val_frames": sum(len(s) for s in val_seqs),
                          "loss": f"sequence L1 disparity loss, gamma {LOSS_GAMMA}", "optimizer": "AdamW + OneCycle",
-                         "augmentation": "random crops, kornia colour jitter + gamma + noise per image"}}
-    return train(out_dir, model, CropPairs(train_seqs, settings.crop, settings.seed), stereo_loss,
+                         "augmentation": f"random crops, then {augment!r} (warpsplat.perception.raft_stereo."
+                                         "train.stereo_loss)", "init": None if init is None else str(init)}}
+    return train(out_dir, model, CropPairs(train_seqs, settings.crop, settings.seed),
+                 functools.partial(stereo_loss, augment=augment),
                  lambda m, path, c: io.save(m, path, c),
                  (lambda m: validate(m, val_seqs, device)) if val_seqs else None, settings, device, card, progress)
