@@ -55,6 +55,31 @@ class PruneConfig:
 
 
 @dataclass
+class FusionConfig:
+    """Multi-view depth fusion of the seeds (``warpsplat.mapping.fusion``, issue 18): each new frame
+    moves the Gaussians it sees along its rays to the inverse-variance weighted depth, and removes those
+    it sees through. Stereo depth noise: ``sigma_z = disparity_sigma z^2 / (f b)``, at least ``min_sigma``.
+
+    Demo traverse, SGBM depth, every 5th frame held out, the front end alone (no optimiser steps): the
+    seeds' error is their range (point cloud: precision 93 % under 3 m, 81 % at 3-5 m, 32-46 % beyond 5 m,
+    where 85 % of its points lie). Fusion: accuracy 9.84 -> 6.98 cm, precision 46.4 -> 64.4 %, recall
+    33.6 -> 33.5 %, F 39.0 -> 44.1 %, height error 12.6 -> 7.1 cm, 24 % fewer Gaussians.
+    ``disparity_sigma`` 0.3 / 1.0: F 44.7 / 41.2 %, accuracy 7.17 / 7.81 cm; ``gate`` 2: F 44.6 %,
+    accuracy 7.12 cm. SGBM's disparity error on that traverse: median 0.17-0.37 px, 68th percentile
+    0.25-0.71 px. Removing what only one view supports or what stays uncertain (sigma > 0.5 m) at
+    the end raised precision (62-64 %) but cost recall (29 / 18 %): not done.
+    """
+
+    enabled: bool = True
+    disparity_sigma: float = 0.5  # px
+    min_sigma: float = 0.01  # m
+    gate: float = 3.0  # sigmas: agreement within, seen through beyond
+    # removed with this many see-through votes and more of them than agreements (the seed's counts as
+    # one); 1 is the same as 2 then. 3: see the report of issue 18
+    cull_violations: int = 2
+
+
+@dataclass
 class MapperConfig:
     """The method's settings. ``mode`` "sync" runs ``iterations_per_frame`` after every frame;
     "background" runs a worker thread that wakes every ``background_interval`` seconds."""
@@ -106,6 +131,7 @@ class MapperConfig:
     lr: LearningRates = field(default_factory=LearningRates)
     loss: LossConfig = field(default_factory=LossConfig)
     prune: PruneConfig = field(default_factory=PruneConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
 
     def __post_init__(self):
         if self.mode not in ("sync", "background"):
@@ -133,6 +159,13 @@ class MapperConfig:
             raise ValueError(f"MapperConfig.flat_ratio must lie in (0, 1], got {self.flat_ratio!r}")
         if not 0 < self.initial_opacity < 1:
             raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")
+        fu = self.fusion
+        for name in ("disparity_sigma", "min_sigma", "gate"):
+            v = getattr(fu, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ValueError(f"MapperConfig.fusion.{name} must be a positive finite number, got {v!r}")
+        if isinstance(fu.cull_violations, bool) or not isinstance(fu.cull_violations, int) or fu.cull_violations < 1:
+            raise ValueError(f"MapperConfig.fusion.cull_violations must be an int >= 1, got {fu.cull_violations!r}")
         if self.loss.max_depth != self.max_depth:
             self.loss = LossConfig(**{**asdict(self.loss), "max_depth": self.max_depth})
 
@@ -142,7 +175,7 @@ class MapperConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "MapperConfig":
         d = dict(d)
-        nested = {"lr": LearningRates, "loss": LossConfig, "prune": PruneConfig}
+        nested = {"lr": LearningRates, "loss": LossConfig, "prune": PruneConfig, "fusion": FusionConfig}
         for key, kind in nested.items():
             if isinstance(d.get(key), dict):
                 d[key] = kind(**d[key])

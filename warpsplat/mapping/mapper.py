@@ -2,7 +2,7 @@
 
     mapper = Mapper(MapperConfig(), device="cuda")
     for frame in dataset:
-        mapper.add_frame(frame)            # new voxels -> new Gaussians, keyframe, (sync) optimise
+        mapper.add_frame(frame)            # fuse the map with its depth, new voxels -> new Gaussians, keyframe, (sync) optimise
     mapper.finish()                         # final optimisation pass and prune
     out = mapper.render(camera)             # RGB, depth, alpha, semantics of any view
 
@@ -38,6 +38,7 @@ from ..frame import Frame
 from ..render import RenderOutput, render
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
+from .fusion import SeedFusionState, depth_sigma, fuse_depth
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .insertions import InsertionLog
 from .keyframes import KeyframeBuffer, dequantize_probs, moved, quantize_probs
@@ -111,6 +112,7 @@ class Mapper:
         self.insertions = InsertionLog(self.map)  # insertion frame of each Gaussian (viewer time slider)
         self.voxels = VoxelHashSet(self.config.voxel_size, device=self.device)
         c = self.config
+        self.fusion = SeedFusionState(self.map, c.fusion.min_sigma ** 2) if c.fusion.enabled else None
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
                                         c.keyframe_recent_prob, prepare=self._prepare_view,
                                         prepared_bytes=c.keyframe_device_bytes)
@@ -165,9 +167,13 @@ class Mapper:
         samples = frame_samples(inputs, self.device, seed_depth, self.num_classes, self.config.semantic_init_logit,
                                 self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
+            fused = self._fuse(inputs) if self.fusion is not None else {}
             new = new_voxel_points(samples, self.voxels)
             self.insertions.current = frame.index
+            start = len(self.map)
             added = self._add_gaussians(new)
+            if self.fusion is not None and added:
+                self.fusion.set_new(start, self._seed_variance(inputs.frame, new.points))
             self.frames_added += 1
             self.last_frame_index = frame.index
         self.keyframes.add(keyframe)  # the buffer locks itself
@@ -177,9 +183,38 @@ class Mapper:
         if optimise and self.config.mode == "sync" and self.config.iterations_per_frame:
             self.optimize(self.config.iterations_per_frame)
         row = {"frame": frame.index, "dense_pixels": new.num_dense, "added": added, "gaussians": len(self.map),
-               "frontend_s": t1 - t0, "iteration": self.iteration}
+               "frontend_s": t1 - t0, "iteration": self.iteration, **fused}
         self.frame_log.append(row)
         return row
+
+    def _fuse(self, inputs: FrameInputs) -> dict:
+        """Multi-view depth fusion (``fusion.fuse_depth``) of the map's Gaussians with a new frame's
+        depth, before it seeds: agreeing Gaussians move along its rays (their new voxels are marked
+        seen), those it sees through often enough are removed. Returns the counts for the frame log."""
+        fc, f = self.config.fusion, inputs.frame
+        if len(self.map) == 0:
+            return {"fused": 0, "culled": 0}
+        with torch.no_grad():
+            viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
+            votes = fuse_depth(self.map.means.detach(), self.fusion.variance, inputs.depth.to(self.device),
+                               f.K.float(), viewmat, f.baseline, fc.disparity_sigma, fc.min_sigma, fc.gate,
+                               self.config.max_depth)
+            self.map.means.copy_(votes.means)
+            self.fusion.variance = votes.variance
+            self.fusion.support += votes.agreed.int()
+            self.fusion.violations += votes.violated.int()
+            self.voxels.insert(votes.means[votes.agreed])
+            v, s = self.fusion.violations, self.fusion.support
+            cull = (v >= fc.cull_violations) & (v > s)
+            culled = self.map.prune(~cull)
+        return {"fused": int(votes.agreed.sum()), "culled": culled}
+
+    def _seed_variance(self, frame: Frame, points: torch.Tensor) -> torch.Tensor:
+        """Depth variance [n] of seeds ``points [n, 3]`` back-projected from ``frame``."""
+        fc = self.config.fusion
+        viewmat = viewmat_from_c2w(frame.c2w.float()).to(points)
+        z = (points @ viewmat[:3, :3].T + viewmat[:3, 3])[:, 2].clamp_min(1e-6)
+        return depth_sigma(z, float(frame.K[0, 0]), frame.baseline, fc.disparity_sigma, fc.min_sigma) ** 2
 
     def _add_gaussians(self, new) -> int:
         n = len(new)
@@ -339,6 +374,7 @@ class Mapper:
                 "finished": self.finished, "loss_log": [dict(r) for r in self.loss_log],
                 "frame_log": [dict(r) for r in self.frame_log], "timings": dict(self.timings),
                 "insertion_frames": self.insertions.frames.clone(),
+                "fusion": None if self.fusion is None else self.fusion.state_dict(),
             }
 
     def load_state_dict(self, state: dict) -> None:
@@ -354,6 +390,8 @@ class Mapper:
         fresh.voxels.load_state_dict(state["voxels"])
         if "insertion_frames" in state:  # absent in older checkpoints: frames stay unknown
             fresh.insertions.load(state["insertion_frames"])
+        if fresh.fusion is not None and state.get("fusion") is not None:  # absent: default variances
+            fresh.fusion.load_state_dict(state["fusion"])
         fresh.keyframes.load_state_dict(state["keyframes"])
         flags = fresh._optimizer_flags()  # this device's Adam, whichever device saved the state
         fresh.optimizer.load_state_dict({**state["optimizer"],

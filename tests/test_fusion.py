@@ -1,0 +1,145 @@
+"""Multi-view depth fusion of the seeds: the stereo noise model, the depth lookup, one frame's votes
+against a hand computation, and the mapper culling a seed that later frames see through while it
+keeps (and sharpens) the seeds they agree with."""
+
+import dataclasses
+import math
+
+import torch
+
+from warpsplat.camera import intrinsics
+from warpsplat.constants import REGOLITH
+from warpsplat.frame import Frame
+from warpsplat.mapping.config import FusionConfig, MapperConfig
+from warpsplat.mapping.fusion import depth_sigma, fuse_depth, sample_depth
+from warpsplat.mapping.mapper import Mapper
+
+K = intrinsics(100.0, 100.0, 32.0, 24.0)  # 64 x 48
+
+
+def test_depth_sigma_grows_as_the_square_of_depth_with_a_floor():
+    z = torch.tensor([1.0, 2.0, 10.0])
+    s = depth_sigma(z, 100.0, 0.3, 0.5, 0.01)
+    assert torch.allclose(s, torch.tensor([max(0.01, 0.5 / 30), 0.5 * 4 / 30, 0.5 * 100 / 30]))
+    assert torch.equal(depth_sigma(z, 100.0, None, 0.5, 0.02), torch.full((3,), 0.02))
+
+
+def test_sample_depth_is_exact_on_a_tilted_plane_and_refuses_holes_and_edges():
+    H, W = 48, 64
+    v, u = torch.meshgrid(torch.arange(H) + 0.5, torch.arange(W) + 0.5, indexing="ij")
+    # a plane n . X = d seen by K: its inverse z-depth is linear in the pixel coordinates
+    inv = 0.2 + 0.002 * (u - 32) + 0.004 * (v - 24)
+    depth = 1.0 / inv
+    qu, qv = torch.tensor([10.3, 40.77, 5.5]), torch.tensor([7.9, 30.12, 20.5])
+    z, ok = sample_depth(depth, qu, qv, torch.full((3,), 10.0))
+    expected = 1.0 / (0.2 + 0.002 * (qu - 32) + 0.004 * (qv - 24))
+    assert ok.all() and torch.allclose(z, expected, rtol=1e-5)
+    holed = depth.clone()
+    holed[7, 10] = 0.0  # a corner of the first query's cell
+    _, ok = sample_depth(holed, qu, qv, torch.full((3,), 10.0))
+    assert ok.tolist() == [False, True, True]
+    _, ok = sample_depth(depth, qu, qv, torch.full((3,), 1e-4))  # any step is an edge
+    assert not ok.any()
+    _, ok = sample_depth(depth, torch.tensor([0.2, 63.9, -3.0]), torch.tensor([10.0, 10.0, 10.0]),
+                         torch.full((3,), 10.0))
+    assert not ok.any()  # outside the pixel centres' grid
+
+
+def test_one_frame_votes_and_fuses_by_inverse_variance():
+    depth = torch.full((48, 64), 5.0)  # a wall at z = 5 in front of the camera at the origin
+    means = torch.tensor([[0.0, 0.0, 5.3],   # behind the wall within the gate: fused
+                          [0.0, 0.0, 4.0],   # 1 m in front: the frame sees through it
+                          [0.5, 0.0, 6.5],   # far behind: hidden, no verdict
+                          [0.0, 0.0, -2.0]])  # behind the camera: not seen
+    var = torch.full((4,), 0.2**2)
+    b, sd, floor, gate = 0.3, 0.2, 0.01, 3.0
+    votes = fuse_depth(means, var, depth, K, torch.eye(4), b, sd, floor, gate, 20.0)
+    assert votes.agreed.tolist() == [True, False, False, False]
+    assert votes.violated.tolist() == [False, True, False, False]
+    s2 = (sd * 25 / (100 * b)) ** 2  # the measurement's variance at 5 m
+    z = (5.3 / 0.04 + 5.0 / s2) / (1 / 0.04 + 1 / s2)
+    assert torch.allclose(votes.means[0], torch.tensor([0.0, 0.0, z]), atol=1e-5)
+    assert math.isclose(float(votes.variance[0]), 1 / (1 / 0.04 + 1 / s2), rel_tol=1e-5)
+    assert torch.equal(votes.means[1:], means[1:]) and torch.equal(votes.variance[1:], var[1:])
+
+
+def test_fused_means_move_along_the_new_cameras_ray():
+    depth = torch.full((48, 64), 5.0)
+    c2w = torch.eye(4)
+    c2w[:3, 3] = torch.tensor([0.3, -0.2, 0.0])  # the camera moved sideways
+    viewmat = torch.linalg.inv(c2w)
+    mean = torch.tensor([[1.0, 0.5, 5.2]])
+    votes = fuse_depth(mean, torch.tensor([0.3**2]), depth, K, viewmat, 0.3, 0.2, 0.01, 3.0, 20.0)
+    assert votes.agreed.item()
+    ray_old = mean[0] - c2w[:3, 3]
+    ray_new = votes.means[0] - c2w[:3, 3]
+    assert torch.allclose(torch.linalg.cross(ray_old, ray_new), torch.zeros(3), atol=1e-5)
+    assert 5.0 < float(votes.means[0, 2]) < 5.2
+
+
+def _wall_frame(index: int, cam_z: float, depth: torch.Tensor) -> Frame:
+    """A camera at (0, 0, cam_z) looking along +z (OpenCV axes) at a given depth map."""
+    c2w = torch.eye(4)
+    c2w[2, 3] = cam_z
+    H, W = depth.shape
+    rgb = torch.full((H, W, 3), 128, dtype=torch.uint8)
+    return Frame(index=index, rgb=rgb, c2w=c2w, K=K, depth=depth, baseline=0.3,
+                 labels=torch.full((H, W), REGOLITH, dtype=torch.uint8))
+
+
+def _mapper(enabled: bool) -> Mapper:
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       fusion=FusionConfig(enabled=enabled, disparity_sigma=0.1, min_sigma=0.01))
+    return Mapper(cfg)
+
+
+def test_the_mapper_culls_a_seed_later_frames_see_through_and_keeps_the_wall():
+    wall = torch.full((48, 64), 5.0)
+    first = wall.clone()
+    first[20:28, 28:36] = 3.0  # a wrong patch 2 m in front of the wall, seen from the first frame only
+    later = [_wall_frame(i, 1.0, wall - 1.0) for i in (1, 2)]  # nearer, the wall at 4 m
+    kept = {}
+    for enabled in (False, True):
+        m = _mapper(enabled)
+        m.add_frame(_wall_frame(0, 0.0, first))
+        for f in later:
+            m.add_frame(f)
+        z = m.map.means.detach()[:, 2]
+        kept[enabled] = ((z - 5.0).abs() < 0.05).sum().item(), ((z - 3.0).abs() < 0.05).sum().item()
+        if enabled:
+            assert m.frame_log[-1]["culled"] > 0 and sum(r.get("culled", 0) for r in m.frame_log) == kept[False][1]
+    assert kept[False][1] > 0  # without fusion the floater stays
+    assert kept[True] == (kept[False][0], 0)  # with it: gone, and the wall keeps every Gaussian
+
+
+def test_fusion_pulls_noisy_seeds_toward_the_nearer_views_depth():
+    gen = torch.Generator().manual_seed(0)
+    noisy = 5.0 + 0.15 * torch.randn(48, 64, generator=gen)  # the first, far view: noisy depth
+    m = _mapper(True)
+    m.add_frame(_wall_frame(0, 0.0, noisy))
+    seeds = m.map.means.detach().clone()
+    seen = (seeds[:, 0].abs() < 0.5) & (seeds[:, 1].abs() < 0.4)  # inside the nearer view (+-0.64 x 0.48 m)
+    before = (seeds[seen, 2] - 5.0).abs().mean()
+    m.add_frame(_wall_frame(1, 3.0, torch.full((48, 64), 2.0)))  # 2 m from the wall: sigma 1.3 cm, not 8 cm
+    after = (m.map.means.detach()[:len(seeds)][seen, 2] - 5.0).abs().mean()
+    assert after < 0.3 * before, (before, after)
+
+
+def test_the_fusion_state_survives_a_checkpoint_round_trip():
+    m = _mapper(True)
+    m.add_frame(_wall_frame(0, 0.0, torch.full((48, 64), 5.0)))
+    m.add_frame(_wall_frame(1, 1.0, torch.full((48, 64), 4.0)))
+    again = Mapper.from_state_dict(m.state_dict())
+    for name in ("variance", "support", "violations"):
+        assert torch.equal(getattr(again.fusion, name), getattr(m.fusion, name))
+    assert int(m.fusion.support.max()) == 2
+
+
+def test_bad_fusion_settings_name_the_field():
+    import pytest
+
+    with pytest.raises(ValueError, match="fusion.gate"):
+        MapperConfig(fusion=FusionConfig(gate=0.0))
+    with pytest.raises(ValueError, match="fusion.cull_violations"):
+        MapperConfig(fusion=FusionConfig(cull_violations=0))
+    assert dataclasses.replace(MapperConfig(), fusion=FusionConfig(enabled=False)).fusion.enabled is False

@@ -1,0 +1,143 @@
+"""Multi-view depth fusion of the seeds: every new frame checks the Gaussians it sees against its depth.
+
+A Gaussian is seeded from one pixel of one frame, at that frame's depth, whose stereo error grows as
+``sigma_z = sigma_d z^2 / (f b)`` (``sigma_d`` the disparity noise in px, ``f`` the focal length in px,
+``b`` the stereo baseline in m). The optimiser moves a mean by about one Adam step (``lr.means``, 0.3 mm)
+per iteration, so a seed 30 cm off at 10 m is never brought back to the surface. Here each Gaussian
+keeps the variance of its depth estimate, and each new frame in which it projects onto a pixel with
+depth (and no depth edge) votes:
+
+- **agrees** (``|z_m - z| <= gate * sqrt(var + sigma_m^2)``): the mean moves along the new camera's ray
+  to the inverse-variance weighted depth, ``z' = (z / var + z_m / sigma_m^2) / (1 / var + 1 / sigma_m^2)``,
+  and ``var' = 1 / (1 / var + 1 / sigma_m^2)``: as the rover comes nearer, the nearest views dominate;
+- **is seen through** (``z_m - z > gate * sqrt(...)``: the frame sees a surface behind it, so the
+  Gaussian floats in free space): one violation;
+- **is hidden** (the frame sees a surface in front of it): no verdict (it may be occluded).
+
+Gaussians with ``cull_violations`` violations or more, and more violations than support (agreements,
+the seeding one included), are removed. The point-cloud baseline does none of this (it stays the plain
+accumulated cloud of the seed paper).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+
+from .gaussian_map import GaussianMap, MapChange, compact_rows, resize_rows
+
+
+def depth_sigma(z: torch.Tensor, fx: float, baseline: Optional[float], disparity_sigma: float,
+                min_sigma: float) -> torch.Tensor:
+    """Stereo depth noise [m] at depths ``z [N]``: ``sigma_d z^2 / (f b)``, at least ``min_sigma``
+    (only ``min_sigma`` when the baseline is unknown)."""
+    if baseline is None or baseline <= 0:
+        return torch.full_like(z, min_sigma)
+    return (disparity_sigma * z * z / (fx * baseline)).clamp_min(min_sigma)
+
+
+def sample_depth(depth: torch.Tensor, u: torch.Tensor, v: torch.Tensor, max_step: torch.Tensor):
+    """Depth of ``depth [H, W]`` (0: none) at pixel coordinates ``u, v [N]`` (pixel centres at +0.5),
+    interpolated bilinearly in inverse depth (exact on a plane, whose inverse z-depth is linear in the
+    pixel coordinates), where all four neighbours have depth and differ by at most ``max_step [N]`` (no
+    depth edge). Returns ``(z [N], valid [N] bool)``."""
+    H, W = depth.shape
+    x, y = u - 0.5, v - 0.5
+    x0, y0 = torch.floor(x), torch.floor(y)
+    inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 <= W - 1) & (y0 + 1 <= H - 1)
+    xi = x0.clamp(0, W - 2).long()
+    yi = y0.clamp(0, H - 2).long()
+    d00, d01 = depth[yi, xi], depth[yi, xi + 1]
+    d10, d11 = depth[yi + 1, xi], depth[yi + 1, xi + 1]
+    corners = torch.stack([d00, d01, d10, d11], 1)  # [N, 4]
+    valid = inside & (corners > 0).all(1) & (corners.max(1).values - corners.min(1).values <= max_step)
+    ax, ay = (x - x0).clamp(0, 1), (y - y0).clamp(0, 1)
+    inv = 1.0 / corners.clamp_min(1e-6)
+    w = torch.stack([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay], 1)
+    z = 1.0 / (inv * w).sum(1)
+    return torch.where(valid, z, torch.zeros_like(z)), valid
+
+
+@dataclass
+class FusionVotes:
+    """What one frame did to the map's Gaussians."""
+
+    means: torch.Tensor  # [N, 3] the means after fusion
+    variance: torch.Tensor  # [N] m^2
+    agreed: torch.Tensor  # [N] bool
+    violated: torch.Tensor  # [N] bool
+
+
+def fuse_depth(means: torch.Tensor, variance: torch.Tensor, depth: torch.Tensor, K: torch.Tensor,
+               viewmat: torch.Tensor, baseline: Optional[float], disparity_sigma: float, min_sigma: float,
+               gate: float, max_depth: float) -> FusionVotes:
+    """One frame's votes and the fused means (see the module docstring). ``means [N, 3]`` world,
+    ``variance [N]``, ``depth [H, W]`` (0: none), ``K [3, 3]``, ``viewmat [4, 4]`` world-to-camera."""
+    R, t = viewmat[:3, :3].to(means), viewmat[:3, 3].to(means)
+    pc = means @ R.T + t  # [N, 3] camera
+    z = pc[:, 2]
+    zs = z.clamp_min(1e-6)
+    fx, fy, cx, cy = (float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
+    u, v = fx * pc[:, 0] / zs + cx, fy * pc[:, 1] / zs + cy
+    sigma_z = depth_sigma(zs, fx, baseline, disparity_sigma, min_sigma)
+    total_sigma = torch.sqrt(variance + sigma_z * sigma_z)
+    in_front = (z > 0.1) & (z <= max_depth)
+    z_m, valid = sample_depth(depth.to(means), u, v, gate * total_sigma)
+    valid &= in_front
+    sigma_m = depth_sigma(z_m.clamp_min(1e-6), fx, baseline, disparity_sigma, min_sigma)
+    var_m = sigma_m * sigma_m
+    bound = gate * torch.sqrt(variance + var_m)
+    agreed = valid & ((z_m - z).abs() <= bound)
+    violated = valid & (z_m - z > bound)
+    w_old, w_new = 1.0 / variance, 1.0 / var_m
+    z_fused = (z * w_old + z_m * w_new) / (w_old + w_new)
+    scale = torch.where(agreed, z_fused / zs, torch.ones_like(z))
+    pc_new = pc * scale[:, None]
+    new_means = (pc_new - t) @ R  # back to world (R orthonormal)
+    new_var = torch.where(agreed, 1.0 / (w_old + w_new), variance)
+    return FusionVotes(torch.where(agreed[:, None], new_means, means), new_var, agreed, violated)
+
+
+class SeedFusionState:
+    """Per Gaussian of ``gmap``: ``variance [N]`` (m^2) of its depth estimate, ``support [N]`` and
+    ``violations [N]`` (int32 vote counts), kept in step with every add, prune and load of the map
+    through its change hook. Rows added without :meth:`set_new` get the ``default_variance``."""
+
+    def __init__(self, gmap: GaussianMap, default_variance: float):
+        self.default_variance = float(default_variance)
+        dev = gmap.device
+        self.variance = torch.empty(0, device=dev)
+        self.support = torch.empty(0, dtype=torch.int32, device=dev)
+        self.violations = torch.empty(0, dtype=torch.int32, device=dev)
+        self._handle = gmap.add_change_hook(self._follow)
+
+    def _follow(self, change: MapChange) -> None:
+        n = int(change.new["means"].shape[0])
+        fills = {"variance": self.default_variance, "support": 1, "violations": 0}
+        for name, fill in fills.items():
+            t = getattr(self, name)
+            if change.reset:
+                t = t[:0]
+            elif change.keep is not None:
+                t = compact_rows(t, change.keep.to(t.device))
+            grown = resize_rows(t, n)
+            grown[t.shape[0]:] = fill
+            setattr(self, name, grown)
+
+    def set_new(self, start: int, variance: torch.Tensor) -> None:
+        """The depth variance of the rows from ``start`` on (just added)."""
+        self.variance[start:] = variance.to(self.variance)
+
+    def state_dict(self) -> dict:
+        return {"variance": self.variance.cpu().clone(), "support": self.support.cpu().clone(),
+                "violations": self.violations.cpu().clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = self.variance.shape[0]
+        for name in ("variance", "support", "violations"):
+            t = torch.as_tensor(state[name])
+            if t.shape != (n,):
+                raise ValueError(f"fusion state {name} must have shape ({n},), got {tuple(t.shape)}")
+            setattr(self, name, compact_rows(t.to(self.variance.device, getattr(self, name).dtype)))
