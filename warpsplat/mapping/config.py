@@ -75,7 +75,7 @@ class FusionConfig:
     min_sigma: float = 0.01  # m
     gate: float = 3.0  # sigmas: agreement within, seen through beyond
     # removed with this many see-through votes and more of them than agreements (the seed's counts as
-    # one); 1 is the same as 2 then. 3: see the report of issue 18
+    # one), so 1 removes what 2 does
     cull_violations: int = 2
 
 
