@@ -143,3 +143,24 @@ def test_bad_fusion_settings_name_the_field():
     with pytest.raises(ValueError, match="fusion.cull_violations"):
         MapperConfig(fusion=FusionConfig(cull_violations=0))
     assert dataclasses.replace(MapperConfig(), fusion=FusionConfig(enabled=False)).fusion.enabled is False
+
+
+def test_ground_truth_depth_is_fused_as_exact_and_stereo_keeps_its_noise():
+    from warpsplat.mapping.config import for_depth_source
+
+    base = MapperConfig()
+    assert for_depth_source(base, "gt").fusion.disparity_sigma == 0.0
+    assert for_depth_source(base, "sgbm") is base
+    z = torch.tensor([2.0, 10.0])
+    assert torch.equal(depth_sigma(z, 100.0, 0.3, 0.0, 0.01), torch.full((2,), 0.01))  # only the floor
+
+
+def test_with_exact_depth_a_gaussian_at_a_depth_edge_is_not_pulled_onto_the_surface_behind():
+    depth = torch.full((48, 64), 5.0)
+    depth[:, 32:] = 5.3  # a 30 cm step: a rock edge in front of the ground
+    mean = torch.tensor([[0.0, 0.0, 5.0]])  # on the near side, projecting onto the edge
+    # each seeded with its own model's variance at 5 m: stereo 0.5 px (42 cm), exact (the 1 cm floor)
+    noisy = fuse_depth(mean, torch.tensor([(0.5 * 25 / 30) ** 2]), depth, K, torch.eye(4), 0.3, 0.5, 0.01, 3.0, 20.0)
+    exact = fuse_depth(mean, torch.tensor([0.01**2]), depth, K, torch.eye(4), 0.3, 0.0, 0.01, 3.0, 20.0)
+    assert noisy.agreed.item() and float(noisy.means[0, 2]) > 5.05  # the stereo model's gate mixes the two
+    assert not exact.agreed.item() and torch.equal(exact.means, mean)  # exact depth: an edge, no verdict

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
 from .losses import LossConfig
@@ -62,7 +62,7 @@ class FusionConfig:
 
     Demo traverse, SGBM depth, every 5th frame held out, the front end alone (no optimiser steps): the
     seeds' error is their range (point cloud: precision 93 % under 3 m, 81 % at 3-5 m, 32-46 % beyond 5 m,
-    where 85 % of its points lie). Fusion: accuracy 9.84 -> 6.98 cm, precision 46.4 -> 64.4 %, recall
+    where 86 % of its points lie). Fusion: accuracy 9.84 -> 6.98 cm, precision 46.4 -> 64.4 %, recall
     33.6 -> 33.5 %, F 39.0 -> 44.1 %, height error 12.6 -> 7.1 cm, 24 % fewer Gaussians.
     ``disparity_sigma`` 0.3 / 1.0: F 44.7 / 41.2 %, accuracy 7.17 / 7.81 cm; ``gate`` 2: F 44.6 %,
     accuracy 7.12 cm. SGBM's disparity error on that traverse: median 0.17-0.37 px, 68th percentile
@@ -71,12 +71,26 @@ class FusionConfig:
     """
 
     enabled: bool = True
-    disparity_sigma: float = 0.5  # px
+    # px; 0: exact depth (only min_sigma), what ground-truth depth gets (``for_depth_source``). With
+    # ground-truth depth the stereo model's wide gates fused across depth edges (demo, front end:
+    # accuracy 1.66 -> 2.39 cm, precision 100 -> 94.9 %)
+    disparity_sigma: float = 0.5
     min_sigma: float = 0.01  # m
     gate: float = 3.0  # sigmas: agreement within, seen through beyond
     # removed with this many see-through votes and more of them than agreements (the seed's counts as
     # one), so 1 removes what 2 does
     cull_violations: int = 2
+
+
+EXACT_DEPTH_SOURCES = ("gt",)  # depth sources without stereo noise
+
+
+def for_depth_source(config: "MapperConfig", depth_source: str) -> "MapperConfig":
+    """``config`` for a run on ``depth_source``: ground-truth depth is exact, so its fusion uses no
+    stereo noise (``fusion.disparity_sigma`` 0); other sources keep the config's."""
+    if depth_source not in EXACT_DEPTH_SOURCES or config.fusion.disparity_sigma == 0:
+        return config
+    return replace(config, fusion=replace(config.fusion, disparity_sigma=0.0))
 
 
 @dataclass
@@ -162,8 +176,10 @@ class MapperConfig:
         fu = self.fusion
         for name in ("disparity_sigma", "min_sigma", "gate"):
             v = getattr(fu, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
-                raise ValueError(f"MapperConfig.fusion.{name} must be a positive finite number, got {v!r}")
+            zero_ok = name == "disparity_sigma"  # 0: exact depth
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < float("inf") or (zero_ok and v == 0)):
+                kind = "a finite number >= 0" if zero_ok else "a positive finite number"
+                raise ValueError(f"MapperConfig.fusion.{name} must be {kind}, got {v!r}")
         if isinstance(fu.cull_violations, bool) or not isinstance(fu.cull_violations, int) or fu.cull_violations < 1:
             raise ValueError(f"MapperConfig.fusion.cull_violations must be an int >= 1, got {fu.cull_violations!r}")
         if self.loss.max_depth != self.max_depth:

@@ -30,7 +30,7 @@ from ..perception.semantics import make_semantic_source
 from ..viz import contact_sheet
 from .background import BackgroundOptimizer
 from .baseline import PointCloudMapper
-from .config import MapperConfig
+from .config import MapperConfig, for_depth_source
 from .mapper import Mapper
 from .outputs import NOVEL_VIEWS_TEXT, novel_cameras, plot_losses, view_row, write_json, write_loss_csv
 
@@ -148,14 +148,14 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         state = load_checkpoint(ckpt)
         _check_sources(ckpt, state.get("sources"), sources)
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
-        if mapper.config != opts.config:
+        if mapper.config != for_depth_source(opts.config, opts.depth_source):
             warnings.warn(f"{ckpt}: resuming with the checkpoint's mapper settings; the settings given now "
                           "are ignored", stacklevel=2)
         baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])
         skipped = list(state.get("skipped_frames", []))
     else:
-        mapper = Mapper(opts.config, device=device, prior_height=prior)
+        mapper = Mapper(for_depth_source(opts.config, opts.depth_source), device=device, prior_height=prior)
         baseline = PointCloudMapper(opts.config, device=device)
     settings = {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
                 "semantic_source": opts.semantic_source, "device": device, "config": mapper.config.to_dict()}
