@@ -30,6 +30,7 @@ from warpsplat.dataset import TraverseDataset
 from warpsplat.eval.evaluate import ground_truth_chunks, natural_dems
 from warpsplat.eval.surface_metrics import surface_scores_and_classes
 from warpsplat.mapping.baseline import PointCloudMapper
+from warpsplat.mapping.config import for_depth_source
 from warpsplat.mapping.gaussian_map import compact_rows, resize_rows
 from warpsplat.mapping.mapper import Mapper
 from warpsplat.mapping.run import is_held_out
@@ -117,9 +118,10 @@ def main(argv=None) -> int:
     if args.front_end_only:
         overrides.update(iterations_per_frame=0, final_iterations=0)
     config = make_config("cli", overrides)
+    mapper_config = for_depth_source(config, args.depth)  # as warpsplat map runs it
     ds = TraverseDataset(args.dataset)
     depth_of = make_depth_estimator(args.depth)
-    mapper, baseline = Mapper(config, prior_height=ds.prior_dem().sample), PointCloudMapper(config)
+    mapper, baseline = Mapper(mapper_config, prior_height=ds.prior_dem().sample), PointCloudMapper(config)
     seeds = SeedLog(mapper)
     n = len(ds) if args.max_frames is None else min(args.max_frames, len(ds))
     frames, depths, cloud_camera = [], {}, []
