@@ -11,7 +11,7 @@ import pytest
 
 from warpsplat.dataset import TraverseDataset
 from warpsplat.eval.surface_metrics import surface_scores
-from warpsplat.mapping.config import MapperConfig
+from warpsplat.mapping.config import MapperConfig, for_depth_source
 from warpsplat.mapping.mapper import Mapper
 
 
@@ -21,7 +21,8 @@ def tiny(tiny_traverse):
 
 
 def test_gaussian_means_lie_on_the_surface(tiny):
-    mapper = Mapper(MapperConfig(), prior_height=tiny.prior_dem().sample)
+    # what 'warpsplat map --depth gt' runs: ground-truth depth is fused as exact (issue 18)
+    mapper = Mapper(for_depth_source(MapperConfig(), "gt"), prior_height=tiny.prior_dem().sample)
     for frame in tiny:
         mapper.add_frame(frame)
     mapper.finish()
