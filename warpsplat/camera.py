@@ -63,6 +63,28 @@ def intrinsics(fx: float, fy: float, cx: float, cy: float, dtype=torch.float32) 
     return torch.tensor([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]], dtype=dtype)
 
 
+# World axes of a source whose world frame is an OpenCV camera frame (x right, y down, z forward; KITTI's
+# poses) turned into ours (z up): x stays x (east), z forward becomes y (north), y down becomes -z.
+Z_UP_FROM_OPENCV = ((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, -1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def intrinsics_from_opencv(K) -> torch.Tensor:
+    """Our K from one in the OpenCV / ROS / KITTI / TUM convention, whose pixel centres lie at integer
+    coordinates (ours at ``+0.5``): the principal point moves by half a pixel.  # [3, 3] -> [3, 3] float64"""
+    out = torch.as_tensor(K, dtype=torch.float64).clone()
+    out[0, 2] += 0.5
+    out[1, 2] += 0.5
+    return out
+
+
+def intrinsics_to_opencv(K) -> torch.Tensor:
+    """The inverse of :func:`intrinsics_from_opencv`.  # [3, 3] -> [3, 3] float64"""
+    out = torch.as_tensor(K, dtype=torch.float64).clone()
+    out[0, 2] -= 0.5
+    out[1, 2] -= 0.5
+    return out
+
+
 def intrinsics_from_fov(width: int, height: int, hfov_deg: float, dtype=torch.float32) -> torch.Tensor:
     """K for square pixels, a horizontal field of view and the principal point at the image centre."""
     fx = 0.5 * width / math.tan(math.radians(hfov_deg) / 2.0)

@@ -24,6 +24,7 @@ SUBCOMMANDS = {  # command -> the module that adds it (in the order of the top-l
     "bench-seg": "warpsplat.perception.segmentation.cli",
     "export": "warpsplat.products.cli",
     "simulate": "warpsplat.sim.cli",
+    "import": "warpsplat.importers.cli",
     "make-depth-data": "warpsplat.perception.depth_data",
     "train-stereo": "warpsplat.perception.raft_stereo.cli",
     "train-mono": "warpsplat.perception.mono.cli",

@@ -182,6 +182,22 @@ ROCK_HAZARD_HEIGHT = 0.15  # m; a cell this far above the local ground is an obs
 SLOPE_HAZARD_DEG = 20.0  # degrees; steeper cells are hazards
 KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
 
+# --- Importing recordings (warpsplat.importers, 'warpsplat import') -------------------------------
+IMPORT_MAX_POSE_GAP = 0.2  # s; a pose is interpolated between samples at most this far apart (--max-pose-gap)
+IMPORT_MAX_STEREO_GAP = 0.005  # s; left and right images whose stamps differ by more are not a pair
+IMPORT_QUATERNION_TOLERANCE = 1.0e-2  # |norm - 1| a recorded quaternion may have before it is refused
+TUM_MAX_TIME_DIFF = 0.02  # s; TUM associate.py's default: rgb, depth and ground truth matched within this
+TUM_DEPTH_SCALE = 5000.0  # TUM depth PNGs: uint16 value / 5000 = metres (0: no value)
+KITTI_FRAME_RATE = 10.0  # Hz; timestamps of a KITTI folder without times.txt
+# The TUM RGB-D cameras (https://cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats): fx, fy, cx, cy
+# (pixel centres at integers, as TUM gives them) and OpenCV distortion k1, k2, p1, p2, k3.
+TUM_CAMERAS = {
+    "fr1": ((517.3, 516.5, 318.6, 255.3), (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)),
+    "fr2": ((520.9, 521.0, 325.1, 249.7), (0.2312, -0.7849, -0.0033, -0.0001, 0.9172)),
+    "fr3": ((535.4, 539.2, 320.1, 247.6), (0.0, 0.0, 0.0, 0.0, 0.0)),
+    "ros-default": ((525.0, 525.0, 319.5, 239.5), (0.0, 0.0, 0.0, 0.0, 0.0)),
+}
+
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot

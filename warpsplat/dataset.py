@@ -11,6 +11,11 @@ A *sequence* folder (a traverse, or one scene of the spirals set; see docs/datas
     gt_points.ply             traverse only: surface samples seen within the mapping range (x, y, z, label)
     gt_dem.npy, prior_dem.npy traverse only: float32 elevation grids, described in meta.json
 
+A data set imported from a recording (``warpsplat import``) holds only what the recording had: meta.json's
+``frame_folders`` lists the frame folders present (``left`` always; ``right``, ``depth``, ``labels`` when
+recorded; a folder without the key holds all four), and there is no scene ground truth. Frames of a folder
+that is absent read as None.
+
 Errors are :class:`DatasetError` (a ``ValueError``) whose message starts with the offending file.
 """
 
@@ -36,12 +41,16 @@ VERSION = 1
 META_FILE = "meta.json"
 POSES_FILE = "poses.json"
 FRAME_FOLDERS = {"left": ".png", "right": ".png", "depth": ".npy", "labels": ".png"}
+FRAME_FOLDERS_KEY = "frame_folders"  # meta.json: the frame folders present (absent key: all of FRAME_FOLDERS)
 GT_POINTS_FILE = "gt_points.ply"
 GT_DEM_FILE = "gt_dem.npy"
 PRIOR_DEM_FILE = "prior_dem.npy"
 CONTACT_SHEET_FILE = "contact_sheet.png"
 MAP_FILE = "map.png"
 SPLITS = ("train", "val", "test")
+# every entry a data set folder may hold: what replacing a data set (--overwrite) removes, and nothing else
+DATASET_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, GT_DEM_FILE, PRIOR_DEM_FILE,
+                                          CONTACT_SHEET_FILE, MAP_FILE) + SPLITS
 MAKE_ONE = "make one with 'warpsplat simulate --preset tiny --out FOLDER'"
 
 
@@ -75,6 +84,17 @@ def read_json(path: Path) -> dict:
     if not isinstance(data, dict):
         _fail(path, "must hold a JSON object")
     return data
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """uint8 [H, W, 3] RGB or [H, W] grey."""
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    if not cv2.imwrite(str(path), bgr):
+        raise OSError(f"{path}: could not write the image")
+
+
+def write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 def read_image(path: Path, channels: int, size: tuple[int, int]) -> np.ndarray:
@@ -170,7 +190,10 @@ class TraverseDataset(_Frames):
             _fail(meta_path, f"image size must be positive, got {self.width}x{self.height}")
         K = _matrix(meta_path, _require(meta_path, meta, "K", list, "a 3x3 matrix"), (3, 3), "K")
         self.K = torch.tensor(K, dtype=torch.float32)
-        self.baseline = float(_require(meta_path, meta, "baseline", (int, float), "a number (m)"))
+        self.frame_folders = self._read_frame_folders(meta_path, meta)
+        self.baseline = None
+        if "right" in self.frame_folders:
+            self.baseline = float(_require(meta_path, meta, "baseline", (int, float), "a number (m)"))
         n = _require(meta_path, meta, "num_frames", int, "an integer")
         if list(_require(meta_path, meta, "class_names", list, "a list")) != list(CLASS_NAMES):
             _fail(meta_path, f"class_names must be {list(CLASS_NAMES)}, got {meta['class_names']}")
@@ -178,10 +201,29 @@ class TraverseDataset(_Frames):
         self._read_poses(n)
         if check_files:
             for i in range(n):
-                for folder in FRAME_FOLDERS:
+                for folder in self.frame_folders:
                     path = self.root / frame_file(folder, i)
                     if not path.is_file():
                         _fail(path, "missing file")
+
+    @staticmethod
+    def _read_frame_folders(meta_path: Path, meta: dict) -> tuple:
+        folders = meta.get(FRAME_FOLDERS_KEY, list(FRAME_FOLDERS))
+        if not isinstance(folders, list) or "left" not in folders or not set(folders) <= set(FRAME_FOLDERS):
+            _fail(meta_path, f"{FRAME_FOLDERS_KEY!r} must list 'left' and any of {list(FRAME_FOLDERS)[1:]}, "
+                             f"got {folders!r}")
+        return tuple(f for f in FRAME_FOLDERS if f in folders)
+
+    def has(self, folder: str) -> bool:
+        """Whether the data set holds the frame folder ``folder`` (right, depth, labels; left always)."""
+        return folder in self.frame_folders
+
+    def _path(self, folder: str, index: int) -> Path:
+        """The file of frame ``index`` in ``folder``; DatasetError naming meta.json when the folder is absent."""
+        if not self.has(folder):
+            _fail(self.root / META_FILE, f"this data set has no {folder!r} frames "
+                                         f"({FRAME_FOLDERS_KEY}: {', '.join(self.frame_folders)})")
+        return self.root / frame_file(folder, self._index(index))
 
     def _read_poses(self, n: int) -> None:
         path = self.root / POSES_FILE
@@ -211,12 +253,12 @@ class TraverseDataset(_Frames):
         """Left or right image.  # [H, W, 3] uint8"""
         if side not in ("left", "right"):
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
-        path = self.root / frame_file(side, self._index(index))
+        path = self._path(side, index)
         return torch.from_numpy(read_image(path, 3, (self.width, self.height)))
 
     def depth(self, index: int) -> torch.Tensor:
         """Ground-truth z-depth of the left camera (inf: sky).  # [H, W] float32"""
-        path = self.root / frame_file("depth", self._index(index))
+        path = self._path("depth", index)
         d = read_array(path, (self.height, self.width), "depth")
         if np.isnan(d).any() or (d < 0).any():
             _fail(path, "depth must be >= 0 (inf for sky), found NaN or negative values")
@@ -224,16 +266,19 @@ class TraverseDataset(_Frames):
 
     def labels(self, index: int) -> torch.Tensor:
         """Ground-truth class ids of the left camera.  # [H, W] uint8"""
-        path = self.root / frame_file("labels", self._index(index))
+        path = self._path("labels", index)
         lab = read_image(path, 1, (self.width, self.height))
         if lab.size and lab.max() >= NUM_CLASSES:
             _fail(path, f"labels must be class ids < {NUM_CLASSES}, found {int(lab.max())}")
         return torch.from_numpy(lab)
 
     def _frame(self, i: int) -> Frame:
+        right = self.rgb(i, "right") if self.has("right") else None
+        depth = self.depth(i) if self.has("depth") else None
+        labels = self.labels(i) if self.has("labels") else None
         return Frame(index=i, rgb=self.rgb(i), c2w=self.c2w[i].clone(), K=self.K.clone(),
-                     timestamp=float(self.timestamps[i]), right=self.rgb(i, "right"), baseline=self.baseline,
-                     depth=self.depth(i), labels=self.labels(i)).validate()
+                     timestamp=float(self.timestamps[i]), right=right, baseline=self.baseline,
+                     depth=depth, labels=labels).validate()
 
     def validate(self) -> "TraverseDataset":
         """Read every file of the folder (frames and scene ground truth), raising on the first bad one."""

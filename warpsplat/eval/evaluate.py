@@ -303,7 +303,9 @@ def open_dataset(run: LoadedRun, dataset_dir=None) -> TraverseDataset:
         dataset_dir = run.settings["dataset"]
     ds = TraverseDataset(dataset_dir)
     if not ds.has_ground_truth:
-        raise ValueError(f"{ds.root}: this data set has no scene ground truth to score against")
+        imported = " (an imported recording has none: map, view and export it)" if ds.kind == "imported" else ""
+        raise ValueError(f"{ds.root}: this data set has no scene ground truth (gt_points.ply, gt_dem.npy) to "
+                         f"score against{imported}")
     return ds
 
 

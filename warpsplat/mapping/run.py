@@ -20,9 +20,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic
 from .._warp import check_device, cpu_threads
+from ..constants import SKY
 from ..dataset import DatasetError, TraverseDataset
 from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
@@ -61,6 +64,22 @@ class RunOptions:
     stop_after: Optional[int] = None  # stop (as if killed) after mapping this many frames; for tests
     live_every: int = 0  # frames between live snapshots (RUN/live.npz) for 'warpsplat view --live'; 0: none
     config: MapperConfig = field(default_factory=MapperConfig)
+
+
+# what to use instead when a data set lacks what a source reads (an imported recording: no labels, and no
+# depth or no right camera)
+MISSING_HINTS = {"depth": "no ground-truth depth: estimate it with --depth sgbm (a stereo pair) or mono:small",
+                 "right": "no right camera: map it with --depth gt (if it has depth) or mono:small",
+                 "labels": "no ground-truth labels: segment it with --semantics manet or model:DIR"}
+
+
+def check_source_inputs(ds: TraverseDataset, sources: dict) -> None:
+    """ValueError naming the option when a source (``{"--depth": (name, source)}``) needs frame parts
+    the data set does not hold."""
+    for option, (name, source) in sources.items():
+        for part in getattr(source, "needs", ()):
+            if not ds.has(part):
+                raise ValueError(f"{option} {name}: {ds.root} has {MISSING_HINTS[part]}")
 
 
 def is_held_out(index: int, holdout_every: int) -> bool:
@@ -118,7 +137,9 @@ def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout:
     for i in holdout[:3]:
         f = ds[i]
         cam = mapper.camera_for(f.c2w, f.K, f.width, f.height)
-        rows.append((f"held-out {i} truth", f.rgb.numpy(), f.depth.numpy(), f.labels.numpy()))
+        blank = np.full((f.height, f.width), np.nan, np.float32)  # a data set without depth / labels
+        rows.append((f"held-out {i} truth", f.rgb.numpy(), blank if f.depth is None else f.depth.numpy(),
+                     np.full(blank.shape, SKY, np.uint8) if f.labels is None else f.labels.numpy()))
         rows.append(view_row(f"held-out {i} map", mapper.render(cam)))
     path = run_dir / "renders" / "final_holdout_views.png"
     path.parent.mkdir(exist_ok=True)
@@ -138,6 +159,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     ds = TraverseDataset(dataset_dir)  # first: a bad data set or source leaves no run folder behind
     depth_of = make_depth_estimator(opts.depth_source)
     semantics_of = make_semantic_source(opts.semantic_source)
+    check_source_inputs(ds, {"--depth": (opts.depth_source, depth_of),
+                             "--semantics": (opts.semantic_source, semantics_of)})
     prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
                    hint="--resume continues the run in it, --overwrite replaces it")
     prior = ds.prior_dem().sample if ds.has_ground_truth else None

@@ -14,6 +14,7 @@ class DepthEstimator(abc.ABC):
     """Metric z-depth of a frame's left camera: ``__call__(frame) -> [H, W] float32 m, NaN where unsure``."""
 
     name: str = ""
+    needs: tuple = ()  # the frame parts besides rgb it reads ("right", "depth"): data sets must hold them
 
     @abc.abstractmethod
     def __call__(self, frame: Frame) -> torch.Tensor: ...

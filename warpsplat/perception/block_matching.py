@@ -39,6 +39,8 @@ class OpenCVStereoDepth(DepthEstimator):
     range so that no column is lost to the matcher's border. Subclasses build the matcher.
     """
 
+    needs = ("right",)
+
     min_block_size = 1
 
     def __init__(

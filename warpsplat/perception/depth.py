@@ -29,6 +29,7 @@ class GroundTruthDepth(DepthEstimator):
     """The frame's ground-truth depth (``frame.depth``); "no value" (0, inf, NaN, negative) becomes NaN."""
 
     name = "gt"
+    needs = ("depth",)
 
     def __call__(self, frame: Frame) -> torch.Tensor:
         _check_frame(frame)

@@ -31,6 +31,7 @@ class SemanticSource(abc.ABC):
     """Per-pixel semantics of a frame's left camera: ``__call__(frame) -> Semantics``."""
 
     name: str = ""
+    needs: tuple = ()  # the frame parts besides rgb it reads ("labels"): data sets must hold them
     has_probabilities: bool = False  # the probabilities carry a confidence (not one-hot): the mapper keeps them
 
     def __init__(self, num_classes: int = NUM_CLASSES):
@@ -46,6 +47,7 @@ class GroundTruthSemantics(SemanticSource):
     """The frame's ground-truth labels (``frame.labels``) with one-hot probabilities."""
 
     name = "gt"
+    needs = ("labels",)
 
     def __call__(self, frame: Frame) -> Semantics:
         if not isinstance(frame, Frame):

@@ -3,36 +3,22 @@ run leaves a folder the reader refuses)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from ..dataset import (CONTACT_SHEET_FILE, FRAME_FOLDERS, GT_DEM_FILE, GT_POINTS_FILE, MAP_FILE, META_FILE,
-                       POSES_FILE, PRIOR_DEM_FILE, SPLITS, frame_file)
+from ..dataset import (DATASET_ENTRIES, FRAME_FOLDERS, META_FILE, POSES_FILE, frame_file, write_json,  # noqa: F401
+                       write_png)
 from ..folders import prepare_output
 
 PROGRESS_FILE = "simulate_progress.json"  # settings of a traverse being written (removed when complete)
 FRAMES_LOG = "frames_written.log"  # one line per frame whose four files are complete (removed at the end)
-KNOWN_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, GT_DEM_FILE, PRIOR_DEM_FILE,
-                                        CONTACT_SHEET_FILE, MAP_FILE, PROGRESS_FILE, FRAMES_LOG) + SPLITS
+KNOWN_ENTRIES = DATASET_ENTRIES + (PROGRESS_FILE, FRAMES_LOG)
 
 
 def prepare_folder(root, overwrite: bool) -> Path:
     """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
     return prepare_output(root, KNOWN_ENTRIES, overwrite, hint="--overwrite replaces the data set in it")
-
-
-def write_png(path: Path, image: np.ndarray) -> None:
-    """uint8 [H, W, 3] RGB or [H, W] grey."""
-    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
-    if not cv2.imwrite(str(path), bgr):
-        raise OSError(f"{path}: could not write the image")
-
-
-def write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 class SequenceWriter:

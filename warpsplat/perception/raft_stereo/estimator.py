@@ -31,6 +31,7 @@ class RaftStereoDepth(DepthEstimator):
     """
 
     name = "raft"
+    needs = ("right",)
 
     def __init__(self, model_dir=None, device=None, iters: int | None = None, amp: bool = True,
                  lr_check: bool = True, lr_max_diff: float = RAFT_LR_MAX_DIFF, keep_outside: bool = False):

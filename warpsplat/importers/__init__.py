@@ -1,0 +1,10 @@
+"""Importers of real recordings into warpsplat data sets (``warpsplat import``, docs/dataset.md).
+
+One module per source format, each with ``add_options(parser)``, ``OPTIONS`` (its options' names) and
+``open_recording(source, args) -> Recording``: :mod:`.rosbag` (ROS 1 / ROS 2 bags), :mod:`.kitti`
+(KITTI-style stereo folders), :mod:`.tum` (TUM RGB-D folders). :func:`.writer.write_recording` writes
+the data set; :mod:`.poses` and :mod:`.tf` hold the pose arithmetic they share.
+"""
+
+FORMATS = {"rosbag": "warpsplat.importers.rosbag", "kitti": "warpsplat.importers.kitti",
+           "tum": "warpsplat.importers.tum"}
