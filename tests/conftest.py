@@ -27,3 +27,12 @@ def tiny_traverse(tmp_path_factory):
     from warpsplat.sim.simulate import simulate
 
     return simulate("tiny", tmp_path_factory.mktemp("tiny_traverse") / "data", seed=0, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_frames(tiny_traverse):
+    """The tiny traverse's frames, poses and camera as numpy (tests/import_sources.py), for recordings
+    written in other formats."""
+    from import_sources import Tiny
+
+    return Tiny.load(tiny_traverse)

@@ -131,13 +131,15 @@ def dense_poses(tiny: Tiny, rate: int) -> tuple[np.ndarray, np.ndarray]:
 # -- ROS bags ------------------------------------------------------------------------------------------------
 
 def write_bag(tiny: Tiny, path: Path, ros: int = 1, compressed: bool = False, camera_track=None,
-              base_camera: np.ndarray = T_BASE_CAMERA, drop_right_info: bool = False, distortion=None) -> Path:
+              base_camera: np.ndarray = T_BASE_CAMERA, drop_right_info: bool = False, distortion=None,
+              header_stamps=None) -> Path:
     """A stereo bag (ROS 1 .bag file or ROS 2 folder) with the tiny frames on LEFT / RIGHT (raw bgr8 or
     png CompressedImage) at the frames' stamps, both camera_info, /odom (the rover body in 'odom'), the
     same on /tf and the body-to-camera transform ``base_camera`` on /tf_static. ``camera_track``:
     (stamps [M], left camera poses [M, 4, 4]) the body's poses are made from (default: the frames' own
     poses, 4 per frame gap). ``distortion``: (D [5], R [3, 3]) for a camera_info of an unrectified pair
-    (the images are not changed)."""
+    (the images are not changed). ``header_stamps``: the images' header stamps [N] (default: their
+    record times, the frames' stamps)."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
@@ -200,8 +202,9 @@ def write_bag(tiny: Tiny, path: Path, ros: int = 1, compressed: bool = False, ca
     body = cam_poses @ np.linalg.inv(base_camera)  # T_odom_base at the frames' times
     messages = []  # (stamp, topic, msgtype, message)
     img_type = "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image"
-    for t, l, r in zip(tiny.stamps, tiny.left, tiny.right):
-        messages += [(t, LEFT, img_type, image(t, l, CAMERA_FRAME)), (t, RIGHT, img_type, image(t, r, "right_optical")),
+    stamped = tiny.stamps if header_stamps is None else header_stamps
+    for t, h, l, r in zip(tiny.stamps, stamped, tiny.left, tiny.right):
+        messages += [(t, LEFT, img_type, image(h, l, CAMERA_FRAME)), (t, RIGHT, img_type, image(h, r, "right_optical")),
                      (t, LEFT_INFO, "sensor_msgs/msg/CameraInfo", info(t, CAMERA_FRAME, 0.0))]
         if not drop_right_info:
             messages.append((t, RIGHT_INFO, "sensor_msgs/msg/CameraInfo", info(t, "right_optical", tiny.baseline)))
@@ -227,3 +230,55 @@ def write_bag(tiny: Tiny, path: Path, ros: int = 1, compressed: bool = False, ca
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(conns[topic], int(round(t * 1e9)), serialize(msg, msgtype))
     return path
+
+
+# -- checks shared by the import tests ----------------------------------------------------------------------
+
+# the fastest mapping the map command offers: coarse voxels, one optimiser step, few frames, no checkpoints
+FAST_MAP = ["--voxel-size", "0.3", "--iterations-per-frame", "1", "--final-iterations", "1", "--mode", "sync",
+            "--device", "cpu", "--no-progress", "--max-frames", "3", "--checkpoint-every", "0"]
+
+
+def run_import(source: Path, out: Path, fmt: str, *options) -> int:
+    from warpsplat.cli import main
+
+    return main(["import", str(source), "--out", str(out), "--format", fmt, "--no-progress", *map(str, options)])
+
+
+def assert_gives_back(out: Path, tiny: Tiny, frames=None, stereo: bool = True, depth=None,
+                      stamp_origin: float = 0.0) -> TraverseDataset:
+    """The data set in ``out`` holds the tiny frames ``frames`` (default: all): images bit for bit,
+    poses to 1e-5, stamps (less ``stamp_origin``) to 1e-5 s, K and baseline to 1e-9 (depth, when given:
+    [N] arrays, to float32 rounding)."""
+    ds = TraverseDataset(out).validate()
+    frames = list(range(len(tiny.left))) if frames is None else list(frames)
+    assert len(ds) == len(frames)
+    np.testing.assert_allclose(ds.c2w.double().numpy(), tiny.c2w[frames], atol=1e-5, rtol=0)
+    np.testing.assert_allclose(ds.timestamps.numpy(), tiny.stamps[frames] - stamp_origin, atol=1e-5, rtol=0)
+    assert np.abs(np.asarray(ds.meta["K"]) - tiny.K).max() < 1e-9
+    assert ds.has("right") == stereo and not ds.has("labels") and not ds.has_ground_truth
+    if stereo:
+        assert abs(ds.baseline - tiny.baseline) < 1e-9
+    for n, i in enumerate(frames):
+        np.testing.assert_array_equal(ds.rgb(n).numpy(), tiny.left[i])
+        if stereo:
+            np.testing.assert_array_equal(ds.rgb(n, "right").numpy(), tiny.right[i])
+        if depth is not None:
+            np.testing.assert_allclose(ds.depth(n).numpy(), depth[n], rtol=1e-7, atol=0)
+    return ds
+
+
+def assert_refused(capsys, code: int, *words) -> str:
+    """The command failed with exit code 1 and one line of error naming every word."""
+    err = capsys.readouterr().err.strip()
+    assert code == 1, err
+    assert len(err.splitlines()) == 1, err
+    for w in words:
+        assert str(w) in err, (w, err)
+    return err
+
+
+def assert_nothing_left(out: Path) -> None:
+    """No data set, and no temporary folder beside where it would have been."""
+    assert not out.exists()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.import-")]

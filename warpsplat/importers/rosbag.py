@@ -161,11 +161,15 @@ def stereo_camera(left: Optional[dict], right: Optional[dict], args, topics: tup
 
 
 def _open(source: Path):
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
-    if not source.exists():
-        raise ValueError(f"{source}: missing (a ROS 1 .bag file or a ROS 2 bag folder)")
-    return AnyReader([source])
+    if not source.exists() or (source.is_file() and source.suffix != ".bag"):
+        raise ValueError(f"{source}: not a bag (a ROS 1 bag is a .bag file, a ROS 2 bag a folder with "
+                         "metadata.yaml)")
+    try:
+        return AnyReader([source])
+    except AnyReaderError as exc:
+        raise ValueError(f"{source}: cannot be read as a ROS bag (truncated or damaged?): {exc}") from None
 
 
 def _reader_error():
@@ -270,8 +274,6 @@ def _poses(scan: _Scan, args, stamps: np.ndarray, camera_frame: str):
         offset = np.eye(4) if child == camera_frame else scan.tf.lookup(child, camera_frame, 0.0, np.inf)
         ok = np.array([track.covers(t) for t in stamps], dtype=bool)
         return np.stack([track.at(t, args.max_pose_gap) @ offset for t in stamps[ok]]).reshape(-1, 4, 4), ok, parent
-    if not args.world_frame:
-        raise ValueError("--odom: give the odometry topic, or --world-frame FRAME to take the poses from /tf")
     world = args.world_frame.strip("/")
     if world not in scan.tf.frames:
         raise ValueError(f"--world-frame {world}: not a frame of /tf or /tf_static (frames: "
@@ -284,6 +286,9 @@ def _poses(scan: _Scan, args, stamps: np.ndarray, camera_frame: str):
 def open_recording(source: Path, args) -> Recording:
     if not args.left:
         raise ValueError("--left: give the left image topic (and --right for a stereo pair)")
+    if bool(args.odom) == bool(args.world_frame):
+        raise ValueError("--odom: give the odometry topic, or --world-frame FRAME to take the poses from /tf "
+                         "(one of the two)")
     for name in ("max_pose_gap", "max_stereo_gap"):
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')}: must be positive, got {getattr(args, name)}")
