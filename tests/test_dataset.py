@@ -178,6 +178,34 @@ def test_sequences_without_ground_truth_say_so(tmp_path):
         ds.gt_dem()
 
 
+def test_a_data_set_may_lack_the_frame_folders_meta_json_leaves_out(tmp_path):
+    """An imported recording: left images only, or with right or depth; absent parts read as None, and
+    asking for one names meta.json."""
+    import shutil
+
+    root = tmp_path / "seq"
+    w = write_sequence(root, np.random.default_rng(1), ground_truth=False)
+    for folder in ("right", "labels"):
+        shutil.rmtree(root / folder)
+    meta = json.loads((root / "meta.json").read_text())
+    del meta["baseline"]  # no right camera: no baseline needed
+    (root / "meta.json").write_text(json.dumps({**meta, "frame_folders": ["left", "depth"]}))
+    ds = TraverseDataset(root).validate()
+    f = ds[1]
+    assert f.right is None and f.labels is None and f.baseline is None
+    np.testing.assert_array_equal(f.depth.numpy(), w["depth"][1])
+    assert ds.has("depth") and not ds.has("right") and not ds.has("labels")
+    with pytest.raises(DatasetError, match=r"meta\.json: this data set has no 'labels' frames \(frame_folders: "
+                                           r"left, depth\)"):
+        ds.labels(0)
+    (root / "meta.json").write_text(json.dumps({**meta, "frame_folders": ["left", "right"]}))
+    expect_error(root, "meta.json", "missing key 'baseline'", read=lambda ds: ds)  # a right camera needs one
+    (root / "meta.json").write_text(json.dumps({**meta, "baseline": 0.3, "frame_folders": ["left", "right"]}))
+    expect_error(root, "right/000000.png", "missing file", read=lambda ds: ds)
+    (root / "meta.json").write_text(json.dumps({**meta, "frame_folders": ["depth"]}))
+    expect_error(root, "meta.json", "'frame_folders' must list 'left'", read=lambda ds: ds)
+
+
 def test_spirals_split_reads_its_scenes_in_turn(tmp_path):
     rng = np.random.default_rng(3)
     for name in ("train/scene_000", "train/scene_001", "val/scene_002"):

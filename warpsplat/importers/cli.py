@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
     g = p.add_argument_group("camera (rosbag without camera_info, tum without --tum-camera): the source's "
                              "convention, pixel centres at integers as in OpenCV")
     for name in SHARED_OPTIONS:
-        g.add_argument(f"--{name}", type=float, default=None, help=f"{name} in pixels")
+        g.add_argument(f"--{name}", type=float, default=None, help=f"{name} in pixels (default: none)")
     for fmt in FORMATS:
         _module(fmt).add_options(p)
     p.set_defaults(func=run, defaults={a.dest: a.default for a in p._actions})

@@ -30,7 +30,7 @@ RGB_FILE, DEPTH_FILE, GROUNDTRUTH_FILE = "rgb.txt", "depth.txt", "groundtruth.tx
 def add_options(p) -> None:
     g = p.add_argument_group("tum (a TUM RGB-D folder)")
     g.add_argument("--tum-camera", choices=sorted(TUM_CAMERAS), default=None,
-                   help="the TUM camera's published intrinsics and distortion (or give --fx --fy --cx --cy)")
+                   help="the TUM camera's published intrinsics and distortion (no default: this or --fx --fy --cx --cy)")
     g.add_argument("--distortion", default=None, metavar="K1,K2,P1,P2,K3",
                    help="OpenCV distortion of the camera given by --fx..--cy (default: none)")
     g.add_argument("--max-time-diff", type=float, default=TUM_MAX_TIME_DIFF,
