@@ -161,3 +161,10 @@ def test_missing_camera_info_unsorted_stamps_and_no_pose_source_are_named(tiny_f
                    f"--left {LEFT}", "not sorted")
     assert_refused(capsys, run_import(unsorted, tmp_path / "o2", "rosbag", *STEREO), "--odom", "--world-frame")
     assert_nothing_left(tmp_path / "o2")
+
+
+def test_odometry_without_a_transform_to_the_camera_says_what_to_record(bags, tmp_path, capsys):
+    assert_refused(capsys, run_import(bags[1], tmp_path / "out", "rosbag", *STEREO, "--odom", "/odom",
+                                      "--camera-frame", "mast_camera"),
+                   "--odom /odom", "'base_link'", "'mast_camera'", "/tf_static", "--camera-frame")
+    assert_nothing_left(tmp_path / "out")

@@ -105,11 +105,15 @@ class StereoCamera:
     R: np.ndarray = None  # [3, 3] raw left camera -> rectified (identity when rectified already)
 
 
+def _matrix(msg, name: str) -> np.ndarray:
+    """A camera_info matrix: ROS 1 names them D, K, R, P; ROS 2 d, k, r, p."""
+    return np.asarray(getattr(msg, name) if hasattr(msg, name) else getattr(msg, name.lower()), dtype=np.float64)
+
+
 def _info(msg, topic: str) -> dict:
-    get = lambda name: np.asarray(getattr(msg, name.lower(), None) if hasattr(msg, name.lower())  # noqa: E731
-                                  else getattr(msg, name), dtype=np.float64)
-    info = {"K": get("K").reshape(3, 3), "D": get("D").reshape(-1), "R": get("R").reshape(3, 3),
-            "P": get("P").reshape(3, 4), "size": (int(msg.width), int(msg.height)), "model": msg.distortion_model}
+    info = {"K": _matrix(msg, "K").reshape(3, 3), "D": _matrix(msg, "D").reshape(-1),
+            "R": _matrix(msg, "R").reshape(3, 3), "P": _matrix(msg, "P").reshape(3, 4),
+            "size": (int(msg.width), int(msg.height)), "model": msg.distortion_model}
     if not np.isfinite(info["P"]).all() or info["P"][0, 0] <= 0:
         raise ValueError(f"{topic}: camera_info P must be finite with P[0, 0] > 0 (a calibrated camera)")
     return info
@@ -271,9 +275,18 @@ def _poses(scan: _Scan, args, stamps: np.ndarray, camera_frame: str):
             raise ValueError(f"--odom {args.odom}: holds no message")
         parent, child = scan.odom_frames
         track = PoseTrack.from_samples(scan.odom, f"frame '{child}' on --odom {args.odom}")
-        offset = np.eye(4) if child == camera_frame else scan.tf.lookup(child, camera_frame, 0.0, np.inf)
-        ok = np.array([track.covers(t) for t in stamps], dtype=bool)
-        return np.stack([track.at(t, args.max_pose_gap) @ offset for t in stamps[ok]]).reshape(-1, 4, 4), ok, parent
+        if child == camera_frame:
+            ok = np.array([track.covers(t) for t in stamps], dtype=bool)
+            return np.stack([track.at(t, args.max_pose_gap) for t in stamps[ok]]).reshape(-1, 4, 4), ok, parent
+        if not scan.tf.connected(child, camera_frame):
+            raise ValueError(f"--odom {args.odom}: no transform from its child frame '{child}' to the camera frame "
+                             f"'{camera_frame}' on /tf or /tf_static (frames: {', '.join(scan.tf.frames) or 'none'}); "
+                             "record /tf_static or give --camera-frame")
+        # the camera on the body: usually static, but a panning mast moves it (interpolated as /tf is)
+        ok = np.array([track.covers(t) and scan.tf.covers(child, camera_frame, t) for t in stamps], dtype=bool)
+        c2w = [track.at(t, args.max_pose_gap) @ scan.tf.lookup(child, camera_frame, t, args.max_pose_gap)
+               for t in stamps[ok]]
+        return np.stack(c2w).reshape(-1, 4, 4), ok, parent
     world = args.world_frame.strip("/")
     if world not in scan.tf.frames:
         raise ValueError(f"--world-frame {world}: not a frame of /tf or /tf_static (frames: "

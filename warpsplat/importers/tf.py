@@ -62,6 +62,11 @@ class TfTree:
             raise ValueError(f"transforms: no chain from '{source}' to '{target}' (frames: {', '.join(self.frames)})")
         return up_t[:up_t.index(common)], up_s[:up_s.index(common)]
 
+    def connected(self, a: str, b: str) -> bool:
+        """Whether a chain of transforms joins the two frames."""
+        up_a, up_b = self._up(a.strip("/")), self._up(b.strip("/"))
+        return any(f in up_a for f in up_b)
+
     def covers(self, target: str, source: str, t: float) -> bool:
         """Whether every transform between the two frames has poses around ``t``."""
         up_t, up_s = self._path(target, source)
