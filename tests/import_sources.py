@@ -282,3 +282,24 @@ def assert_nothing_left(out: Path) -> None:
     """No data set, and no temporary folder beside where it would have been."""
     assert not out.exists()
     assert not [p for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.import-")]
+
+
+def rectified_reference(raw: np.ndarray, K, D, R, P):
+    """Rectified image by the plumb_bob model in numpy: pixel (u, v) of the rectified camera P looks
+    along R^T inv(P) [u, v, 1] in the raw camera, distorted by D, sampled bilinearly.  # [H, W, 3], [H, W] bool"""
+    H, W = raw.shape[:2]
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(P).T @ R  # rows: (R^T inv(P) p)^T
+    x, y = rays[..., 0] / rays[..., 2], rays[..., 1] / rays[..., 2]
+    k1, k2, p1, p2, k3 = D
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    su, sv = K[0, 0] * xd + K[0, 2], K[1, 1] * yd + K[1, 2]
+    inside = (su >= 0) & (su <= W - 2) & (sv >= 0) & (sv <= H - 2)
+    u0, v0 = np.clip(np.floor(su), 0, W - 2).astype(int), np.clip(np.floor(sv), 0, H - 2).astype(int)
+    a, b = (su - u0)[..., None], (sv - v0)[..., None]
+    out = ((1 - a) * (1 - b) * raw[v0, u0] + a * (1 - b) * raw[v0, u0 + 1] + (1 - a) * b * raw[v0 + 1, u0]
+           + a * b * raw[v0 + 1, u0 + 1])
+    return out, inside

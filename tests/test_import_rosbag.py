@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from import_sources import (CAMERA_FRAME, FAST_MAP, LEFT, LEFT_INFO, RIGHT, RIGHT_INFO, T_BASE_CAMERA,
-                            assert_gives_back, assert_nothing_left, assert_refused, run_import, write_bag)
+                            assert_gives_back, assert_nothing_left, assert_refused, rectified_reference, run_import,
+                            write_bag)
 from scipy.spatial.transform import Rotation
 
 from warpsplat.cli import main
@@ -80,27 +81,6 @@ def test_an_unrectified_pair_is_rectified_from_camera_info(tiny_frames, tmp_path
     diff = np.abs(got - expected)[inside]
     assert diff.mean() < 0.5 and diff.max() <= 2.0  # OpenCV's remap weighs in 1/32 steps
     assert np.abs(got - tiny_frames.left[2])[inside].mean() > 4 * diff.mean()  # it did move the pixels
-
-
-def rectified_reference(raw: np.ndarray, K, D, R, P):
-    """Rectified image by the plumb_bob model in numpy: pixel (u, v) of the rectified camera P looks
-    along R^T inv(P) [u, v, 1] in the raw camera, distorted by D, sampled bilinearly.  # [H, W, 3], [H, W] bool"""
-    H, W = raw.shape[:2]
-    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
-    rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(P).T @ R  # rows: (R^T inv(P) p)^T
-    x, y = rays[..., 0] / rays[..., 2], rays[..., 1] / rays[..., 2]
-    k1, k2, p1, p2, k3 = D
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    su, sv = K[0, 0] * xd + K[0, 2], K[1, 1] * yd + K[1, 2]
-    inside = (su >= 0) & (su <= W - 2) & (sv >= 0) & (sv <= H - 2)
-    u0, v0 = np.clip(np.floor(su), 0, W - 2).astype(int), np.clip(np.floor(sv), 0, H - 2).astype(int)
-    a, b = (su - u0)[..., None], (sv - v0)[..., None]
-    out = ((1 - a) * (1 - b) * raw[v0, u0] + a * (1 - b) * raw[v0, u0 + 1] + (1 - a) * b * raw[v0 + 1, u0]
-           + a * b * raw[v0 + 1, u0 + 1])
-    return out, inside
 
 
 @pytest.mark.parametrize("ros", [1, 2])

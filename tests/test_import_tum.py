@@ -8,8 +8,8 @@ import shutil
 
 import numpy as np
 import pytest
-from import_sources import (FAST_MAP, assert_gives_back, assert_nothing_left, assert_refused, depth_png, run_import,
-                            write_tum)
+from import_sources import (FAST_MAP, assert_gives_back, assert_nothing_left, assert_refused, depth_png,
+                            rectified_reference, run_import, write_tum)
 
 from warpsplat.camera import intrinsics_from_opencv
 from warpsplat.cli import main
@@ -72,6 +72,22 @@ def test_a_camera_preset_gives_its_published_intrinsics(tum, tmp_path):
     K = intrinsics_from_opencv([[fx, 0, cx], [0, fy, cy], [0, 0, 1]]).numpy()
     np.testing.assert_allclose(np.asarray(ds.meta["K"]), K)
     assert len(ds) == 2 and np.isclose(K[0, 2], 320.6)
+
+
+def test_a_camera_with_distortion_is_undistorted_colour_bilinear_depth_nearest(tum, tiny_frames, tmp_path):
+    D = [0.06, -0.03, 0.002, 0.001, 0.0]
+    assert run_import(tum, tmp_path / "out", "tum", *camera_options(tiny_frames), "--distortion",
+                      ",".join(map(str, D))) == 0
+    ds = TraverseDataset(tmp_path / "out")
+    assert ds.meta["source"]["undistorted"]
+    K = tiny_frames.K_opencv()
+    expected, inside = rectified_reference(tiny_frames.left[1].astype(np.float64), K, np.array(D), np.eye(3), K)
+    got = ds.rgb(1).numpy().astype(np.float64)
+    diff = np.abs(got - expected)[inside]
+    assert inside.mean() > 0.8 and diff.mean() < 0.5 and diff.max() <= 2.0
+    assert np.abs(got - tiny_frames.left[1])[inside].mean() > 4 * diff.mean()
+    raw = depth_png(tiny_frames.depth[1]).astype(np.float32) / np.float32(5000)
+    assert set(np.unique(ds.depth(1).numpy())) <= set(np.unique(raw)) | {0.0}  # nearest: no blended depth
 
 
 def test_missing_intrinsics_unsorted_stamps_and_bad_poses_are_named(tum, tiny_frames, tmp_path, capsys):

@@ -66,7 +66,8 @@ def run(args) -> int:
     source, start = Path(args.source), time.perf_counter()
     check_out(args.out, args.overwrite)  # before reading a large recording
     rec = _module(args.format).open_recording(source, args)
-    options = {k: v for k, v in vars(args).items() if k not in ("func", "argv", "defaults", "command")}
+    names = ("every", "max_frames") + (() if args.format == "kitti" else SHARED_OPTIONS) + _module(args.format).OPTIONS
+    options = {k: getattr(args, k) for k in names}
     out = write_recording(rec, args.out, {"path": str(source.resolve()), "format": args.format, "options": options},
                           args.every, args.max_frames, args.overwrite, progress=not args.no_progress)
     kinds = "stereo pairs" if rec.baseline is not None else "images"

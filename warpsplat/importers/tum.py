@@ -71,6 +71,8 @@ def camera(args) -> tuple[np.ndarray, np.ndarray]:
     if args.tum_camera and any(v is not None for v in manual):
         raise ValueError("--tum-camera: give it or --fx --fy --cx --cy, not both")
     if args.tum_camera:
+        if args.distortion:
+            raise ValueError(f"--distortion: only with --fx --fy --cx --cy (--tum-camera {args.tum_camera} has its own)")
         (fx, fy, cx, cy), dist = TUM_CAMERAS[args.tum_camera]
     elif all(v is not None for v in manual):
         fx, fy, cx, cy = manual
