@@ -148,3 +148,17 @@ def test_odometry_without_a_transform_to_the_camera_says_what_to_record(bags, tm
                                       "--camera-frame", "mast_camera"),
                    "--odom /odom", "'base_link'", "'mast_camera'", "/tf_static", "--camera-frame")
     assert_nothing_left(tmp_path / "out")
+
+
+def test_cameras_of_two_sizes_are_refused(tiny_frames, tmp_path, capsys):
+    import dataclasses
+
+    import cv2
+
+    small = dataclasses.replace(tiny_frames, right=[cv2.resize(r, (32, 24)) for r in tiny_frames.right])
+    bag = write_bag(small, tmp_path / "sizes.bag", drop_right_info=True)
+    K = tiny_frames.K_opencv()
+    camera = ["--fx", K[0, 0], "--fy", K[1, 1], "--cx", K[0, 2], "--cy", K[1, 2], "--baseline", 0.3]
+    assert_refused(capsys, run_import(bag, tmp_path / "out", "rosbag", *STEREO, "--odom", "/odom", *camera),
+                   f"--right {RIGHT}", "32x24", "64x48", "one size")
+    assert_nothing_left(tmp_path / "out")
