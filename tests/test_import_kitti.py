@@ -55,8 +55,9 @@ def test_poses_of_camera_0_become_the_left_camera_in_a_z_up_world(kitti, tmp_pat
 
 def test_the_import_maps_with_stereo_depth_and_refuses_what_it_lacks(imported, tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(["map", str(imported), "--out", str(run), "--depth", "sgbm", "--semantics", "manet", *FAST_MAP]) == 0
-    assert (run / "map.ply").is_file()
+    assert main(["map", str(imported), "--out", str(run), "--depth", "sgbm", "--semantics", "manet",
+                 "--holdout-every", "2", *FAST_MAP]) == 0
+    assert (run / "map.ply").is_file() and (run / "renders" / "final_holdout_views.png").is_file()
     capsys.readouterr()
     assert_refused(capsys, main(["map", str(imported), "--out", str(tmp_path / "r2"), "--depth", "gt", *FAST_MAP]),
                    "--depth gt", "no ground-truth depth", "--depth sgbm")
