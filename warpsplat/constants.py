@@ -73,6 +73,7 @@ SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may d
 SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value
 RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
 RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
+SEG_MODEL = "manet"  # folder of the shipped segmentation model (the "manet" semantic source)
 MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
 MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
 MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames

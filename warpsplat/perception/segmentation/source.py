@@ -17,13 +17,14 @@ from typing import Optional
 import torch
 
 from ..._warp import default_device
-from ...constants import NUM_CLASSES
+from ...constants import NUM_CLASSES, SEG_MODEL
 from ...frame import Frame
+from ..model_dir import packaged_model
 from ..semantics import Semantics, SemanticSource
 from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
 
-SHIPPED_MODEL_NAME = "manet"
-SHIPPED_MODEL_DIR = Path(__file__).resolve().parent / "models" / SHIPPED_MODEL_NAME
+SHIPPED_MODEL_NAME = SEG_MODEL
+SHIPPED_MODEL_DIR = packaged_model(SEG_MODEL)  # warpsplat/perception/models/manet
 MODEL_PREFIX = "model:"
 
 
