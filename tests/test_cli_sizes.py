@@ -41,7 +41,7 @@ def test_depth_training_crop_is_wxh_on_the_command_line_and_hw_in_the_settings(c
 def test_depth_training_crop_defaults_are_the_settings_own():
     from warpsplat.perception.mono.cli import DEFAULTS
     from warpsplat.perception.raft_stereo.cli import settings_from_args
-    from warpsplat.perception.training import TrainSettings
+    from warpsplat.perception.depth_training import TrainSettings
 
     for command, defaults in [("train-stereo", TrainSettings()), ("train-mono", DEFAULTS)]:
         assert settings_from_args(_parse([command, "data", "--out", "m"])).crop == defaults.crop

@@ -15,7 +15,7 @@ from warpsplat.perception.raft_stereo.config import REFERENCE, REFERENCE_REALTIM
 from warpsplat.perception.raft_stereo.corr import CorrBlock1D
 from warpsplat.perception.raft_stereo.model import RAFTStereo, load_reference_state_dict
 from warpsplat.perception.raft_stereo.train import disparity_target, sequence_loss, stereo_loss
-from warpsplat.perception.training import TrainSettings, train
+from warpsplat.perception.depth_training import TrainSettings, train
 
 H, W = 32, 48
 

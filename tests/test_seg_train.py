@@ -32,7 +32,7 @@ def test_a_few_steps_lower_the_loss(tiny_spirals, tmp_path):
     r = train_segmentation(tiny_spirals, tmp_path / "run", cfg, progress=False)
     state = load_checkpoint(tmp_path / "run" / STATE_FILE)
     model = SegmentationModel(**tiny_model_kwargs("manet"))
-    model.net.network.load_state_dict(state["model"])
+    model.load_state_dict(state["model"])
     after = score_split(model, train)["loss"]
     assert r["complete"] and r["step"] == 12
     assert after < 0.9 * before, (before, after)

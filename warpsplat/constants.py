@@ -186,3 +186,8 @@ KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
+
+# --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------
+# How long a process waits in a collective (a barrier, the training loop's per-step stop decision) for
+# the others: rank 0 alone scores the validation split at each epoch end and the demo's last cells.
+DIST_TIMEOUT_MINUTES = 60

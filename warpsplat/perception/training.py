@@ -1,188 +1,300 @@
-"""The resumable training loop of the learned depth models (RAFT-Stereo, the small monocular model).
+"""The one resumable training loop of warpsplat's learned models (segmentation, RAFT-Stereo, mono).
 
-AdamW with a one-cycle learning rate, gradient clipping, fp16 autocast + loss scaling on CUDA, a
-progress bar. ``OUT/train_state.pt`` holds everything needed to continue (model, optimiser, schedule,
-scaler, step, loss history); it is written every ``checkpoint_every`` steps and whenever the time
-budget (``max_minutes``) runs out, so re-running the same command continues where it stopped. Each
-stop also writes the model folder (weights + card, marked ``complete: false`` until the last step)
-and ``losses.png``; the last step adds the validation scores to the card.
+A model family brings a :class:`Recipe`: its model, optimiser and schedule, its data set, which
+frames each optimiser step sees (a pure function of the step, so a resumed run continues exactly),
+its loss, and its epoch-end work (validation, best model, curves). The loop does the rest, the same
+for all: micro-batches and gradient accumulation, fp16 loss scaling and gradient clipping where the
+recipe asks, the time budget, the progress bar, and ``OUT/train_state.pt`` (model, optimiser,
+schedule, scaler, RNG, step and the recipe's own state), written atomically every so many steps or
+minutes, at each epoch end and when the call stops; re-running the same command continues from it.
+
+Under ``torchrun --nproc-per-node N`` (:mod:`warpsplat.distributed`) the model is wrapped in
+DistributedDataParallel and each optimiser step's frames are split into N contiguous shares, each
+process taking its share in micro-batches of the recipe's batch size: the step still sees the
+recipe's frames (the effective batch and the schedule do not change with N), and each micro-batch's
+loss is weighted so that the averaged gradient equals the single-process one. Rank 0 decides when to
+stop (every process stops at the same step), keeps the logs, writes the state and the model folder;
+BatchNorm running statistics are rank 0's (DDP broadcasts its buffers).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
+import contextlib
+import functools
+import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Optional
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
+from .. import distributed as dist
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic
 
 STATE_FILE = "train_state.pt"
-CURVE_FILE = "losses.png"
-LOSSES_FILE = "losses.json"
+STATE_FORMAT = "warpsplat.Training"
+STATE_VERSION = 1
+
+
+class Recipe:
+    """What a model family brings to the loop; subclasses set the attributes and override the methods."""
+
+    name = "train"  # progress bar label
+    model: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    dataset: torch.utils.data.Dataset  # indexed by the step's frame indices
+    total_steps: int
+    batch_size: int  # frames per micro-batch (one forward pass)
+    fp16_scaling: bool = False  # GradScaler loss scaling (for fp16 autocast on CUDA)
+    clip_grad_norm: Optional[float] = None
+    num_workers: int = 0  # data loader worker processes
+    pin_memory: bool = False
+
+    @staticmethod
+    def collate(items):
+        return torch.utils.data.default_collate(items)
+
+    def step_frames(self, step: int) -> list[int]:
+        """The dataset indices of optimiser step ``step`` (0-based), all processes together."""
+        raise NotImplementedError
+
+    def loss(self, model, batch) -> torch.Tensor:
+        """Mean loss of one micro-batch (``model`` may be DDP-wrapped: call it, read attributes of
+        :func:`~warpsplat.distributed.unwrap`)."""
+        raise NotImplementedError
+
+    def identity(self) -> dict:
+        """The settings a resumed run must share (JSON-like); a saved state with others is refused."""
+        raise NotImplementedError
+
+    def after_step(self, loop: "TrainingLoop", loss: float, frames: int) -> None:
+        """Log one optimiser step (mean loss over its ``frames``); rank 0 only."""
+
+    def ends_epoch(self, steps_done: int) -> bool:
+        """Whether the step that brings the count to ``steps_done`` closes an epoch."""
+        return False
+
+    def end_epoch(self, loop: "TrainingLoop") -> None:
+        """Validation, best model, curves; rank 0 only."""
+
+    def postfix(self) -> dict:
+        """Shown beside the progress bar."""
+        return {}
+
+    def state_dict(self) -> dict:
+        """The recipe's own state kept in the training state (its logs)."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+    def decorrelate(self, rank: int) -> None:
+        """Give process ``rank`` (> 0) its own random stream beside the global one (augmentation)."""
 
 
 @dataclass(frozen=True)
-class TrainSettings:
-    steps: int = 20000
-    batch_size: int = 8
-    lr: float = 2e-4  # peak of the one-cycle schedule
-    weight_decay: float = 1e-5
-    crop: tuple = (256, 512)  # (h, w) of the random training crops
-    max_minutes: float = 7.0  # stop (resumably) after this much wall time in one call
-    checkpoint_every: int = 500
-    seed: int = 0
-    num_workers: int = 4
-    amp: bool = True  # fp16 autocast on CUDA
+class Budget:
+    """When a call stops: ``max_minutes`` of wall time since ``started`` (a ``time.perf_counter()``;
+    it stops before a step that would end past it, once ``min_steps`` were made), ``stop_after`` steps;
+    and how often it saves: every ``checkpoint_every`` steps and ``checkpoint_minutes`` minutes."""
 
-    def __post_init__(self):
-        for name in ("steps", "batch_size", "checkpoint_every"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"{name} must be a positive int, got {getattr(self, name)!r}")
-        if not (self.lr > 0 and self.max_minutes > 0 and self.weight_decay >= 0):
-            raise ValueError("lr and max_minutes must be positive, weight_decay >= 0")
-        if self.crop is not None and (len(self.crop) != 2 or min(self.crop) < 8):
-            raise ValueError(f"crop must be (h, w) of at least 8 px, got {self.crop!r}")
-
-
-class _StepSampler(torch.utils.data.Sampler):
-    """Sample indices from global sample ``start`` on: epoch e visits a permutation fixed by (seed, e)."""
-
-    def __init__(self, n: int, start: int, total: int, seed: int):
-        self.n, self.start, self.total, self.seed = n, start, total, seed
-
-    def __iter__(self):
-        g = self.start
-        while g < self.total:
-            epoch, pos = divmod(g, self.n)
-            perm = np.random.default_rng([self.seed, epoch]).permutation(self.n)
-            for i in perm[pos:]:
-                if g >= self.total:
-                    return
-                yield int(i)
-                g += 1
-
-    def __len__(self):
-        return max(0, self.total - self.start)
-
-
-def plot_curve(path: Path, losses: list, title: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
-    if losses:
-        steps, values = zip(*losses)
-        ax.plot(steps, values, lw=0.6, alpha=0.5, label="loss")
-        k = max(1, len(values) // 50)
-        smooth = np.convolve(values, np.ones(k) / k, mode="valid")
-        ax.plot(steps[k - 1:], smooth, lw=1.5, label=f"mean of {k}")
-        ax.set_yscale("log")
-        ax.legend()
-    ax.set_xlabel("step")
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    max_minutes: Optional[float] = None
+    min_steps: int = 0
+    stop_after: Optional[int] = None
+    checkpoint_every: Optional[int] = None
+    checkpoint_minutes: Optional[float] = None
+    started: Optional[float] = None
 
 
 def device_name(device: torch.device) -> str:
+    device = torch.device(device)
     if device.type == "cuda":
         return torch.cuda.get_device_name(device)
-    import platform
-
     return f"cpu ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
 
 
-def train(out_dir, model: torch.nn.Module, data: torch.utils.data.Dataset, loss_fn: Callable,
-          save_fn: Callable, validate: Callable | None, settings: TrainSettings, device, card: dict,
-          progress: bool = True, stop_after: int | None = None) -> dict:
-    """Train ``model`` with ``loss_fn(model, batch, generator, amp) -> scalar`` until ``settings.steps``
-    or the time budget (or ``stop_after`` steps in this call); ``save_fn(model, out_dir, card)`` writes the model folder, ``validate(model) ->
-    dict`` scores it at the end. Returns the summary (also in the card)."""
-    start_time = time.perf_counter()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    device = torch.device(device)
-    model.to(device).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay, eps=1e-8)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, settings.lr, total_steps=settings.steps + 100, pct_start=0.01,
-                                                cycle_momentum=False, anneal_strategy="linear")
-    use_amp = settings.amp and device.type == "cuda"
-    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
-    step, losses, seconds = 0, [], 0.0
-    gen = torch.Generator().manual_seed(settings.seed)
-    state_path = out / STATE_FILE
-    if state_path.is_file():
-        state = load_checkpoint(state_path)  # ValueError naming the file if truncated or foreign
-        if state.get("settings", {}).get("steps") != settings.steps:
-            raise ValueError(f"{state_path} was written for steps={state.get('settings', {}).get('steps')}, "
-                             f"now steps={settings.steps}: use the same steps or another --out")
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        scaler.load_state_dict(state["scaler"])
-        gen.set_state(state["generator"])
-        step, losses, seconds = state["step"], state["losses"], state["seconds"]
-    base_card = {**card, "training": {**card.get("training", {}), **{k: list(v) if isinstance(v, tuple) else v
-                                                                       for k, v in dataclasses.asdict(settings).items()}}}
+def process_share(frames: list[int], batch_size: int, rank: int, world: int) -> list[tuple[list[int], float]]:
+    """This process's micro-batches of one step and the weight of each one's mean loss, such that the
+    gradient averaged over ``world`` processes equals the step's frame-weighted mean: the frames are
+    split into ``world`` near-equal contiguous shares, each cut into ``batch_size`` pieces. A process
+    whose share is empty runs the step's first frame with weight 0 (DDP needs every process's pass)."""
+    count = len(frames)
+    if count == 0:
+        raise ValueError("a training step must see at least one frame")
+    lo, hi = count * rank // world, count * (rank + 1) // world
+    share = frames[lo:hi]
+    if not share:
+        return [([frames[0]], 0.0)]
+    return [(share[i:i + batch_size], len(share[i:i + batch_size]) * world / count)
+            for i in range(0, len(share), batch_size)]
 
-    def checkpoint():
-        save_atomic({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "scaler": scaler.state_dict(), "generator": gen.get_state(), "step": step, "losses": losses,
-                    "seconds": seconds + time.perf_counter() - start_time,
-                    "settings": {k: list(v) if isinstance(v, tuple) else v
-                                 for k, v in dataclasses.asdict(settings).items()}}, state_path)
 
-    loader = torch.utils.data.DataLoader(
-        data, batch_size=settings.batch_size, sampler=_StepSampler(len(data), step * settings.batch_size,
-                                                                    settings.steps * settings.batch_size, settings.seed),
-        num_workers=settings.num_workers, drop_last=True, pin_memory=device.type == "cuda",
-        persistent_workers=False)
-    bar = tqdm(total=settings.steps, initial=step, desc="train", unit="step", disable=not progress)
-    stopped, first = False, step
-    for batch in loader:
-        if step >= settings.steps:
-            break
-        if time.perf_counter() - start_time > settings.max_minutes * 60 or (
-                stop_after is not None and step - first >= stop_after):
-            stopped = True
-            break
-        batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
-        loss = loss_fn(model, batch, gen, use_amp)
-        opt.zero_grad(set_to_none=True)
-        scaler.scale(loss).backward()
-        scaler.unscale_(opt)
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        scaler.step(opt)
-        scaler.update()
-        sched.step()
-        step += 1
-        losses.append((step, float(loss.detach())))
-        bar.update(1)
-        bar.set_postfix(loss=f"{losses[-1][1]:.3f}")
-        if step % settings.checkpoint_every == 0:
-            checkpoint()
-    bar.close()
-    stopped = stopped or step < settings.steps
-    checkpoint()
-    plot_curve(out / CURVE_FILE, losses, f"{card.get('kind', 'model')}: training loss")
-    (out / LOSSES_FILE).write_text(json.dumps(losses))
-    summary = {"steps_done": step, "complete": not stopped, "device": device_name(device),
-               "train_seconds": round(seconds + time.perf_counter() - start_time, 1),
-               "final_loss_mean100": float(np.mean([v for _, v in losses[-100:]])) if losses else None}
-    model.eval()
-    if not stopped and validate is not None:
-        summary["validation"] = validate(model)
-    save_fn(model, out, {**base_card, "training": {**base_card["training"], **summary}})
-    return summary
+class _ShareSampler(torch.utils.data.Sampler):
+    """This process's micro-batches of steps ``start`` .. ``recipe.total_steps - 1``, in order."""
+
+    def __init__(self, recipe: Recipe, start: int, rank: int, world: int):
+        self.recipe, self.start, self.rank, self.world = recipe, start, rank, world
+
+    def __iter__(self):
+        for step in range(self.start, self.recipe.total_steps):
+            for part, _ in process_share(self.recipe.step_frames(step), self.recipe.batch_size, self.rank, self.world):
+                yield part
+
+    def __len__(self):
+        return sum(len(process_share(self.recipe.step_frames(s), self.recipe.batch_size, self.rank, self.world))
+                   for s in range(self.start, self.recipe.total_steps))
+
+
+class TrainingLoop:
+    """One call of the loop on ``recipe``, saving into ``out_dir``; :meth:`run` trains."""
+
+    def __init__(self, out_dir, recipe: Recipe, device, budget: Budget = Budget(), progress: bool = True):
+        self.out = Path(out_dir)
+        self.recipe, self.budget = recipe, budget
+        self.device = torch.device(device)
+        self.rank, self.world = dist.rank(), dist.world_size()
+        self.main = self.rank == 0
+        self.progress = progress and self.main
+        self.scaler = torch.amp.GradScaler("cuda", enabled=recipe.fp16_scaling and self.device.type == "cuda")
+        self.step, self.seconds = 0, 0.0  # optimiser steps and training seconds over every call
+        self.state_path = self.out / STATE_FILE
+
+    # -- state -------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        r = self.recipe
+        return {"format": STATE_FORMAT, "version": STATE_VERSION, "recipe": r.identity(), "step": self.step,
+                "seconds": self.seconds, "model": r.model.state_dict(), "optimizer": r.optimizer.state_dict(),
+                "scheduler": r.scheduler.state_dict(), "scaler": self.scaler.state_dict(),
+                "rng": torch.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state(self.device) if self.device.type == "cuda" else None,
+                **r.state_dict()}
+
+    def resume(self) -> None:
+        """Load ``OUT/train_state.pt`` when there is one (refusing one of other settings)."""
+        if not self.state_path.is_file():
+            return
+        path, r = self.state_path, self.recipe
+        state = load_checkpoint(path)  # ValueError naming the file if truncated or foreign
+        if state.get("format") != STATE_FORMAT or state.get("version") != STATE_VERSION:
+            raise ValueError(f"{path}: not a {STATE_FORMAT} state of version {STATE_VERSION}; use another --out")
+        mine, theirs = r.identity(), state["recipe"]
+        if theirs != mine:
+            diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+            raise ValueError(f"{path}: holds a run with other settings ("
+                             + ", ".join(f"{k}={theirs.get(k)!r}, now {mine.get(k)!r}" for k in diff)
+                             + "); use the same settings to resume, or another --out (train-seg: --overwrite)")
+        r.model.load_state_dict(state["model"])
+        r.optimizer.load_state_dict(state["optimizer"])
+        r.scheduler.load_state_dict(state["scheduler"])
+        self.scaler.load_state_dict(state["scaler"])
+        self.step, self.seconds = state["step"], state["seconds"]
+        r.load_state_dict(state)
+        torch.set_rng_state(state["rng"])
+        if self.device.type == "cuda" and state.get("cuda_rng") is not None:
+            torch.cuda.set_rng_state(state["cuda_rng"], self.device)
+
+    def save(self) -> None:
+        if self.main:
+            save_atomic(self.state_dict(), self.state_path)
+
+    # -- training ------------------------------------------------------------------------------
+    def _stop_now(self, steps_now: int, last_step_seconds: float) -> bool:
+        b = self.budget
+        if b.stop_after is not None and steps_now >= b.stop_after:
+            return True
+        if b.max_minutes is None or steps_now < b.min_steps:
+            return False
+        started = b.started if b.started is not None else self._started
+        return time.perf_counter() - started + last_step_seconds > 60.0 * b.max_minutes
+
+    def run(self) -> bool:
+        """Train from the saved state (if any) to the recipe's last step or the budget; True when complete."""
+        from tqdm import tqdm
+
+        self._started = time.perf_counter()
+        r, device = self.recipe, self.device
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.resume()
+        if self.rank > 0:
+            torch.manual_seed(int(torch.randint(0, 2**62, ())) + self.rank)
+            r.decorrelate(self.rank)
+        r.model.to(device).train()
+        net = r.model
+        if self.world > 1:
+            net = torch.nn.parallel.DistributedDataParallel(
+                r.model, device_ids=[device.index] if device.type == "cuda" else None)
+        loader = torch.utils.data.DataLoader(
+            r.dataset, batch_sampler=_ShareSampler(r, self.step, self.rank, self.world), collate_fn=r.collate,
+            num_workers=r.num_workers, pin_memory=r.pin_memory and device.type == "cuda",
+            generator=torch.Generator())  # its seed draw leaves the global stream (augmentation) alone
+        batches = None
+        bar = tqdm(total=r.total_steps, initial=self.step, desc=r.name, unit="step", disable=not self.progress,
+                   dynamic_ncols=True)
+        steps_now, last_step, last_save, saved_step = 0, 0.0, time.perf_counter(), self.step
+        complete = True
+        while self.step < r.total_steps:
+            if dist.broadcast_flag(self._stop_now(steps_now, last_step)):
+                complete = False
+                break
+            t0 = time.perf_counter()
+            batches = batches or iter(loader)
+            frames = r.step_frames(self.step)
+            parts = process_share(frames, r.batch_size, self.rank, self.world)
+            loss_sum = 0.0
+            for j, (part, weight) in enumerate(parts):
+                batch = next(batches)
+                if isinstance(batch, dict):
+                    batch = {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v
+                             for k, v in batch.items()}
+                sync = contextlib.nullcontext() if (j == len(parts) - 1 or self.world == 1) else net.no_sync()
+                with sync:
+                    loss = r.loss(net, batch)
+                    self.scaler.scale(loss * weight).backward()
+                loss_sum += float(loss.detach()) * len(part) if weight else 0.0
+            if r.clip_grad_norm is not None:
+                self.scaler.unscale_(r.optimizer)
+                torch.nn.utils.clip_grad_norm_(r.model.parameters(), r.clip_grad_norm)
+            self.scaler.step(r.optimizer)
+            self.scaler.update()
+            r.optimizer.zero_grad(set_to_none=True)
+            r.scheduler.step()
+            mean_loss = dist.sum_over_processes([loss_sum])[0] / len(frames)
+            self.step += 1
+            steps_now += 1
+            last_step = time.perf_counter() - t0
+            self.seconds += last_step
+            if self.main:
+                r.after_step(self, mean_loss, len(frames))
+                bar.update()
+                bar.set_postfix(r.postfix())
+            if r.ends_epoch(self.step):
+                if self.main:
+                    r.end_epoch(self)
+                    r.model.train()
+                self.save()
+                last_save, saved_step = time.perf_counter(), self.step
+            elif (self.budget.checkpoint_every and self.step % self.budget.checkpoint_every == 0) or (
+                    self.budget.checkpoint_minutes is not None
+                    and time.perf_counter() - last_save > 60.0 * self.budget.checkpoint_minutes):
+                self.save()
+                last_save, saved_step = time.perf_counter(), self.step
+        bar.close()
+        if saved_step != self.step or not self.state_path.is_file():
+            self.save()
+        r.model.eval()
+        return complete
+
+
+@functools.lru_cache(maxsize=4)
+def _epoch_order(n: int, seed: int, epoch: int) -> np.ndarray:
+    return np.random.default_rng([seed, epoch]).permutation(n)
+
+
+def stream_frames(n: int, step: int, batch_size: int, seed: int) -> list[int]:
+    """Frames of step ``step`` when steps take ``batch_size`` consecutive frames of one endless stream in
+    which epoch ``e`` is the permutation of ``n`` frames fixed by ``(seed, e)`` (the depth models' order)."""
+    return [int(_epoch_order(n, seed, g // n)[g % n]) for g in range(step * batch_size, (step + 1) * batch_size)]

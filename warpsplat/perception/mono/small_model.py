@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 
 from ..model_dir import CARD_FILE
-from ..training import TrainSettings, train
+from ..depth_training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
 from .adapter import IMAGENET_MEAN, IMAGENET_STD
 from .hf import transformers

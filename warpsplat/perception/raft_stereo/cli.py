@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ...cli import format_size, image_size
-from ..training import TrainSettings
+from ..depth_training import TrainSettings
 from .config import PRESETS
 
 

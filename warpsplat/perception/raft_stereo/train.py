@@ -1,6 +1,6 @@
 """Training RAFT-Stereo on simulator stereo pairs: the sequence loss over the update iterations
 (weights ``gamma^(N - 1 - i)``, gamma 0.9) on the L1 disparity error, random crops and kornia
-photometric augmentation, through the resumable loop of :mod:`..training`."""
+photometric augmentation, with the depth recipe of :mod:`..depth_training`."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import torch
 
 from ...constants import STEREO_LOSS_GAMMA as LOSS_GAMMA
 from ...constants import STEREO_MAX_DISPARITY as MAX_DISPARITY
+from ...distributed import unwrap
 from ...eval.depth_metrics import DepthAccumulator
 from ..base import depth_from_disparity
-from ..training import TrainSettings, train
+from ..depth_training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
 from . import io
 from .config import PRESETS, RaftStereoConfig
@@ -47,7 +48,7 @@ def stereo_loss(model: RAFTStereo, batch: dict, gen: torch.Generator, amp: bool,
     if augment:
         left, right = photometric(left, gen), photometric(right, gen)
     disp, valid = disparity_target(batch["depth"], batch["fx"], batch["baseline"])
-    preds = model(left, right, iters=model.cfg.train_iters, amp=amp)
+    preds = model(left, right, iters=unwrap(model).cfg.train_iters, amp=amp)  # model: maybe DDP-wrapped
     return sequence_loss(preds, disp, valid)
 
 

@@ -11,12 +11,14 @@ position in the epoch), ``history.json`` and ``curves.png``. Running again with 
 resumes where the last run stopped (after a kill: from the last saved state; the state is written
 at every epoch end, every ``checkpoint_minutes`` and when ``max_minutes`` runs out), and on the CPU a
 resumed run equals an uninterrupted one exactly. Each epoch visits the training frames in the order
-of ``randperm(N, seed * 100003 + epoch)``.
+of ``randperm(N, seed * 100003 + epoch)``. The loop is the one the depth models share
+(:mod:`..training`); under torchrun each process takes its share of every step.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -26,12 +28,11 @@ from pathlib import Path
 from typing import Optional
 
 import torch
-from tqdm import tqdm
 
-from ...checkpoint import load as load_checkpoint
-from ...checkpoint import save_atomic
+from ...distributed import barrier, is_main, world_size
 from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHECKPOINT_MINUTES, SEG_EPOCHS,
                           SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
+from ..training import STATE_FILE, Budget, Recipe, TrainingLoop, device_name
 from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
@@ -41,11 +42,8 @@ from .schedule import make_scheduler
 from .scoring import score_split
 from .zoo import check_arch, default_encoder
 
-STATE_FILE = "train_state.pt"
 HISTORY_FILE = "history.json"
 CURVES_FILE = "curves.png"
-STATE_FORMAT = "warpsplat.SegmentationTraining"
-STATE_VERSION = 1
 
 
 @dataclass
@@ -96,60 +94,103 @@ class TrainConfig:
         return json.loads(json.dumps(d))  # tuples -> lists, as they come back from a checkpoint
 
 
-def _group_batches(n: int, cfg: TrainConfig, epoch: int) -> list[list[torch.Tensor]]:
-    """The epoch's micro-batches of frame indices, grouped by optimiser step."""
-    perm = torch.randperm(n, generator=torch.Generator().manual_seed(cfg.seed * 100003 + epoch))
-    batches = [perm[i:i + cfg.batch_size] for i in range(0, n, cfg.batch_size)]
-    return [batches[i:i + cfg.accumulation] for i in range(0, len(batches), cfg.accumulation)]
+class SplitFrames(torch.utils.data.Dataset):
+    """The training frames, in memory on the training device, fetched a micro-batch at a time."""
+
+    def __init__(self, images: torch.Tensor, labels: torch.Tensor):
+        self.images, self.labels = images, labels  # [N, H, W, 3] uint8, [N, H, W] uint8
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __getitems__(self, indices: list[int]) -> dict:
+        idx = torch.as_tensor(indices, device=self.images.device)
+        return {"images": self.images[idx], "labels": self.labels[idx]}
 
 
-class _Run:
-    """The mutable state of one training run and how it is saved."""
+class SegmentationRecipe(Recipe):
+    """The seed paper's recipe on the shared loop: epoch ``e`` visits the frames in the order of
+    ``randperm(N, seed * 100003 + e)``, ``accumulation`` micro-batches of ``batch_size`` per optimiser
+    step; the validation split is scored, the best model kept and the curves drawn at each epoch end."""
 
-    def __init__(self, cfg: TrainConfig, device: torch.device, num_train: int):
-        self.cfg = cfg
-        self.device = device
-        self.steps_per_epoch = math.ceil(math.ceil(num_train / cfg.batch_size) / cfg.accumulation)
+    def __init__(self, cfg: TrainConfig, device: torch.device, train: SplitImages, val: SplitImages, out: Path,
+                 meta: dict, command: str):
+        self.cfg, self.device, self.val, self.out, self.meta, self.command = cfg, device, val, out, meta, command
+        self.name = f"train {cfg.arch}/{cfg.encoder}"
+        self.num_train = len(train)
+        self.batch_size = cfg.batch_size
+        self.steps_per_epoch = math.ceil(math.ceil(self.num_train / cfg.batch_size) / cfg.accumulation)
         self.total_steps = cfg.epochs * self.steps_per_epoch
         self.warmup_steps = min(round(cfg.warmup_epochs * self.steps_per_epoch), self.total_steps)
         self.model = SegmentationModel(cfg.arch, cfg.encoder, NUM_CLASSES, cfg.encoder_weights, cfg.arch_options,
                                        cfg.size).to(device)
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.scheduler = make_scheduler(self.optimizer, cfg.lr, cfg.min_lr, self.warmup_steps, self.total_steps)
-        self.epoch, self.group, self.step = 0, 0, 0
         self.loss_sum, self.frames_seen = 0.0, 0  # of the current epoch
         self.history: list[dict] = []
         self.best = {"epoch": None, "val_mean_iou": -1.0}
-        self.seconds = 0.0  # training time over all calls
+        self.dataset = None  # the frames go to the device only when there is something to train
+        self.train_split = train
+
+    def prepare(self) -> None:
+        """Put the training frames on the device and build the augmentation at the training size."""
+        images, labels = self.train_split.images.to(self.device), self.train_split.labels.to(self.device)
+        self.dataset = SplitFrames(images, labels)
+        H, W = images.shape[1:3]
+        if self.cfg.crop is not None:
+            W, H = min(self.cfg.crop[0], W), min(self.cfg.crop[1], H)
+        self.augment = RoverAugment(H, W).to(self.device) if self.cfg.augment else None
+
+    @staticmethod
+    def collate(batch):
+        return batch  # SplitFrames.__getitems__ gives the micro-batch whole
+
+    @functools.lru_cache(maxsize=2)
+    def _epoch_order(self, epoch: int) -> list[int]:
+        seed = self.cfg.seed * 100003 + epoch
+        return torch.randperm(self.num_train, generator=torch.Generator().manual_seed(seed)).tolist()
+
+    def step_frames(self, step: int) -> list[int]:
+        epoch, group = divmod(step, self.steps_per_epoch)
+        per_step = self.cfg.batch_size * self.cfg.accumulation
+        return self._epoch_order(epoch)[group * per_step:(group + 1) * per_step]
+
+    def loss(self, model, batch) -> torch.Tensor:
+        cfg = self.cfg
+        x = batch["images"].permute(0, 3, 1, 2).float() / 255.0
+        y = batch["labels"].long()
+        if cfg.crop is not None:
+            x, y = random_crop(x, y, cfg.crop)
+        if self.augment is not None:
+            x, y = self.augment(x, y)
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp and self.device.type == "cuda"):
+            logits = model(x)
+        return segmentation_loss(logits.float(), y, cfg.loss)[0]
+
+    def identity(self) -> dict:
+        return self.cfg.to_dict()
+
+    def after_step(self, loop, loss: float, frames: int) -> None:
+        self.loss_sum += loss * frames
+        self.frames_seen += frames
+
+    def ends_epoch(self, steps_done: int) -> bool:
+        return steps_done % self.steps_per_epoch == 0
+
+    def end_epoch(self, loop) -> None:
+        _end_epoch(self, loop, self.val, self.out, self.meta, self.command, self.device)
+
+    def postfix(self) -> dict:
+        return {"epoch": len(self.history) + 1, "loss": f"{self.loss_sum / max(self.frames_seen, 1):.4f}",
+                "val_miou": f"{100 * self.history[-1]['val_mean_iou']:.1f}" if self.history else "-"}
 
     def state_dict(self) -> dict:
-        return {"format": STATE_FORMAT, "version": STATE_VERSION, "config": self.cfg.to_dict(),
-                "epoch": self.epoch, "group": self.group, "step": self.step, "loss_sum": self.loss_sum,
-                "frames_seen": self.frames_seen, "history": self.history, "best": self.best,
-                "seconds": self.seconds, "model": self.model.net.network.state_dict(),
-                "optimizer": self.optimizer.state_dict(), "scheduler": self.scheduler.state_dict(),
-                "rng": torch.get_rng_state(),
-                "cuda_rng": torch.cuda.get_rng_state() if self.device.type == "cuda" else None}
+        return {"loss_sum": self.loss_sum, "frames_seen": self.frames_seen, "history": self.history,
+                "best": self.best}
 
-    def load_state_dict(self, state: dict, path: Path) -> None:
-        if state.get("format") != STATE_FORMAT or state.get("version") != STATE_VERSION:
-            raise ValueError(f"{path}: not a {STATE_FORMAT} state of version {STATE_VERSION}")
-        if state["config"] != self.cfg.to_dict():
-            diff = sorted(k for k in state["config"] if state["config"][k] != self.cfg.to_dict().get(k))
-            raise ValueError(f"{path}: holds a run with other settings ({', '.join(diff)}); "
-                             "use the same settings to resume, or overwrite to start again")
-        self.model.net.network.load_state_dict(state["model"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.scheduler.load_state_dict(state["scheduler"])
-        for name in ("epoch", "group", "step", "loss_sum", "frames_seen", "history", "best", "seconds"):
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("loss_sum", "frames_seen", "history", "best"):
             setattr(self, name, state[name])
-        torch.set_rng_state(state["rng"])
-        if self.device.type == "cuda" and state.get("cuda_rng") is not None:
-            torch.cuda.set_rng_state(state["cuda_rng"])
-
-
-def _device_name(device: torch.device) -> str:
-    return torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)"
 
 
 def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = None, device="cpu",
@@ -160,6 +201,7 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     ``max_minutes`` bounds this call's time (after one optimiser step at least): it stops at a step boundary, saves
     the state and returns ``complete=False`` (run again to go on). ``data`` may hold the ``train`` and
     ``val`` :class:`~.data.SplitImages` already in memory (else they are read from ``dataset_dir``).
+    Under torchrun each process trains on its share of every step (rank 0 validates and writes).
     """
     cfg = config or TrainConfig()
     if not isinstance(cfg, TrainConfig):
@@ -169,97 +211,43 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     device = torch.device(device)
     out = Path(out_dir)
     state_path = out / STATE_FILE
-    if overwrite and state_path.exists():
+    if overwrite and state_path.exists() and is_main():
         state_path.unlink()
+    barrier()  # no process reads a state rank 0 is removing
     start = time.perf_counter()
     if data is None:
-        data = {s: load_split(dataset_dir, s, cfg.size, progress) for s in ("train", "val")}
+        data = {s: load_split(dataset_dir, s, cfg.size, progress and is_main()) for s in ("train", "val")}
     train, val = data["train"], data["val"]
     if not isinstance(train, SplitImages) or not isinstance(val, SplitImages):
         raise TypeError("data must map 'train' and 'val' to SplitImages")
     torch.manual_seed(cfg.seed)
-    run = _Run(cfg, device, len(train))
-    if state_path.exists():
-        run.load_state_dict(load_checkpoint(state_path), state_path)
-    if run.epoch >= cfg.epochs:
-        return _summary(run, out, True)
-    images = train.images.to(device)  # uint8, once
-    labels = train.labels.to(device)
-    H, W = images.shape[1:3]
-    if cfg.crop is not None:
-        W, H = min(cfg.crop[0], W), min(cfg.crop[1], H)
-    augment = RoverAugment(H, W).to(device) if cfg.augment else None
-    amp = cfg.amp and device.type == "cuda"
-    meta = _dataset_meta(dataset_dir)
-    bar = tqdm(total=run.total_steps, initial=run.step, desc=f"train {cfg.arch}/{cfg.encoder}", unit="step",
-               disable=not progress, dynamic_ncols=True)
-    last_save, group_seconds, steps_now = time.perf_counter(), 0.0, 0  # every call makes at least one step
-    run.model.train()
-    complete = True
-    while run.epoch < cfg.epochs:
-        groups = _group_batches(len(train), cfg, run.epoch)
-        while run.group < len(groups):
-            now = time.perf_counter()
-            if max_minutes is not None and steps_now and now - start + group_seconds > 60.0 * max_minutes:
-                complete = False
-                break
-            t0 = now
-            group = groups[run.group]
-            count = sum(len(b) for b in group)
-            for idx in group:
-                x = images[idx.to(device)].permute(0, 3, 1, 2).float() / 255.0
-                y = labels[idx.to(device)].long()
-                if cfg.crop is not None:
-                    x, y = random_crop(x, y, cfg.crop)
-                if augment is not None:
-                    x, y = augment(x, y)
-                with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
-                    logits = run.model(x)
-                loss, _ = segmentation_loss(logits.float(), y, cfg.loss)
-                (loss * (len(idx) / count)).backward()
-                run.loss_sum += float(loss.detach()) * len(idx)
-                run.frames_seen += len(idx)
-            run.optimizer.step()
-            run.optimizer.zero_grad(set_to_none=True)
-            run.scheduler.step()
-            run.step += 1
-            run.group += 1
-            steps_now += 1
-            group_seconds = time.perf_counter() - t0
-            run.seconds += group_seconds
-            bar.update()
-            bar.set_postfix(epoch=run.epoch + 1, loss=f"{run.loss_sum / max(run.frames_seen, 1):.4f}",
-                            val_miou=f"{100 * run.history[-1]['val_mean_iou']:.1f}" if run.history else "-")
-            if time.perf_counter() - last_save > 60.0 * SEG_CHECKPOINT_MINUTES:
-                save_atomic(run.state_dict(), state_path)
-                last_save = time.perf_counter()
-        if not complete:
-            break
-        _end_epoch(run, val, out, meta, command, device)
-        save_atomic(run.state_dict(), state_path)
-        last_save = time.perf_counter()
-    bar.close()
-    if not complete:
-        save_atomic(run.state_dict(), state_path)
-    return _summary(run, out, complete)
+    recipe = SegmentationRecipe(cfg, device, train, val, out, _dataset_meta(dataset_dir), command)
+    loop = TrainingLoop(out, recipe, device, Budget(max_minutes=max_minutes, min_steps=1,
+                                                    checkpoint_minutes=SEG_CHECKPOINT_MINUTES, started=start),
+                        progress)
+    recipe.prepare()
+    complete = loop.run()
+    return _summary(recipe, loop, out, complete)
 
 
-def _end_epoch(run: _Run, val: SplitImages, out: Path, meta: dict, command: str, device: torch.device) -> None:
+def _end_epoch(run: SegmentationRecipe, loop: TrainingLoop, val: SplitImages, out: Path, meta: dict, command: str,
+               device: torch.device) -> None:
     """Score the validation split, log the epoch, keep the best model, redraw the curves."""
     cfg = run.cfg
     scores = score_split(run.model, val, max(cfg.batch_size, 1), cfg.loss)
-    row = {"epoch": run.epoch + 1, "step": run.step, "lr": run.optimizer.param_groups[0]["lr"],
+    epoch = loop.step // run.steps_per_epoch
+    row = {"epoch": epoch, "step": loop.step, "lr": run.optimizer.param_groups[0]["lr"],
            "train_loss": run.loss_sum / max(run.frames_seen, 1), "val_loss": scores["loss"],
            "val_mean_iou": scores["mean_iou"], "val_pixel_accuracy": scores["pixel_accuracy"],
-           "val_iou": scores["iou"], "seconds": run.seconds}
+           "val_iou": scores["iou"], "seconds": loop.seconds}
     run.history.append(row)
-    run.epoch += 1
-    run.group, run.loss_sum, run.frames_seen = 0, 0.0, 0
+    run.loss_sum, run.frames_seen = 0.0, 0
     if scores["mean_iou"] > run.best["val_mean_iou"]:
         run.best = {"epoch": row["epoch"], "val_mean_iou": scores["mean_iou"]}
         run.model.save(out, training={**meta, "recipe": cfg.to_dict(), "command": command,
-                                      "epochs_done": run.epoch, "best_epoch": row["epoch"],
-                                      "train_seconds": run.seconds, "device": _device_name(device)},
+                                      "epochs_done": epoch, "best_epoch": row["epoch"],
+                                      "train_seconds": loop.seconds, "device": device_name(device),
+                                      "processes": world_size()},
                        validation={k: scores[k] for k in ("mean_iou", "pixel_accuracy", "iou")})
     tmp = out / (HISTORY_FILE + ".tmp")
     tmp.write_text(json.dumps({"config": cfg.to_dict(), "best": run.best, "history": run.history}, indent=2))
@@ -275,10 +263,10 @@ def _dataset_meta(dataset_dir) -> dict:
     return {"dataset": str(dataset_dir), "preset": meta.get("preset"), "dataset_seed": meta.get("seed")}
 
 
-def _summary(run: _Run, out: Path, complete: bool) -> dict:
-    return {"complete": complete, "epoch": run.epoch, "epochs": run.cfg.epochs, "step": run.step,
-            "total_steps": run.total_steps, "best": run.best, "history": run.history, "out": str(out),
-            "seconds": run.seconds}
+def _summary(run: SegmentationRecipe, loop: TrainingLoop, out: Path, complete: bool) -> dict:
+    return {"complete": complete, "epoch": loop.step // run.steps_per_epoch, "epochs": run.cfg.epochs,
+            "step": loop.step, "total_steps": run.total_steps, "best": run.best, "history": run.history,
+            "out": str(out), "seconds": loop.seconds}
 
 
 def finish_training(dataset_dir, out_dir, device="cpu", progress: bool = True) -> Optional[dict]:

@@ -1,0 +1,124 @@
+"""torch.distributed for warpsplat's commands launched with ``torchrun --nproc-per-node N``.
+
+One process (no torchrun) is the plain single-device run: every helper here is then a no-op
+(rank 0 of 1, no process group). Under torchrun, :func:`init` joins the group from the launcher's
+environment (``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK``, ``MASTER_ADDR``/``PORT``): NCCL when the
+device is CUDA (each process on ``cuda:LOCAL_RANK``), gloo on the CPU. NVLink multicast stays off
+(``NCCL_NVLS_ENABLE=0``, as the project's machines require), whatever the environment says.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+from contextlib import contextmanager
+
+import torch
+import torch.distributed as dist
+
+from .constants import DIST_TIMEOUT_MINUTES
+
+
+def world_size() -> int:
+    """Processes of the launch (1 without torchrun)."""
+    return dist.get_world_size() if dist.is_initialized() else int(os.environ.get("WORLD_SIZE", "1"))
+
+
+def rank() -> int:
+    """This process's rank, 0 .. world_size() - 1."""
+    return dist.get_rank() if dist.is_initialized() else int(os.environ.get("RANK", "0"))
+
+
+def local_rank() -> int:
+    """This process's rank on its host (its GPU index)."""
+    return int(os.environ.get("LOCAL_RANK", "0"))
+
+
+def is_main() -> bool:
+    """Whether this process writes the outputs (rank 0)."""
+    return rank() == 0
+
+
+def active() -> bool:
+    """Whether a process group of more than one process is running."""
+    return dist.is_initialized() and dist.get_world_size() > 1
+
+
+def init(device: str | torch.device = "cpu") -> str:
+    """Join torchrun's process group (when launched by it with more than one process) and return this
+    process's device: ``cuda:LOCAL_RANK`` for a CUDA ``device``, else ``device`` unchanged."""
+    device = torch.device(device)
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
+        return str(device)
+    os.environ["NCCL_NVLS_ENABLE"] = "0"  # never on (read when NCCL makes its communicator)
+    if device.type == "cuda":
+        device = torch.device("cuda", local_rank())
+        torch.cuda.set_device(device)
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo",
+                                timeout=datetime.timedelta(minutes=DIST_TIMEOUT_MINUTES),
+                                **({"device_id": device} if device.type == "cuda" else {}))
+    return str(device)
+
+
+def shutdown() -> None:
+    """Leave the process group (if any)."""
+    if dist.is_initialized():
+        dist.destroy_process_group()
+
+
+@contextmanager
+def session(device: str | torch.device = "cpu"):
+    """``with session(device) as device:`` :func:`init` on entry, :func:`shutdown` on exit."""
+    try:
+        yield init(device)
+    finally:
+        shutdown()
+
+
+def barrier() -> None:
+    """Wait until every process gets here."""
+    if active():
+        dist.barrier()
+
+
+def _collective_device() -> torch.device:
+    return torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else torch.device("cpu")
+
+
+def broadcast_flag(flag: bool) -> bool:
+    """Rank 0's ``flag`` on every process (a decision all must take together, e.g. stop now)."""
+    if not active():
+        return bool(flag)
+    t = torch.tensor([1 if flag else 0], device=_collective_device())
+    dist.broadcast(t, 0)
+    return bool(t.item())
+
+
+def sum_over_processes(values: list[float]) -> list[float]:
+    """Element-wise sum of ``values`` over every process (float64)."""
+    if not active():
+        return [float(v) for v in values]
+    t = torch.tensor(values, dtype=torch.float64, device=_collective_device())
+    dist.all_reduce(t)
+    return t.tolist()
+
+
+def broadcast_object(obj):
+    """Rank 0's (picklable) ``obj`` on every process."""
+    if not active():
+        return obj
+    box = [obj]
+    dist.broadcast_object_list(box, 0)
+    return box[0]
+
+
+def unwrap(model: torch.nn.Module) -> torch.nn.Module:
+    """The module inside a DistributedDataParallel wrapper (or ``model`` itself)."""
+    return model.module if isinstance(model, torch.nn.parallel.DistributedDataParallel) else model
+
+
+def launch() -> dict:
+    """What the launch was: processes and each one's device kind, for reports."""
+    return {"processes": world_size(), "launcher": "torchrun" if "TORCHELASTIC_RUN_ID" in os.environ else "python",
+            "backend": dist.get_backend() if dist.is_initialized() else None}
