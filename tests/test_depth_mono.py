@@ -188,7 +188,7 @@ def test_adapter_on_tiny_random_depth_anything_dpt_and_glpn(tmp_path):
     d = TransformersDepthModel(tmp_path / "dpt")
     assert d.inverse and d.multiple == 32 and d(rgb).shape == (30, 40)
     card = json.loads((tmp_path / "da_tiny" / "card.json").read_text())
-    assert card["kind"] == "mono-depth" and card["weights_dtype"] == "float16"
+    assert card["kind"] == "mono-depth" and card["weights"]["dtype"] == "float16"
 
 
 def test_mono_registered_and_bad_inputs(tmp_path, traverse):

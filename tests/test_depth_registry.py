@@ -158,7 +158,7 @@ def test_make_depth_data_and_train_stereo_cli(tmp_path):
     assert main(args) == 0
     card = json.loads((tmp_path / "m" / "card.json").read_text())
     assert card["training"]["steps_done"] == 3 and card["training"]["complete"]
-    assert card["training"]["validation"]["frames"] > 0 and card["parameters"] > 0
+    assert card["training"]["validation"]["frames"] > 0 and card["weights"]["parameters"] > 0
     est = make_depth_estimator(f"raft:{tmp_path / 'm'}", device="cpu")
     assert est(seq[0]).shape == (seq.height, seq.width)
 
@@ -171,10 +171,10 @@ def test_shipped_raft_model(tiny_traverse):
 
     folder = packaged_model(RAFT_MODEL)
     card = json.loads((folder / "card.json").read_text())
-    assert card["kind"] == "raft-stereo" and card["training"]["steps_done"] > 0 and card["weights_dtype"] == "float16"
+    assert card["kind"] == "raft-stereo" and card["training"]["steps_done"] > 0 and card["weights"]["dtype"] == "float16"
     assert (folder / "weights.pt").stat().st_size <= 20e6
     est = make_depth_estimator("raft", device="cpu")
-    assert est.num_parameters() == card["parameters"]
+    assert est.num_parameters() == card["weights"]["parameters"]
     depth = est(TraverseDataset(tiny_traverse)[2])
     valid = torch.isfinite(depth)
     assert 0 < valid.float().mean() < 1 and (depth[valid] > 0).all()
@@ -187,9 +187,9 @@ def test_shipped_mono_model(tiny_traverse):
 
     folder = packaged_model(MONO_MODEL)
     card = json.loads((folder / "card.json").read_text())
-    assert card["kind"] == "mono-depth" and card["training"]["complete"] and card["weights_dtype"] == "float16"
+    assert card["kind"] == "mono-depth" and card["training"]["complete"] and card["weights"]["dtype"] == "float16"
     assert (folder / "model.safetensors").stat().st_size <= 20e6
     est = make_depth_estimator("mono:small", device="cpu")
-    assert est.num_parameters() == card["parameters"] and est.net.inverse
+    assert est.num_parameters() == card["weights"]["parameters"] and est.net.inverse
     rel = est.net(TraverseDataset(tiny_traverse)[0].rgb)
     assert rel.shape == (48, 64) and torch.isfinite(rel).all() and rel.std() > 0

@@ -1,17 +1,18 @@
 """Model folders of the learned depth estimators: ``weights.pt`` (the state dict, floating tensors in
-fp16) and ``card.json`` (what the model is, its settings, how it was trained, its scores).
-Readers fail with a message that names the folder or file."""
+fp16) and ``card.json`` (:mod:`.model_card`: what the model is, its settings, how it was trained, its
+scores). Readers fail with a message that names the folder or file. Every shipped model (depth and
+segmentation) lives in ``warpsplat/perception/models/<name>/`` (:func:`packaged_model`)."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import torch
 
+from .model_card import CARD_FILE, check_weights, read_card, write_card
+
 WEIGHTS_FILE = "weights.pt"
-CARD_FILE = "card.json"
 PACKAGED = Path(__file__).resolve().parent / "models"  # models shipped with warpsplat
 
 
@@ -24,17 +25,15 @@ def save_model_dir(path, model: torch.nn.Module, card: dict) -> Path:
     """Write ``model``'s weights (fp16) and ``card`` (JSON) into the folder ``path`` atomically per file."""
     if not isinstance(card, dict) or "kind" not in card:
         raise ValueError("card must be a dict with a 'kind' entry")
+    params = int(sum(p.numel() for p in model.parameters()))
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     state = {k: (v.detach().half() if v.is_floating_point() else v.detach()).cpu().clone()
              for k, v in model.state_dict().items()}
-    card = {**card, "parameters": int(sum(p.numel() for p in model.parameters())), "weights_dtype": "float16"}
     tmp = path / (WEIGHTS_FILE + ".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path / WEIGHTS_FILE)
-    tmp = path / (CARD_FILE + ".tmp")
-    tmp.write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path / CARD_FILE)
+    write_card(path, card["kind"], WEIGHTS_FILE, "float16", params, card)
     return path
 
 
@@ -43,17 +42,8 @@ def load_model_dir(path, kind: str) -> tuple[dict, dict]:
     path = Path(path)
     if not path.is_dir():
         raise FileNotFoundError(f"model_dir {path} is not a folder (expected {WEIGHTS_FILE} and {CARD_FILE} in it)")
-    card_path, weights_path = path / CARD_FILE, path / WEIGHTS_FILE
-    if not card_path.is_file():
-        raise FileNotFoundError(f"model_dir {path}: {card_path} is missing")
-    if not weights_path.is_file():
-        raise FileNotFoundError(f"model_dir {path}: {weights_path} is missing")
-    try:
-        card = json.loads(card_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{card_path}: not a readable JSON card ({exc})") from exc
-    if not isinstance(card, dict) or card.get("kind") != kind:
-        raise ValueError(f"{card_path}: kind must be {kind!r}, got {card.get('kind') if isinstance(card, dict) else card!r}")
+    card = read_card(path, kind)
+    weights_path = check_weights(path, card)
     try:
         state = torch.load(weights_path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on a damaged file

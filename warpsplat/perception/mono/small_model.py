@@ -14,13 +14,14 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from ..model_dir import CARD_FILE
+from ..model_card import write_card
 from ..depth_training import TrainSettings, train
 from ..training_data import CropPairs, open_sequences, photometric
 from .adapter import IMAGENET_MEAN, IMAGENET_STD
 from .hf import transformers
 
 KIND = "mono-depth"
+WEIGHTS_FILE = "model.safetensors"  # what save_pretrained writes
 PATCH = 14
 SIZES = {  # name -> (ViT width, layers, heads, DPT fusion width)
     "small": (192, 6, 3, 64),
@@ -63,9 +64,8 @@ def save_small_model(model, path, card: dict) -> Path:
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     copy.deepcopy(model).half().save_pretrained(str(path))
-    card = {**card, "kind": KIND, "parameters": int(sum(p.numel() for p in model.parameters())),
-            "weights_dtype": "float16", "architecture": "Depth Anything V2 (DINOv2 ViT + DPT head), from scratch"}
-    (path / CARD_FILE).write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    write_card(path, KIND, WEIGHTS_FILE, "float16", int(sum(p.numel() for p in model.parameters())),
+               {**card, "architecture": "Depth Anything V2 (DINOv2 ViT + DPT head), from scratch"})
     return path
 
 

@@ -1,7 +1,7 @@
 """A segmentation model: a zoo network with its card, and the model directory it lives in.
 
-A model directory holds ``model.safetensors`` (the network's weights, fp16 or fp32) and ``card.json``:
-architecture, encoder, classes, input size, normalisation, the weights' dtype, size and SHA-256, and
+A model directory holds ``model.safetensors`` (the network's weights, fp16 or fp32) and ``card.json``
+(:mod:`..model_card`, kind ``segmentation``): architecture, encoder, classes, input size, normalisation, the weights' dtype, size and SHA-256, and
 what the trainer adds (training data and seed, command, validation and test scores, device).
 :meth:`SegmentationModel.load` checks the card, the checksum and every tensor's name and shape, and
 raises ``ValueError`` / ``FileNotFoundError`` naming the file that is missing, corrupt, truncated or
@@ -10,8 +10,6 @@ does not match.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from pathlib import Path
 from typing import Optional
@@ -20,12 +18,12 @@ import torch
 import torch.nn.functional as F
 
 from ...constants import CLASS_NAMES, NUM_CLASSES, SEG_MEAN, SEG_STD
+from .. import model_card
+from ..model_card import CARD_FILE, check_weights, write_card
 from .zoo import build_network, check_arch, default_encoder
 
-CARD_FILE = "card.json"
 WEIGHTS_FILE = "model.safetensors"
-CARD_FORMAT = "warpsplat-segmentation-model"
-CARD_VERSION = 1
+KIND = "segmentation"  # the card's kind (:mod:`..model_card`)
 _DTYPES = {"float16": torch.float16, "float32": torch.float32}
 
 
@@ -125,17 +123,12 @@ class SegmentationModel(torch.nn.Module):
         save_file(state, str(tmp))
         os.replace(tmp, weights)
         self.card.update(card)
-        doc = {"format": CARD_FORMAT, "version": CARD_VERSION, **self.config,
-               "encoder_weights_at_init": self.encoder_weights, "classes": list(CLASS_NAMES[:self.num_classes]),
-               "normalisation": {"input": "RGB in [0, 1]", "mean": list(SEG_MEAN), "std": list(SEG_STD),
-                                 "padding": f"replicate to a multiple of {self.net.pad_multiple} px "
-                                            f"(at least {self.net.min_size} px)"},
-               "weights": {"file": WEIGHTS_FILE, "dtype": names[dtype], "bytes": weights.stat().st_size,
-                           "sha256": _sha256(weights), "parameters": sum(p.numel() for p in self.parameters())},
-               **{k: v for k, v in self.card.items() if k not in ("format", "version", "weights")}}
-        tmp = directory / (CARD_FILE + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
-        os.replace(tmp, directory / CARD_FILE)
+        fields = {**self.config, "encoder_weights_at_init": self.encoder_weights,
+                  "classes": list(CLASS_NAMES[:self.num_classes]),
+                  "normalisation": {"input": "RGB in [0, 1]", "mean": list(SEG_MEAN), "std": list(SEG_STD),
+                                    "padding": f"replicate to a multiple of {self.net.pad_multiple} px "
+                                               f"(at least {self.net.min_size} px)"}, **self.card}
+        write_card(directory, KIND, WEIGHTS_FILE, names[dtype], sum(p.numel() for p in self.parameters()), fields)
         return directory
 
     @classmethod
@@ -150,7 +143,7 @@ class SegmentationModel(torch.nn.Module):
                         card.get("input_size"), card=card)
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{directory / CARD_FILE}: does not describe a buildable model ({exc})") from exc
-        state = read_weights(directory / card["weights"]["file"], card["weights"])
+        state = read_weights(directory, card)
         own = model.net.network.state_dict()
         missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
         bad = [k for k in own if k in state and own[k].shape != state[k].shape]
@@ -164,59 +157,24 @@ class SegmentationModel(torch.nn.Module):
 
 def update_card(directory, **fields) -> dict:
     """Add ``fields`` to the card of a saved model directory (weights untouched); returns the card."""
-    path = Path(directory) / CARD_FILE
-    card = read_card(path)
-    card.update(fields)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
-    os.replace(tmp, path)
-    return card
-
-
-def _json_default(x):
-    if isinstance(x, (tuple, Path)):
-        return list(x) if isinstance(x, tuple) else str(x)
-    if hasattr(x, "item"):
-        return x.item()
-    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    return model_card.update_card(directory, KIND, **fields)
 
 
 def read_card(path: Path) -> dict:
-    """The card of a model directory, checked; errors name the file."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no model card there")
-    try:
-        card = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable JSON card ({exc})") from exc
-    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
-        raise ValueError(f"{path}: format must be {CARD_FORMAT!r}")
-    if card.get("version") != CARD_VERSION:
-        raise ValueError(f"{path}: version must be {CARD_VERSION}, got {card.get('version')!r}")
-    for key, kind in (("arch", str), ("encoder", str), ("num_classes", int), ("weights", dict)):
+    """The card of a model directory (:mod:`..model_card`), checked to describe a zoo network; errors
+    name the file."""
+    card = model_card.read_card(path, KIND)
+    for key, kind in (("arch", str), ("encoder", str), ("num_classes", int)):
         if not isinstance(card.get(key), kind):
             raise ValueError(f"{path}: {key!r} must be a {kind.__name__}, got {card.get(key)!r}")
-    if not isinstance(card["weights"].get("file"), str) or not isinstance(card["weights"].get("sha256"), str):
-        raise ValueError(f"{path}: 'weights' must name its 'file' and 'sha256'")
     return card
 
 
-def read_weights(path: Path, info: dict) -> dict:
-    """The tensors of a weights file whose SHA-256 matches ``info['sha256']``; errors name the file."""
+def read_weights(directory: Path, card: dict) -> dict:
+    """The tensors of the card's weights file (its SHA-256 checked); errors name the file."""
     from safetensors.torch import load_file
 
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no weights file there")
-    if _sha256(path) != info["sha256"]:
-        raise ValueError(f"{path}: corrupt or truncated (SHA-256 differs from the card's)")
+    path = check_weights(directory, card)
     try:
         return load_file(str(path))
     except Exception as exc:  # a file rewritten with a matching card but foreign content
