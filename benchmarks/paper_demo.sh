@@ -7,6 +7,7 @@
 #
 #   OUT=/tmp/out bash benchmarks/paper_demo.sh            # defaults: runs/paper, 500 s, cuda
 #   PYTHON=python3 RUN_DIR=runs/paper LIMIT_S=500 DEVICE=cuda OUT=... bash benchmarks/paper_demo.sh [--depth gt]
+#   NPROC=4 OUT=... bash benchmarks/paper_demo.sh   # the grid's cells spread over 4 GPUs (torchrun)
 # (extra arguments go to `warpsplat demo`; a run with fewer depth sources is reused by a later full one)
 set -u
 PYTHON=${PYTHON:-.venv/bin/python}
@@ -15,12 +16,16 @@ LIMIT_S=${LIMIT_S:-500}   # a 600 s job: leaves time for packing and start-up
 DEVICE=${DEVICE:-cuda}
 PRESET=${PRESET:-paper}   # tiny: a CPU check of this script
 OUT=${OUT:-out}
+NPROC=${NPROC:-1}         # > 1: one process a GPU under torchrun, rank i maps cells i, i + NPROC, ...
+export NCCL_NVLS_ENABLE=0 # NVLink multicast stays off on these machines
+LAUNCH=("$PYTHON")
+[ "$NPROC" -gt 1 ] && LAUNCH=("$PYTHON" -m torch.distributed.run --standalone --nproc-per-node "$NPROC")
 mkdir -p "$OUT" "$RUN_DIR"
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$RUN_DIR/gpu.txt" 2>/dev/null || true
 
 start=$(date +%s)
 # SIGTERM at the limit: the demo turns it into an orderly exit (stage times kept, checkpoints on disk)
-timeout -s TERM -k 20 "$LIMIT_S" "$PYTHON" -m warpsplat demo --preset "$PRESET" --out "$RUN_DIR" \
+timeout -s TERM -k 20 "$LIMIT_S" "${LAUNCH[@]}" -m warpsplat demo --preset "$PRESET" --out "$RUN_DIR" \
   --device "$DEVICE" --no-progress "$@" 2>&1 | tee -a "$RUN_DIR/demo.log" | tail -n 40
 rc=${PIPESTATUS[0]}
 echo "demo exit code $rc after $(( $(date +%s) - start )) s" | tee -a "$RUN_DIR/demo.log"
@@ -30,7 +35,7 @@ echo "demo exit code $rc after $(( $(date +%s) - start )) s" | tee -a "$RUN_DIR/
     report.md stages.json ablation.json demo_settings.json demo.log gpu.txt figures \
     dataset/meta.json dataset/contact_sheet.png dataset/map.png \
     $(ls -d runs/*/ 2>/dev/null | sed 's#/$##' | while read -r r; do
-        for f in eval.json run.json timings.json memory.json losses.png losses.csv renders eval_parts; do
+        for f in eval.json cell.json run.json timings.json memory.json losses.png losses.csv renders eval_parts; do
           [ -e "$r/$f" ] && echo "$r/$f"; done; done) 2>/dev/null ) > "$OUT/paper_report.tar.gz"
 [ -f "$RUN_DIR/report.md" ] && cp "$RUN_DIR/report.md" "$OUT/report.md"
 [ -f "$RUN_DIR/stages.json" ] && cp "$RUN_DIR/stages.json" "$OUT/stages.json"

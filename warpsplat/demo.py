@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
+from . import distributed as dist
 from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY,
                         DEMO_ITERATIONS_PER_FRAME, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE,
                         PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY)
@@ -98,7 +99,7 @@ def _resumable(out: Path, settings: dict) -> bool:
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
              depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
              holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None,
-             progress: bool = True) -> Path:
+             progress: bool = True) -> Optional[Path]:
     """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
     grid to those depth sources (default, None: the preset's, ground truth and SGBM; paper: ground truth
     and RAFT-Stereo), each with every segmentation source.
@@ -106,7 +107,9 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
     resumed); when the runs there were made with the same settings, each is resumed (a scored run is
     kept, a cut-off map goes on from its checkpoint, a cut-off evaluation skips the parts it scored);
-    other settings map afresh. ``out/stages.json`` keeps each stage's wall time and peak memory."""
+    other settings map afresh. ``out/stages.json`` keeps each stage's wall time and peak memory.
+    Under torchrun the processes share the cells (:func:`~warpsplat.eval.ablation.run_ablation`) and
+    only rank 0 returns the report's path (the others: None)."""
     from .eval.ablation import ablation_grid, run_ablation
     from .eval.evaluate import load_run
     from .eval.figures import run_figures
@@ -128,16 +131,27 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         if unknown:
             raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
         cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
-    stages = StageLog(out / STAGES_FILE)
-    with stages.stage("simulate"):
-        ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
-    # the cells are not part of it: each has its own run folder, so a run with fewer cells is reused later
-    resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(),
-                              "holdout_every": holdout_every, "mapped_every": mapped_every})
-    if not resume:  # the runs are mapped afresh: only the data set's time carries over
-        stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
-    summary = run_ablation(ds.root, out, config, device, holdout_every, progress, cells, mapped_every,
+    main = dist.is_main()  # under torchrun: rank 0 simulates and reports, every process maps its cells
+    devices = dist.all_devices(device)
+    stages = StageLog(out / STAGES_FILE) if main else None
+    sim_seconds, resume = 0.0, None
+    if main:
+        with stages.stage("simulate"):
+            ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
+        # the cells are not part of it: each has its own run folder, so a run with fewer cells is reused later
+        resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(),
+                                  "holdout_every": holdout_every, "mapped_every": mapped_every})
+        if not resume:  # the runs are mapped afresh: only the data set's time carries over
+            stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
+    resume = dist.broadcast_object(resume)  # after rank 0's data set is on disk
+    if not main:
+        from .dataset import TraverseDataset
+
+        ds = TraverseDataset(out / DATASET_FOLDER)
+    summary = run_ablation(ds.root, out, config, device, holdout_every, progress and main, cells, mapped_every,
                            resume=resume, stages=stages)
+    if not main:
+        return None
     figures = {}
     with stages.stage("figures"):
         for e in (e for e in summary["cells"] if e["available"]):
@@ -148,16 +162,26 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         report = write_report(out / REPORT_FILE, summary["cells"],
                               title=f"warpsplat demo: the '{preset}' lunar traverse",
                               intro=_intro(ds, preset, seed, device), figures=figures,
-                              notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset))
+                              notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset)
+                              + [_launch_note(devices)])
     with open(report, "a") as f:
         if preset == "paper":
             f.write(f"\n## The seed paper's figures beside ours\n\n{paper_table(summary['cells'])}\n")
         f.write("\n## Wall time and peak memory of each stage\n\nSummed over the invocations that ran it "
-                f"(a job cut off by a time limit resumes where it stopped); memory: this process's peak.\n\n"
+                f"(a job cut off by a time limit resumes where it stopped); memory: this process's peak"
+                f"{' (rank 0 of the launch: its own cells only)' if len(devices) > 1 else ''}.\n\n"
                 f"{stages.table()}\n")
     if progress:
         print(f"[demo] done in {wall:.0f} s", flush=True)
     return report
+
+
+def _launch_note(devices: list[str]) -> str:
+    if len(devices) == 1:
+        return f"Launch: one process on `{devices[0]}` (under torchrun the cells spread over the processes)."
+    return (f"Launch: torchrun, {len(devices)} processes on " + ", ".join(f"`{d}`" for d in devices)
+            + "; rank i mapped cells i, i + N, ... (the Timing table says which process ran each cell and its "
+            "wall time); rank 0 simulated the data set, drew the figures and wrote this report.")
 
 
 def ordinal(n: int) -> str:
@@ -236,7 +260,8 @@ def run(args) -> int:
 
     device = check_device(args.device, "--device")
     terminate_as_exit()  # a time limit's SIGTERM keeps what was done (stage times, checkpoints)
-    with cpu_threads(device):
+    with dist.session(device) as device, cpu_threads(device):  # under torchrun: cuda:LOCAL_RANK each
         report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress)
-    print(f"report: {report}")
+    if report is not None:
+        print(f"report: {report}")
     return 0

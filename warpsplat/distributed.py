@@ -20,18 +20,18 @@ from .constants import DIST_TIMEOUT_MINUTES
 
 
 def world_size() -> int:
-    """Processes of the launch (1 without torchrun)."""
-    return dist.get_world_size() if dist.is_initialized() else int(os.environ.get("WORLD_SIZE", "1"))
+    """Processes of the group (1 without one: a process that did not :func:`init` works alone)."""
+    return dist.get_world_size() if dist.is_initialized() else 1
 
 
 def rank() -> int:
     """This process's rank, 0 .. world_size() - 1."""
-    return dist.get_rank() if dist.is_initialized() else int(os.environ.get("RANK", "0"))
+    return dist.get_rank() if dist.is_initialized() else 0
 
 
 def local_rank() -> int:
-    """This process's rank on its host (its GPU index)."""
-    return int(os.environ.get("LOCAL_RANK", "0"))
+    """This process's rank on its host (its GPU index), from torchrun's environment."""
+    return int(os.environ.get("LOCAL_RANK", "0")) if dist.is_initialized() else 0
 
 
 def is_main() -> bool:
@@ -52,7 +52,7 @@ def init(device: str | torch.device = "cpu") -> str:
         return str(device)
     os.environ["NCCL_NVLS_ENABLE"] = "0"  # never on (read when NCCL makes its communicator)
     if device.type == "cuda":
-        device = torch.device("cuda", local_rank())
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     if not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo",
@@ -111,6 +111,15 @@ def broadcast_object(obj):
     box = [obj]
     dist.broadcast_object_list(box, 0)
     return box[0]
+
+
+def all_devices(device) -> list[str]:
+    """Every process's device, in rank order."""
+    if not active():
+        return [str(device)]
+    box = [None] * dist.get_world_size()
+    dist.all_gather_object(box, str(device))
+    return box
 
 
 def unwrap(model: torch.nn.Module) -> torch.nn.Module:

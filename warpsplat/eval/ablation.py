@@ -1,6 +1,11 @@
 """The seed paper's ablation: {estimated, ground-truth} depth x {estimated, ground-truth} segmentation,
 each mapped once with the 3DGS mapper and the point-cloud baseline side by side (one run gives both).
 
+Under ``torchrun --nproc-per-node N`` (:mod:`warpsplat.distributed`) the available cells are spread
+over the processes, one at a time each: rank ``i`` maps and scores cells ``i, i + N, ...`` on its own
+device; every cell is a run folder (``eval.json`` and ``cell.json``: wall time, process, device), so
+rank 0 waits for the others (a barrier), then reads theirs back and writes the summary.
+
 The grid is built from what is registered: "ground truth" is the ``"gt"`` source, "estimated" every
 other registered source (:data:`~warpsplat.perception.depth.DEPTH_ESTIMATORS`,
 :data:`~warpsplat.perception.semantics.SEMANTIC_SOURCES`). A cell with no registered estimator is
@@ -15,6 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
 
+from .. import distributed as dist
 from ..mapping.config import MapperConfig
 from ..mapping.outputs import write_json
 from ..mapping.run import RunOptions, run_mapping
@@ -27,6 +33,7 @@ GROUND_TRUTH = "gt"
 KINDS = ("estimated", "ground truth")
 ABLATION_FILE = "ablation.json"
 RUNS_FOLDER = "runs"
+CELL_FILE = "cell.json"  # in a cell's run folder: its wall time and the process and device that ran it
 
 
 @dataclass(frozen=True)
@@ -103,30 +110,46 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
 
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
                  holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
-                 mapped_every: int = 1, resume: bool = False, stages=None) -> dict:
+                 mapped_every: int = 1, resume: bool = False, stages=None) -> Optional[dict]:
     """Map and score every available cell into ``out_dir/runs/<cell>/`` (each with its ``eval.json``);
     returns and writes ``out_dir/ablation.json``: ``{"cells": [{"cell", "available", "reason",
-    "run_dir", "wall_seconds", "results"}]}`` (``results`` is :func:`~.evaluate.evaluate`'s dict, with
-    the views of every ``mapped_every``-th mapped frame scored). Without ``resume`` every cell is
-    mapped afresh; with it each goes on from what its folder holds (see :func:`_map_and_score`).
-    ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's mapping and scoring."""
+    "run_dir", "wall_seconds", "rank", "device", "results"}]}`` (``results`` is
+    :func:`~.evaluate.evaluate`'s dict, with the views of every ``mapped_every``-th mapped frame scored).
+    Without ``resume`` every cell is mapped afresh; with it each goes on from what its folder holds (see
+    :func:`_map_and_score`). ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's
+    mapping and scoring. Under torchrun each process maps its share of the cells on ``device`` (its
+    own), and only rank 0 returns the summary (the others: None)."""
     out_dir = Path(out_dir)
     cells = ablation_grid() if cells is None else cells
     if not all(isinstance(c, Cell) for c in cells):
         raise TypeError("cells must be a list of ablation Cell")
+    rank, world = dist.rank(), dist.world_size()
+    mine = [c for c in cells if c.available][rank::world]
+    done = {}
+    for cell in mine:
+        run_dir = out_dir / RUNS_FOLDER / cell.name
+        if progress:
+            print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
+                  f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dir}", flush=True)
+        done[cell.name] = _map_and_score(cell, dataset_dir, run_dir, config, device, holdout_every, progress,
+                                         mapped_every, resume, stages)
+        if not done[cell.name].get("reused"):
+            write_json(run_dir / CELL_FILE, {"wall_seconds": done[cell.name]["wall_seconds"],
+                                             "map_seconds": done[cell.name]["map_seconds"], "rank": rank,
+                                             "device": str(device)})
+    dist.barrier()  # every cell's run folder is complete
+    if not dist.is_main():
+        return None
     entries = []
     for cell in cells:
         entry = {"cell": asdict(cell), "name": cell.name, "available": cell.available, "reason": cell.reason}
         if cell.available:
             run_dir = out_dir / RUNS_FOLDER / cell.name
-            if progress:
-                print(f"[ablation] {cell.depth_kind} depth ({cell.depth_source}) x {cell.segmentation_kind} "
-                      f"segmentation ({cell.semantic_source}) -> {run_dir}", flush=True)
-            entry.update({"run_dir": str(run_dir), **_map_and_score(cell, dataset_dir, run_dir, config, device,
-                                                                   holdout_every, progress, mapped_every, resume,
-                                                                   stages)})
+            result = done.get(cell.name) or {"results": read_json(run_dir / RESULTS_FILE)}
+            timing = read_json(run_dir / CELL_FILE) if (run_dir / CELL_FILE).is_file() else {}
+            entry.update({"run_dir": str(run_dir), **timing, **result})
         entries.append(entry)
-    summary = {"dataset": str(dataset_dir), "cells": entries}
+    summary = {"dataset": str(dataset_dir), "launch": dist.launch(), "cells": entries}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / ABLATION_FILE, summary)
     return summary

@@ -214,7 +214,7 @@ def dem_table(entries: list[dict]) -> str:
 
 def timing_table(entries: list[dict]) -> str:
     header = ["Depth", "Segmentation", "Frames mapped", "Damaged frames skipped", "Gaussians", "Optimiser iterations",
-              "Mapping FPS (3DGS)", "Iterations/s", "Run wall time [s]"]
+              "Mapping FPS (3DGS)", "Iterations/s", "Run wall time [s]", "Process (device)"]
     rows = []
     for e in (e for e in entries if e["available"]):
         t = e["results"]["timings"]
@@ -222,7 +222,8 @@ def timing_table(entries: list[dict]) -> str:
         rows.append([depth, seg, _count(t.get("frames_mapped")), _count(len(t.get("skipped_frames") or [])),
                      _count(t.get("gaussians")),
                      _count(t.get("iterations")), fmt(t.get("frames_per_second"), 1, 2),
-                     fmt(t.get("iterations_per_second"), 1, 2), fmt(e.get("wall_seconds"), 1, 0)])
+                     fmt(t.get("iterations_per_second"), 1, 2), fmt(e.get("wall_seconds"), 1, 0),
+                     f"{e['rank']} ({e.get('device')})" if e.get("rank") is not None else "—"])
     return _table(header, rows)
 
 

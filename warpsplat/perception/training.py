@@ -125,7 +125,7 @@ def process_share(frames: list[int], batch_size: int, rank: int, world: int) -> 
     count = len(frames)
     if count == 0:
         raise ValueError("a training step must see at least one frame")
-    lo, hi = count * rank // world, count * (rank + 1) // world
+    lo, hi = -(-count * rank // world), -(-count * (rank + 1) // world)  # ceil: rank 0 never has an empty share
     share = frames[lo:hi]
     if not share:
         return [([frames[0]], 0.0)]
@@ -161,6 +161,7 @@ class TrainingLoop:
         self.progress = progress and self.main
         self.scaler = torch.amp.GradScaler("cuda", enabled=recipe.fp16_scaling and self.device.type == "cuda")
         self.step, self.seconds = 0, 0.0  # optimiser steps and training seconds over every call
+        self.step_seconds: list[float] = []  # each step's wall time in this call (benchmarks)
         self.state_path = self.out / STATE_FILE
 
     # -- state -------------------------------------------------------------------------------
@@ -267,6 +268,7 @@ class TrainingLoop:
             steps_now += 1
             last_step = time.perf_counter() - t0
             self.seconds += last_step
+            self.step_seconds.append(last_step)
             if self.main:
                 r.after_step(self, mean_loss, len(frames))
                 bar.update()

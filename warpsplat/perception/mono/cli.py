@@ -17,9 +17,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ...distributed import session
     from ...mapping.cli import default_device
     from .small_model import train_mono
 
-    summary = train_mono(args.data, args.out, args.size, settings_from_args(args), args.device or default_device(),
-                         not args.no_progress)
-    return report(summary, args.out)
+    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+        summary = train_mono(args.data, args.out, args.size, settings_from_args(args), device, not args.no_progress)
+        return report(summary, args.out)

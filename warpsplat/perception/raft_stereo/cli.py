@@ -34,6 +34,10 @@ def settings_from_args(args) -> TrainSettings:
 
 
 def report(summary: dict, out) -> int:
+    from ...distributed import is_main
+
+    if not is_main():
+        return 0
     state = "finished" if summary["complete"] else "stopped for time (run the same command again to continue)"
     print(f"{state}: {summary['steps_done']} steps, {summary['train_seconds']:.0f} s on {summary['device']} -> {out}")
     if summary.get("validation"):
@@ -51,9 +55,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ...distributed import session
     from ...mapping.cli import default_device
     from .train import train_stereo
 
-    summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args),
-                           args.device or default_device(), not args.no_progress)
-    return report(summary, args.out)
+    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+        summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args), device,
+                               not args.no_progress)
+        return report(summary, args.out)

@@ -143,12 +143,16 @@ def _report(r: dict) -> None:
 
 
 def run_train(args) -> int:
+    from ...distributed import is_main, session
     from .train import finish_training, train_segmentation
 
-    device = args.device or default_device()
     cfg = _config(args, args.arch, args.encoder)
-    r = train_segmentation(args.dataset, args.out, cfg, device, args.max_minutes, not args.no_progress,
-                           args.overwrite, _command(args))
+    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+        r = train_segmentation(args.dataset, args.out, cfg, device, args.max_minutes, not args.no_progress,
+                               args.overwrite, _command(args))
+        main = is_main()
+    if not main:  # rank 0 scores the test split and reports
+        return 0
     if r["complete"] and not args.no_test:
         test = finish_training(args.dataset, args.out, device, not args.no_progress)
         if test:
@@ -158,11 +162,16 @@ def run_train(args) -> int:
 
 
 def run_zoo(args) -> int:
+    from ...distributed import is_main, session
     from .zoo_run import train_zoo
 
     template = _config(args, args.archs[0], None)
-    results = train_zoo(args.dataset, args.out, args.archs, template, args.device or default_device(),
-                        args.max_minutes, not args.no_progress, _command(args), dict(args.encoder))
+    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+        results = train_zoo(args.dataset, args.out, args.archs, template, device, args.max_minutes,
+                            not args.no_progress, _command(args), dict(args.encoder))
+        main = is_main()
+    if not main:
+        return 0
     for arch, r in results.items():
         print(f"{arch}: {'complete' if r['complete'] else 'not complete'}"
               + (" (already)" if r.get("skipped") else f", epoch {r.get('epoch', 0)}/{args.epochs}"))

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
+from ...distributed import broadcast_object
 from .data import load_split
 from .train import HISTORY_FILE, TrainConfig, train_segmentation
 from .zoo import check_arch
@@ -38,10 +39,10 @@ def train_zoo(dataset_dir, out_root, archs: list[str], template: TrainConfig, de
     for arch in archs:
         cfg = dataclasses.replace(template, arch=arch, encoder=(encoders or {}).get(arch))
         run_dir = out_root / arch
-        if finished(run_dir, cfg.epochs):
+        if broadcast_object(finished(run_dir, cfg.epochs)):  # rank 0's view: every process decides alike
             results[arch] = {"complete": True, "skipped": True, "out": str(run_dir)}
             continue
-        left = None if max_minutes is None else max_minutes - (time.perf_counter() - start) / 60.0
+        left = None if max_minutes is None else broadcast_object(max_minutes - (time.perf_counter() - start) / 60.0)
         if left is not None and left <= 0:
             results[arch] = {"complete": False, "out": str(run_dir)}
             continue
