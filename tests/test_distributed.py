@@ -15,7 +15,7 @@ from warpsplat.checkpoint import load as load_checkpoint
 from warpsplat.perception.segmentation.model import SegmentationModel
 from warpsplat.perception.training import STATE_FILE, process_share
 
-LAUNCH_TIMEOUT_S = 240  # a hang fails the test instead of the suite
+LAUNCH_TIMEOUT_S = 600  # a hang fails the test instead of stalling the suite (the load of a shared machine included)
 
 
 def torchrun(args: list, nproc: int = 2, timeout: float = LAUNCH_TIMEOUT_S) -> subprocess.CompletedProcess:
@@ -145,7 +145,7 @@ def test_demo_cells_split_over_two_processes_give_the_same_report(tmp_path):
     a, b = (json.loads((d / "ablation.json").read_text()) for d in (one, two))
     cells = [e for e in b["cells"] if e["available"]]
     assert len(cells) >= 2 and [e["rank"] for e in cells] == [i % 2 for i in range(len(cells))]  # i, i + N, ...
-    assert b["launch"]["processes"] == 2 and a["launch"]["processes"] == 1
+    assert b["launch"]["processes"] == 2 and b["launch"]["devices"] == ["cpu", "cpu"] and a["launch"]["processes"] == 1
     assert all(e["wall_seconds"] > 0 for e in cells)
     assert _scores(a) == _scores(b)
     ra, rb = ((d / "report.md").read_text() for d in (one, two))

@@ -189,5 +189,7 @@ VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
 
 # --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------
 # How long a process waits in a collective (a barrier, the training loop's per-step stop decision) for
-# the others: rank 0 alone scores the validation split at each epoch end and the demo's last cells.
-DIST_TIMEOUT_MINUTES = 60
+# the others: rank 0 alone scores the validation split at each epoch end, and a process done with its
+# demo cells waits for the others' (paper cells take many minutes each). A process that fails ends the
+# launch at once (torchrun stops the others); this bounds only a process that hangs.
+DIST_TIMEOUT_MINUTES = 240

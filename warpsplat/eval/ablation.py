@@ -137,6 +137,7 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             write_json(run_dir / CELL_FILE, {"wall_seconds": done[cell.name]["wall_seconds"],
                                              "map_seconds": done[cell.name]["map_seconds"], "rank": rank,
                                              "device": str(device)})
+    devices = dist.all_devices(device)
     dist.barrier()  # every cell's run folder is complete
     if not dist.is_main():
         return None
@@ -149,7 +150,7 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             timing = read_json(run_dir / CELL_FILE) if (run_dir / CELL_FILE).is_file() else {}
             entry.update({"run_dir": str(run_dir), **timing, **result})
         entries.append(entry)
-    summary = {"dataset": str(dataset_dir), "launch": dist.launch(), "cells": entries}
+    summary = {"dataset": str(dataset_dir), "launch": {**dist.launch(), "devices": devices}, "cells": entries}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / ABLATION_FILE, summary)
     return summary

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from .. import distributed as dist
-from .training import Budget, Recipe, TrainingLoop, device_name, stream_frames
+from .training import STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, device_name, stream_frames
 
 CURVE_FILE = "losses.png"
 LOSSES_FILE = "losses.json"
@@ -120,6 +120,12 @@ class DepthRecipe(Recipe):
     def load_state_dict(self, state: dict) -> None:
         self.generator.set_state(state["generator"])
         self.losses = [tuple(x) for x in state["losses"]]
+
+    def upgrade_state(self, state: dict) -> dict:
+        if "format" in state or "settings" not in state:
+            return state
+        return {**state, "format": STATE_FORMAT, "version": STATE_VERSION, "rng": None,
+                "recipe": {k: v for k, v in state["settings"].items() if k not in RESUMABLE_ONLY}}
 
     def decorrelate(self, rank: int) -> None:
         self.generator.manual_seed(int(torch.randint(0, 2**62, (), generator=self.generator)) + rank)

@@ -92,6 +92,11 @@ class Recipe:
     def load_state_dict(self, state: dict) -> None:
         pass
 
+    def upgrade_state(self, state: dict) -> dict:
+        """A training state saved by this family's loop before the shared one, in this loop's layout
+        (unchanged when it already is)."""
+        return state
+
     def decorrelate(self, rank: int) -> None:
         """Give process ``rank`` (> 0) its own random stream beside the global one (augmentation)."""
 
@@ -179,7 +184,7 @@ class TrainingLoop:
         if not self.state_path.is_file():
             return
         path, r = self.state_path, self.recipe
-        state = load_checkpoint(path)  # ValueError naming the file if truncated or foreign
+        state = r.upgrade_state(load_checkpoint(path))  # ValueError naming the file if truncated or foreign
         if state.get("format") != STATE_FORMAT or state.get("version") != STATE_VERSION:
             raise ValueError(f"{path}: not a {STATE_FORMAT} state of version {STATE_VERSION}; use another --out")
         mine, theirs = r.identity(), state["recipe"]
@@ -191,10 +196,12 @@ class TrainingLoop:
         r.model.load_state_dict(state["model"])
         r.optimizer.load_state_dict(state["optimizer"])
         r.scheduler.load_state_dict(state["scheduler"])
-        self.scaler.load_state_dict(state["scaler"])
+        if state.get("scaler") is not None:
+            self.scaler.load_state_dict(state["scaler"])
         self.step, self.seconds = state["step"], state["seconds"]
         r.load_state_dict(state)
-        torch.set_rng_state(state["rng"])
+        if state.get("rng") is not None:
+            torch.set_rng_state(state["rng"])
         if self.device.type == "cuda" and state.get("cuda_rng") is not None:
             torch.cuda.set_rng_state(state["cuda_rng"], self.device)
 

@@ -32,7 +32,7 @@ import torch
 from ...distributed import barrier, is_main, world_size
 from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHECKPOINT_MINUTES, SEG_EPOCHS,
                           SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
-from ..training import STATE_FILE, Budget, Recipe, TrainingLoop, device_name
+from ..training import STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, device_name
 from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
@@ -44,6 +44,7 @@ from .zoo import check_arch, default_encoder
 
 HISTORY_FILE = "history.json"
 CURVES_FILE = "curves.png"
+LEGACY_STATE_FORMAT = "warpsplat.SegmentationTraining"  # this loop's state before the shared one (version 1)
 
 
 @dataclass
@@ -191,6 +192,13 @@ class SegmentationRecipe(Recipe):
     def load_state_dict(self, state: dict) -> None:
         for name in ("loss_sum", "frames_seen", "history", "best"):
             setattr(self, name, state[name])
+
+    def upgrade_state(self, state: dict) -> dict:
+        if state.get("format") != LEGACY_STATE_FORMAT or state.get("version") != 1:
+            return state
+        model = {**self.model.state_dict(), **{"net.network." + k: v for k, v in state["model"].items()}}
+        return {**state, "format": STATE_FORMAT, "version": STATE_VERSION, "recipe": state["config"],
+                "model": model, "scaler": None}
 
 
 def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = None, device="cpu",

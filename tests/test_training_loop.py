@@ -1,0 +1,68 @@
+"""The shared training loop resumes the states that the segmentation and depth loops wrote before it
+(their own layouts), and refuses a state of other settings naming them."""
+
+import dataclasses
+
+import pytest
+import torch
+from seg_helpers import tiny_model_kwargs
+
+from warpsplat.checkpoint import save_atomic
+from warpsplat.perception.depth_training import DepthRecipe, TrainSettings
+from warpsplat.perception.segmentation.data import SplitImages
+from warpsplat.perception.segmentation.train import SegmentationRecipe, TrainConfig
+from warpsplat.perception.training import STATE_FILE, TrainingLoop
+
+
+def _changed(model: torch.nn.Module) -> dict:
+    """Weights other than ``model``'s: what a saved state holds."""
+    return {k: (v + 1.0 if v.is_floating_point() else v).clone() for k, v in model.state_dict().items()}
+
+
+def test_a_segmentation_state_of_the_earlier_loop_resumes(tmp_path):
+    cfg = TrainConfig(**tiny_model_kwargs("manet"), epochs=3, batch_size=2, accumulation=1, augment=False,
+                      warmup_epochs=1)
+    split = SplitImages(torch.zeros(4, 32, 32, 3, dtype=torch.uint8), torch.zeros(4, 32, 32, dtype=torch.uint8))
+    recipe = SegmentationRecipe(cfg, torch.device("cpu"), split, split, tmp_path, {}, "")
+    saved = _changed(recipe.model.net.network)
+    legacy = {"format": "warpsplat.SegmentationTraining", "version": 1, "config": cfg.to_dict(), "epoch": 1,
+              "group": 1, "step": 3, "loss_sum": 0.5, "frames_seen": 2, "history": [{"epoch": 1}],
+              "best": {"epoch": 1, "val_mean_iou": 0.25}, "seconds": 9.0, "model": saved,
+              "optimizer": recipe.optimizer.state_dict(), "scheduler": recipe.scheduler.state_dict(),
+              "rng": torch.get_rng_state(), "cuda_rng": None}
+    save_atomic(legacy, tmp_path / STATE_FILE)
+    loop = TrainingLoop(tmp_path, recipe, "cpu", progress=False)
+    loop.resume()
+    assert loop.step == 3 and loop.seconds == 9.0 and recipe.best["val_mean_iou"] == 0.25 and recipe.frames_seen == 2
+    for k, v in saved.items():
+        assert torch.equal(recipe.model.net.network.state_dict()[k], v), k
+    # the same state with other settings is refused, naming them
+    other = SegmentationRecipe(dataclasses.replace(cfg, lr=1e-3), torch.device("cpu"), split, split, tmp_path, {}, "")
+    with pytest.raises(ValueError, match=f"{STATE_FILE}.*other settings.*lr"):
+        TrainingLoop(tmp_path, other, "cpu", progress=False).resume()
+
+
+class _Frames(torch.utils.data.Dataset):
+    def __len__(self):
+        return 4
+
+    def __getitem__(self, k):
+        return {"x": torch.full((3,), float(k))}
+
+
+def test_a_depth_state_of_the_earlier_loop_resumes(tmp_path):
+    settings = TrainSettings(steps=10, batch_size=2, crop=None, num_workers=0)
+    model = torch.nn.Linear(3, 1)
+    recipe = DepthRecipe(model, _Frames(), lambda m, b, g, amp: m(b["x"]).mean(), settings, "cpu")
+    saved = _changed(model)
+    legacy = {"model": saved, "optimizer": recipe.optimizer.state_dict(), "scheduler": recipe.scheduler.state_dict(),
+              "scaler": torch.amp.GradScaler("cuda", enabled=False).state_dict(),
+              "generator": torch.Generator().manual_seed(5).get_state(), "step": 4, "losses": [(4, 0.5)],
+              "seconds": 2.0, "settings": {**settings.as_dict(), "max_minutes": 1.0}}
+    save_atomic(legacy, tmp_path / STATE_FILE)
+    loop = TrainingLoop(tmp_path, recipe, "cpu", progress=False)
+    loop.resume()
+    assert loop.step == 4 and recipe.losses == [(4, 0.5)]
+    assert torch.equal(recipe.generator.get_state(), legacy["generator"])
+    assert all(torch.equal(model.state_dict()[k], v) for k, v in saved.items())
+    assert loop.run() and loop.step == 10  # and it trains on to the end
