@@ -73,6 +73,7 @@ SGBM_LR_MAX_DIFF = 1.0  # px; left-right check: left and right disparities may d
 SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this -> no value
 RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
 RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
+SEG_MODEL = "manet"  # folder of the shipped segmentation model (the "manet" semantic source)
 MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
 MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
 MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames
@@ -214,3 +215,10 @@ TUM_CAMERAS = {
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
+
+# --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------
+# How long a process waits in a collective (a barrier, the training loop's per-step stop decision) for
+# the others: rank 0 alone scores the validation split at each epoch end, and a process done with its
+# demo cells waits for the others' (paper cells take many minutes each). A process that fails ends the
+# launch at once (torchrun stops the others); this bounds only a process that hangs.
+DIST_TIMEOUT_MINUTES = 240
