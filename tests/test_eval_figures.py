@@ -11,7 +11,7 @@ from chunk_helpers import record_chunk_reads
 from warpsplat.constants import CLASS_COLORS, FIGURE_HEIGHT_BINS
 from warpsplat.dataset import TraverseDataset
 from warpsplat.eval import figures
-from warpsplat.eval.evaluate import ground_truth_chunks
+from warpsplat.eval.ground_truth import ground_truth_chunks
 from warpsplat.eval.surface_metrics import PointChunks
 
 

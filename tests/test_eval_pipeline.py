@@ -25,7 +25,8 @@ from warpsplat.dataset import TraverseDataset
 from warpsplat.dem import Dem
 from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
 from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
-from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, natural_dem, score_surface
+from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, score_surface
+from warpsplat.eval.ground_truth import natural_dem
 from warpsplat.eval.report import write_report
 from warpsplat.frame import Frame
 from warpsplat.perception.semantics import SEMANTIC_SOURCES
@@ -126,13 +127,14 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
 def test_run_figures_read_the_ground_truth_in_chunks_and_draw_the_demos_top_down(demo, tmp_path, monkeypatch):
     from warpsplat.eval import evaluate as evaluate_module
     from warpsplat.eval import figures as figures_module
+    from warpsplat.eval import ground_truth as ground_truth_module
     from warpsplat.eval.figures import run_figures
 
     out, _ = demo
     e = next(e for e in _entries(out) if e["available"])
     run = load_run(e["run_dir"])
     ds = evaluate_module.open_dataset(run)
-    whole_reader = evaluate_module.ground_truth_chunks
+    whole_reader = ground_truth_module.ground_truth_chunks
     size = len(whole_reader(ds)) // 4 + 1  # four chunks
 
     def small_chunks(d):
@@ -140,10 +142,10 @@ def test_run_figures_read_the_ground_truth_in_chunks_and_draw_the_demos_top_down
         chunks.chunk_points = size
         return chunks
 
-    for module in (evaluate_module, figures_module):
+    for module in (ground_truth_module, figures_module):
         monkeypatch.setattr(module, "ground_truth_chunks", small_chunks)
     sizes = record_chunk_reads(monkeypatch)
-    evaluate_module._natural_dems.cache_clear()  # the DEM masks are read in chunks again too
+    ground_truth_module._natural_dems.cache_clear()  # the DEM masks are read in chunks again too
     figs = run_figures(run, ds, tmp_path, prefix=f"{e['name']}_", title=e["name"])
     # four chunks a pass: the top-down figure's bounds and raster passes, one pass for both DEM masks
     assert max(sizes) <= size and len(sizes) == 3 * 4, sizes

@@ -15,6 +15,7 @@ from ..dem import Dem
 from ..products.grid import Grid
 from ..products.products import products_from_raster
 from ..products.surface import map_extent, rasterize_map, rasterize_points
+from .ground_truth import natural_dems
 from .surface_metrics import dem_error, lac_grid, lac_score_of_raster
 
 
@@ -52,7 +53,6 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
 def dem_figures(run, ds, out_dir, prefix: str = "", title: str = "") -> dict:
     """``{"dem_error_and_hazards": png}``: the 3DGS DEM minus the ground-truth DEM, beside its hazard map."""
     from ..products.pictures import dem_error_figure, hazard_image
-    from .evaluate import natural_dems
 
     height_dem, _ = natural_dems(ds)  # its ground truth read a chunk at a time
     grid = eval_grid(run, height_dem)

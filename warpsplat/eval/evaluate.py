@@ -14,12 +14,12 @@ For both methods of the run, the 3DGS map and the point-cloud baseline (mapped f
   ``sky_as_surface`` (the fraction of ground-truth sky pixels where the view shows a surface).
 - **surface**: :func:`~.surface_metrics.surface_scores` of the Gaussian means / the points against
   the data set's ground-truth surface samples, overall and per class, with heights against the
-  ground-truth DEM of the natural surface (object footprints masked: see :func:`natural_dem`).
+  ground-truth DEM of the natural surface (object footprints masked: see :func:`.ground_truth.natural_dem`).
   The 3DGS map is also scored by the surface its density renders at the mapped poses
   (``methods["3dgs"]["density_surface"]``, :mod:`.density_surface`).
 - **semantics_3d**: IoU of each Gaussian's / point's class against the class of its nearest
   ground-truth sample (the same for both methods, unlike the view metrics).
-- **lac**: the LAC map score over the seen natural area (:func:`natural_dem` with ``seen_only``), of the
+- **lac**: the LAC map score over the seen natural area (:func:`.ground_truth.natural_dem` with ``seen_only``), of the
   method's elevation raster (:mod:`.dem_eval`: the 3DGS density surface, the points' mean height per
   cell); ``lac_means`` of the 3DGS is the score of its means per cell.
 - **dem**: each method's elevation raster (5 cm) against the natural ground-truth DEM (:mod:`.dem_eval`).
@@ -41,12 +41,10 @@ from typing import Optional
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from ..camera import project, viewmat_from_c2w
 from ..checkpoint import load as load_checkpoint
-from ..constants import (DEPTH_EVAL_MAX_RANGE, DEM_MASK_RADIUS, NATURAL_CLASSES, NEAR_PLANE,
-                         NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD)
+from ..constants import DEPTH_EVAL_MAX_RANGE, NEAR_PLANE, NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD
 from ..dataset import TraverseDataset
 from ..dem import Dem
 from ..frame import Frame
@@ -56,10 +54,12 @@ from ..mapping.outputs import render_pictures, write_json
 from ..mapping.run import CHECKPOINT
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
+from .dem_eval import score_dems
 from .density_surface import density_surface
 from .depth_metrics import DepthAccumulator, FpsTimer
+from .ground_truth import ground_truth_chunks, natural_dems
 from .segmentation_metrics import SegmentationAccumulator, SegmentationScores, confusion_matrix, scores_from_confusion
-from .surface_metrics import PointChunks, lac_map_score, surface_scores_and_classes
+from .surface_metrics import lac_map_score, surface_scores_and_classes
 
 RESULTS_FILE = "eval.json"
 VIEW_SEGMENTATION_RULE = (
@@ -139,65 +139,6 @@ def cloud_view(points: torch.Tensor, labels: torch.Tensor, frame: Frame) -> tupl
     lab = torch.full((H * W,), SKY, dtype=torch.uint8, device=dev)
     lab[pix[nearest]] = labels.detach().to(dev)[inside][nearest].to(torch.uint8)
     return zbuf.reshape(H, W).cpu().numpy(), lab.reshape(H, W).cpu().numpy()
-
-
-# -- ground-truth height grids -------------------------------------------------------------------------
-
-def _within(points_xy, nodes_xy: np.ndarray, radius: float) -> np.ndarray:
-    """[Q] bool: a point of ``points_xy`` (``[P, 2]``, or an iterable of such chunks) lies within
-    ``radius`` of each node ``[Q, 2]``."""
-    found = np.zeros(len(nodes_xy), dtype=bool)
-    for chunk in ([points_xy] if isinstance(points_xy, np.ndarray) else points_xy):
-        if len(chunk):
-            dist, _ = cKDTree(chunk).query(nodes_xy, k=1, distance_upper_bound=radius, workers=-1)
-            found |= np.isfinite(dist)
-    return found
-
-
-def natural_dem_pair(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
-                     natural=NATURAL_CLASSES) -> tuple[Dem, Dem]:
-    """The ground-truth DEM (natural surface) with object footprints unknown, and the same restricted
-    to the seen area, from one pass over the samples: nodes within ``radius`` (x, y) of a ground-truth
-    sample whose class is not ``natural`` (the lander, rover, astronaut) are NaN in both; in the second,
-    the nodes farther than ``radius`` from every sample are NaN too (the area the cameras saw, over
-    which the LAC score is counted). ``gt_xyz [M, 3]`` with ``gt_labels [M]``, or a
-    :class:`~.surface_metrics.PointChunks` read a chunk at a time."""
-    chunks = gt_xyz if isinstance(gt_xyz, PointChunks) else PointChunks.from_array(gt_xyz, gt_labels)
-    nodes = dem.xy().reshape(-1, 2).numpy()
-    objects, seen = np.zeros(len(nodes), dtype=bool), np.zeros(len(nodes), dtype=bool)
-    for xyz, lab in chunks:
-        objects |= _within(xyz[~np.isin(lab, natural), :2], nodes, radius)
-        seen |= _within(xyz[:, :2], nodes, radius)
-    heights = dem.heights.cpu().numpy().astype(np.float64).reshape(-1)
-    plain, seen_only = np.where(objects, np.nan, heights), np.where(objects | ~seen, np.nan, heights)
-    return tuple(Dem(h.reshape(dem.shape), dem.x0, dem.y0, dem.spacing) for h in (plain, seen_only))
-
-
-def natural_dem(dem: Dem, gt_xyz, gt_labels=None, radius: float = DEM_MASK_RADIUS,
-                natural=NATURAL_CLASSES, seen_only: bool = False) -> Dem:
-    """One of :func:`natural_dem_pair`'s DEMs: the plain one, or with ``seen_only`` the seen area's."""
-    return natural_dem_pair(dem, gt_xyz, gt_labels, radius, natural)[1 if seen_only else 0]
-
-
-@functools.lru_cache(maxsize=2)
-def _natural_dems(root: str, gt_version: int) -> tuple[Dem, Dem]:
-    """The height and LAC DEMs of a data set (``gt_version``: its samples' file time, so a new data set
-    in the same folder is not served from the cache): every run of one data set shares them."""
-    ds = TraverseDataset(root, check_files=False)
-    chunks, dem = ground_truth_chunks(ds), ds.gt_dem()
-    return natural_dem_pair(dem, chunks)
-
-
-def natural_dems(ds: TraverseDataset) -> tuple[Dem, Dem]:
-    """The data set's height and LAC DEMs (:func:`natural_dem_pair`), made once per data set from its
-    ground truth read a chunk at a time, in one pass."""
-    return _natural_dems(str(ds.root), (ds.root / ds.meta["gt_points"]["file"]).stat().st_mtime_ns)
-
-
-def ground_truth_chunks(ds: TraverseDataset) -> PointChunks:
-    """The data set's ground-truth samples, memory-mapped and read a chunk at a time."""
-    cols = ds.gt_point_columns()
-    return PointChunks(cols["x"], cols["y"], cols["z"], cols["label"])
 
 
 # -- scoring -------------------------------------------------------------------------------------------
@@ -381,7 +322,6 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         return {"surface": density["surface"], "count": int(len(xyz))}
 
     results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density)
-    from .dem_eval import score_dems  # DEM error and LAC score from the map products' rasters
 
     results["methods"]["3dgs"]["lac_means"] = results["methods"]["3dgs"]["lac"]  # the means per cell, for comparison
     dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems(ds)))

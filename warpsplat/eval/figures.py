@@ -17,7 +17,9 @@ from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_HEI
                          FIGURE_TOP_DOWN_MIN_POINT_PX, FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, SKY)
 from ..dataset import TraverseDataset  # noqa: E402
 from ..viz import class_legend, colour_labels, depth_colormap, save_figure  # noqa: E402
-from .evaluate import LoadedRun, cloud_view, ground_truth_chunks, map_view, run_frames  # noqa: E402
+from .dem_eval import dem_figures  # noqa: E402
+from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
+from .ground_truth import ground_truth_chunks  # noqa: E402
 from .surface_metrics import PointChunks  # noqa: E402
 
 BACKGROUND = 0.08  # grey level of cells holding no point
@@ -218,8 +220,6 @@ def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", 
                      {"3DGS": map_view(run.mapper, f)[0], "point cloud": cloud_view(points, labels, f)[0]}))
     figs["depth_errors"] = depth_error_figure(out_dir / f"{prefix}depth_errors.png", rows,
                                               run.mapper.config.max_depth, f"{title} per-pixel depth error")
-    from .dem_eval import dem_figures
-
     figs.update(dem_figures(run, ds, out_dir, prefix, title))  # DEM error map and hazard map
     own = {"losses": run.run_dir / "losses.png"}
     own.update({p.stem: p for p in sorted((run.run_dir / "renders").glob("*.png"))})

@@ -1,4 +1,4 @@
-"""Semantic sources backed by a segmentation model directory (see :mod:`warpsplat.perception.semantics`).
+"""Semantic sources backed by a segmentation model directory (registered in :mod:`warpsplat.perception.semantics`).
 
 - :class:`ModelSemantics` (``"model:DIR"``): any model directory written by ``warpsplat train-seg``
   (or :meth:`~.model.SegmentationModel.save`);
@@ -19,7 +19,7 @@ import torch
 from ..._warp import default_device
 from ...constants import NUM_CLASSES
 from ...frame import Frame
-from ..semantics import Semantics, SemanticSource
+from ..semantic_base import Semantics, SemanticSource
 from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
 
 SHIPPED_MODEL_NAME = "manet"
