@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import LANDER, REGOLITH, ROCK
+from warpsplat.constants import HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER
 from warpsplat.mapping.gaussian_map import GaussianMap
 from warpsplat.products import Grid, HazardConfig, map_products, rasterize_gaussians, rasterize_points
-from warpsplat.products.terrain import HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN
+from warpsplat.products.terrain import (HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN, keep_out,
+                                        supported_objects)
 from warpsplat.products.writers import read_geotiff, write_geotiff, write_products
 from warpsplat.reference import quat_to_rotmat
 
@@ -107,6 +108,11 @@ def test_density_surface_matches_a_dense_brute_force(monkeypatch):
     np.testing.assert_array_equal(np.isnan(got.height), np.isnan(ref_h))
     np.testing.assert_allclose(got.height, ref_h, rtol=0, atol=1e-10, equal_nan=True)
     np.testing.assert_array_equal(got.classes, ref_c)
+    mu, lab = g["means"].numpy(), g["labels"].numpy()
+    for i, j in np.ndindex(grid.shape):  # the Gaussians of the cell's class centred in the cell
+        inside = (np.floor((mu[:, 0] - grid.x0) / grid.cell_size) == j) & (np.floor((mu[:, 1] - grid.y0) / grid.cell_size) == i)
+        assert got.support[i, j] == np.sum(inside & (lab == ref_c[i, j])), (i, j)
+    assert got.support.sum() > 5
     from warpsplat.products import surface
 
     monkeypatch.setattr(surface, "DEM_CHUNK_PAIRS", 60)  # many row bands: the same raster
@@ -172,7 +178,7 @@ def test_box_is_a_rock_hazard_with_its_height():
 
 def test_keep_out_surrounds_the_lander_and_unknown_cells_are_flagged():
     ground = lattice(-1.5, 1.5, -1.5, 1.5)
-    lander = lattice(0.5, 0.6, 0.5, 0.6)
+    lander = lattice(0.4, 0.7, 0.4, 0.7)  # 64 Gaussians over about 0.1 m^2: enough support
     gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
                   surface_gaussians(lander, np.full(len(lander), 0.05), label=LANDER))
     p = map_products(gmap, cell_size=0.05, extent=(-1.5, -1.5, 2.0, 2.0), config=HazardConfig(keep_out_radius=0.5))
@@ -189,6 +195,51 @@ def test_keep_out_surrounds_the_lander_and_unknown_cells_are_flagged():
     np.testing.assert_array_equal((p.hazard & HAZARD_UNKNOWN) > 0, unknown)
 
 
+def test_stray_object_gaussians_make_no_keep_out_zone_but_a_real_object_does():
+    """A map labelled as MANet / SGBM maps can be: a few stray Gaussians labelled lander, rover or
+    astronaut on the ground (alone, and a small cluster) beside a real rover."""
+    ground = lattice(-3.0, 3.0, -3.0, 3.0)
+    rover = lattice(1.0, 1.6, 1.0, 1.6)  # 16 x 16 Gaussians, 0.4 m^2
+    strays = [surface_gaussians(np.array([[-2.0, -2.0]]), np.array([0.05]), label=LANDER),
+              surface_gaussians(np.array([[-2.0, 1.5]]), np.array([0.05]), label=HUMAN),
+              surface_gaussians(lattice(1.5, 1.54, -2.0, -1.96), np.full(4, 0.05), label=ROVER)]  # 4 together
+    gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
+                  surface_gaussians(rover, np.full(len(rover), 0.3), label=ROVER), *strays)
+    p = map_products(gmap, cell_size=0.05, extent=(-3.0, -3.0, 3.0, 3.0))
+    c = p.grid.centres()
+    keep = (p.hazard & HAZARD_KEEP_OUT) > 0
+    for stray in strays:  # each stray still colours its cells (the support rule drops it, not the raster)
+        xy = stray["means"][:, :2].numpy().mean(0)
+        near = np.linalg.norm(c - xy, axis=-1) < 0.06
+        assert np.isin(p.classes[near], (LANDER, HUMAN, ROVER)).any()
+        assert not keep[np.linalg.norm(c - xy, axis=-1) < 0.5].any()
+    rover_cells = p.classes == ROVER
+    dist = np.linalg.norm(c[:, :, None, :] - c[rover_cells & (np.abs(c - 1.3).max(-1) < 0.4)][None, None],
+                          axis=-1).min(-1)  # to the real rover's cells
+    np.testing.assert_array_equal(keep[dist < KEEP_OUT_RADIUS - 0.05], True)
+    np.testing.assert_array_equal(keep[dist > KEEP_OUT_RADIUS + 0.05], False)
+    assert p.config.keep_out_min_gaussians > 4  # the four-Gaussian cluster is below the support
+
+
+def test_supported_objects_need_both_the_gaussians_and_the_area():
+    c = 0.1  # 0.01 m^2 a cell
+    classes = np.zeros((12, 12), np.uint8)
+    classes[1:3, 1:4] = LANDER  # 6 cells, 0.06 m^2
+    classes[6:9, 6:8] = ROVER  # 6 cells (with the human's: 8) touching diagonally: one object
+    classes[9, 8:10] = HUMAN
+    classes[1, 10] = ROCK  # not an object class
+    support = np.zeros((12, 12), np.int64)
+    support[1, 1] = 9  # the lander: 9 Gaussians
+    support[7, 7], support[9, 9] = 5, 4  # the rover and the astronaut: 9 together
+    support[1, 10] = 100
+    got = supported_objects(classes, support, c, min_elements=9, min_area=0.06)
+    np.testing.assert_array_equal(got, np.isin(classes, (LANDER, ROVER, HUMAN)))
+    assert not supported_objects(classes, support, c, min_elements=10, min_area=0.06).any()
+    got = supported_objects(classes, support, c, min_elements=9, min_area=0.07)  # the lander is too small
+    np.testing.assert_array_equal(got, np.isin(classes, (ROVER, HUMAN)))
+    assert not keep_out(classes, support, c, 0.3, min_elements=10, min_area=0.06).any()
+
+
 def test_point_raster_is_the_mean_height_per_cell():
     rng = np.random.default_rng(0)
     xyz = rng.uniform(0, 1, (500, 3))
@@ -200,6 +251,7 @@ def test_point_raster_is_the_mean_height_per_cell():
             inside = (np.floor(xyz[:, 0] / 0.25) == j) & (np.floor(xyz[:, 1] / 0.25) == i)
             assert r.height[i, j] == pytest.approx(xyz[inside, 2].mean(), rel=1e-12)
             assert r.classes[i, j] == np.bincount(labels[inside], minlength=6).argmax()
+            assert r.support[i, j] == np.bincount(labels[inside], minlength=6).max()
 
 
 # -- files -----------------------------------------------------------------------------------------
@@ -258,6 +310,8 @@ def test_bad_inputs_name_the_argument():
         map_products(GaussianMap(), cell_size=0.05)
     with pytest.raises(ValueError, match="rock_height"):
         HazardConfig(rock_height=0)
+    with pytest.raises(ValueError, match="keep_out_min_gaussians"):
+        HazardConfig(keep_out_min_gaussians=0)
     with pytest.raises(ValueError, match="extent"):
         map_products(gmap, extent=(1.0, 0.0, 0.0, 1.0))
 

@@ -181,6 +181,10 @@ GROUND_WINDOW = 1.0  # m; diameter of the disk whose morphological opening is th
 ROCK_HAZARD_HEIGHT = 0.15  # m; a cell this far above the local ground is an obstacle (rover clearance)
 SLOPE_HAZARD_DEG = 20.0  # degrees; steeper cells are hazards
 KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
+# an object (a connected patch of lander / rover / astronaut cells) makes a keep-out zone only with this
+# much support: Gaussians of its classes centred in it, and area (a few stray labelled Gaussians make none)
+KEEP_OUT_MIN_GAUSSIANS = 20
+KEEP_OUT_MIN_AREA = 0.05  # m^2 (20 cells of 5 cm; an astronaut seen from above covers about 0.15)
 
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)

@@ -59,7 +59,8 @@ def products_from_raster(raster: HeightRaster, config: Optional[HazardConfig] = 
     z, c = raster.height, raster.grid.cell_size
     slope = slope_degrees(z, c)
     obstacle = height_above_ground(z, c, config.ground_window)
-    keep = keep_out(raster.classes, c, config.keep_out_radius)
+    keep = keep_out(raster.classes, raster.support, c, config.keep_out_radius, config.keep_out_min_gaussians,
+                    config.keep_out_min_area)
     hazard = hazard_flags(slope, obstacle, keep, np.isfinite(z), config)
     return MapProducts(raster.grid, z, raster.coverage, raster.classes, slope, roughness(z, c, config.roughness_window),
                        obstacle, hazard, config)

@@ -9,7 +9,8 @@ meet it, ``z_g = mu_z + S_z,xy S_xy^-1 d`` (the conditional mean: a tilted flat 
 bounded by ``(1.5 sqrt(m2_max) + 1) sigma_z`` against degenerate Gaussians). The Gaussians are composited from the top down as a renderer looking
 straight down would: ``w_g = a_g prod_{h above g} (1 - a_h)``. The cell's height is ``sum w z / sum w``,
 its coverage ``sum w`` (``1 - T``) and its class the class of the largest summed weight; cells with
-coverage below ``DEM_MIN_COVERAGE`` are unknown (NaN height, class 255).
+coverage below ``DEM_MIN_COVERAGE`` are unknown (NaN height, class 255). A cell's ``support`` counts
+the Gaussians of its class centred in it (the keep-out rule's evidence: :func:`.terrain.keep_out`).
 """
 
 from __future__ import annotations
@@ -30,12 +31,14 @@ UNKNOWN_CLASS = 255  # class id of a cell with no surface
 @dataclass(frozen=True)
 class HeightRaster:
     """A surface read from a map on a :class:`Grid`: ``height`` [m] (NaN: unknown), ``coverage`` in
-    [0, 1], majority ``classes`` (uint8, ``UNKNOWN_CLASS`` where unknown), all ``[ny, nx]``."""
+    [0, 1], majority ``classes`` (uint8, ``UNKNOWN_CLASS`` where unknown) and ``support``, the map
+    elements (Gaussians / points) of the cell's class whose centre lies in the cell, all ``[ny, nx]``."""
 
     grid: Grid
     height: np.ndarray  # [ny, nx] float64
     coverage: np.ndarray  # [ny, nx] float64
     classes: np.ndarray  # [ny, nx] uint8
+    support: np.ndarray  # [ny, nx] int64
 
 
 def _check_gaussians(means, quats, log_scales, opacity_logits, labels):
@@ -120,8 +123,9 @@ def rasterize_gaussians(means: torch.Tensor, quats: torch.Tensor, log_scales: to
     height = torch.where(known, zsum / cover.clamp(min=1e-300), math.nan)
     classes = torch.where(known, votes.view(n_cells, num_classes).argmax(1), UNKNOWN_CLASS)
     shape = grid.shape
-    return HeightRaster(grid, height.cpu().numpy().reshape(shape), cover.cpu().numpy().reshape(shape),
-                        classes.cpu().numpy().astype(np.uint8).reshape(shape))
+    classes = classes.cpu().numpy().astype(np.uint8).reshape(shape)
+    return HeightRaster(grid, height.cpu().numpy().reshape(shape), cover.cpu().numpy().reshape(shape), classes,
+                        class_support(mu[:, :2].cpu().numpy(), labels.cpu().numpy(), grid, classes, num_classes))
 
 
 def _composite_top_down(z, alpha, cell, g):
@@ -157,8 +161,21 @@ def rasterize_points(xyz: np.ndarray, labels: np.ndarray, grid: Grid, num_classe
     has = count > 0
     height = np.where(has, zsum / np.maximum(count, 1), np.nan)
     classes = np.where(has, votes.argmax(1), UNKNOWN_CLASS).astype(np.uint8)
+    support = np.where(has, votes.max(1), 0)  # the points of the majority class
     return HeightRaster(grid, height.reshape(grid.shape), has.astype(np.float64).reshape(grid.shape),
-                        classes.reshape(grid.shape))
+                        classes.reshape(grid.shape), support.reshape(grid.shape))
+
+
+def class_support(xy: np.ndarray, labels: np.ndarray, grid: Grid, classes: np.ndarray, num_classes: int) -> np.ndarray:
+    """Per cell, the elements centred in it (``xy [N, 2]``, ``labels [N]``) whose class is the cell's
+    ``classes [ny, nx]`` (0 where the cell's class is ``UNKNOWN_CLASS``).  # -> [ny, nx] int64"""
+    flat, inside = grid.cell_of(xy)
+    counts = np.bincount(flat[inside] * num_classes + labels[inside], minlength=grid.nx * grid.ny * num_classes)
+    cls = classes.reshape(-1).astype(np.int64)
+    known = cls < num_classes
+    support = np.zeros(len(cls), dtype=np.int64)
+    support[known] = counts.reshape(-1, num_classes)[known.nonzero()[0], cls[known]]
+    return support.reshape(grid.shape)
 
 
 def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE) -> HeightRaster:

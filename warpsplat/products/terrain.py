@@ -9,8 +9,10 @@ where a layer needs them).
 - ``obstacle`` [m]: height above the local ground, ``z - opening(z)`` with a disk of diameter
   ``GROUND_WINDOW`` (the morphological opening removes bumps narrower than the disk and keeps planes).
 - ``hazard`` (uint8 bit flags): ``ROCK`` obstacle above ``rock_height``, ``STEEP`` slope above
-  ``slope_limit``, ``KEEP_OUT`` within ``keep_out_radius`` of a lander / rover / astronaut cell,
-  ``UNKNOWN`` no height. ``traversable = hazard == 0``.
+  ``slope_limit``, ``KEEP_OUT`` within ``keep_out_radius`` of an object: a connected patch of lander /
+  rover / astronaut cells that holds at least ``keep_out_min_gaussians`` map elements of its classes and
+  covers ``keep_out_min_area`` (stray labelled Gaussians make no zone), ``UNKNOWN`` no height.
+  ``traversable = hazard == 0``.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from ..constants import (GROUND_WINDOW, HUMAN, KEEP_OUT_RADIUS, LANDER, ROCK_HAZARD_HEIGHT, ROUGHNESS_WINDOW,
-                         ROVER, SLOPE_HAZARD_DEG)
+from ..constants import (GROUND_WINDOW, HUMAN, KEEP_OUT_MIN_AREA, KEEP_OUT_MIN_GAUSSIANS, KEEP_OUT_RADIUS, LANDER,
+                         ROCK_HAZARD_HEIGHT, ROUGHNESS_WINDOW, ROVER, SLOPE_HAZARD_DEG)
 from .grid import check_positive
 
 HAZARD_ROCK, HAZARD_STEEP, HAZARD_KEEP_OUT, HAZARD_UNKNOWN = 1, 2, 4, 8
@@ -38,9 +40,12 @@ class HazardConfig:
     keep_out_radius: float = KEEP_OUT_RADIUS  # m
     ground_window: float = GROUND_WINDOW  # m
     roughness_window: float = ROUGHNESS_WINDOW  # m
+    keep_out_min_gaussians: int = KEEP_OUT_MIN_GAUSSIANS  # map elements an object needs for a keep-out zone
+    keep_out_min_area: float = KEEP_OUT_MIN_AREA  # m^2 an object needs for a keep-out zone
 
     def __post_init__(self):
-        for name in ("rock_height", "slope_limit", "keep_out_radius", "ground_window", "roughness_window"):
+        for name in ("rock_height", "slope_limit", "keep_out_radius", "ground_window", "roughness_window",
+                     "keep_out_min_gaussians", "keep_out_min_area"):
             check_positive(name, getattr(self, name))
 
 
@@ -87,9 +92,24 @@ def height_above_ground(z: np.ndarray, cell_size: float, window: float = GROUND_
     return np.where(np.isfinite(z) & np.isfinite(ground), z - ground, np.nan)
 
 
-def keep_out(classes: np.ndarray, cell_size: float, radius: float = KEEP_OUT_RADIUS) -> np.ndarray:
-    """Cells within ``radius`` of a lander / rover / astronaut cell.  # [ny, nx] uint8 -> bool"""
+def supported_objects(classes: np.ndarray, support: np.ndarray, cell_size: float,
+                      min_elements: int = KEEP_OUT_MIN_GAUSSIANS, min_area: float = KEEP_OUT_MIN_AREA) -> np.ndarray:
+    """The lander / rover / astronaut cells whose object, a connected patch of such cells (8-neighbours),
+    holds at least ``min_elements`` elements (the sum of ``support``: map elements of each cell's class
+    centred in it) and covers at least ``min_area`` m^2.  # [ny, nx] uint8, [ny, nx] int -> [ny, nx] bool"""
     objects = np.isin(classes, KEEP_OUT_CLASSES)
+    patches, n = ndimage.label(objects, structure=np.ones((3, 3), dtype=bool))  # [ny, nx] 0: none, 1..n
+    elements = np.bincount(patches.reshape(-1), weights=np.where(objects, support, 0).reshape(-1), minlength=n + 1)
+    area = np.bincount(patches.reshape(-1), minlength=n + 1) * cell_size * cell_size
+    kept = (elements >= min_elements) & (area >= min_area - 1e-12)
+    kept[0] = False
+    return kept[patches]
+
+
+def keep_out(classes: np.ndarray, support: np.ndarray, cell_size: float, radius: float = KEEP_OUT_RADIUS,
+             min_elements: int = KEEP_OUT_MIN_GAUSSIANS, min_area: float = KEEP_OUT_MIN_AREA) -> np.ndarray:
+    """Cells within ``radius`` of a :func:`supported_objects` cell.  # [ny, nx] uint8, [ny, nx] int -> bool"""
+    objects = supported_objects(classes, support, cell_size, min_elements, min_area)
     if not objects.any():
         return objects
     return ndimage.binary_dilation(objects, structure=_disk(radius / cell_size))
