@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from chunk_helpers import record_chunk_reads
 
-from warpsplat.constants import CLASS_COLORS, FIGURE_HEIGHT_BINS
+from warpsplat.constants import CLASS_COLORS, FIGURE_HEIGHT_BINS, SKY
 from warpsplat.dataset import TraverseDataset
 from warpsplat.eval import figures
 from warpsplat.eval.ground_truth import ground_truth_chunks
@@ -50,6 +50,16 @@ def test_top_down_raster_keeps_each_cells_highest_point(point_cells):
     assert got.shape == want.shape == (17, 30, 3)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     assert (got == figures.BACKGROUND).all(-1).any() and not (got == figures.BACKGROUND).all(-1).all()
+
+
+def test_empty_cells_look_unlike_any_height_of_any_class():
+    """An empty cell (no ground-truth sample, nothing mapped) is not confused with low (dark) terrain:
+    every class a map holds, at its darkest and lightest shade, differs from it by a clear margin."""
+    for k, colour in enumerate(CLASS_COLORS):
+        if k == SKY:  # never seen from above
+            continue
+        for shade in (figures.SHADE_LOW, 1.0):
+            assert np.abs(np.asarray(colour) / 255.0 * shade - figures.BACKGROUND).max() > 0.3, (k, shade)
 
 
 @pytest.mark.parametrize("point_cells", [1, 3])

@@ -288,12 +288,88 @@ def test_write_products_writes_every_layer_and_the_sidecar(tmp_path):
         np.testing.assert_array_equal(read_geotiff(tmp_path / f"{name}.tif")[0], a)
     import matplotlib.image
 
-    from warpsplat.products.pictures import layer_images
+    from warpsplat.products.pictures import LAYER_NAMES
 
-    for name, img in layer_images(p).items():  # one pixel a cell, north up
-        back = (matplotlib.image.imread(written[f"{name}.png"])[..., :3] * 255).round().astype(np.uint8)
-        np.testing.assert_array_equal(back, img[::-1])
-    assert matplotlib.image.imread(written["overview.png"]).shape[1] > 1000
+    for name in (*LAYER_NAMES, "overview"):
+        assert matplotlib.image.imread(written[f"{name}.png"]).shape[1] > 500  # figures, not one pixel a cell
+
+
+def _texts_inside(fig) -> None:
+    """What ``fig`` draws (titles, axis labels, ticks, legends, colour bars) lies on its canvas: none clipped."""
+    fig.canvas.draw()
+    drawn, canvas = fig.get_tightbbox(fig.canvas.get_renderer()), fig.bbox_inches  # inches
+    tol = 0.01
+    assert (canvas.x0 - tol <= drawn.x0 and drawn.x1 <= canvas.x1 + tol and canvas.y0 - tol <= drawn.y0
+            and drawn.y1 <= canvas.y1 + tol), (drawn, canvas)
+
+
+def _map_axes(fig):
+    return [ax for ax in fig.axes if ax.get_xlabel() == "x east [m]"]
+
+
+def _picture_products():
+    ground = lattice(-1.5, 1.5, -1.0, 1.0)
+    ground = ground[np.hypot(ground[:, 0] + 0.6, ground[:, 1]) > 0.35]  # a hole in the map: unknown cells
+    lander = lattice(0.5, 1.0, -0.3, 0.3)  # 1.5 m above the gently tilted ground
+    gmap = to_map(surface_gaussians(ground, 0.05 * ground[:, 0]),
+                  surface_gaussians(lander, np.full(len(lander), 1.5), label=LANDER))
+    return map_products(gmap, cell_size=0.05)
+
+
+def test_every_layer_figure_has_axes_a_key_and_hatched_unknown_cells():
+    import matplotlib.pyplot as plt
+
+    from warpsplat.products.pictures import LAYER_NAMES, UNKNOWN_HATCH, layer_figure
+
+    p = _picture_products()
+    assert np.isnan(p.elevation).any() and np.isfinite(p.elevation).any()
+    unknown = {name: np.isnan(getattr(p, name)) for name in ("elevation", "slope", "roughness", "obstacle")}
+    unknown.update(classes=p.classes == 255, hazard=(p.hazard & HAZARD_UNKNOWN) > 0)
+    for name in LAYER_NAMES:
+        fig = layer_figure(p, name)
+        (ax,) = _map_axes(fig)
+        assert ax.get_ylabel() == "y north [m]" and ax.get_title()
+        keys = [a for a in fig.axes if a is not ax]  # a colour bar's axes, or the legend
+        assert keys or ax.get_legend() is not None, name
+        if ax.get_legend() is not None:
+            assert "unknown" in [t.get_text() for t in ax.get_legend().get_texts()]
+        assert ax.patch.get_hatch() == UNKNOWN_HATCH  # what a transparent (unknown) cell shows
+        image = ax.get_images()[0]
+        data = image.get_array()
+        rgba = data if data.ndim == 3 else image.to_rgba(data)  # [ny, nx, 4]
+        np.testing.assert_array_equal(rgba[..., 3] == 0, unknown[name], err_msg=name)
+        _texts_inside(fig)
+        plt.close(fig)
+
+
+def test_elevation_scale_spans_the_terrain_not_the_lander():
+    import matplotlib.pyplot as plt
+
+    from warpsplat.products.pictures import layer_figure
+
+    p = _picture_products()
+    fig = layer_figure(p, "elevation")
+    lo, hi = _map_axes(fig)[0].get_images()[0].get_clim()
+    terrain = p.elevation[(p.classes == REGOLITH) & np.isfinite(p.elevation)]
+    assert (lo, hi) == pytest.approx(tuple(np.percentile(terrain, [2, 98])))
+    assert hi < 0.5 and np.nanmax(p.elevation) > 1.4  # the lander (1.5 m) saturates, the terrain has the colours
+    plt.close(fig)
+
+
+def test_dem_error_figure_labels_both_panels_within_the_canvas(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from warpsplat.products import pictures
+
+    p = _picture_products()
+    figs = []
+    monkeypatch.setattr(pictures, "save_figure", lambda fig, path: figs.append(fig) or path)
+    pictures.dem_error_figure(tmp_path / "e.png", np.where(np.isnan(p.elevation), np.nan, 0.01), p, "title")
+    axes = _map_axes(figs[0])
+    assert len(axes) == 2 and all(ax.get_ylabel() == "y north [m]" for ax in axes)
+    assert "unknown" in [t.get_text() for t in axes[1].get_legend().get_texts()]
+    _texts_inside(figs[0])
+    plt.close(figs[0])
 
 
 # -- bad inputs --------------------------------------------------------------------------------------

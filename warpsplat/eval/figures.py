@@ -14,7 +14,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_HEIGHT_BINS,  # noqa: E402
-                         FIGURE_TOP_DOWN_MIN_POINT_PX, FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, SKY)
+                         FIGURE_TOP_DOWN_MIN_POINT_PX, FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, NATURAL_CLASSES,
+                         SKY)
 from ..dataset import TraverseDataset  # noqa: E402
 from ..viz import class_legend, colour_labels, depth_colormap, save_figure  # noqa: E402
 from .dem_eval import dem_figures  # noqa: E402
@@ -22,7 +23,8 @@ from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
 from .ground_truth import ground_truth_chunks  # noqa: E402
 from .surface_metrics import PointChunks  # noqa: E402
 
-BACKGROUND = 0.08  # grey level of cells holding no point
+BACKGROUND = 1.0  # grey level of cells holding no point: white, lighter than any shaded class colour
+SHADE_LOW = 0.45  # brightness of the lowest heights (the highest get 1): low terrain stays far from BACKGROUND
 
 
 class TopDownRaster:
@@ -63,7 +65,7 @@ class TopDownRaster:
         image = np.full((self.ny * self.nx, 3), BACKGROUND)
         hit = np.isfinite(self.top)
         lo, hi = z_range
-        shade = 0.45 + 0.55 * np.clip((self.top[hit] - lo) / max(hi - lo, 1e-9), 0, 1)
+        shade = SHADE_LOW + (1 - SHADE_LOW) * np.clip((self.top[hit] - lo) / max(hi - lo, 1e-9), 0, 1)
         image[hit] = colour_labels(self.label[hit]).astype(np.float64) / 255.0 * shade[:, None]
         return image.reshape(self.ny, self.nx, 3)
 
@@ -122,7 +124,9 @@ def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
     chunk at a time: two passes, never all in memory), then each ``(title, xyz [N, 3], labels [N])``,
     all with the camera path ``camera_xy [F, 2]`` (held-out poses ``[H, 2]`` marked). Cells are at
     least ``min_cell`` wide (give 1.5x the ground-truth sample spacing, or its grid shows as stripes); a
-    reconstruction's element covers ``FIGURE_TOP_DOWN_MIN_POINT_PX`` cells a side, so sparse maps read."""
+    reconstruction's element covers ``FIGURE_TOP_DOWN_MIN_POINT_PX`` cells a side, so sparse maps read.
+    Brightness spans the 2nd..98th height percentiles of the natural (regolith, rock) samples; empty
+    cells are white."""
     chunks = gt if isinstance(gt, PointChunks) else PointChunks.from_array(*gt)
     if chunks.labels is None:
         raise ValueError("gt: the ground truth needs its class labels")
@@ -135,7 +139,7 @@ def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
     heights = HeightHistogram(bounds[0, 2], bounds[1, 2]) if len(chunks) else None
     for xyz, labels in chunks:  # the second pass
         gt_raster.add(xyz, labels)
-        heights.add(xyz[:, 2])
+        heights.add(xyz[np.isin(labels, NATURAL_CLASSES), 2])  # the terrain's range: objects above it saturate
     z_range = heights.percentiles((2, 98)) if len(chunks) else (0.0, 1.0)
     panels = [(f"ground truth ({len(chunks):,} samples)", gt_raster.image(z_range))]
     panels += [(name, top_down_raster(xyz, labels, extent, cell, z_range, FIGURE_TOP_DOWN_MIN_POINT_PX))
@@ -145,16 +149,17 @@ def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
                              layout="constrained")
     for ax, (name, image) in zip(axes[0], panels):
         ax.imshow(image, origin="lower", extent=(extent[0], extent[2], extent[1], extent[3]), interpolation="nearest")
-        ax.plot(camera_xy[:, 0], camera_xy[:, 1], "-", color="cyan", lw=1.2, label="camera path")
-        ax.plot(camera_xy[0, 0], camera_xy[0, 1], "o", color="lime", ms=4, label="start")
+        ax.plot(camera_xy[:, 0], camera_xy[:, 1], "-", color="magenta", lw=1.2, label="camera path")
+        ax.plot(camera_xy[0, 0], camera_xy[0, 1], "o", color="lime", mec="black", ms=5, label="start")
         if held_out_xy is not None and len(held_out_xy):
-            ax.plot(held_out_xy[:, 0], held_out_xy[:, 1], "x", color="white", ms=5, label="held-out views")
+            ax.plot(held_out_xy[:, 0], held_out_xy[:, 1], "X", color="white", mec="black", ms=6,
+                    label="held-out views")
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("x east (m)")
         ax.set_ylabel("y north (m)")
     axes[0][0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title + " (colour: class; brightness: height)", fontsize=10)
-    class_legend(fig, skip=(SKY,), extra=[("nothing mapped", (round(BACKGROUND * 255),) * 3)])  # no sky from above
+    class_legend(fig, skip=(SKY,), extra=[("no sample / nothing mapped", (round(BACKGROUND * 255),) * 3)])  # no sky from above
     return save_figure(fig, path)
 
 
