@@ -92,8 +92,8 @@ def test_init_starts_from_a_model_directory_with_a_fresh_optimiser(tiny_spirals,
     cfg = _config(epochs=1, init=str(tmp_path / "first"), lr=1e-9, min_lr=0.0, warmup_epochs=0)
     again = train_segmentation(tiny_spirals, tmp_path / "again", cfg, progress=False)
     state = load_checkpoint(tmp_path / "again" / STATE_FILE)
-    assert again["step"] == 2 and state["step"] == 2 and state["config"]["init"] == str(tmp_path / "first")
-    theirs = source.net.network.state_dict()
+    assert again["step"] == 2 and state["step"] == 2 and state["recipe"]["init"] == str(tmp_path / "first")
+    theirs = {"net.network." + k: v for k, v in source.net.network.state_dict().items()}  # the loop's names
     for k, v in state["model"].items():  # lr 1e-9: two steps barely move the weights away from the source's
         if v.is_floating_point() and "running" not in k:
             assert torch.allclose(v, theirs[k], atol=1e-6), k
