@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+import torch
 
 from warpsplat._warp import NO_CUDA_DRIVER, available_devices, passed_on
 from warpsplat.checkpoint import load as load_checkpoint
@@ -64,18 +65,34 @@ def test_help_text_wraps_and_reads_as_plain_text(capsys):
     assert "``" not in out
 
 
-@pytest.mark.parametrize("command", ["map", "simulate", "eval", "demo"])
-def test_a_device_that_is_not_there_is_one_line_naming_the_devices_and_leaves_no_folder(command, tmp_path, capsys,
-                                                                                        tiny_traverse):
-    out = tmp_path / "out"
-    argv = {"map": ["map", str(tiny_traverse), "--out", str(out)], "simulate": ["simulate", "--out", str(out)],
-            "eval": ["eval", str(tmp_path / "run"), "--out", str(out)], "demo": ["demo", "--out", str(out)]}[command]
-    assert main(argv + ["--device", MISSING_CUDA]) == 1
+def _argv_naming_only_new_paths(command: str, parser: argparse.ArgumentParser, root) -> list[str]:
+    """``command`` with each positional and each required option given a path under ``root`` that is
+    not there yet (whatever the command would read or write)."""
+    argv = [command]
+    for action in parser._actions:
+        if not action.option_strings:
+            argv.append(str(root / f"in_{action.dest}"))
+        elif action.required:
+            argv += [action.option_strings[0], str(root / f"out_{action.dest}")]
+    return argv
+
+
+MISSING_DEVICES = [MISSING_CUDA] + ([] if torch.cuda.is_available() else ["cuda"])
+
+
+@pytest.mark.parametrize("device", MISSING_DEVICES)
+@pytest.mark.parametrize("command", sorted(_commands()))
+def test_a_device_that_is_not_there_is_one_line_naming_the_devices_and_leaves_nothing(command, device, tmp_path,
+                                                                                      capsys, monkeypatch):
+    parser = _commands()[command]
+    assert "--device" in parser._option_string_actions, f"{command} has no --device"
+    monkeypatch.chdir(tmp_path)  # default output folders (bench-depth's depth_bench, demo's runs/demo) land here
+    assert main(_argv_naming_only_new_paths(command, parser, tmp_path) + ["--device", device]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
-    assert MISSING_CUDA in err[0] and "not available" in err[0]
+    assert device in err[0] and "not available" in err[0] and err[0].startswith(f"warpsplat {command}: error: --device")
     assert ", ".join(available_devices()) in err[0]
-    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_map_refuses_a_run_folder_that_is_not_empty_and_overwrite_replaces_only_the_run(tmp_path, capsys,

@@ -136,6 +136,17 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
     return f"warning: {message}\n"
 
 
+def check_device_option(args) -> None:
+    """A ``--device`` that this machine does not have is a ``ValueError`` naming the devices there are,
+    before any command starts (so none writes or half-writes anything); the default (None) is each
+    command's own."""
+    device = getattr(args, "device", None)
+    if device is not None:
+        from ._warp import check_device
+
+        check_device(device, "--device")
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(named_command(argv))
@@ -145,11 +156,12 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        check_device_option(args)
         with warnings.catch_warnings():
             warnings.formatwarning = _format_warning
             return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # a command may say what it kept (e.g. map: its checkpoint)
+        print(f"interrupted: {exc}" if str(exc) else "interrupted", file=sys.stderr)
         return 130
     except (ValueError, TypeError, FileNotFoundError) as exc:
         print(f"warpsplat {args.command}: error: {exc}", file=sys.stderr)

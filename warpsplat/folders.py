@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 from pathlib import Path
 
@@ -25,3 +26,17 @@ def prepare_output(root, entries: tuple, overwrite: bool = False, reuse: bool = 
                 entry.unlink()
     root.mkdir(parents=True, exist_ok=True)
     return root
+
+
+@contextlib.contextmanager
+def no_empty_folder_left(folder):
+    """Meanwhile: if the block fails (any exception, Ctrl-C included) and ``folder``, new before it,
+    is there and empty, it is removed, so a failed command leaves no empty ``--out`` behind."""
+    folder = Path(folder)
+    new = not folder.exists()
+    try:
+        yield folder
+    except BaseException:
+        if new and folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
+        raise

@@ -71,7 +71,10 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    folders = make_depth_data(args.out, args.preset, args.spirals, args.traverses, args.seed, args.size,
-                              args.device, not args.no_progress)
+    from ..folders import no_empty_folder_left
+
+    with no_empty_folder_left(args.out):
+        folders = make_depth_data(args.out, args.preset, args.spirals, args.traverses, args.seed, args.size,
+                                  args.device, not args.no_progress)
     print(f"{len(folders)} data sets in {args.out}")
     return 0

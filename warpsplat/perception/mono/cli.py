@@ -17,9 +17,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ...folders import no_empty_folder_left
     from ...mapping.cli import default_device
     from .small_model import train_mono
 
-    summary = train_mono(args.data, args.out, args.size, settings_from_args(args), args.device or default_device(),
-                         not args.no_progress)
+    with no_empty_folder_left(args.out):
+        summary = train_mono(args.data, args.out, args.size, settings_from_args(args),
+                             args.device or default_device(), not args.no_progress)
     return report(summary, args.out)

@@ -51,9 +51,11 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from ...folders import no_empty_folder_left
     from ...mapping.cli import default_device
     from .train import train_stereo
 
-    summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args),
-                           args.device or default_device(), not args.no_progress)
+    with no_empty_folder_left(args.out):
+        summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args),
+                               args.device or default_device(), not args.no_progress)
     return report(summary, args.out)
