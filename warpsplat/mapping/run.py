@@ -81,6 +81,57 @@ def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
                              f"{sources[key]!r}; resume with the same source (or --overwrite to start again)")
 
 
+# MapperConfig fields that 'warpsplat map' sets from an option of its own (the others keep their defaults)
+CONFIG_OPTIONS = {"mode": "--mode", "voxel_size": "--voxel-size", "iterations_per_frame": "--iterations-per-frame",
+                  "final_iterations": "--final-iterations", "max_depth": "--max-depth", "seed": "--seed"}
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """A nested settings dict as ``{"lr.means": 3e-4, ...}``."""
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def _check_settings(ckpt: Path, saved: MapperConfig, given: MapperConfig) -> None:
+    """A resumed run goes on with the mapper settings it began with: other settings are a
+    ``ValueError`` naming each that differs (as its option, where 'warpsplat map' has one)."""
+    before, now = _flat(saved.to_dict()), _flat(given.to_dict())
+    differ = [f"{CONFIG_OPTIONS.get(k, k)} {before.get(k)!r} (now {now.get(k)!r})" for k in sorted(set(before) | set(now))
+              if before.get(k) != now.get(k)]
+    if differ:
+        raise ValueError(f"--resume: {ckpt} was mapped with other settings: {', '.join(differ)}; resume with the "
+                         "same settings (or --overwrite to start again)")
+
+
+def frames_to_map(n: int, holdout_every: int, max_frames: Optional[int]) -> list[int]:
+    """The indices of ``n`` frames that a run maps (the first ``max_frames``, less the held-out ones);
+    ``ValueError`` naming the option when that leaves none."""
+    if holdout_every < 0:
+        raise ValueError(f"--holdout-every must be >= 0 (0: hold out none), got {holdout_every}")
+    if max_frames is not None and max_frames < 1:
+        raise ValueError(f"--max-frames must be at least 1, got {max_frames}")
+    count = n if max_frames is None else min(n, max_frames)
+    to_map = [i for i in range(count) if not is_held_out(i, holdout_every)]
+    if not to_map:
+        raise ValueError(f"--holdout-every {holdout_every}: every one of the {count} frames would be held out and "
+                         "none mapped; use 0 (hold out none) or a number >= 2")
+    return to_map
+
+
+class MappingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; its text says which checkpoint is in the run folder and how to go on."""
+
+
+def _interrupted(run_dir: Path, frames_in_checkpoint: Optional[int], last_frame: int) -> MappingInterrupted:
+    again = "'warpsplat map' with --resume (or 'warpsplat demo' run again)"
+    if frames_in_checkpoint is None:
+        return MappingInterrupted(f"no checkpoint in {run_dir} yet; {again} starts the run again")
+    return MappingInterrupted(f"{run_dir / CHECKPOINT} holds the map up to frame {last_frame} "
+                              f"({frames_in_checkpoint} frames mapped); {again} continues from it")
+
+
 def _write_live(run_dir: Path, mapper: Mapper) -> None:
     """The snapshot ``RUN/live.npz`` that 'warpsplat view RUN --live' follows."""
     from ..viewer.live import LIVE_FILE, write_snapshot
@@ -136,6 +187,8 @@ def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> d
 
 def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> dict:
     ds = TraverseDataset(dataset_dir)  # first: a bad data set or source leaves no run folder behind
+    n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
+    to_map = frames_to_map(len(ds), opts.holdout_every, opts.max_frames)
     depth_of = make_depth_estimator(opts.depth_source)
     semantics_of = make_semantic_source(opts.semantic_source)
     prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
@@ -148,9 +201,9 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         state = load_checkpoint(ckpt)
         _check_sources(ckpt, state.get("sources"), sources)
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
-        if mapper.config != opts.config:
-            warnings.warn(f"{ckpt}: resuming with the checkpoint's mapper settings; the settings given now "
-                          "are ignored", stacklevel=2)
+        _check_settings(ckpt, mapper.config, opts.config)
+        print(f"resuming {run_dir} from its checkpoint: {mapper.frames_added} frames mapped, up to frame "
+              f"{mapper.last_frame_index}; going on from frame {mapper.last_frame_index + 1}", flush=True)
         baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])
         skipped = list(state.get("skipped_frames", []))
@@ -163,8 +216,6 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     def write_run_json():
         write_json(run_dir / "run.json", {**settings, "skipped_frames": skipped})
 
-    n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
-    to_map = [i for i in range(n) if not is_held_out(i, opts.holdout_every)]
     todo = [i for i in to_map if i > mapper.last_frame_index]
     # held-out frames are checked first: a damaged one is dropped (or, strict, stops the run) before any work
     holdout = [i for i in range(n) if is_held_out(i, opts.holdout_every)
@@ -175,6 +226,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     bar = _progress(len(todo), opts.progress)
     t_start = time.perf_counter()
     mapped, stopped = 0, False
+    # what the checkpoint on disk holds: (frames mapped, last frame) or None
+    saved = (mapper.frames_added, mapper.last_frame_index) if mapper.frames_added else None
     try:
         if worker:
             worker.start()
@@ -194,6 +247,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                     _write_live(run_dir, mapper)
                 if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
                     _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
+                    saved = (mapper.frames_added, mapper.last_frame_index)
             if i == partial_at and len(mapper.map):
                 _render_views(run_dir, "partial", mapper, ds, i)
             if bar is not None:
@@ -206,6 +260,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     except DatasetError:
         stopped = True
         raise
+    except KeyboardInterrupt:
+        raise _interrupted(run_dir, *(saved or (None, -1))) from None
     finally:
         if worker:
             worker.stop()
@@ -214,7 +270,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
             _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
     traverse_s = time.perf_counter() - t_start
-    mapper.finish()
+    try:
+        mapper.finish()
+    except KeyboardInterrupt:  # the final iterations: the last checkpoint is still the one on disk
+        raise _interrupted(run_dir, *(saved or (None, -1))) from None
     _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
     if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
         _write_live(run_dir, mapper)

@@ -1,0 +1,120 @@
+"""What 'warpsplat map' refuses before it writes anything (a run that would map no frame, --resume with
+other settings), what it says when Ctrl-C stops it and when it resumes, and what export says about a folder
+that is not empty."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from warpsplat.cli import main
+from warpsplat.mapping.run import CHECKPOINT, frames_to_map
+
+from test_cli_newcomer import FAST
+
+
+@pytest.mark.parametrize("options, named", [(["--holdout-every", "1"], "--holdout-every 1"),
+                                             (["--max-frames", "0"], "--max-frames"),
+                                             (["--holdout-every", "-2"], "--holdout-every")])
+def test_a_run_that_would_map_no_frame_is_refused_and_writes_nothing(options, named, tiny_traverse, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), *options, *FAST]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0], err
+    assert not run.exists()
+
+
+def test_frames_to_map_holds_out_every_nth_and_keeps_the_rest():
+    assert frames_to_map(10, 0, None) == list(range(10))
+    assert frames_to_map(10, 5, None) == [0, 1, 2, 3, 5, 6, 7, 8]
+    assert frames_to_map(10, 2, 3) == [0, 2]
+    assert frames_to_map(1, 2, None) == [0]
+
+
+def test_resume_with_other_settings_is_refused_naming_each_setting(tiny_traverse, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "2", *FAST]) == 0
+    before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
+    capsys.readouterr()
+    assert FAST[:6] == ["--voxel-size", "0.5", "--iterations-per-frame", "0", "--final-iterations", "0"]
+    other = ["--voxel-size", "0.4", "--iterations-per-frame", "0", "--final-iterations", "3", *FAST[6:]]
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", *other]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "--voxel-size 0.5 (now 0.4)" in err[0] and "--final-iterations 0 (now 3)" in err[0]
+    assert "--iterations-per-frame" not in err[0]  # the same as before: not named
+    assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before  # nothing in RUN changed
+
+
+def _interrupt_at_frame(monkeypatch, index: int):
+    """Ctrl-C while the depth of frame ``index`` is computed."""
+    import warpsplat.mapping.run as run_module
+
+    real = run_module.make_depth_estimator
+
+    def make(name, **options):
+        estimate = real(name, **options)
+
+        def depth(frame):
+            if frame.index == index:
+                raise KeyboardInterrupt
+            return estimate(frame)
+
+        return depth
+
+    monkeypatch.setattr(run_module, "make_depth_estimator", make)
+
+
+def test_ctrl_c_says_which_checkpoint_is_in_the_run_and_resume_says_where_it_goes_on(tiny_traverse, tmp_path,
+                                                                                      capsys, monkeypatch):
+    run = tmp_path / "run"
+    argv = ["map", str(tiny_traverse), "--out", str(run), "--checkpoint-every", "2", *FAST]
+    with monkeypatch.context() as patch:
+        _interrupt_at_frame(patch, 3)
+        assert main(argv) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("interrupted: ") and str(run / CHECKPOINT) in err[0]
+    assert "up to frame 1 (2 frames mapped)" in err[0] and "--resume" in err[0]
+    assert main(argv + ["--resume"]) == 0
+    out = capsys.readouterr().out
+    assert "2 frames mapped, up to frame 1; going on from frame 2" in out
+    assert json.loads((run / "timings.json").read_text())["frames_mapped"] == 5
+
+
+def test_ctrl_c_before_the_first_checkpoint_says_there_is_none(tiny_traverse, tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    _interrupt_at_frame(monkeypatch, 0)
+    assert main(["map", str(tiny_traverse), "--out", str(run), *FAST]) == 130
+    err = capsys.readouterr().err
+    assert "no checkpoint" in err and not (run / CHECKPOINT).exists()
+
+
+def test_export_refuses_a_folder_that_is_not_empty_unless_overwrite(tiny_traverse, tmp_path, capsys):
+    run, dem = tmp_path / "run", tmp_path / "dem"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "2", *FAST]) == 0
+    export = ["export", str(run), "--dem", str(dem), "--cell-size", "0.2", "--no-progress"]
+    assert main(export) == 0
+    elevation = np.load(dem / "elevation.npy")
+    (dem / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert main(export[:5] + ["0.25", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "not empty" in err and "--overwrite" in err
+    assert np.array_equal(np.load(dem / "elevation.npy"), elevation, equal_nan=True)  # the earlier export is untouched
+    assert main(export[:5] + ["0.25", "--no-progress", "--overwrite"]) == 0
+    assert np.load(dem / "elevation.npy").shape != elevation.shape  # replaced by the 25 cm export
+    assert (dem / "notes.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dem", "run"]  # no staging folder left
+
+
+def test_export_of_an_empty_map_says_so_in_words_and_writes_nothing(tmp_path, capsys):
+    from warpsplat.mapping.gaussian_map import GaussianMap
+
+    GaussianMap(device="cpu").export_ply(tmp_path / "empty.ply")
+    assert main(["export", str(tmp_path / "empty.ply"), "--dem", str(tmp_path / "dem"), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "holds no Gaussians" in err and "gmap" not in err and "means" not in err
+    assert not (tmp_path / "dem").exists()
