@@ -123,12 +123,12 @@ def test_map_on_a_folder_without_a_data_set_says_how_to_make_one(tmp_path, capsy
     assert not (tmp_path / "run").exists()
 
 
-def test_simulate_names_the_overwrite_flag_only(tmp_path, capsys):
+def test_simulate_names_the_resume_and_overwrite_flags_only(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "x").write_text("")
     assert main(["simulate", "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     err = capsys.readouterr().err
-    assert "--overwrite" in err and "overwrite=True" not in err
+    assert "--overwrite" in err and "--resume" in err and "overwrite=True" not in err
 
 
 def _damaged_copy(src, dst):

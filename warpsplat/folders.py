@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 
@@ -12,12 +14,8 @@ def prepare_output(root, entries: tuple, overwrite: bool = False, reuse: bool = 
     """Create the folder ``root``. A non-empty one is refused (``ValueError`` naming ``out`` and
     ending in ``hint``) unless ``reuse`` (kept as it is) or ``overwrite`` (its ``entries``, the
     names this job writes, are removed; nothing else is touched)."""
-    root = Path(root)
-    if root.exists() and not root.is_dir():
-        raise ValueError(f"out: {root} exists and is not a folder")
-    if root.is_dir() and any(root.iterdir()) and not reuse:
-        if not overwrite:
-            raise ValueError(f"out: {root} is not empty ({hint})")
+    root = check_output(root, overwrite or reuse, hint)
+    if overwrite and not reuse and root.is_dir():
         for name in entries:
             entry = root / name
             if entry.is_dir():
@@ -40,3 +38,34 @@ def no_empty_folder_left(folder):
         if new and folder.is_dir() and not any(folder.iterdir()):
             folder.rmdir()
         raise
+
+
+def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it") -> Path:
+    """``root`` if a job may write into it: new, or an empty folder, or (``overwrite``) a folder of
+    anything; otherwise a ``ValueError`` naming ``out`` and ending in ``hint``. Creates nothing."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"out: {root} exists and is not a folder")
+    if root.is_dir() and any(root.iterdir()) and not overwrite:
+        raise ValueError(f"out: {root} is not empty ({hint})")
+    return root
+
+
+@contextlib.contextmanager
+def written_in_place(root):
+    """Meanwhile a fresh temporary folder beside ``root`` to write into; when the block ends well, its
+    files move into ``root`` (created if new; files of the same names replaced, others kept), and
+    when it fails it is removed, so ``root`` never holds half of a job's files."""
+    root = Path(root)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.partial-", dir=root.parent))
+    try:
+        yield staging
+        root.mkdir(exist_ok=True)
+        for entry in sorted(staging.iterdir()):
+            target = root / entry.name
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            os.replace(entry, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

@@ -1,6 +1,8 @@
 """``warpsplat export RUN --dem OUT``: the map products a rover planner consumes, rasterised from the
 map's density: elevation, majority class, slope, roughness, height above ground and hazards, as float32 /
-uint8 .npy with a JSON sidecar (georeference), GeoTIFF and colour PNGs."""
+uint8 .npy with a JSON sidecar (georeference), GeoTIFF and colour PNGs. OUT must be new or empty unless
+--overwrite (files of the same names are replaced); the files are written beside it first and moved in
+when all are done."""
 
 from __future__ import annotations
 
@@ -27,25 +29,45 @@ def add_parser(sub) -> None:
     p.add_argument("--ground-window", type=float, default=GROUND_WINDOW,
                    help="diameter of the local-ground filter, m (default %(default)s)")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default %(default)s)")
+    p.add_argument("--overwrite", action="store_true", help="write into an OUT folder that is not empty")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
+EXPORT_STAGES = ("read the map", "rasterise", "write the files")
+
+
 def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..folders import check_output, written_in_place
     from ..mapfile import load_map, resolve_map
     from .products import map_products
     from .terrain import HazardConfig
     from .writers import write_products
 
     if not 0 < args.min_coverage <= 1:
-        raise ValueError(f"min_coverage must lie in (0, 1], got {args.min_coverage}")
+        raise ValueError(f"--min-coverage must lie in (0, 1], got {args.min_coverage}")
     config = HazardConfig(rock_height=args.rock_height, slope_limit=args.slope_limit,
                           keep_out_radius=args.keep_out, ground_window=args.ground_window)
-    gmap = load_map(args.run, args.device)
-    products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage)
-    written = write_products(args.dem, products, source=str(resolve_map(args.run)))
+    check_output(args.dem, args.overwrite, "--overwrite replaces the files of an earlier export in it")
+    source = resolve_map(args.run)  # before any work: a missing map is one line
+    with tqdm(total=len(EXPORT_STAGES), desc="export", unit="stage", disable=args.no_progress) as stages:
+        stages.set_postfix_str(EXPORT_STAGES[0])
+        gmap = load_map(source, args.device)
+        if len(gmap) == 0:
+            raise ValueError(f"{source}: the map holds no Gaussians (no frame was mapped), so there is nothing to export")
+        stages.update(1)
+        stages.set_postfix_str(EXPORT_STAGES[1])
+        products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage)
+        stages.update(1)
+        stages.set_postfix_str(EXPORT_STAGES[2])
+        with written_in_place(args.dem) as staging:
+            names = list(write_products(staging, products, source=str(source)))
+        stages.update(1)
     known = products.elevation == products.elevation
     g = products.grid
     print(f"{len(gmap):,} Gaussians -> {g.nx} x {g.ny} cells of {g.cell_size * 100:g} cm, {known.mean() * 100:.0f} % "
           f"known, {(products.traversable[known]).mean() * 100 if known.any() else 0:.0f} % of those traversable; "
-          f"{len(written)} files in {args.dem}")
+          f"{len(names)} files in {args.dem}")
     return 0

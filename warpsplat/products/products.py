@@ -69,7 +69,7 @@ def map_grid(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, pad: float = D
     """The grid over ``extent`` (default: the map's means, grown by ``pad``) at ``cell_size``."""
     cell_size = check_positive("cell_size", cell_size)
     if len(gmap) == 0:
-        raise ValueError("gmap is empty: a map with no Gaussians has no surface")
+        raise ValueError("the map holds no Gaussians (no frame was mapped): it has no surface")
     return Grid.covering(extent if extent is not None else map_extent(gmap.means, pad), cell_size)
 
 

@@ -21,7 +21,9 @@ KNOWN_ENTRIES = tuple(FRAME_FOLDERS) + (META_FILE, POSES_FILE, GT_POINTS_FILE, G
 
 def prepare_folder(root, overwrite: bool) -> Path:
     """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
-    return prepare_output(root, KNOWN_ENTRIES, overwrite, hint="--overwrite replaces the data set in it")
+    return prepare_output(root, KNOWN_ENTRIES, overwrite,
+                          hint="--resume goes on with an interrupted simulation in it, --overwrite replaces the data set "
+                               "in it")
 
 
 def write_png(path: Path, image: np.ndarray) -> None:

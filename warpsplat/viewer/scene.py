@@ -71,7 +71,7 @@ def splats_from_arrays(means, quats, log_scales, opacity_logits, rgb, labels=Non
          (("means", means), ("quats", quats), ("log_scales", log_scales), ("opacity", opacity_logits))}
     n = len(t["means"])
     if n == 0:
-        raise ValueError("means holds no Gaussians: the map is empty")
+        raise ValueError("the map holds no Gaussians (no frame was mapped): nothing to show")
     M = quat_to_rotmat(t["quats"]) * torch.exp(t["log_scales"])[:, None, :]
     cov = (M @ M.transpose(1, 2)).numpy().astype(np.float32)
     rgb = np.clip(np.asarray(rgb, np.float32), 0, 1)
