@@ -198,7 +198,7 @@ def test_mono_registered_and_bad_inputs(tmp_path, traverse):
         assert est(traverse[0]).shape == (144, 192)
     with pytest.raises(FileNotFoundError, match="model_dir"):
         make_depth_estimator(f"mono:{tmp_path / 'missing'}")
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="depth source"):
         make_depth_estimator("mono:")
     grey = traverse[1]
     grey.rgb = grey.rgb[..., 0]

@@ -41,8 +41,10 @@ def test_names():
     for ok in ("gt", "bm", "raft:/some/dir", "mono:small", "mono:/x/y"):
         assert depth_source(ok) == ok
     for bad in ("lidar", "mono", "mono:", "bm:3", "raft:"):
-        with pytest.raises(ValueError, match="name"):
+        with pytest.raises(ValueError) as err:
             depth_source(bad)
+        assert all(name in str(err.value) for name in ("gt", "sgbm", "bm", "raft", "mono:small", "raft:DIR",
+                                                       "mono:DIR")), err.value
     with pytest.raises(FileNotFoundError, match="model_dir"):
         make_depth_estimator("raft:/no/such/model")
 

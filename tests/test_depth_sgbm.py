@@ -184,7 +184,7 @@ def test_registries():
     sgbm = make_depth_estimator("sgbm", block_size=7)
     assert isinstance(sgbm, SGBMDepth) and sgbm.block_size == 7
     assert isinstance(make_semantic_source("gt"), GroundTruthSemantics)
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="depth source"):
         make_depth_estimator("lidar")
     with pytest.raises(ValueError, match="name"):
         make_semantic_source("segformer")

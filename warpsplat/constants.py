@@ -74,6 +74,7 @@ SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this 
 RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
 RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
 MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
+MONO_SHIPPED = {"small": MONO_MODEL}  # "mono:<short name>" of the shipped monocular models -> folder
 MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
 MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames
 MONO_RANSAC_ITERATIONS = 300  # two-point samples of the scale / offset RANSAC

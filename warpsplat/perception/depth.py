@@ -65,8 +65,16 @@ def depth_source(text: str) -> str:
     kind, sep, arg = str(text).partition(":")
     if (not sep and kind in DEPTH_ESTIMATORS) or (sep and kind in PARAMETRIC_ESTIMATORS and arg):
         return text
-    raise ValueError(f"name must be one of {sorted(DEPTH_ESTIMATORS)} or "
-                     f"{', '.join(k + ':MODEL' for k in sorted(PARAMETRIC_ESTIMATORS))}, got {text!r}")
+    raise ValueError(f"depth source must be one of {', '.join(depth_source_names())}, got {text!r}")
+
+
+def depth_source_names() -> list[str]:
+    """Every depth source a user can name: the plain ones, the shipped models (``mono:small``) and the
+    model-folder forms (``raft:DIR``)."""
+    from ..constants import MONO_SHIPPED
+
+    return (sorted(DEPTH_ESTIMATORS) + [f"mono:{name}" for name in sorted(MONO_SHIPPED)]
+            + [f"{kind}:DIR" for kind in sorted(PARAMETRIC_ESTIMATORS)])
 
 
 def make_depth_estimator(name: str, **options) -> DepthEstimator:

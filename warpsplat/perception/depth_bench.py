@@ -102,7 +102,7 @@ def bench_depth(data, methods: list, out, device: str = "cpu", split: str = "tes
 
 def add_parser(sub) -> None:
     p = sub.add_parser("bench-depth", help="score and time depth estimators (the paper's Table 2)",
-                       description=__doc__.splitlines()[0])
+                       description=__doc__)
     p.add_argument("data", help="a traverse folder or a spirals set")
     p.add_argument("--methods", nargs="+", type=argument_type(depth_source), default=["bm", "sgbm", "raft"],
                    help="depth sources: gt, sgbm, bm, raft, raft:DIR, mono:small, mono:DIR (default: %(default)s)")

@@ -57,7 +57,7 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("make-depth-data", help="simulate training data for the learned depth models",
-                       description=__doc__.splitlines()[0])
+                       description=__doc__)
     p.add_argument("--out", required=True, help="folder for the data sets")
     p.add_argument("--preset", choices=("tiny", "demo", "paper"), default="demo", help="sim preset (default: %(default)s)")
     p.add_argument("--spirals", type=int, default=2, help="spirals sets (default: %(default)s)")

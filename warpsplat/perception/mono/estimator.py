@@ -10,14 +10,14 @@ import cv2
 import numpy as np
 import torch
 
-from ...constants import DEPTH_EVAL_MAX_RANGE, MONO_MIN_DEPTH, MONO_MODEL
+from ...constants import DEPTH_EVAL_MAX_RANGE, MONO_MIN_DEPTH, MONO_SHIPPED
 from ...frame import Frame
 from ..base import DepthEstimator, check_frame
 from ..model_dir import packaged_model
 from .adapter import TransformersDepthModel
 from .scale_fit import ScaleFit, fit_scale_offset, match_keypoints, min_samples, triangulate
 
-SHIPPED = {"small": MONO_MODEL}  # short names of the shipped monocular models
+SHIPPED = MONO_SHIPPED  # short names of the shipped monocular models
 
 
 def resolve_model(model) -> Path:
