@@ -362,3 +362,19 @@ def test_eval_command_scores_a_run_and_fails_clearly_without_one(demo, tmp_path,
     empty.mkdir()
     assert main(["eval", str(empty)]) != 0
     assert "checkpoint.pt: missing" in capsys.readouterr().err
+
+
+def test_the_timing_table_splits_each_runs_wall_time_into_mapping_and_evaluation():
+    from warpsplat.eval.report import timing_table
+
+    cell = {"depth_kind": "ground truth", "depth_source": "gt", "segmentation_kind": "ground truth",
+            "semantic_source": "gt"}
+    timings = {"frames_mapped": 4, "skipped_frames": [], "gaussians": 10, "iterations": 3, "frames_per_second": 1.0,
+               "iterations_per_second": 2.0}
+    mapped = {"available": True, "cell": cell, "map_seconds": 30.0, "wall_seconds": 42.0, "results": {"timings": timings}}
+    scored_only = {**mapped, "map_seconds": None, "wall_seconds": 9.0}  # the map was done before this invocation
+    kept = {k: v for k, v in mapped.items() if k not in ("map_seconds", "wall_seconds")}  # scored before too
+    header, _, *rows = timing_table([mapped, scored_only, kept]).splitlines()
+    columns = [c.strip() for c in header.strip("|").split("|")]
+    assert columns[-2:] == ["Mapping wall time [s]", "Evaluation wall time [s]"]
+    assert [[c.strip() for c in r.strip("|").split("|")][-2:] for r in rows] == [["30", "12"], ["—", "9"], ["—", "—"]]

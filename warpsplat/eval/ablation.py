@@ -85,14 +85,15 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     if resume and (run_dir / RESULTS_FILE).is_file():
         return {"results": read_json(run_dir / RESULTS_FILE), "reused": True}
     start = time.perf_counter()
-    if not (resume and (run_dir / "timings.json").is_file()):
+    map_now = not (resume and (run_dir / "timings.json").is_file())  # else the map is done: only scored now
+    if map_now:
         with timed(f"map {cell.name}"):
             run_mapping(dataset_dir, run_dir, RunOptions(depth_source=cell.depth_source,
                                                          semantic_source=cell.semantic_source, device=device,
                                                          holdout_every=holdout_every, progress=progress,
                                                          resume=resume, overwrite=not resume,
                                                          config=config or MapperConfig()))
-    map_seconds = time.perf_counter() - start
+    map_seconds = time.perf_counter() - start if map_now else None
     with timed(f"eval {cell.name}"):
         run = load_run(run_dir, device)
         results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every,

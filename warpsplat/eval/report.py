@@ -213,16 +213,21 @@ def dem_table(entries: list[dict]) -> str:
 
 
 def timing_table(entries: list[dict]) -> str:
+    """Each run's counts and speed; its wall time split into the mapping (``map_seconds``: the run
+    itself, renders and files included; None when this invocation found the map done) and the
+    scoring after it (``wall_seconds`` less that). A run kept from an earlier invocation has neither."""
     header = ["Depth", "Segmentation", "Frames mapped", "Damaged frames skipped", "Gaussians", "Optimiser iterations",
-              "Mapping FPS (3DGS)", "Iterations/s", "Run wall time [s]"]
+              "Mapping FPS (3DGS)", "Iterations/s", "Mapping wall time [s]", "Evaluation wall time [s]"]
     rows = []
     for e in (e for e in entries if e["available"]):
         t = e["results"]["timings"]
         depth, seg = _cell_label(e)
+        mapping, wall = e.get("map_seconds"), e.get("wall_seconds")
+        scoring = wall - (mapping or 0.0) if wall is not None else None
         rows.append([depth, seg, _count(t.get("frames_mapped")), _count(len(t.get("skipped_frames") or [])),
                      _count(t.get("gaussians")),
                      _count(t.get("iterations")), fmt(t.get("frames_per_second"), 1, 2),
-                     fmt(t.get("iterations_per_second"), 1, 2), fmt(e.get("wall_seconds"), 1, 0)])
+                     fmt(t.get("iterations_per_second"), 1, 2), fmt(mapping, 1, 0), fmt(scoring, 1, 0)])
     return _table(header, rows)
 
 
