@@ -26,6 +26,11 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--hide-scrollbars", "--mute-audio")
 
 
+# viser's notices (Mantine notifications, e.g. "Software WebGL rendering detected" under headless Chromium)
+NOTICES_JS = "[...document.querySelectorAll('[class*=\"Notification-root\"]')]"
+NOTICE_FADE_SECONDS = 1.0  # a dismissed notice's fade-out
+
+
 def find_chromium() -> Optional[str]:
     """The path of a Chromium binary, or None."""
     env = os.environ.get("WARPSPLAT_CHROMIUM")
@@ -52,12 +57,15 @@ class Chromium:
         self.width, self.height = width, height
 
     def __enter__(self):
+        # the profile and Chromium's own temporary files (its org.chromium.Chromium.* folders, left behind
+        # otherwise) live in one folder, removed on exit; its path stays short, since Chromium's sockets
+        # in it must fit a Unix socket path (108 bytes)
         self.profile = tempfile.mkdtemp(prefix="warpsplat-chromium-")
         self.port = free_port()
         self.proc = subprocess.Popen(
-            [self.binary, *CHROMIUM_FLAGS, f"--user-data-dir={self.profile}", f"--remote-debugging-port={self.port}",
-             f"--window-size={self.width},{self.height}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            [self.binary, *CHROMIUM_FLAGS, f"--user-data-dir={os.path.join(self.profile, 'p')}",
+             f"--remote-debugging-port={self.port}", f"--window-size={self.width},{self.height}", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": self.profile})
         self._ws_url = self._page_socket()
         return self
 
@@ -87,9 +95,13 @@ class Chromium:
     def screenshot(self, url: str, until: Callable[[np.ndarray], bool], timeout: float = 120.0,
                    interval: float = 1.0) -> tuple[np.ndarray, bool]:
         """Open ``url`` and take screenshots every ``interval`` s until ``until(rgb [H, W, 3] uint8)`` holds
-        or ``timeout`` passes; returns the last screenshot and whether ``until`` held."""
+        or ``timeout`` passes; returns the last screenshot (taken again without the page's notices, if
+        it had any) and whether ``until`` held."""
         with self.page(url) as page:
-            return page.screenshot_until(until, timeout, interval)
+            img, ok = page.screenshot_until(until, timeout, interval)
+            if page.dismiss_notices():  # the picture without viser's notices over it
+                img = page.capture()
+            return img, ok
 
     def page(self, url: str) -> "Page":
         """A DevTools session on the browser's page, navigated to ``url`` (a context manager)."""
@@ -152,6 +164,18 @@ class Page:
                 return img, True
             if time.time() > deadline:
                 return img, False
+
+    def dismiss_notices(self, timeout: float = 10.0) -> int:
+        """Close every notice on the page (their close buttons) and wait until they are gone; returns how
+        many there were."""
+        count = self.evaluate(f"(() => {{ const n = {NOTICES_JS}; n.forEach(e => {{ const b = e.querySelector("
+                              "'button'); if (b) b.click(); }); return n.length; })()")
+        deadline = time.time() + timeout
+        while count and self.evaluate(f"{NOTICES_JS}.length") and time.time() < deadline:
+            time.sleep(0.2)
+        if count:
+            time.sleep(NOTICE_FADE_SECONDS)
+        return count
 
     def click_button(self, text: str) -> None:
         """Click the first button whose text contains ``text`` (``ValueError`` if there is none)."""
