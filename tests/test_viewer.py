@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import LANDER, ROCK, SH_C0
+from warpsplat.constants import CLASS_NAMES, LANDER, ROCK, SH_C0, SKY
 from warpsplat.ply import write_ply
-from warpsplat.viewer.browser import Chromium, find_chromium, free_port
+from warpsplat.viewer.browser import NOTICES_JS, Chromium, find_chromium, free_port
 from warpsplat.viewer.drawn import map_pixel_fraction
 from warpsplat.viewer.scene import load_run_scene, load_splats
 
@@ -153,6 +153,8 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
     viewer = MapViewer(load_run_scene(tmp_path / "map.ply"), port=free_port(), out_dir=tmp_path)
     try:
         s = viewer._splats
+        assert SKY not in viewer.class_toggles  # maps store no sky: no toggle for it
+        assert sorted(viewer.class_toggles) == sorted(set(range(len(CLASS_NAMES))) - {SKY})
         assert (viewer.time.min, viewer.time.max, viewer.time.value) == (0, 3, 3)
         assert viewer.visible_mask().all()
         viewer.class_toggles[ROCK].value = False
@@ -176,9 +178,18 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
 
 
 @pytest.mark.skipif(find_chromium() is None, reason="no Chromium: 'make browser' installs Debian's package (as root)")
-def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
+def test_browser_draws_the_splats_in_the_maps_colours(tmp_path, monkeypatch):
+    import shutil
+    import tempfile
+    from pathlib import Path
+
     from warpsplat.viewer.app import MapViewer
     from warpsplat.viewer.render import map_renderer
+
+    # the temporary folder Chromium sees, short as the system's (its socket paths must fit 108 bytes)
+    temp = Path(tempfile.mkdtemp(prefix="ws-"))
+    monkeypatch.setenv("TMPDIR", str(temp))
+    monkeypatch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
 
     foreign_ply(tmp_path / "map.ply", extra=True)
     scene = load_run_scene(tmp_path / "map.ply")
@@ -190,6 +201,14 @@ def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
             red, green = _red_green(img)
             assert drawn, f"splats not drawn in time: red {red:.3f}, green {green:.3f} of the canvas"
             assert img.std() > 10  # not blank
+            # the warpsplat render panel was filled when the page opened, with no button pressed
+            deadline = time.time() + 120
+            while viewer.render_image.image.shape[:2] == (8, 8) and time.time() < deadline:
+                time.sleep(0.5)
+            assert viewer.render_image.image.shape[:2] != (8, 8), "the render panel is still the empty placeholder"
+            # viser's notices (e.g. "Software WebGL rendering detected") are dismissed before a screenshot
+            page.dismiss_notices()
+            assert page.evaluate(NOTICES_JS + ".length") == 0
             # the save button, clicked in the page: the browser renders its view, the server writes a PNG
             page.click_button("save view as PNG")
             deadline = time.time() + 120
@@ -211,8 +230,12 @@ def test_browser_draws_the_splats_in_the_maps_colours(tmp_path):
             img2, ok = page.screenshot_until(lambda im: _red_green(im)[0] > 0.02 and _red_green(im)[1] < 0.002,
                                              timeout=120)
             assert ok, f"after the time slider: red, green = {_red_green(img2)}"
+            assert list(temp.iterdir()), "the browser's profile is not in the temporary folder"
+        left = list(temp.iterdir())
+        assert left == [], f"the browser left {left}"  # no org.chromium.Chromium.* folders, no profile
     finally:
         viewer.stop()
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def test_ground_truth_layer_is_a_strided_bounded_sample(tiny_traverse):

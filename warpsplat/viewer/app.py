@@ -15,13 +15,15 @@ from typing import Optional
 
 import numpy as np
 
-from ..constants import CLASS_COLORS, CLASS_NAMES
+from ..constants import CLASS_COLORS, CLASS_NAMES, SKY
 from .scene import COLOR_MODES, RunScene, Splats
 
 FRUSTUM_SCALE = 0.3  # m, depth of a keyframe frustum
 POINT_SIZE = 0.02  # m, point layers
 PATH_COLOR = (255, 60, 60)
 RENDER_WIDTH = 320  # px, the warpsplat render panel
+# the classes a map stores (no Gaussian is sky: the mapper masks sky pixels out), one toggle each
+MAP_CLASSES = tuple(c for c in range(len(CLASS_NAMES)) if c != SKY)
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -68,14 +70,14 @@ class MapViewer:
         self.time = gui.add_slider("frame ≤", -1, 1, 1, 1, hint="show the Gaussians inserted up to this frame")
         self.time.on_update(lambda _: self.refresh())
         with gui.add_folder("classes"):
-            self.class_toggles = []
-            for name, colour in zip(CLASS_NAMES, CLASS_COLORS):
-                box = gui.add_checkbox(f"{name}", True, hint=f"colour rgb{tuple(colour)}")
+            self.class_toggles = {}  # class id -> its checkbox
+            for c in MAP_CLASSES:
+                box = gui.add_checkbox(CLASS_NAMES[c], True, hint=f"colour rgb{tuple(CLASS_COLORS[c])}")
                 box.on_update(lambda _: self.refresh())
-                self.class_toggles.append(box)
+                self.class_toggles[c] = box
             gui.add_html("".join(f'<span style="display:inline-block;margin:2px 6px 2px 0"><span style="display:'
-                                 f'inline-block;width:12px;height:12px;background:rgb{tuple(c)};margin-right:4px">'
-                                 f'</span>{n}</span>' for n, c in zip(CLASS_NAMES, CLASS_COLORS)))
+                                 f'inline-block;width:12px;height:12px;background:rgb{tuple(CLASS_COLORS[c])};'
+                                 f'margin-right:4px"></span>{CLASS_NAMES[c]}</span>' for c in MAP_CLASSES))
         with gui.add_folder("layers"):
             self.layer_toggles = {}
             for name in self._layer_handles:
@@ -87,7 +89,10 @@ class MapViewer:
         if self.render_map is not None:
             render = gui.add_button("render this view (warpsplat)")
             render.on_click(lambda event: self._render_panel(event.client))
-            self.render_image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="warpsplat render: RGB | depth | class")
+            self.render_image = gui.add_image(np.zeros((8, 8, 3), np.uint8),
+                                              label="warpsplat render: RGB | depth | class (of the view when the page "
+                                                    "opened; the button renders the view now)")
+            self.server.on_client_connect(self._render_first_view)
 
     def _frame_initial_camera(self, splats: Splats) -> None:
         lo, hi = np.percentile(splats.centers, [2, 98], axis=0)
@@ -159,7 +164,9 @@ class MapViewer:
     def visible_mask(self) -> np.ndarray:
         """Gaussians the toggles and the time slider leave visible.  # [N] bool"""
         s = self._splats
-        shown = np.array([t.value for t in self.class_toggles] + [True])
+        shown = np.ones(len(CLASS_NAMES) + 1, bool)  # a class without a toggle (and no class) stays shown
+        for c, toggle in self.class_toggles.items():
+            shown[c] = toggle.value
         cls = np.where((s.labels >= 0) & (s.labels < len(CLASS_NAMES)), s.labels, len(CLASS_NAMES))
         return shown[cls] & (s.frames <= self.time.value)
 
@@ -198,6 +205,18 @@ class MapViewer:
         width, height = RENDER_WIDTH, max(1, int(round(RENDER_WIDTH / aspect)))
         f = height / (2 * math.tan(cam.fov / 2))
         return c2w, np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]]), width, height
+
+    def _render_first_view(self, client) -> None:
+        """Fill the render panel once, when a browser's camera first reports (not on every move: a
+        render takes a while on the CPU)."""
+        done = []
+
+        def first(_camera) -> None:
+            if not done:
+                done.append(True)
+                self._render_panel(client)
+
+        client.camera.on_update(first)
 
     def _render_panel(self, client) -> None:
         rgb, depth, labels = self.render_map(self._splats, *self._client_camera(client))
