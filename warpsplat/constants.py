@@ -186,3 +186,6 @@ KEEP_OUT_RADIUS = 1.0  # m; around cells of the lander, a rover or an astronaut
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
+
+# the loss plot (RUN/losses.png): its log axis starts at half this percentile of the logged values
+LOSS_AXIS_TAIL_PERCENT = 1.0

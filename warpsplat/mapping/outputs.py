@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from ..camera import Camera, look_at, viewmat_from_c2w
-from ..constants import (NOVEL_CHASE_BACK, NOVEL_CHASE_UP, NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN, NOVEL_SIDE_OFFSET,
-                         SKY)
+from ..constants import (LOSS_AXIS_TAIL_PERCENT, NOVEL_CHASE_BACK, NOVEL_CHASE_UP, NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN,
+                         NOVEL_SIDE_OFFSET, SKY)
 from ..render import RenderOutput
 
 RENDER_ALPHA_MIN = 0.5  # pixels with less rendered alpha show as sky / no depth in the pictures
@@ -34,6 +34,19 @@ def write_loss_csv(path: Path, rows: list[dict]) -> Path:
 _NOT_TERMS = ("iteration", "frames_added", "gaussians", "views", "seconds", "pruned", "l1", "ssim")
 
 
+def log_axis_limits(values: np.ndarray, tail: float = LOSS_AXIS_TAIL_PERCENT) -> tuple[float, float, int]:
+    """(bottom, top, values below bottom) of a log axis over the positive finite ``values`` (any
+    shape): from half the ``tail``-th percentile to twice the largest, so that a few outliers (the
+    scale-ratio term's first value, 1e-7 while the rest lie above 1e-4) do not stretch it over decades
+    that nothing else reaches."""
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v) & (v > 0)]
+    if not len(v):
+        return 0.1, 10.0, 0
+    bottom = 0.5 * float(np.percentile(v, tail))
+    return bottom, 2.0 * float(v.max()), int((v < bottom).sum())
+
+
 def plot_losses(path: Path, rows: list[dict], frame_rows: list[dict]) -> Path:
     """Every loss term against iterations (log scale, which cannot draw 0: a term's zeros are gaps, and
     a term that stays 0 is listed in the legend as such), with frame arrivals marked; the legend sits
@@ -47,8 +60,8 @@ def plot_losses(path: Path, rows: list[dict], frame_rows: list[dict]) -> Path:
     if rows:
         it = np.array([r["iteration"] for r in rows])
         terms = [k for k in rows[0] if k not in _NOT_TERMS]
-        for term in terms:
-            y = np.array([r.get(term, np.nan) for r in rows], dtype=float)
+        series = {term: np.array([r.get(term, np.nan) for r in rows], dtype=float) for term in terms}
+        for term, y in series.items():
             if np.isfinite(y).any() and np.nanmax(y) > 0:
                 zeros = bool((y <= 0).any())
                 ax.plot(it, np.where(y > 0, y, np.nan), label=f"{term} (gaps: 0)" if zeros else term,
@@ -56,10 +69,12 @@ def plot_losses(path: Path, rows: list[dict], frame_rows: list[dict]) -> Path:
             else:
                 ax.plot([], [], " ", label=f"{term} (0 throughout)")
         ax.set_yscale("log")
+        bottom, top, below = log_axis_limits(np.concatenate(list(series.values())) if series else np.zeros(0))
+        ax.set_ylim(bottom, top)
     for fr in frame_rows:
         ax.axvline(fr["iteration"], color="0.85", lw=0.5, zorder=0)
     ax.set_xlabel("optimiser iteration (grey lines: frames inserted)")
-    ax.set_ylabel("loss (unweighted terms)")
+    ax.set_ylabel("loss (unweighted terms)" + (f"; {below} value(s) below the axis" if rows and below else ""))
     if rows:
         fig.legend(fontsize=8, loc="outside right upper")
     else:
