@@ -1,0 +1,74 @@
+"""The README's results table, from the report's own code: ``python benchmarks/readme_results.py
+RUNS/demo/ablation.json`` keeps what the report's summary table reads of each run of a ``warpsplat demo``
+(in ``benchmarks/demo_summary.json``, with the date and machine) and writes that table, for the runs
+with ground-truth labels, between the README's ``results-table`` markers. ``tests/test_readme_figures.py``
+checks that the README's table is what the report's code makes of that JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+from warpsplat.eval.report import summary_table
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SUMMARY = ROOT / "benchmarks" / "demo_summary.json"
+START, END = "<!-- results-table: start (benchmarks/readme_results.py) -->", "<!-- results-table: end -->"
+# what summary_table reads of a method's results
+METHOD_KEYS = ("surface", "lac", "semantics_3d", "views", "count", "memory", "views_per_second")
+VIEW_KEYS = ("frames", "segmentation", "depth")
+
+
+def slim(entry: dict) -> dict:
+    """An ablation entry with only what the summary table reads (the surface's overall scores, the views' means)."""
+    kept = {k: entry[k] for k in ("name", "cell", "available", "reason") if k in entry}
+    if entry.get("available"):
+        methods = {}
+        for name, r in entry["results"]["methods"].items():
+            m = {k: r[k] for k in METHOD_KEYS if k in r}
+            m["surface"] = {"overall": r["surface"]["overall"]}
+            m["memory"] = {"total_bytes": r["memory"].get("total_bytes")}
+            m["views"] = {s: {k: v[k] for k in VIEW_KEYS if k in v} for s, v in r["views"].items() if v}
+            methods[name] = m
+        kept["results"] = {"methods": methods}
+    return kept
+
+
+def readme_entries(summary: dict) -> list[dict]:
+    """The runs the README shows: those mapped with the ground-truth labels."""
+    return [e for e in summary["entries"] if e.get("available") and e["cell"].get("semantic_source") == "gt"]
+
+
+def readme_table(summary: dict) -> str:
+    return summary_table(readme_entries(summary))
+
+
+def readme_block(text: str) -> str:
+    """The README's text between the markers (stripped)."""
+    return text.split(START, 1)[1].split(END, 1)[0].strip()
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("ablation", help="ablation.json of a 'warpsplat demo' output folder")
+    p.add_argument("--machine", default=f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+                   help="the machine it ran on, in words (default: %(default)s)")
+    args = p.parse_args()
+    ablation = json.loads(Path(args.ablation).read_text())
+    summary = {"source": str(args.ablation), "date": time.strftime("%Y-%m-%d"), "machine": args.machine,
+               "entries": [slim(e) for e in ablation["cells"]]}
+    SUMMARY.write_text(json.dumps(summary, indent=1) + "\n")
+    text = README.read_text()
+    head, rest = text.split(START, 1)
+    README.write_text(f"{head}{START}\n{readme_table(summary)}\n{END}{rest.split(END, 1)[1]}")
+    print(readme_table(summary))
+    print(f"wrote {SUMMARY} and the table in {README}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
