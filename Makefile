@@ -7,6 +7,10 @@ export WARP_CACHE_PATH ?= $(CURDIR)/.cache/warp
 # torch 2.14.1 + torchvision 0.29.1 lie on the project's machines (segmentation-models-pytorch needs
 # torchvision, and PyPI's torchvision does not import beside the 2.13.0 CPU file); elsewhere pip fetches them.
 TORCH ?= torch==2.14.1 torchvision==0.29.1
+# Without an NVIDIA GPU, the CPU build of those pins (no CUDA libraries: about 2 GB in .venv instead of 6.6 GB)
+# from PyTorch's own index, where it answers; else (PyPI only) today's pins as above, CUDA build included.
+TORCH_CPU_INDEX ?= https://download.pytorch.org/whl/cpu
+HAS_NVIDIA_GPU := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes)
 
 .PHONY: setup browser demo test bench clean
 
@@ -15,7 +19,14 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q $(TORCH)
+	@if [ -z "$(HAS_NVIDIA_GPU)" ] && $(BIN)/python -c "import urllib.request as u; u.urlopen('$(TORCH_CPU_INDEX)/torch/', timeout=10)" 2>/dev/null; then \
+		echo "no NVIDIA GPU: installing the CPU build of $(TORCH) from $(TORCH_CPU_INDEX)"; \
+		$(BIN)/python -m pip install -q --extra-index-url $(TORCH_CPU_INDEX) $(TORCH); \
+	else \
+		[ -n "$(HAS_NVIDIA_GPU)" ] || echo "no NVIDIA GPU, but $(TORCH_CPU_INDEX) does not answer: installing $(TORCH) from the usual index (the CUDA build where that is all it has)"; \
+		$(BIN)/python -m pip install -q $(TORCH); \
+	fi
+	@$(BIN)/python -c "import torch; print('installed torch', torch.__version__, '(CUDA build)' if torch.version.cuda else '(CPU build)')"
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $@
 
