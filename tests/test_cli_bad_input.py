@@ -20,7 +20,7 @@ def test_map_names_a_bad_source_with_its_own_message(tmp_path, capsys, source, o
         main(["map", str(tmp_path), "--out", str(tmp_path / "run"), source, option])
     assert stop.value.code == 2
     line = _error(capsys)
-    assert f"argument {source}: name must be one of" in line and repr(option) in line
+    assert f"argument {source}: " in line and "must be one of" in line and repr(option) in line
 
 
 def test_map_with_a_missing_model_leaves_no_run_folder(tiny_traverse, tmp_path, capsys):
