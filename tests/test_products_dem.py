@@ -254,7 +254,7 @@ def test_bad_inputs_name_the_argument():
             map_products(gmap, cell_size=bad)
     with pytest.raises(TypeError, match="cell_size"):
         map_products(gmap, cell_size="5cm")
-    with pytest.raises(ValueError, match="empty"):
+    with pytest.raises(ValueError, match="holds no Gaussians"):
         map_products(GaussianMap(), cell_size=0.05)
     with pytest.raises(ValueError, match="rock_height"):
         HazardConfig(rock_height=0)
