@@ -75,6 +75,7 @@ RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right dispa
 RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
 SEG_MODEL = "manet"  # folder of the shipped segmentation model (the "manet" semantic source)
 MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
+MONO_SHIPPED = {"small": MONO_MODEL}  # "mono:<short name>" of the shipped monocular models -> folder
 MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit
 MONO_MAX_REPROJECTION = 2.0  # px; a triangulated keypoint must reproject this close in both frames
 MONO_RANSAC_ITERATIONS = 300  # two-point samples of the scale / offset RANSAC
@@ -226,3 +227,6 @@ VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
 # demo cells waits for the others' (paper cells take many minutes each). A process that fails ends the
 # launch at once (torchrun stops the others); this bounds only a process that hangs.
 DIST_TIMEOUT_MINUTES = 240
+
+# the loss plot (RUN/losses.png): its log axis starts at half this percentile of the logged values
+LOSS_AXIS_TAIL_PERCENT = 1.0

@@ -18,7 +18,9 @@ KNOWN_ENTRIES = DATASET_ENTRIES + (PROGRESS_FILE, FRAMES_LOG)
 
 def prepare_folder(root, overwrite: bool) -> Path:
     """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
-    return prepare_output(root, KNOWN_ENTRIES, overwrite, hint="--overwrite replaces the data set in it")
+    return prepare_output(root, KNOWN_ENTRIES, overwrite,
+                          hint="--resume goes on with an interrupted simulation in it, --overwrite replaces the data set "
+                               "in it")
 
 
 class SequenceWriter:

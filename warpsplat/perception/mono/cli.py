@@ -18,9 +18,10 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ...distributed import session
+    from ...folders import no_empty_folder_left
     from ...mapping.cli import default_device
     from .small_model import train_mono
 
-    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+    with session(args.device or default_device()) as device, no_empty_folder_left(args.out):
         summary = train_mono(args.data, args.out, args.size, settings_from_args(args), device, not args.no_progress)
-        return report(summary, args.out)
+    return report(summary, args.out)

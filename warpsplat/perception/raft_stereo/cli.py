@@ -63,10 +63,11 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from ...distributed import session
+    from ...folders import no_empty_folder_left
     from ...mapping.cli import default_device
     from .train import train_stereo
 
-    with session(args.device or default_device()) as device:  # under torchrun: data-parallel
+    with session(args.device or default_device()) as device, no_empty_folder_left(args.out):
         summary = train_stereo(args.data, args.out, args.preset, settings_from_args(args), device,
                                not args.no_progress, args.augment, args.init)
-        return report(summary, args.out)
+    return report(summary, args.out)
