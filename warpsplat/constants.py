@@ -58,6 +58,13 @@ GT_CHUNK_POINTS = 4_000_000
 # A reconstructed point is matched against a chunk when it lies within this margin of the chunk's box;
 # the few whose nearest sample is farther are searched again over every chunk (exact either way).
 GT_CHUNK_MARGIN = 0.5  # m
+# warpsplat.eval.breakdown: the surface error binned by the range of a point's nearest view (m; the
+# last bin runs to the mapping depth), by how many mapped views saw it, and by class. A view sees a
+# point not behind its ground-truth surface by more than this fraction of the depth (a pixel of the
+# 1024x768 paper camera spans ~1.6 % of the depth along the ray on ground 20 m away, 1.5 m below it).
+BREAKDOWN_RANGE_EDGES = (0.0, 5.0, 10.0, 15.0)
+BREAKDOWN_VIEW_EDGES = (1, 2, 4, 8)
+VISIBILITY_TOLERANCE = 0.03
 LAC_CELL_SIZE = 0.15  # m; side of a Lunar Autonomy Challenge map cell
 LAC_HEIGHT_TOLERANCE = 0.05  # m; a LAC cell counts as correct when its height error is under this
 DENSITY_SURFACE_STRIDE = 2  # px; the density surface back-projects every n-th rendered pixel in x and y
@@ -140,6 +147,18 @@ DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd 
 # defaults (MapperConfig()), the learned stereo beside ground-truth depth, fewer mapped views scored.
 PAPER_DEPTH_SOURCES = ("gt", "raft")
 PAPER_SCORE_MAPPED_EVERY = 4
+# The 'paper-slice' and 'tiny-slice' presets: the first frames of the paper (tiny) traverse, in its world
+# cropped to what they see. 21 frames at 0.5 m a frame: the first 10 m of the paper's 120 m.
+PAPER_SLICE_FRAMES = 21
+TINY_SLICE_FRAMES = 3
+# 'warpsplat demo --preset paper-slice': the mapper's own defaults (MapperConfig(): 5 cm voxels, every
+# pixel) but the optimiser iterations a 2-core CPU affords in a 30-minute job at 1024x768 (measured:
+# docs/paper_slice.md), ground truth and SGBM depth (what runs on a CPU), two cells at a time.
+PAPER_SLICE_ITERATIONS_PER_FRAME = 2
+PAPER_SLICE_FINAL_ITERATIONS = 20
+PAPER_SLICE_DEPTH_SOURCES = ("gt", "sgbm")
+PAPER_SLICE_SCORE_MAPPED_EVERY = 2
+PAPER_SLICE_WORKERS = 2
 
 # --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
 SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them

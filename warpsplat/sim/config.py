@@ -241,7 +241,16 @@ class SimConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
     traverse: TraverseConfig = field(default_factory=TraverseConfig)
     ground_truth: GroundTruthConfig = field(default_factory=GroundTruthConfig)
+    # 0: the whole traverse; n > 0: its first n frames only, in the whole traverse's world, meshed in
+    # full detail only where those cameras see (a slice of a long traverse; see build_traverse)
+    slice_frames: int = 0
     name: str = "custom"
+
+    def __post_init__(self):
+        _non_negative(self, "slice_frames")
+        _require(self, self.slice_frames <= self.traverse.num_frames, "slice_frames",
+                 f"must be <= the traverse's {self.traverse.num_frames} frames")
+        self.slice_frames = int(self.slice_frames)
 
 
 @dataclass

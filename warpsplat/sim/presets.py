@@ -1,12 +1,18 @@
 """Named configurations: ``tiny`` (seconds on a CPU, for tests), ``demo`` (the README's job on a
-2-core CPU), ``paper`` (the seed paper's 120 m traverse at 1024x768, for a GPU)."""
+2-core CPU), ``paper`` (the seed paper's 120 m traverse at 1024x768, for a GPU), ``paper-slice`` (the
+paper traverse's first ``PAPER_SLICE_FRAMES`` frames in its world, cropped to what they see: a CPU job)
+and ``tiny-slice`` (the same cut of ``tiny``, for tests)."""
 
 from __future__ import annotations
 
+import dataclasses
+
+from ..constants import PAPER_SLICE_FRAMES, TINY_SLICE_FRAMES
 from .config import (CameraConfig, GroundTruthConfig, ObjectsConfig, RenderConfig, RockConfig, SimConfig,
                      SpiralsConfig, TerrainConfig, TraverseConfig, WorldConfig)
 
-PRESET_NAMES = ("tiny", "demo", "paper")
+PRESET_NAMES = ("tiny", "demo", "paper", "paper-slice", "tiny-slice")
+SLICES = {"paper-slice": ("paper", PAPER_SLICE_FRAMES), "tiny-slice": ("tiny", TINY_SLICE_FRAMES)}  # of, frames
 
 
 def _world(name: str) -> WorldConfig:
@@ -40,6 +46,9 @@ _TRAVERSE_PRESETS = {
 def preset(name: str) -> SimConfig:
     """A fresh traverse configuration for a named preset."""
     _check(name)
+    if name in SLICES:
+        whole, frames = SLICES[name]
+        return dataclasses.replace(preset(whole), slice_frames=frames, name=name)
     if name not in _TRAVERSE_PRESETS:
         return SimConfig(world=_world(name), name=name)
     p = _TRAVERSE_PRESETS[name]
@@ -48,8 +57,9 @@ def preset(name: str) -> SimConfig:
 
 
 def spirals_preset(name: str) -> SpiralsConfig:
-    """A fresh spirals configuration for a named preset."""
+    """A fresh spirals configuration for a named preset (a slice's: its whole traverse's)."""
     _check(name)
+    name = SLICES.get(name, (name,))[0]
     if name == "tiny":
         return SpiralsConfig(world=_world(name), camera=CameraConfig(width=64, height=48), scenes=(2, 1, 1),
                              frames_per_scene=3, name=name)

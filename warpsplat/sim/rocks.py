@@ -100,9 +100,11 @@ def _rotation(yaw: np.ndarray, tilt: np.ndarray, tilt_dir: np.ndarray) -> np.nda
     return R
 
 
-def rocks_part(rocks: Rocks, rng: np.random.Generator, base_albedo) -> MeshPart:
-    """Flat-shaded rock meshes: bumpy icospheres scaled to each rock's axes."""
-    if len(rocks) == 0:
+def rocks_part(rocks: Rocks, rng: np.random.Generator, base_albedo, keep=None) -> MeshPart:
+    """Flat-shaded rock meshes: bumpy icospheres scaled to each rock's axes; ``keep [N] bool`` (None:
+    all) meshes only those rocks, each shaped as among all of them."""
+    keep = np.ones(len(rocks), dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    if not keep.any():
         return flat_part(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), ROCK, base_albedo, 1.0, NATURAL)
     detail = np.asarray(ROCK_DETAIL_LEVELS)[np.searchsorted(ROCK_DETAIL_BOUNDS, rocks.diameter)]
     N = len(rocks)
@@ -115,7 +117,9 @@ def rocks_part(rocks: Rocks, rng: np.random.Generator, base_albedo) -> MeshPart:
     jitter = rng.standard_normal(N)
     parts = []
     for level in np.unique(detail):
-        sel = np.nonzero(detail == level)[0]
+        sel = np.nonzero((detail == level) & keep)[0]
+        if sel.size == 0:
+            continue
         sphere = trimesh.creation.icosphere(subdivisions=int(level))
         U = np.asarray(sphere.vertices)  # [V, 3]
         F = np.asarray(sphere.faces)

@@ -70,20 +70,24 @@ def _neighbour_cells(cells: np.ndarray, i: int, j: int) -> dict:
     return out
 
 
-def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
-    """The terrain of the whole world as one smooth-shaded part of class regolith.
+def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int, detail=None) -> MeshPart:
+    """The terrain of the whole world as one smooth-shaded part of class regolith. ``detail [ny, nx]
+    bool`` (None: all): the tiles meshed at their own level; the others at the coarsest (a crop of
+    the world: the detailed tiles' triangles, albedo and speckle are those of the whole world's mesh,
+    but along the crop's edge, stitched to coarse neighbours).
 
     The noise of all tiles is evaluated in one batch (numpy's per-call cost dominates small tiles).
     """
     tiles = hf.tiles
     ny, nx = tiles.shape
-    cells = np.round(tiles.tile_size / np.asarray(tiles.spacings)).astype(int)[tiles.levels]  # [ny, nx]
+    levels = tiles.levels if detail is None else np.where(detail, tiles.levels, len(tiles.spacings) - 1)
+    cells = np.round(tiles.tile_size / np.asarray(tiles.spacings)).astype(int)[levels]  # [ny, nx]
     order = [(i, j) for i in range(ny) for j in range(nx)]
     axes = [hf.tile_axes(i, j, int(cells[i, j])) for i, j in order]
     grids = [np.meshgrid(xs, ys) for xs, ys in axes]
     sizes = np.cumsum([0] + [X.size for X, _ in grids])
     noise = hf.noise(np.concatenate([X.ravel() for X, _ in grids]), np.concatenate([Y.ravel() for _, Y in grids]))
-    verts, norms, faces, levels = [], [], [], []
+    verts, norms, faces, face_levels = [], [], [], []
     offset = 0
     for k, ((i, j), (xs, ys), (X, Y)) in enumerate(zip(order, axes, grids)):
         n = int(cells[i, j])
@@ -95,9 +99,9 @@ def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
         verts.append(np.stack([X, Y, Z], -1).reshape(-1, 3))
         norms.append(normal.reshape(-1, 3))
         faces.append(_grid_faces(n) + offset)
-        levels.append(np.full(2 * n * n, tiles.levels[i, j]))
+        face_levels.append(np.full(2 * n * n, levels[i, j]))
         offset += X.size
-    vertices, faces, levels = np.concatenate(verts), np.concatenate(faces), np.concatenate(levels)
+    vertices, faces, face_levels = np.concatenate(verts), np.concatenate(faces), np.concatenate(face_levels)
     F = faces.shape[0]
     return MeshPart(
         vertices=vertices.astype(np.float32),
@@ -105,14 +109,35 @@ def terrain_part(hf: HeightField, cfg: TerrainConfig, seed: int) -> MeshPart:
         normals=np.concatenate(norms).astype(np.float32),
         face_class=np.full(F, REGOLITH, dtype=np.int32),
         face_albedo=terrain_albedo((vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0,
-                                   levels, cfg, seed),
+                                   face_levels, cfg, seed, _speckle_index(tiles, levels)),
         face_limb=np.ones(F, dtype=np.float32),
         face_group=np.full(F, NATURAL, dtype=np.int32),
     ).check()
 
 
-def terrain_albedo(centres: np.ndarray, levels: np.ndarray, cfg: TerrainConfig, seed: int) -> np.ndarray:
-    """Per-triangle regolith albedo: large-scale noise, plus speckle on the finest levels.  # [F, 3] -> [F, 3]"""
+def _speckle_index(tiles, levels: np.ndarray):
+    """Where the speckled (fine) triangles of a mesh meshed at ``levels [ny, nx]`` sit among the whole
+    world's (meshed at ``tiles.levels``): ``(index [S] int, count)``, or None when the levels are the
+    world's own. Tiles are meshed row by row, each tile's triangles in one block."""
+    if np.array_equal(levels, tiles.levels):
+        return None
+    cells = np.round(tiles.tile_size / np.asarray(tiles.spacings)).astype(int)
+    whole = np.where(tiles.levels < SPECKLE_LEVELS, 2 * cells[tiles.levels] ** 2, 0).ravel()  # [tiles]
+    start = np.concatenate([[0], np.cumsum(whole)])
+    kept = np.nonzero((levels.ravel() < SPECKLE_LEVELS))[0]
+    if not np.array_equal(levels.ravel()[kept], tiles.levels.ravel()[kept]):
+        raise ValueError(f"detail: a cropped tile's coarsest level must not be speckled (levels < {SPECKLE_LEVELS})"
+                         f"; this world has {len(tiles.spacings)} levels")
+    index = np.concatenate([np.arange(start[t], start[t + 1]) for t in kept]) if kept.size else np.zeros(0, int)
+    return index, int(start[-1])
+
+
+def terrain_albedo(centres: np.ndarray, levels: np.ndarray, cfg: TerrainConfig, seed: int,
+                   speckle_index=None) -> np.ndarray:
+    """Per-triangle regolith albedo: large-scale noise, plus speckle on the finest levels.  # [F, 3] -> [F, 3]
+
+    ``speckle_index``: ``(index [S], count)`` of a cropped mesh's fine triangles among the whole world's
+    ``count`` (see :func:`_speckle_index`), so that they take the whole world's speckle; None: all."""
     lam = octaves(ALBEDO_MAX_WAVELENGTH, ALBEDO_MIN_WAVELENGTH)
     weights = (lam / lam[0]) ** 0.5
     weights /= weights.sum()
@@ -120,6 +145,8 @@ def terrain_albedo(centres: np.ndarray, levels: np.ndarray, cfg: TerrainConfig, 
     variation = 1.0 + cfg.albedo_variation * fractal(centres[:, 0], centres[:, 1], albedo_seed, lam, weights)
     fine = levels < SPECKLE_LEVELS
     if cfg.speckle > 0 and fine.any():
-        jitter = stream(seed, "speckle").standard_normal(int(fine.sum()))
+        jitter = stream(seed, "speckle").standard_normal(int(fine.sum()) if speckle_index is None
+                                                         else speckle_index[1])
+        jitter = jitter if speckle_index is None else jitter[speckle_index[0]]
         variation[fine] *= 1.0 + cfg.speckle * np.clip(jitter, -SPECKLE_CLIP, SPECKLE_CLIP)
     return (np.clip(variation, 0.05, None)[:, None] * np.asarray(cfg.albedo)[None]).astype(np.float32)

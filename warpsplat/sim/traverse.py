@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
+from ..camera import intrinsics_from_fov
 from .config import SimConfig
 from .objects import Placement
+from .tiles import tiles_in_view
 from .trajectory import Path2D, rig_poses, traverse_path
-from .world import World, build_world, check_clearance
+from .world import World, check_clearance, mesh_world, plan_world
 
 
 @dataclass
@@ -40,9 +44,23 @@ def plan_traverse(cfg: SimConfig) -> TraversePlan:
 
 
 def build_traverse(cfg: SimConfig, seed: int) -> tuple[World, TraversePlan, np.ndarray, np.ndarray]:
-    """The world of a traverse and its left and right camera-to-world poses ``[N, 4, 4]`` each."""
+    """The world of a traverse and its left and right camera-to-world poses ``[N, 4, 4]`` each.
+
+    With ``cfg.slice_frames`` n > 0, the first n frames only (``plan.path`` cut alike), in the whole
+    traverse's world meshed as a crop: the tiles those cameras see within the ground truth's depth
+    are the whole world's, the others coarse and without rocks (memory grows with the slice)."""
     plan = plan_traverse(cfg)
-    world = build_world(cfg.world, seed, plan.path.xy, plan.placements, plan.path.xy)
+    layout = plan_world(cfg.world, seed, plan.path.xy, plan.placements, plan.path.xy)
     target = plan.lander_xy if cfg.world.objects.lander else None
-    left, right = rig_poses(world.heightfield, plan.path, cfg.camera, cfg.traverse, target)
-    return world, plan, left, right
+    left, right = rig_poses(layout.heightfield, plan.path, cfg.camera, cfg.traverse, target)
+    detail = None
+    n = cfg.slice_frames
+    if n:
+        left, right = left[:n], right[:n]
+        p = plan.path
+        plan = dataclasses.replace(plan, path=Path2D(p.xy[:n], p.heading[:n], p.timestamps[:n]))
+        cam = cfg.camera
+        K = intrinsics_from_fov(cam.width, cam.height, cam.hfov_deg, dtype=torch.float64).numpy()
+        detail = tiles_in_view(layout.tiles, np.concatenate([left, right]), K, cam.width, cam.height,
+                               cfg.ground_truth.max_depth)
+    return mesh_world(layout, cfg.world, seed, detail), plan, left, right

@@ -63,10 +63,22 @@ def check_clearance(placements: list, cameras_xy: np.ndarray, clearance: float) 
                              f"{dist:.2f} m from the camera path (needs >= {p.footprint + clearance:.2f} m)")
 
 
-def build_world(cfg: WorldConfig, seed: int, focus_xy: np.ndarray, placements: list,
-                path_xy: np.ndarray) -> World:
-    """A world around ``focus_xy [M, 2]`` (fine terrain there), with objects at ``placements`` (their
-    z is ignored and set on the ground) and clear of big rocks and craters along ``path_xy [K, 2]``."""
+@dataclass
+class WorldLayout:
+    """Everything of a world but its mesh: the tiles, craters, height field, seated objects and rocks."""
+
+    tiles: TileGrid
+    craters: Craters
+    heightfield: HeightField
+    rocks: Rocks
+    placements: list  # [Placement] with ground z filled in
+
+
+def plan_world(cfg: WorldConfig, seed: int, focus_xy: np.ndarray, placements: list,
+               path_xy: np.ndarray) -> WorldLayout:
+    """The layout of a world around ``focus_xy [M, 2]`` (fine terrain there), with objects at
+    ``placements`` (their z is ignored and set on the ground) and clear of big rocks and craters along
+    ``path_xy [K, 2]``."""
     t = cfg.terrain
     focus_xy = np.asarray(focus_xy, dtype=np.float64).reshape(-1, 2)
     path_xy = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
@@ -78,6 +90,31 @@ def build_world(cfg: WorldConfig, seed: int, focus_xy: np.ndarray, placements: l
     hf = HeightField(t, int_seed(stream(seed, "noise")), craters, tiles)
     placed = [seat(p, hf) for p in placements]
     rocks = sample_rocks(cfg.rocks, stream(seed, "rocks"), hf, tiles, path_xy, keepouts)
-    parts = [terrain_part(hf, t, seed), rocks_part(rocks, stream(seed, "rock-shapes"), t.albedo)]
-    parts += [object_part(p) for p in placed]
-    return World(concat(parts), hf, tiles, craters, rocks, placed)
+    return WorldLayout(tiles, craters, hf, rocks, placed)
+
+
+def mesh_world(layout: WorldLayout, cfg: WorldConfig, seed: int, detail=None) -> World:
+    """The world's mesh. ``detail [ny, nx] bool`` (None: every tile) crops it: the tiles it marks are
+    meshed as in the whole world (same heights, albedo, speckle and rocks), the others at the coarsest
+    level and without rocks (a slice of a large world whose cameras never see those tiles up close)."""
+    tiles = layout.tiles
+    rock_keep = None
+    if detail is not None:
+        detail = np.asarray(detail, dtype=bool)
+        if detail.shape != tiles.shape:
+            raise ValueError(f"detail must have the tile grid's shape {tiles.shape}, got {detail.shape}")
+        r = 0.5 * layout.rocks.diameter
+        c = layout.rocks.centre
+        i0, j0 = tiles.tile_index(c[:, 0] - r, c[:, 1] - r)
+        i1, j1 = tiles.tile_index(c[:, 0] + r, c[:, 1] + r)
+        rock_keep = detail[i0, j0] & detail[i1, j1] & detail[i0, j1] & detail[i1, j0]
+    parts = [terrain_part(layout.heightfield, cfg.terrain, seed, detail),
+             rocks_part(layout.rocks, stream(seed, "rock-shapes"), cfg.terrain.albedo, rock_keep)]
+    parts += [object_part(p) for p in layout.placements]
+    return World(concat(parts), layout.heightfield, tiles, layout.craters, layout.rocks, layout.placements)
+
+
+def build_world(cfg: WorldConfig, seed: int, focus_xy: np.ndarray, placements: list,
+                path_xy: np.ndarray) -> World:
+    """A whole world (:func:`plan_world`, then :func:`mesh_world` of every tile)."""
+    return mesh_world(plan_world(cfg, seed, focus_xy, placements, path_xy), cfg, seed)
