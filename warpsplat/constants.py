@@ -154,8 +154,8 @@ TINY_SLICE_FRAMES = 3
 # 'warpsplat demo --preset paper-slice': the mapper's own defaults (MapperConfig(): 5 cm voxels, every
 # pixel) but the optimiser iterations a 2-core CPU affords in a 30-minute job at 1024x768 (measured:
 # docs/paper_slice.md), ground truth and SGBM depth (what runs on a CPU), two cells at a time.
-PAPER_SLICE_ITERATIONS_PER_FRAME = 2
-PAPER_SLICE_FINAL_ITERATIONS = 20
+PAPER_SLICE_ITERATIONS_PER_FRAME = 1
+PAPER_SLICE_FINAL_ITERATIONS = 10
 PAPER_SLICE_DEPTH_SOURCES = ("gt", "sgbm")
 PAPER_SLICE_SCORE_MAPPED_EVERY = 2
 PAPER_SLICE_WORKERS = 2

@@ -13,13 +13,16 @@ The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from pathlib import Path
 from typing import Optional
 
 from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY,
                         DEMO_ITERATIONS_PER_FRAME, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE,
-                        PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY)
+                        PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY, PAPER_SLICE_DEPTH_SOURCES,
+                        PAPER_SLICE_FINAL_ITERATIONS, PAPER_SLICE_ITERATIONS_PER_FRAME, PAPER_SLICE_SCORE_MAPPED_EVERY,
+                        PAPER_SLICE_WORKERS)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
@@ -28,7 +31,8 @@ FIGURES_FOLDER = "figures"
 REPORT_FILE = "report.md"
 SETTINGS_FILE = "demo_settings.json"  # what the runs in OUT were made with (a re-run with the same resumes them)
 STAGES_FILE = "stages.json"  # wall time and peak memory of each stage, over every invocation
-DEMO_PRESETS = ("demo", "tiny", "paper")
+DEMO_PRESETS = ("demo", "tiny", "paper", "paper-slice", "tiny-slice")
+SLICE_PRESETS = ("paper-slice", "tiny-slice")  # the paper's settings on a slice (tiny-slice: its CI-sized copy)
 
 
 def demo_config(**overrides) -> MapperConfig:
@@ -39,12 +43,24 @@ def demo_config(**overrides) -> MapperConfig:
     return dataclasses.replace(base, **overrides)
 
 
+def slice_config(**overrides) -> MapperConfig:
+    """The paper slice's mapper settings: the mapper's defaults (whatever the method is now) but the
+    optimiser iterations a CPU affords, with any field overridden."""
+    return dataclasses.replace(MapperConfig(), **{"iterations_per_frame": PAPER_SLICE_ITERATIONS_PER_FRAME,
+                                                  "final_iterations": PAPER_SLICE_FINAL_ITERATIONS, **overrides})
+
+
 def preset_defaults(preset: str) -> dict:
-    """The demo's settings for a preset: the mapper config, depth sources (None: all), frames scored."""
+    """The demo's settings for a preset: the mapper config, depth sources (None: all), frames scored,
+    worker processes."""
     if preset == "paper":
         return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
-                "mapped_every": PAPER_SCORE_MAPPED_EVERY}
-    return {"config": demo_config(), "depth_sources": list(DEMO_DEPTH_SOURCES), "mapped_every": DEMO_SCORE_MAPPED_EVERY}
+                "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1}
+    if preset in SLICE_PRESETS:
+        return {"config": slice_config(), "depth_sources": list(PAPER_SLICE_DEPTH_SOURCES),
+                "mapped_every": PAPER_SLICE_SCORE_MAPPED_EVERY, "workers": PAPER_SLICE_WORKERS}
+    return {"config": demo_config(), "depth_sources": list(DEMO_DEPTH_SOURCES), "mapped_every": DEMO_SCORE_MAPPED_EVERY,
+            "workers": 1}
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
@@ -95,13 +111,39 @@ def _resumable(out: Path, settings: dict) -> bool:
     return False
 
 
+def slice_extras(run_dir, dataset_dir, device: str, figures_dir) -> dict:
+    """A slice cell's error breakdown and figures (run in the cell's worker process): ``{"breakdown":
+    run_breakdown's dict, "figures": {name: png path}}``."""
+    from .dataset import TraverseDataset
+    from .eval.breakdown import run_breakdown
+    from .eval.evaluate import load_run
+    from .eval.figures import run_figures
+
+    from .eval.evaluate import PARTS_FOLDER, _read_json
+    from .mapping.outputs import write_json
+
+    kept = Path(run_dir) / PARTS_FOLDER / SLICE_EXTRAS_FILE  # a later report reads them back
+    if kept.is_file():
+        extras = _read_json(kept)
+        if all(Path(f).is_file() for f in extras["figures"].values()):
+            return extras
+    run, ds, name = load_run(run_dir, device), TraverseDataset(dataset_dir), Path(run_dir).name
+    figures = run_figures(run, ds, figures_dir, prefix=f"{name}_", title=name)
+    extras = {"breakdown": run_breakdown(run, ds), "figures": {k: str(Path(v).resolve()) for k, v in figures.items()}}
+    write_json(kept, extras)
+    return extras
+
+
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
              depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
              holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None,
-             progress: bool = True) -> Path:
-    """Run the whole demo into ``out``; returns the path of ``report.md``. ``depth_sources`` limits the
-    grid to those depth sources (default, None: the preset's, ground truth and SGBM; paper: ground truth
-    and RAFT-Stereo), each with every segmentation source.
+             progress: bool = True, workers: Optional[int] = None, report_path=None,
+             semantic_sources: Optional[list[str]] = None) -> Path:
+    """Run the whole demo into ``out``; returns the path of the report (``out/report.md``, or
+    ``report_path`` with its figures copied beside it). ``depth_sources`` limits the grid to those depth
+    sources (default, None: the preset's, ground truth and SGBM; paper: ground truth and RAFT-Stereo),
+    each with every segmentation source (or those of ``semantic_sources``). ``workers``: cells mapped and
+    scored side by side, each in its own process (default: the preset's; 2 for the slices).
 
     Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
     resumed); when the runs there were made with the same settings, each is resumed (a scored run is
@@ -117,17 +159,24 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     if preset not in DEMO_PRESETS:
         raise ValueError(f"preset must be one of {DEMO_PRESETS}, got {preset!r}")
     start = time.perf_counter()
+    load = [_load_average()]
     out = Path(out)
     defaults = preset_defaults(preset)
     config = config or defaults["config"]
     depth_sources = depth_sources if depth_sources is not None else defaults["depth_sources"]
     mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
+    workers = workers if workers is not None else defaults["workers"]
     cells = ablation_grid()
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
         if unknown:
             raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
         cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
+    if semantic_sources is not None:
+        unknown = set(semantic_sources) - {c.semantic_source for c in cells if c.semantic_source}
+        if unknown:
+            raise ValueError(f"semantic_sources names unregistered sources {sorted(unknown)}")
+        cells = [c for c in cells if c.semantic_source is None or c.semantic_source in semantic_sources]
     stages = StageLog(out / STAGES_FILE)
     with stages.stage("simulate"):
         ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
@@ -136,19 +185,38 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
                               "holdout_every": holdout_every, "mapped_every": mapped_every})
     if not resume:  # the runs are mapped afresh: only the data set's time carries over
         stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
+    cells_start = time.perf_counter()
+    # the slices' breakdown and figures: in each cell's worker
+    post = functools.partial(slice_extras, figures_dir=out / FIGURES_FOLDER) if preset in SLICE_PRESETS else None
     summary = run_ablation(ds.root, out, config, device, holdout_every, progress, cells, mapped_every,
-                           resume=resume, stages=stages)
-    figures = {}
-    with stages.stage("figures"):
-        for e in (e for e in summary["cells"] if e["available"]):
-            run = load_run(e["run_dir"], device)
-            figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_", title=e["name"])
+                           resume=resume, stages=stages, workers=workers, post=post)
+    summary["cells_wall_seconds"], summary["workers"] = time.perf_counter() - cells_start, workers
+    load.append(_load_average())
+    scored = [e for e in summary["cells"] if e["available"]]
+    breakdowns = {e["name"]: e["extras"]["breakdown"] for e in scored if "extras" in e}
+    figures = {e["name"]: {k: Path(v) for k, v in e["extras"]["figures"].items()} for e in scored if "extras" in e}
+    if post is None:
+        with stages.stage("figures"):
+            for e in scored:
+                run = load_run(e["run_dir"], device)
+                figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_",
+                                                 title=e["name"])
     wall = time.perf_counter() - start
+    report_path = Path(report_path) if report_path is not None else out / REPORT_FILE
+    if report_path != out / REPORT_FILE:  # a report elsewhere (e.g. docs/): its figures beside it
+        figures = _copy_figures(figures, report_path.parent / "images" / report_path.stem)
+    notes = _notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset)
+    sections = ""
+    if preset in SLICE_PRESETS:
+        from .eval.paper_slice import slice_sections
+
+        sections = slice_sections(summary["cells"], breakdowns)
+        notes += _slice_notes(summary, load)
     with stages.stage("report"):
-        report = write_report(out / REPORT_FILE, summary["cells"],
-                              title=f"warpsplat demo: the '{preset}' lunar traverse",
-                              intro=_intro(ds, preset, seed, device), figures=figures,
-                              notes=_notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset))
+        title = (f"The seed paper's experiment on a slice of its traverse ('{preset}', CPU)" if preset in SLICE_PRESETS
+                 else f"warpsplat demo: the '{preset}' lunar traverse")
+        report = write_report(report_path, summary["cells"], title=title, intro=_intro(ds, preset, seed, device),
+                              figures=figures, notes=notes, sections=sections)
     with open(report, "a") as f:
         if preset == "paper":
             f.write(f"\n## The seed paper's figures beside ours\n\n{paper_table(summary['cells'])}\n")
@@ -160,6 +228,65 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     return report
 
 
+SLICE_EXTRAS_FILE = "slice_extras.json"  # in RUN/eval_parts: a slice cell's breakdown and figure paths
+DOC_FIGURES = ("top_down", "depth_errors")  # the figures a report outside the run folder takes along
+
+
+def _copy_figures(figures: dict, folder: Path) -> dict:
+    """``DOC_FIGURES`` of each cell copied into ``folder``; the same mapping to the copies."""
+    import shutil
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for name, figs in figures.items():
+        out[name] = {}
+        for key in (k for k in DOC_FIGURES if k in figs):
+            dest = folder / f"{name}_{key}.png"
+            shutil.copyfile(figs[key], dest)
+            out[name][key] = dest
+    return out
+
+
+def _load_average() -> float:
+    import os
+
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def _machine() -> str:
+    """The CPU's model and core count, torch's and Warp's versions."""
+    import os
+    import platform
+
+    import torch
+
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
+    except OSError:
+        pass
+    try:
+        import warp
+
+        warp_version = warp.__version__
+    except (ImportError, AttributeError):
+        warp_version = "?"
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "no GPU"
+    return f"{model}, {os.cpu_count()} cores, {gpu}; torch {torch.__version__}, warp {warp_version}"
+
+
+def _slice_notes(summary: dict, load: list[float]) -> list[str]:
+    cells = [e for e in summary["cells"] if e["available"]]
+    ran = [e for e in cells if not e.get("reused")]
+    return [f"Machine: {_machine()}. Load average (1 min) {load[0]:.1f} when this invocation started and "
+            f"{load[-1]:.1f} after its cells (other jobs shared the machine: wall times count their turns too; "
+            "the CPU times in the stage table do not).",
+            f"Cells: {len(ran)} of {len(cells)} mapped and scored in this invocation, {summary['workers']} at a time "
+            f"(each in its own process: Warp's CPU backend runs a kernel on one thread), in "
+            f"{summary['cells_wall_seconds']:.0f} s wall."]
+
+
 def ordinal(n: int) -> str:
     """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, 21st."""
     suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
@@ -168,8 +295,12 @@ def ordinal(n: int) -> str:
 
 def _intro(ds, preset: str, seed: int, device: str) -> str:
     gt = ds.meta.get("gt_points", {})
+    n_slice = ds.meta.get("config", {}).get("slice_frames", 0)
+    length = (f"the first {n_slice} frames ({ds.meta['config']['traverse']['speed'] * (n_slice - 1):g} m) of the "
+              f"{ds.meta.get('length_m', '?')} m traverse, in its world (meshed in full where these cameras see)"
+              if n_slice else f"{ds.meta.get('length_m', '?')} m long")
     return (f"Synthetic traverse `{ds.root}`: preset `{preset}`, seed {seed}, {len(ds)} stereo frames at "
-            f"{ds.width}x{ds.height}, {ds.meta.get('length_m', '?')} m long; ground truth: "
+            f"{ds.width}x{ds.height}, {length}; ground truth: "
             f"{gt.get('count', 0):,} surface samples at {gt.get('spacing', float('nan')) * 100:g} cm spacing "
             f"within {gt.get('max_depth', '?')} m of the cameras. Mapped on `{device}`.")
 
@@ -180,9 +311,11 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
     simulated = (f"of which {sim_seconds:.0f} s simulating the data set" if sim_seconds > 0
                  else "the data set was reused from an earlier run, not simulated again")
     which = ("The mapper's default settings (the paper preset, for a GPU)" if preset == "paper" else
+             "The mapper's default settings but the optimiser iterations a 2-core CPU affords" if preset in SLICE_PRESETS
+             else
              "Demo mapper settings, chosen to keep `warpsplat demo --preset demo` short on a 2-core CPU (measured "
              "times: the README)")
-    caveat = ("" if preset == "paper" else " The 3DGS map is therefore barely optimised: its numbers show the "
+    caveat = ("" if preset in ("paper", *SLICE_PRESETS) else " The 3DGS map is therefore barely optimised: its numbers show the "
               "pipeline, not the method's ceiling (the paper preset with the default settings is the job for a GPU).")
     notes = [
         f"{which}: voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
@@ -219,12 +352,24 @@ def add_parser(sub) -> None:
     p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
                    help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README); paper: the "
                         "120 m traverse at 1024x768 with 1 cm ground truth and the mapper's defaults, for one GPU "
-                        "(benchmarks/paper_demo.sh); re-run the same command to resume a cut-off job")
+                        "(benchmarks/paper_demo.sh); paper-slice: its first 10 m in its world cropped to what they "
+                        "see, the mapper's defaults but the optimiser iterations a 2-core CPU affords, ground truth "
+                        "and SGBM depth (docs/paper_slice.md); tiny-slice: the same cut of tiny (a test); re-run the "
+                        "same command to resume a cut-off job")
     add_device_option(p)
     p.add_argument("--seed", type=int, default=0, help="world and noise seed of the simulation")
     p.add_argument("--depth", nargs="+", default=None, metavar="SOURCE",
                    help="map with these registered depth sources, e.g. gt sgbm bm raft (default: "
                         f"{' '.join(DEMO_DEPTH_SOURCES)}; paper: {' '.join(PAPER_DEPTH_SOURCES)})")
+    p.add_argument("--semantics", nargs="+", default=None, metavar="SOURCE",
+                   help="map with these registered segmentation sources only, e.g. gt manet (default: all); a "
+                        "later run with more reuses the cells done")
+    p.add_argument("--workers", type=int, default=None,
+                   help="cells mapped and scored side by side, each in its own process (default: 1; the slices: "
+                        "2, for the second core)")
+    p.add_argument("--report", default=None, metavar="PATH",
+                   help="write the report there (default: OUT/report.md), its main figures copied into "
+                        "images/STEM/ beside it")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -235,8 +380,11 @@ def run(args) -> int:
     from .stages import terminate_as_exit
 
     device = check_device(args.device, "--device")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     terminate_as_exit()  # a time limit's SIGTERM keeps what was done (stage times, checkpoints)
     with cpu_threads(device):
-        report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress)
+        report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress,
+                          workers=args.workers, report_path=args.report, semantic_sources=args.semantics)
     print(f"report: {report}")
     return 0

@@ -77,11 +77,21 @@ def ablation_grid(depth_sources: dict = DEPTH_ESTIMATORS, semantic_sources: dict
 
 
 def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device: str, holdout_every: int,
-                   progress: bool, mapped_every: int, resume: bool, stages) -> dict:
+                   progress: bool, mapped_every: int, resume: bool, stages, post=None) -> dict:
     """Map one cell into ``run_dir`` and score it; ``resume`` goes on from what the folder holds (a
     scored run is read back, a finished map is not mapped again, a cut-off one resumes from its
-    checkpoint, a cut-off evaluation skips the parts it scored)."""
+    checkpoint, a cut-off evaluation skips the parts it scored). ``post(run_dir, dataset_dir,
+    device)``: more work on the scored run (its JSON-ready result kept as ``"extras"``)."""
     timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
+    out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume, timed)
+    if post is not None:
+        with timed(f"extras {cell.name}"):
+            out["extras"] = post(run_dir, dataset_dir, device)
+    return out
+
+
+def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device: str, holdout_every: int,
+            progress: bool, mapped_every: int, resume: bool, timed) -> dict:
     if resume and (run_dir / RESULTS_FILE).is_file():
         return {"results": read_json(run_dir / RESULTS_FILE), "reused": True}
     start = time.perf_counter()
@@ -101,31 +111,89 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     return {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start, "results": results}
 
 
+WORKER_STAGES_FILE = "stages.json"  # a worker's stage log, in its cell's run folder (merged into the job's)
+
+
+def _cell_in_worker(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device: str,
+                    holdout_every: int, progress: bool, mapped_every: int, resume: bool, post, timed: bool) -> dict:
+    """:func:`_map_and_score` in a worker process, its stages timed into ``run_dir/stages.json``."""
+    from .._warp import cpu_threads
+    from ..stages import StageLog, terminate_as_exit
+
+    terminate_as_exit()  # the job's pool.terminate(): stage times and checkpoints are kept
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log = StageLog(run_dir / WORKER_STAGES_FILE) if timed else None
+    if log is not None:
+        log.stages = {}  # this invocation's stages only: the job's log holds the earlier ones
+    with cpu_threads(device):
+        return _map_and_score(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every,
+                              resume, log, post)
+
+
+def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages) -> list[dict]:
+    """Map and score each (cell, run folder) of ``jobs``, ``workers`` at a time in worker processes
+    (Warp's CPU backend runs a kernel on one thread: a second process uses the second core)."""
+    import multiprocessing
+
+    from ..stages import StageLog
+
+    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
+    try:
+        pending = [pool.apply_async(_cell_in_worker, (cell, args[0], run_dir, *args[1:], stages is not None))
+                   for cell, run_dir in jobs]
+        results = [p.get() for p in pending]
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+        if stages is not None:
+            for _, run_dir in jobs:
+                if (run_dir / WORKER_STAGES_FILE).is_file():
+                    stages.merge(StageLog(run_dir / WORKER_STAGES_FILE))
+                    (run_dir / WORKER_STAGES_FILE).unlink()
+    return results
+
+
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
                  holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
-                 mapped_every: int = 1, resume: bool = False, stages=None) -> dict:
+                 mapped_every: int = 1, resume: bool = False, stages=None, workers: int = 1, post=None) -> dict:
     """Map and score every available cell into ``out_dir/runs/<cell>/`` (each with its ``eval.json``);
     returns and writes ``out_dir/ablation.json``: ``{"cells": [{"cell", "available", "reason",
     "run_dir", "wall_seconds", "results"}]}`` (``results`` is :func:`~.evaluate.evaluate`'s dict, with
     the views of every ``mapped_every``-th mapped frame scored). Without ``resume`` every cell is
     mapped afresh; with it each goes on from what its folder holds (see :func:`_map_and_score`).
-    ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's mapping and scoring."""
+    ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's mapping and scoring.
+    ``workers`` > 1: that many cells at a time, each in its own process (their stages timed there).
+    ``post``: a picklable ``post(run_dir, dataset_dir, device) -> dict`` run on each scored cell, in its
+    worker (e.g. figures); its result is the entry's ``"extras"``."""
     out_dir = Path(out_dir)
     cells = ablation_grid() if cells is None else cells
     if not all(isinstance(c, Cell) for c in cells):
         raise TypeError("cells must be a list of ablation Cell")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     entries = []
     for cell in cells:
         entry = {"cell": asdict(cell), "name": cell.name, "available": cell.available, "reason": cell.reason}
         if cell.available:
-            run_dir = out_dir / RUNS_FOLDER / cell.name
+            entry["run_dir"] = str(out_dir / RUNS_FOLDER / cell.name)
             if progress:
                 print(f"[ablation] {cell.depth_kind} depth ({cell.depth_source}) x {cell.segmentation_kind} "
-                      f"segmentation ({cell.semantic_source}) -> {run_dir}", flush=True)
-            entry.update({"run_dir": str(run_dir), **_map_and_score(cell, dataset_dir, run_dir, config, device,
-                                                                   holdout_every, progress, mapped_every, resume,
-                                                                   stages)})
+                      f"segmentation ({cell.semantic_source}) -> {entry['run_dir']}", flush=True)
         entries.append(entry)
+    args = (dataset_dir, config, device, holdout_every, progress, mapped_every, resume, post)
+    todo = [(c, e) for c, e in zip(cells, entries) if c.available]
+    # a scored cell is read back here, unless more work on it is asked for
+    scored = [post is None and resume and (Path(e["run_dir"]) / RESULTS_FILE).is_file() for _, e in todo]
+    in_workers = [(c, Path(e["run_dir"])) for (c, e), s in zip(todo, scored) if not s] if workers > 1 else []
+    done = iter(_run_cells(in_workers, args, workers, stages) if len(in_workers) > 1 else [])
+    for (cell, entry), was_scored in zip(todo, scored):
+        if len(in_workers) > 1 and not was_scored:
+            entry.update(next(done))
+        else:
+            entry.update(_map_and_score(cell, dataset_dir, Path(entry["run_dir"]), *args[1:-1], stages, post))
     summary = {"dataset": str(dataset_dir), "cells": entries}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / ABLATION_FILE, summary)

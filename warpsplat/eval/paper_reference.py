@@ -1,9 +1,9 @@
 """The seed paper's own figures beside ours (Casadesus Vila, Dai, Gao: "Semantic Segmentation and Depth
 Estimation for Real-Time Lunar Surface Mapping Using 3D Gaussian Splatting", arXiv:2603.18218).
 
-Only figures we could read are quoted: the abstract's height accuracy and the numbers the tracker's
-issues quote from its Tables 2 and 4; the paper's full Table 5 was not reachable offline, so its other
-cells are not invented here. Its data (LuPNT renders) and ours (warpsplat's simulator) differ, so the
+Only figures we could read are quoted: the abstract's height accuracy, the numbers the tracker's
+issues quote from its Tables 2 and 4, and the Table 5 cells that issue 18 quotes (:data:`TABLE5`); no
+other cell is invented here. Its data (LuPNT renders) and ours (warpsplat's simulator) differ, so the
 comparison is of orders of magnitude and of which method wins, not of decimals.
 
 ``paper_table(entries)`` is a Markdown table: one row per quoted figure, with ours from the ablation
@@ -19,6 +19,16 @@ from .report import _table, fmt
 
 PAPER_CITATION = "Casadesus Vila, Dai, Gao, arXiv:2603.18218 (2026)"
 
+
+# The paper's Table 5 (surface metrics at 5 cm of its 3DGS map and its point cloud, 1024x768, 5 cm
+# voxels), as issue 18 quotes it: by depth kind (estimated: its RAFT-Stereo), method and metric (m and
+# fractions, as ours are stored). With ground-truth depth the issue quotes accuracy and F-score only.
+TABLE5 = {
+    "estimated": {"3dgs": {"accuracy": 0.054, "precision": 0.643, "recall": 0.686, "fscore": 0.664, "height_error": 0.028},
+                  "point_cloud": {"accuracy": 0.090, "precision": 0.478, "recall": 0.688, "fscore": 0.564,
+                                  "height_error": 0.035}},
+    "ground truth": {"3dgs": {"accuracy": 0.047, "fscore": 0.719}, "point_cloud": {"accuracy": 0.057, "fscore": 0.676}},
+}
 
 LEARNED_STEREO = "raft"  # the paper's depth source (RAFT-Stereo); ``raft:DIR`` counts too
 

@@ -233,9 +233,10 @@ def _rel(path, base: Path) -> str:
 
 
 def write_report(path, entries: list[dict], title: str = "warpsplat report", intro: str = "",
-                 figures: Optional[dict] = None, notes: Optional[list[str]] = None) -> Path:
+                 figures: Optional[dict] = None, notes: Optional[list[str]] = None, sections: str = "") -> Path:
     """Write the Markdown report; ``figures`` maps an entry name to ``{figure name: png path}``
-    (linked relative to the report), ``notes`` are extra bullet points (settings, caveats)."""
+    (linked relative to the report), ``notes`` are extra bullet points (settings, caveats), ``sections``
+    Markdown put after the intro (e.g. the paper slice's comparison)."""
     path = Path(path)
     if not isinstance(entries, list) or not entries:
         raise ValueError("entries must be a non-empty list of ablation entries")
@@ -245,7 +246,7 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
     main = next((e for e in available if e["cell"].get("depth_source") == "gt"
                  and e["cell"].get("semantic_source") == "gt"), available[0])
     r0 = main["results"]
-    parts = [f"# {title}", intro.strip(),
+    parts = [f"# {title}", intro.strip(), sections.strip(),
              "## Summary (the paper's Table 3)",
              f"Surface metrics against the ground-truth surface samples at a {r0['threshold'] * 100:g} cm "
              "threshold; height error against the ground-truth DEM of the natural surface; LAC score: 15 cm "
