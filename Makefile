@@ -21,7 +21,7 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	@if [ -z "$(HAS_NVIDIA_GPU)" ] && $(BIN)/python -c "import urllib.request as u; u.urlopen('$(TORCH_CPU_INDEX)/torch/', timeout=10)" 2>/dev/null; then \
 		echo "no NVIDIA GPU: installing the CPU build of $(TORCH) from $(TORCH_CPU_INDEX)"; \
-		$(BIN)/python -m pip install -q --extra-index-url $(TORCH_CPU_INDEX) $(TORCH); \
+		$(BIN)/python -m pip install -q --index-url $(TORCH_CPU_INDEX) $(TORCH); \
 	else \
 		[ -n "$(HAS_NVIDIA_GPU)" ] || echo "no NVIDIA GPU, but $(TORCH_CPU_INDEX) does not answer: installing $(TORCH) from the usual index (the CUDA build where that is all it has)"; \
 		$(BIN)/python -m pip install -q $(TORCH); \
