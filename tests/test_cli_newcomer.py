@@ -78,10 +78,15 @@ def _argv_naming_only_new_paths(command: str, parser: argparse.ArgumentParser, r
 
 
 MISSING_DEVICES = [MISSING_CUDA] + ([] if torch.cuda.is_available() else ["cuda"])
+NO_DEVICE = {"import"}  # converts files on the CPU only: it takes no --device
+
+
+def test_only_the_file_converters_take_no_device():
+    assert {c for c, p in _commands().items() if "--device" not in p._option_string_actions} == NO_DEVICE
 
 
 @pytest.mark.parametrize("device", MISSING_DEVICES)
-@pytest.mark.parametrize("command", sorted(_commands()))
+@pytest.mark.parametrize("command", sorted(set(_commands()) - NO_DEVICE))
 def test_a_device_that_is_not_there_is_one_line_naming_the_devices_and_leaves_nothing(command, device, tmp_path,
                                                                                       capsys, monkeypatch):
     parser = _commands()[command]
