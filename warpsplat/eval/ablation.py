@@ -203,10 +203,12 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             done[cell.name] = next(from_workers)
         else:
             done[cell.name] = _map_and_score(cell, dataset_dir, run_dirs[cell.name], *args[1:-1], stages, post)
-        if not done[cell.name].get("reused"):
-            write_json(run_dirs[cell.name] / CELL_FILE, {"wall_seconds": done[cell.name]["wall_seconds"],
-                                                         "map_seconds": done[cell.name]["map_seconds"],
-                                                         "rank": rank, "device": str(device)})
+        result = done[cell.name]
+        timing = {} if result.get("reused") else {"wall_seconds": result["wall_seconds"],
+                                                  "map_seconds": result["map_seconds"]}
+        # this invocation's: a reused cell has no times (the report shows none), whichever rank read it back
+        write_json(run_dirs[cell.name] / CELL_FILE, {"rank": rank, "device": str(device),
+                                                     "reused": bool(result.get("reused")), **timing})
     devices = dist.all_devices(device)
     dist.barrier()  # every cell's run folder is complete
     if not dist.is_main():
@@ -217,6 +219,8 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
         if cell.available:
             run_dir = out_dir / RUNS_FOLDER / cell.name
             result = done.get(cell.name) or {"results": read_json(run_dir / RESULTS_FILE)}
+            if post is not None and cell.name not in done:  # another process's cell: its extras read back
+                result["extras"] = post(run_dir, dataset_dir, device)
             timing = read_json(run_dir / CELL_FILE) if (run_dir / CELL_FILE).is_file() else {}
             entry.update({"run_dir": str(run_dir), **timing, **result})
         entries.append(entry)

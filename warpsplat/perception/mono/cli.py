@@ -24,4 +24,4 @@ def run(args) -> int:
 
     with session(args.device or default_device()) as device, no_empty_folder_left(args.out):
         summary = train_mono(args.data, args.out, args.size, settings_from_args(args), device, not args.no_progress)
-    return report(summary, args.out)
+        return report(summary, args.out)  # inside the session: under torchrun rank 0 alone reports
