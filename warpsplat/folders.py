@@ -40,14 +40,15 @@ def no_empty_folder_left(folder):
         raise
 
 
-def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it") -> Path:
+def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it", name: str = "out") -> Path:
     """``root`` if a job may write into it: new, or an empty folder, or (``overwrite``) a folder of
-    anything; otherwise a ``ValueError`` naming ``out`` and ending in ``hint``. Creates nothing."""
+    anything; otherwise a ``ValueError`` naming ``name`` (the argument) and ending in ``hint``. Creates
+    nothing."""
     root = Path(root)
     if root.exists() and not root.is_dir():
-        raise ValueError(f"out: {root} exists and is not a folder")
+        raise ValueError(f"{name}: {root} exists and is not a folder")
     if root.is_dir() and any(root.iterdir()) and not overwrite:
-        raise ValueError(f"out: {root} is not empty ({hint})")
+        raise ValueError(f"{name}: {root} is not empty ({hint})")
     return root
 
 

@@ -15,7 +15,7 @@ from .. import __version__
 from ..constants import CLASS_NAMES
 from ..dataset import (DATASET_ENTRIES, FORMAT, FRAME_FOLDERS_KEY, META_FILE, POSES_FILE, VERSION, frame_file,
                        write_json, write_png)
-from ..folders import prepare_output
+from ..folders import check_output, prepare_output
 from .poses import check_rigid_pose
 from .recording import FrameImages, Recording
 
@@ -24,12 +24,7 @@ KIND = "imported"
 
 def check_out(out, overwrite: bool) -> Path:
     """``out`` if it is new, an empty folder, or (``overwrite``) one whose data set may be replaced."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ValueError(f"--out: {out} is not empty (--overwrite replaces the data set in it)")
-    return out
+    return check_output(out, overwrite, "--overwrite replaces the data set in it", name="--out")
 
 
 def _move_into_place(tmp: Path, out: Path, overwrite: bool) -> None:
