@@ -22,7 +22,7 @@ class Killed(RuntimeError):
 
 def _demo(out):
     return run_demo(out, preset="tiny", device="cpu", depth_sources=["gt"], config=CONFIG, holdout_every=2,
-                    mapped_every=2, progress=False)
+                    mapped_every=2, progress=False, workers=1)  # in-process: the kill is monkeypatched
 
 
 def _comparable(x):

@@ -97,9 +97,10 @@ DEMO_SCRIPT = """
 import sys
 from warpsplat import distributed
 from warpsplat.demo import demo_config, run_demo
-with distributed.session("cpu") as device:
-    run_demo(sys.argv[1], preset="tiny", device=device, depth_sources=["gt"], holdout_every=2, mapped_every=2,
-             config=demo_config(iterations_per_frame=1, final_iterations=2), progress=False)
+if __name__ == "__main__":  # its worker processes (one per core without torchrun) import it again
+    with distributed.session("cpu") as device:
+        run_demo(sys.argv[1], preset="tiny", device=device, depth_sources=["gt"], holdout_every=2, mapped_every=2,
+                 config=demo_config(iterations_per_frame=1, final_iterations=2), progress=False)
 """
 
 

@@ -9,8 +9,11 @@ numpy on small random inputs and known cases."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -19,11 +22,13 @@ import torch
 from chunk_helpers import record_chunk_reads
 
 from warpsplat.camera import intrinsics, look_at, project, viewmat_from_c2w
+from warpsplat import distributed
 from warpsplat.cli import main
 from warpsplat.constants import CLASS_NAMES, DEMO_DEPTH_SOURCES, LANDER, NEAR_PLANE, NUM_CLASSES, REGOLITH, ROCK, SKY
 from warpsplat.dataset import TraverseDataset
 from warpsplat.dem import Dem
-from warpsplat.demo import DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, demo_config, run_demo
+from warpsplat.demo import (CELL_EXTRAS_FILE, DATASET_FOLDER, FIGURES_FOLDER, REPORT_FILE, default_workers, demo_config,
+                            preset_defaults, run_demo)
 from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
 from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, score_surface
 from warpsplat.eval.ground_truth import natural_dem
@@ -102,6 +107,46 @@ def test_point_cloud_from_ground_truth_depth_lies_on_the_surface(demo):
     assert pc["surface"]["overall"]["precision"] > 0.9
     assert pc["views"]["mapped"]["depth"]["delta1"] > 0.9
     assert pc["semantics_3d"]["mean_iou"] > 0.8
+
+
+def test_demo_workers_default_to_one_per_core_on_the_cpu_and_one_on_a_gpu(monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert default_workers(preset_defaults("demo")["workers"], "cpu") == 2
+    assert default_workers(preset_defaults("paper")["workers"], "cpu") == 1  # its memory: one cell at a time
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)), raising=False)
+    assert default_workers(preset_defaults("demo")["workers"], "cpu") == preset_defaults("demo")["workers"] > 2
+    assert default_workers(preset_defaults("paper-slice")["workers"], "cpu") == 2
+    assert default_workers(preset_defaults("demo")["workers"], "cuda:0") == 1  # the cells would share one card
+    monkeypatch.setattr(distributed, "world_size", lambda: 2)  # under torchrun the ranks share the cells already
+    assert default_workers(preset_defaults("demo")["workers"], "cpu") == 1
+
+
+def test_the_demo_draws_each_cells_figures_in_its_worker_and_says_how_many_ran_at_once(demo):
+    out, report = demo
+    workers = default_workers(preset_defaults("tiny")["workers"], "cpu")
+    ran = [e for e in _entries(out) if e["available"]]
+    assert f"{len(ran)} of {len(ran)} mapped, scored and drawn in this invocation, {workers} at a time" in report.read_text()
+    for e in ran:  # kept for a resumed demo, naming figures that are there
+        import json
+
+        kept = json.loads((out / "runs" / e["name"] / CELL_EXTRAS_FILE).read_text())
+        assert {"top_down", "depth_errors"} <= set(kept["figures"]) and "breakdown" not in kept
+        assert all(os.path.isfile(p) for p in kept["figures"].values())
+
+
+def test_a_worker_process_that_dies_ends_the_demo_with_an_error_not_a_wait(demo, tmp_path):
+    """An unguarded script's workers die as they import it again (as one killed for memory would)."""
+    out, _ = demo
+    shutil.copytree(out / DATASET_FOLDER, tmp_path / "run" / DATASET_FOLDER)
+    script = tmp_path / "unguarded.py"
+    script.write_text("import sys\nfrom warpsplat.demo import demo_config, run_demo\n"
+                      "run_demo(sys.argv[1], preset='tiny', device='cpu', depth_sources=['gt'], workers=2, "
+                      "progress=False, config=demo_config(iterations_per_frame=1, final_iterations=2))\n")
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "run")], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode != 0
+    last = r.stderr.strip().splitlines()[-1]
+    assert "worker process died" in last and "--workers 1" in last and '__name__ == "__main__"' in last
 
 
 def test_report_has_the_tables_and_links_existing_figures(demo):

@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:  # a command may say what it kept (e.g. map: its checkpoint)
         print(f"interrupted: {exc}" if str(exc) else "interrupted", file=sys.stderr)
         return 130
-    except (ValueError, TypeError, FileNotFoundError) as exc:
+    except (ValueError, TypeError, FileNotFoundError, ChildProcessError) as exc:  # the last: a worker died
         print(f"warpsplat {args.command}: error: {exc}", file=sys.stderr)
         return 1
 

@@ -158,6 +158,8 @@ DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_DEPTH_SOURCES = ("gt", "sgbm")  # the demo's depth cells unless --depth names others (bm, raft, ...)
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
+# worker processes of `demo` on the CPU, one per core up to this (each maps one cell, about 2.3 GB at most)
+DEMO_MAX_WORKERS = 4
 # 'warpsplat demo --preset paper' (the 120 m traverse on one GPU, in under 10 minutes): the mapper's own
 # defaults (MapperConfig()), the learned stereo beside ground-truth depth, fewer mapped views scored.
 PAPER_DEPTH_SOURCES = ("gt", "raft")
@@ -173,7 +175,7 @@ PAPER_SLICE_ITERATIONS_PER_FRAME = 1
 PAPER_SLICE_FINAL_ITERATIONS = 10
 PAPER_SLICE_DEPTH_SOURCES = ("gt", "sgbm")
 PAPER_SLICE_SCORE_MAPPED_EVERY = 2
-PAPER_SLICE_WORKERS = 2
+PAPER_SLICE_WORKERS = 2  # at most, one per core (a worker peaks at about 4.3 GB)
 
 # --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
 SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them

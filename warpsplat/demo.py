@@ -23,7 +23,7 @@ from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIO
                         DEMO_ITERATIONS_PER_FRAME, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE,
                         PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY, PAPER_SLICE_DEPTH_SOURCES,
                         PAPER_SLICE_FINAL_ITERATIONS, PAPER_SLICE_ITERATIONS_PER_FRAME, PAPER_SLICE_SCORE_MAPPED_EVERY,
-                        PAPER_SLICE_WORKERS)
+                        PAPER_SLICE_WORKERS, DEMO_MAX_WORKERS)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
@@ -53,7 +53,7 @@ def slice_config(**overrides) -> MapperConfig:
 
 def preset_defaults(preset: str) -> dict:
     """The demo's settings for a preset: the mapper config, depth sources (None: all), frames scored,
-    worker processes."""
+    the most worker processes by default (each maps one cell: their memory is what caps it)."""
     if preset == "paper":
         return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
                 "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1}
@@ -61,7 +61,21 @@ def preset_defaults(preset: str) -> dict:
         return {"config": slice_config(), "depth_sources": list(PAPER_SLICE_DEPTH_SOURCES),
                 "mapped_every": PAPER_SLICE_SCORE_MAPPED_EVERY, "workers": PAPER_SLICE_WORKERS}
     return {"config": demo_config(), "depth_sources": list(DEMO_DEPTH_SOURCES), "mapped_every": DEMO_SCORE_MAPPED_EVERY,
-            "workers": 1}
+            "workers": DEMO_MAX_WORKERS}
+
+
+def default_workers(most: int, device: str) -> int:
+    """Worker processes when ``--workers`` is not given: on the CPU one per usable core, at most
+    ``most`` (Warp's CPU backend runs a kernel on one thread, so a second process uses the second core);
+    on a GPU, and under torchrun (whose processes share the cells already), one."""
+    import os
+
+    import torch
+
+    if torch.device(device).type != "cpu" or dist.world_size() > 1:
+        return 1
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(most, cores))
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
@@ -112,25 +126,26 @@ def _resumable(out: Path, settings: dict) -> bool:
     return False
 
 
-def slice_extras(run_dir, dataset_dir, device: str, figures_dir) -> dict:
-    """A slice cell's error breakdown and figures (run in the cell's worker process): ``{"breakdown":
-    run_breakdown's dict, "figures": {name: png path}}``."""
+def cell_extras(run_dir, dataset_dir, device: str, figures_dir, breakdown: bool = False) -> dict:
+    """A scored cell's figures and, with ``breakdown``, its error breakdown (run in the cell's worker
+    process, beside the other cells): ``{"figures": {name: png path}, "breakdown": run_breakdown's
+    dict}``. Kept in the run folder, so a resumed demo reads them back."""
     from .dataset import TraverseDataset
     from .eval.breakdown import run_breakdown
-    from .eval.evaluate import load_run
+    from .eval.evaluate import _read_json, load_run
     from .eval.figures import run_figures
-
-    from .eval.evaluate import PARTS_FOLDER, _read_json
     from .mapping.outputs import write_json
 
-    kept = Path(run_dir) / PARTS_FOLDER / SLICE_EXTRAS_FILE  # a later report reads them back
+    kept = Path(run_dir) / CELL_EXTRAS_FILE  # a later report reads them back
     if kept.is_file():
         extras = _read_json(kept)
-        if all(Path(f).is_file() for f in extras["figures"].values()):
+        if all(Path(f).is_file() for f in extras["figures"].values()) and (not breakdown or "breakdown" in extras):
             return extras
     run, ds, name = load_run(run_dir, device), TraverseDataset(dataset_dir), Path(run_dir).name
     figures = run_figures(run, ds, figures_dir, prefix=f"{name}_", title=name)
-    extras = {"breakdown": run_breakdown(run, ds), "figures": {k: str(Path(v).resolve()) for k, v in figures.items()}}
+    extras = {"figures": {k: str(Path(v).resolve()) for k, v in figures.items()}}
+    if breakdown:
+        extras["breakdown"] = run_breakdown(run, ds)
     write_json(kept, extras)
     return extras
 
@@ -154,8 +169,6 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     Under torchrun the processes share the cells (:func:`~warpsplat.eval.ablation.run_ablation`) and
     only rank 0 returns the report's path (the others: None)."""
     from .eval.ablation import ablation_grid, run_ablation
-    from .eval.evaluate import load_run
-    from .eval.figures import run_figures
     from .eval.paper_reference import paper_table
     from .eval.report import write_report
     from .stages import StageLog
@@ -169,7 +182,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     config = config or defaults["config"]
     depth_sources = depth_sources if depth_sources is not None else defaults["depth_sources"]
     mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
-    workers = workers if workers is not None else defaults["workers"]
+    workers = workers if workers is not None else default_workers(defaults["workers"], device)
     cells = ablation_grid()
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
@@ -199,8 +212,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
 
         ds = TraverseDataset(out / DATASET_FOLDER)
     cells_start = time.perf_counter()
-    # the slices' breakdown and figures: in each cell's worker
-    post = functools.partial(slice_extras, figures_dir=out / FIGURES_FOLDER) if preset in SLICE_PRESETS else None
+    # each cell's figures (and the slices' breakdown): in the cell's worker, beside the other cells
+    post = functools.partial(cell_extras, figures_dir=out / FIGURES_FOLDER, breakdown=preset in SLICE_PRESETS)
     summary = run_ablation(ds.root, out, config, device, holdout_every, progress and main, cells, mapped_every,
                            resume=resume, stages=stages, workers=workers, post=post)
     if not main:
@@ -208,25 +221,19 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     summary["cells_wall_seconds"], summary["workers"] = time.perf_counter() - cells_start, workers
     load.append(_load_average())
     scored = [e for e in summary["cells"] if e["available"]]
-    breakdowns = {e["name"]: e["extras"]["breakdown"] for e in scored if "extras" in e}
-    figures = {e["name"]: {k: Path(v) for k, v in e["extras"]["figures"].items()} for e in scored if "extras" in e}
-    if post is None:
-        with stages.stage("figures"):
-            for e in scored:
-                run = load_run(e["run_dir"], device)
-                figures[e["name"]] = run_figures(run, ds, out / FIGURES_FOLDER, prefix=f"{e['name']}_",
-                                                 title=e["name"])
+    breakdowns = {e["name"]: e["extras"]["breakdown"] for e in scored if "breakdown" in e["extras"]}
+    figures = {e["name"]: {k: Path(v) for k, v in e["extras"]["figures"].items()} for e in scored}
     wall = time.perf_counter() - start
     report_path = Path(report_path) if report_path is not None else out / REPORT_FILE
     if report_path != out / REPORT_FILE:  # a report elsewhere (e.g. docs/): its figures beside it
         figures = _copy_figures(figures, report_path.parent / "images" / report_path.stem)
-    notes = _notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset)
+    notes = _notes(ds, config, holdout_every, mapped_every, sim_seconds, wall, preset) + [_cells_note(summary)]
     sections = ""
     if preset in SLICE_PRESETS:
         from .eval.paper_slice import slice_sections
 
         sections = slice_sections(summary["cells"], breakdowns)
-        notes += _slice_notes(summary, load)
+        notes += _slice_notes(load)
     with stages.stage("report"):
         title = (f"The seed paper's experiment on a slice of its traverse ('{preset}', CPU)" if preset in SLICE_PRESETS
                  else f"warpsplat demo: the '{preset}' lunar traverse")
@@ -252,7 +259,7 @@ def _launch_note(devices: list[str]) -> str:
             "wall time); rank 0 simulated the data set, drew the figures and wrote this report.")
 
 
-SLICE_EXTRAS_FILE = "slice_extras.json"  # in RUN/eval_parts: a slice cell's breakdown and figure paths
+CELL_EXTRAS_FILE = "cell_extras.json"  # in the run folder: a cell's figure paths (and a slice's breakdown)
 DOC_FIGURES = ("top_down", "depth_errors")  # the figures a report outside the run folder takes along
 
 
@@ -300,15 +307,18 @@ def _machine() -> str:
     return f"{model}, {os.cpu_count()} cores, {gpu}; torch {torch.__version__}, warp {warp_version}"
 
 
-def _slice_notes(summary: dict, load: list[float]) -> list[str]:
-    cells = [e for e in summary["cells"] if e["available"]]
-    ran = [e for e in cells if not e.get("reused")]
+def _slice_notes(load: list[float]) -> list[str]:
     return [f"Machine: {_machine()}. Load average (1 min) {load[0]:.1f} when this invocation started and "
             f"{load[-1]:.1f} after its cells (other jobs shared the machine: wall times count their turns too; "
-            "the CPU times in the stage table do not).",
-            f"Cells: {len(ran)} of {len(cells)} mapped and scored in this invocation, {summary['workers']} at a time "
-            f"(each in its own process: Warp's CPU backend runs a kernel on one thread), in "
-            f"{summary['cells_wall_seconds']:.0f} s wall."]
+            "the CPU times in the stage table do not)."]
+
+
+def _cells_note(summary: dict) -> str:
+    cells = [e for e in summary["cells"] if e["available"]]
+    ran = [e for e in cells if not e.get("reused")]
+    return (f"Cells: {len(ran)} of {len(cells)} mapped, scored and drawn in this invocation, {summary['workers']} at "
+            f"a time (each in its own process: Warp's CPU backend runs a kernel on one thread), in "
+            f"{summary['cells_wall_seconds']:.0f} s wall.")
 
 
 def ordinal(n: int) -> str:
@@ -389,8 +399,9 @@ def add_parser(sub) -> None:
                    help="map with these registered segmentation sources only, e.g. gt manet (default: all); a "
                         "later run with more reuses the cells done")
     p.add_argument("--workers", type=int, default=None,
-                   help="cells mapped and scored side by side, each in its own process (default: 1; the slices: "
-                        "2, for the second core)")
+                   help="cells mapped, scored and drawn side by side, each in its own process (default on the CPU: "
+                        f"one per core, at most {DEMO_MAX_WORKERS}; the slices: at most {PAPER_SLICE_WORKERS}, for "
+                        "their memory; paper and GPUs: 1)")
     p.add_argument("--report", default=None, metavar="PATH",
                    help="write the report there (default: OUT/report.md), its main figures copied into "
                         "images/STEM/ beside it")

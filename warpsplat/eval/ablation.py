@@ -92,7 +92,7 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
     out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume, timed)
     if post is not None:
-        with timed(f"extras {cell.name}"):
+        with timed(f"figures {cell.name}"):  # what post does in every use so far (the demo's cells)
             out["extras"] = post(run_dir, dataset_dir, device)
     return out
 
@@ -128,7 +128,7 @@ def _cell_in_worker(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig
     from .._warp import cpu_threads
     from ..stages import StageLog, terminate_as_exit
 
-    terminate_as_exit()  # the job's pool.terminate(): stage times and checkpoints are kept
+    terminate_as_exit()  # the job's _stop_workers: stage times and checkpoints are kept
     run_dir.mkdir(parents=True, exist_ok=True)
     log = StageLog(run_dir / WORKER_STAGES_FILE) if timed else None
     if log is not None:
@@ -138,30 +138,51 @@ def _cell_in_worker(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig
                               resume, log, post)
 
 
+WORKER_DIED = ("a cell's worker process died (exit code {code}) before its cell was scored: out of memory? Re-run the "
+               "same command to resume with fewer at once (--workers 1). From a script of your own, call it under "
+               "`if __name__ == \"__main__\":` (worker processes import the script again)")
+
+
 def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages) -> list[dict]:
     """Map and score each (cell, run folder) of ``jobs``, ``workers`` at a time in worker processes
-    (Warp's CPU backend runs a kernel on one thread: a second process uses the second core)."""
+    (Warp's CPU backend runs a kernel on one thread: a second process uses the second core). A worker
+    that dies (killed for memory, say) ends the job with an error instead of a wait for ever."""
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
     from ..stages import StageLog
 
-    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
     try:
-        pending = [pool.apply_async(_cell_in_worker, (cell, args[0], run_dir, *args[1:], stages is not None))
+        pending = [pool.submit(_cell_in_worker, cell, args[0], run_dir, *args[1:], stages is not None)
                    for cell, run_dir in jobs]
-        results = [p.get() for p in pending]
-        pool.close()
+        try:
+            results = [p.result() for p in pending]
+        except BrokenProcessPool as exc:
+            codes = sorted({p.exitcode for p in (pool._processes or {}).values() if p.exitcode})
+            raise ChildProcessError(WORKER_DIED.format(code=", ".join(map(str, codes)) or "unknown")) from exc
+        pool.shutdown()
     except BaseException:
-        pool.terminate()
+        _stop_workers(pool)
         raise
     finally:
-        pool.join()
         if stages is not None:
             for _, run_dir in jobs:
                 if (run_dir / WORKER_STAGES_FILE).is_file():
                     stages.merge(StageLog(run_dir / WORKER_STAGES_FILE))
                     (run_dir / WORKER_STAGES_FILE).unlink()
     return results
+
+
+def _stop_workers(pool) -> None:
+    """SIGTERM every worker still running (each keeps its stage times and checkpoint) and wait for them."""
+    if hasattr(pool, "terminate_workers"):  # Python >= 3.14
+        pool.terminate_workers()
+    else:
+        for process in list((pool._processes or {}).values()):
+            process.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
