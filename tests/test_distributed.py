@@ -105,7 +105,10 @@ if __name__ == "__main__":  # its worker processes (one per core without torchru
 
 
 def _scores(x):
-    """The numbers of an ablation summary without what differs by nature: times, speeds, paths, process."""
+    """The numbers of an ablation summary without what differs by nature: times, speeds, paths, process
+    (of the figures' paths, their file names)."""
+    if isinstance(x, dict) and "top_down" in x:
+        return {k: os.path.basename(v) for k, v in x.items()}
     if isinstance(x, dict):
         return {k: _scores(v) for k, v in x.items() if not any(w in k for w in ("second", "fps", "timings"))
                 and k not in ("run", "dataset", "run_dir", "rank", "device", "launch")}

@@ -149,6 +149,18 @@ def test_a_worker_process_that_dies_ends_the_demo_with_an_error_not_a_wait(demo,
     assert "worker process died" in last and "--workers 1" in last and '__name__ == "__main__"' in last
 
 
+def test_ctrl_c_in_the_demo_says_that_the_same_command_resumes_it(tmp_path, monkeypatch, capsys):
+    import warpsplat.demo as demo_module
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(demo_module, "run_demo", interrupted)
+    assert main(["demo", "--preset", "tiny", "--out", str(tmp_path / "demo"), "--no-progress"]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("interrupted: ") and f"kept in {tmp_path / 'demo'}: run the same command again" in err
+
+
 def test_report_has_the_tables_and_links_existing_figures(demo):
     out, report = demo
     assert report == out / REPORT_FILE

@@ -158,8 +158,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     """Run the whole demo into ``out``; returns the path of the report (``out/report.md``, or
     ``report_path`` with its figures copied beside it). ``depth_sources`` limits the grid to those depth
     sources (default, None: the preset's, ground truth and SGBM; paper: ground truth and RAFT-Stereo),
-    each with every segmentation source (or those of ``semantic_sources``). ``workers``: cells mapped and
-    scored side by side, each in its own process (default: the preset's; 2 for the slices). Under torchrun
+    each with every segmentation source (or those of ``semantic_sources``). ``workers``: cells mapped,
+    scored and drawn side by side, each in its own process (default: :func:`default_workers`). Under torchrun
     rank 0 simulates and reports (the others return None) and every process maps its share of the cells.
 
     Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
@@ -418,9 +418,14 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     terminate_as_exit()  # a time limit's SIGTERM keeps what was done (stage times, checkpoints)
-    with dist.session(device) as device, cpu_threads(device):  # under torchrun: cuda:LOCAL_RANK each
-        report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress,
-                          workers=args.workers, report_path=args.report, semantic_sources=args.semantics)
+    try:
+        with dist.session(device) as device, cpu_threads(device):  # under torchrun: cuda:LOCAL_RANK each
+            report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress,
+                              workers=args.workers, report_path=args.report, semantic_sources=args.semantics)
+    except KeyboardInterrupt as exc:  # Ctrl-C (in the worker processes too): say how to go on
+        said = f"{exc}; " if str(exc) else ""
+        raise KeyboardInterrupt(f"{said}what was done is kept in {args.out}: run the same command again to resume "
+                                "it") from None
     if report is not None:
         print(f"report: {report}")
     return 0

@@ -15,6 +15,7 @@ kept in the grid as *not available*, with the reason, and is never run or filled
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -146,14 +147,16 @@ WORKER_DIED = ("a cell's worker process died (exit code {code}) before its cell 
 def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages) -> list[dict]:
     """Map and score each (cell, run folder) of ``jobs``, ``workers`` at a time in worker processes
     (Warp's CPU backend runs a kernel on one thread: a second process uses the second core). A worker
-    that dies (killed for memory, say) ends the job with an error instead of a wait for ever."""
+    that dies (killed for memory, say) ends the job with an error instead of a wait for ever; a job
+    killed outright takes its workers with it."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
-    from ..stages import StageLog
+    from ..stages import StageLog, exit_with_parent
 
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                               initializer=exit_with_parent, initargs=(os.getpid(),))
     try:
         pending = [pool.submit(_cell_in_worker, cell, args[0], run_dir, *args[1:], stages is not None)
                    for cell, run_dir in jobs]
