@@ -161,6 +161,21 @@ def test_ctrl_c_in_the_demo_says_that_the_same_command_resumes_it(tmp_path, monk
     assert err.startswith("interrupted: ") and f"kept in {tmp_path / 'demo'}: run the same command again" in err
 
 
+def test_a_finished_demo_run_again_reads_every_cell_back_without_a_worker(demo, tmp_path, monkeypatch):
+    from warpsplat.eval import ablation
+
+    out, report = demo
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    monkeypatch.setattr(ablation, "_run_cells", lambda *a, **k: pytest.fail("a worker was started"))
+    text = run_demo(again, preset="tiny", device="cpu", config=CONFIG, holdout_every=HOLDOUT_EVERY,
+                    mapped_every=MAPPED_EVERY, progress=False).read_text()
+    ran = [e for e in _entries(out) if e["available"]]
+    assert f"0 of {len(ran)} mapped, scored and drawn in this invocation" in text
+    summary = text.split("## Summary")[1].split("\n## ")[0]
+    assert summary == report.read_text().split("## Summary")[1].split("\n## ")[0].replace(str(out), str(again))
+
+
 def test_report_has_the_tables_and_links_existing_figures(demo):
     out, report = demo
     assert report == out / REPORT_FILE

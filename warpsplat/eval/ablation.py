@@ -217,8 +217,8 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
                   f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}", flush=True)
     args = (dataset_dir, config, device, holdout_every, progress, mapped_every, resume, post)
-    # a scored cell is read back here, unless more work on it is asked for
-    scored = {c.name: post is None and resume and (run_dirs[c.name] / RESULTS_FILE).is_file() for c in mine}
+    # a scored cell is read back here, no worker started for it (its post too: the demo's keeps what it drew)
+    scored = {c.name: resume and (run_dirs[c.name] / RESULTS_FILE).is_file() for c in mine}
     in_workers = [(c, run_dirs[c.name]) for c in mine if not scored[c.name]] if workers > 1 else []
     from_workers = iter(_run_cells(in_workers, args, workers, stages) if len(in_workers) > 1 else [])
     done = {}
