@@ -109,29 +109,69 @@ def test_point_cloud_from_ground_truth_depth_lies_on_the_surface(demo):
     assert pc["semantics_3d"]["mean_iou"] > 0.8
 
 
-def test_demo_workers_default_to_one_per_core_on_the_cpu_and_one_on_a_gpu(monkeypatch):
+def test_demo_workers_default_to_one_per_core_and_free_memory_on_the_cpu_and_one_on_a_gpu(monkeypatch):
+    import warpsplat.demo as demo_module
+
+    def default(preset, device="cpu"):
+        d = preset_defaults(preset)
+        return default_workers(d["workers"], device, d["worker_gib"])
+
+    monkeypatch.setattr(demo_module, "_available_gib", lambda: 64.0)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    assert default_workers(preset_defaults("demo")["workers"], "cpu") == 2
-    assert default_workers(preset_defaults("paper")["workers"], "cpu") == 1  # its memory: one cell at a time
+    assert default("demo") == 2
+    assert default("paper") == 1  # its memory: one cell at a time
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(16)), raising=False)
-    assert default_workers(preset_defaults("demo")["workers"], "cpu") == preset_defaults("demo")["workers"] > 2
-    assert default_workers(preset_defaults("paper-slice")["workers"], "cpu") == 2
-    assert default_workers(preset_defaults("demo")["workers"], "cuda:0") == 1  # the cells would share one card
+    assert default("demo") == preset_defaults("demo")["workers"] > 2
+    assert default("paper-slice") == 2
+    monkeypatch.setattr(demo_module, "_available_gib", lambda: 2.6 * preset_defaults("demo")["worker_gib"])
+    assert default("demo") == 2 and default("paper-slice") == 1  # as many as the free memory holds
+    monkeypatch.setattr(demo_module, "_available_gib", lambda: 0.5)
+    assert default("demo") == 1  # at least one
+    monkeypatch.setattr(demo_module, "_available_gib", lambda: None)  # not known (not Linux): cores only
+    assert default("demo") == preset_defaults("demo")["workers"]
+    assert default("demo", "cuda:0") == 1  # the cells would share one card
     monkeypatch.setattr(distributed, "world_size", lambda: 2)  # under torchrun the ranks share the cells already
-    assert default_workers(preset_defaults("demo")["workers"], "cpu") == 1
+    assert default("demo") == 1
 
 
-def test_the_demo_draws_each_cells_figures_in_its_worker_and_says_how_many_ran_at_once(demo):
+def test_the_demo_keeps_each_cells_figures_and_says_how_many_cells_ran_at_once(demo):
     out, report = demo
-    workers = default_workers(preset_defaults("tiny")["workers"], "cpu")
     ran = [e for e in _entries(out) if e["available"]]
-    assert f"{len(ran)} of {len(ran)} mapped, scored and drawn in this invocation, {workers} at a time" in report.read_text()
-    for e in ran:  # kept for a resumed demo, naming figures that are there
+    assert re.search(rf"{len(ran)} of {len(ran)} mapped, scored and drawn in this invocation, [1-4] at a time",
+                     report.read_text())
+    for e in ran:  # kept for a resumed demo, relative to the run folder, naming figures that are there
         import json
 
-        kept = json.loads((out / "runs" / e["name"] / CELL_EXTRAS_FILE).read_text())
+        run_dir = out / "runs" / e["name"]
+        kept = json.loads((run_dir / CELL_EXTRAS_FILE).read_text())
         assert {"top_down", "depth_errors"} <= set(kept["figures"]) and "breakdown" not in kept
-        assert all(os.path.isfile(p) for p in kept["figures"].values())
+        assert all(not os.path.isabs(p) and (run_dir / p).is_file() for p in kept["figures"].values())
+
+
+def test_kept_figures_are_drawn_again_once_the_run_is_scored_again(tmp_path):
+    import json
+
+    from warpsplat.demo import CellExtras
+
+    run_dir, figures = tmp_path / "runs" / "cell", tmp_path / "figures"
+    run_dir.mkdir(parents=True)
+    figures.mkdir()
+    (figures / "cell_top_down.png").write_bytes(PNG_MAGIC)
+    (run_dir / RESULTS_FILE).write_text('{"a": 1}')
+    post = CellExtras(figures)
+    assert post.kept(run_dir) is None  # nothing kept yet
+    extras = {"scores": __import__("hashlib").sha256(b'{"a": 1}').hexdigest(),
+              "figures": {"top_down": "../../figures/cell_top_down.png"}}
+    (run_dir / CELL_EXTRAS_FILE).write_text(json.dumps(extras))
+    assert post.kept(run_dir)["figures"] == {"top_down": str((figures / "cell_top_down.png").resolve())}
+    assert CellExtras(figures, breakdown=True).kept(run_dir) is None  # a slice also wants the breakdown
+    (run_dir / RESULTS_FILE).write_text('{"a": 2}')  # mapped and scored again (other settings)
+    assert post.kept(run_dir) is None
+    (run_dir / RESULTS_FILE).write_text('{"a": 1}')
+    (figures / "cell_top_down.png").unlink()  # a figure gone
+    assert post.kept(run_dir) is None
+    (run_dir / CELL_EXTRAS_FILE).write_text("{not json")  # damaged: drawn again, no error
+    assert post.kept(run_dir) is None
 
 
 def test_a_worker_process_that_dies_ends_the_demo_with_an_error_not_a_wait(demo, tmp_path):

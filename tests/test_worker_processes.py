@@ -1,62 +1,105 @@
-"""Worker processes of a job (the demo's cells) do not outlive it: a job killed outright (``kill -9``,
-out of memory) takes both a busy and an idle worker with it (``warpsplat.stages.exit_with_parent``)."""
+"""Worker processes of a job (``warpsplat.workers.in_workers``: the demo's cells, the spirals' scenes)
+end with it: a job killed outright (``kill -9``) takes its busy and its idle worker with it; Ctrl-C
+ends the workers instead of letting them go on to the tasks queued for them; a worker that dies
+ends the job with an error."""
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
 
-SCRIPT = """
-import multiprocessing, os, sys, time
-from concurrent.futures import ProcessPoolExecutor
+import pytest
 
-from warpsplat import stages
+from warpsplat.workers import WorkerDied, in_workers
 
+PRELUDE = """
+import os, signal, sys, time
 
-def start(parent):
-    stages.PARENT_GONE_GRACE_S = 1.0  # what the test waits for, not the default
-    stages.exit_with_parent(parent)
+from warpsplat import constants, workers
 
 
-def task(seconds):
-    stages.terminate_as_exit()  # as the demo's cells do: SIGTERM ends the task, the pool catches it
+def task(seconds, log):
+    constants.WORKER_STOP_GRACE_SECONDS = 1.0  # what the test waits for, not the default
+    with open(log, "a") as f:
+        f.write(f"{os.getpid()}\\n")
     time.sleep(seconds)
     return os.getpid()
+"""
 
-
+KILLED = PRELUDE + """
 if __name__ == "__main__":
-    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"), initializer=start,
-                               initargs=(os.getpid(),))
-    quick, slow = pool.submit(task, 0.1), pool.submit(task, 600)
-    idle = quick.result()  # this worker now waits for more work, the other one is busy
-    while len(pool._processes) < 2:
+    results = workers.in_workers(task, [(0.1, sys.argv[1]), (600, sys.argv[1])], 2)
+    next(results)  # one worker is busy with the second task, the other waits for work
+    while len(open(sys.argv[1]).read().split()) < 2:
         time.sleep(0.1)
-    print(" ".join(str(p) for p in pool._processes), flush=True)
+    import multiprocessing
+    print(" ".join(str(p.pid) for p in multiprocessing.active_children()), flush=True)
     os.kill(os.getpid(), 9)
+"""
+
+CTRL_C = PRELUDE + """
+if __name__ == "__main__":
+    results = workers.in_workers(task, [(600, sys.argv[1])] * 4, 2)
+    try:
+        while not os.path.exists(sys.argv[1]) or len(open(sys.argv[1]).read().split()) < 2:
+            time.sleep(0.1)
+        os.killpg(0, signal.SIGINT)  # Ctrl-C: the whole process group
+        next(results)
+    except KeyboardInterrupt:
+        print("interrupted")
 """
 
 
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+        with open(f"/proc/{pid}/stat") as f:  # a zombie (exited, not yet reaped by init) counts as gone
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except (ProcessLookupError, FileNotFoundError):
         return False
-    with open(f"/proc/{pid}/stat") as f:  # a zombie (exited, not yet reaped by init) counts as gone
-        return f.read().split(")")[-1].split()[0] != "Z"
+
+
+def _run(tmp_path, script: str):
+    """Run ``script`` in a session of its own; returns (exit code, stdout, pids of the tasks started)."""
+    path, log, out = tmp_path / "job.py", tmp_path / "started", tmp_path / "stdout"
+    path.write_text(script)
+    with open(out, "w") as o, open(tmp_path / "stderr", "w") as e:  # files, not pipes: orphans would hold those
+        code = subprocess.run([sys.executable, str(path), str(log)], stdout=o, stderr=e, timeout=300,
+                              start_new_session=True).returncode
+    return code, out.read_text(), [int(p) for p in log.read_text().split()]
+
+
+def _gone(pids, seconds: float = 30.0) -> bool:
+    deadline = time.monotonic() + seconds  # 1 s polls + 1 s grace, with room for a loaded machine
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return not any(_alive(p) for p in pids)
 
 
 def test_a_job_killed_outright_takes_its_busy_and_idle_workers_with_it(tmp_path):
-    script = tmp_path / "job.py"
-    script.write_text(SCRIPT)
-    out, err = tmp_path / "stdout", tmp_path / "stderr"
-    with open(out, "w") as o, open(err, "w") as e:  # files, not pipes: the orphans would hold those open
-        code = subprocess.run([sys.executable, str(script)], stdout=o, stderr=e, timeout=300).returncode
-    assert code == -9, err.read_text()[-2000:]
-    workers = [int(p) for p in out.read_text().split()]
-    assert len(workers) == 2
-    deadline = time.monotonic() + 30  # 1 s polls + 1 s grace, with room for a loaded machine
-    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not any(_alive(p) for p in workers), "a worker outlived its job"
+    code, out, started = _run(tmp_path, KILLED)
+    assert code == -9, (tmp_path / "stderr").read_text()[-2000:]
+    workers = [int(p) for p in out.split()]
+    assert len(workers) == 2 and set(started) <= set(workers)
+    assert _gone(workers), "a worker outlived its job"
+
+
+def test_ctrl_c_ends_the_workers_before_the_tasks_queued_for_them(tmp_path):
+    code, out, started = _run(tmp_path, CTRL_C)
+    assert code == 0 and out.strip() == "interrupted", (tmp_path / "stderr").read_text()[-2000:]
+    assert len(started) == 2  # tasks 3 and 4 never started
+    assert _gone(started)
+
+
+def _die(code):
+    os._exit(code)
+
+
+def test_a_worker_that_dies_ends_the_job_with_an_error_that_names_its_exit_code():
+    with pytest.raises(WorkerDied, match=r"exit code 3\b.*--workers 1"):
+        list(in_workers(_die, [(3,)], 1))
+    with pytest.raises(KeyboardInterrupt):  # one ended by Ctrl-C: the job is interrupted, not failed
+        list(in_workers(_die, [(128 + signal.SIGINT,)], 1))

@@ -158,8 +158,10 @@ DEMO_FINAL_ITERATIONS = 10
 DEMO_HOLDOUT_EVERY = 5  # every 5th frame is held out (not mapped) and scored as a novel view
 DEMO_DEPTH_SOURCES = ("gt", "sgbm")  # the demo's depth cells unless --depth names others (bm, raft, ...)
 DEMO_SCORE_MAPPED_EVERY = 2  # the mapped frames' views are scored on every 2nd of them (held-out: all)
-# worker processes of `demo` on the CPU, one per core up to this (each maps one cell, about 2.3 GB at most)
+# worker processes of `demo` on the CPU: one per core, at most this many and as many as the free memory
+# holds at DEMO_WORKER_GIB each (a demo cell's worker peaks at about 2.1 GiB)
 DEMO_MAX_WORKERS = 4
+DEMO_WORKER_GIB = 2.5
 # 'warpsplat demo --preset paper' (the 120 m traverse on one GPU, in under 10 minutes): the mapper's own
 # defaults (MapperConfig()), the learned stereo beside ground-truth depth, fewer mapped views scored.
 PAPER_DEPTH_SOURCES = ("gt", "raft")
@@ -175,7 +177,8 @@ PAPER_SLICE_ITERATIONS_PER_FRAME = 1
 PAPER_SLICE_FINAL_ITERATIONS = 10
 PAPER_SLICE_DEPTH_SOURCES = ("gt", "sgbm")
 PAPER_SLICE_SCORE_MAPPED_EVERY = 2
-PAPER_SLICE_WORKERS = 2  # at most, one per core (a worker peaks at about 4.3 GB)
+PAPER_SLICE_WORKERS = 2  # at most, one per core and PAPER_SLICE_WORKER_GIB of free memory each
+PAPER_SLICE_WORKER_GIB = 4.5  # a slice cell's worker peaks at about 4.25 GiB
 
 # --- Semantic segmentation: model zoo, training recipe, benchmark (warpsplat.perception.segmentation) ---
 SEG_MEAN = (0.485, 0.456, 0.406)  # ImageNet RGB mean / std: every model normalises its [0, 1] input with them
@@ -241,6 +244,10 @@ TUM_CAMERAS = {
 # --- Browser viewer (warpsplat.viewer) -------------------------------------------------------------
 VIEWER_GT_POINTS = 2_000_000  # ground-truth samples sent to the browser at most (every k-th of the cloud)
 VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
+# a job's worker processes (warpsplat.workers): how often each looks whether the job is still there, and how
+# long a stopped one may take to keep what it was writing (stage times, checkpoints) before it is ended
+WORKER_PARENT_POLL_SECONDS = 1.0
+WORKER_STOP_GRACE_SECONDS = 30.0
 
 # --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------
 # How long a process waits in a collective (a barrier, the training loop's per-step stop decision) for

@@ -13,17 +13,16 @@ The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from pathlib import Path
 from typing import Optional
 
 from . import distributed as dist
 from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY,
-                        DEMO_ITERATIONS_PER_FRAME, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY, DEMO_VOXEL_SIZE,
-                        PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY, PAPER_SLICE_DEPTH_SOURCES,
-                        PAPER_SLICE_FINAL_ITERATIONS, PAPER_SLICE_ITERATIONS_PER_FRAME, PAPER_SLICE_SCORE_MAPPED_EVERY,
-                        PAPER_SLICE_WORKERS, DEMO_MAX_WORKERS)
+                        DEMO_ITERATIONS_PER_FRAME, DEMO_MAX_WORKERS, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY,
+                        DEMO_VOXEL_SIZE, DEMO_WORKER_GIB, PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY,
+                        PAPER_SLICE_DEPTH_SOURCES, PAPER_SLICE_FINAL_ITERATIONS, PAPER_SLICE_ITERATIONS_PER_FRAME,
+                        PAPER_SLICE_SCORE_MAPPED_EVERY, PAPER_SLICE_WORKER_GIB, PAPER_SLICE_WORKERS)
 from .mapping.cli import add_device_option
 from .mapping.config import MapperConfig
 
@@ -53,21 +52,23 @@ def slice_config(**overrides) -> MapperConfig:
 
 def preset_defaults(preset: str) -> dict:
     """The demo's settings for a preset: the mapper config, depth sources (None: all), frames scored,
-    the most worker processes by default (each maps one cell: their memory is what caps it)."""
+    the most worker processes by default and the memory each needs (GiB; see :func:`default_workers`)."""
     if preset == "paper":
         return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
-                "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1}
+                "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1, "worker_gib": 0.0}
     if preset in SLICE_PRESETS:
         return {"config": slice_config(), "depth_sources": list(PAPER_SLICE_DEPTH_SOURCES),
-                "mapped_every": PAPER_SLICE_SCORE_MAPPED_EVERY, "workers": PAPER_SLICE_WORKERS}
+                "mapped_every": PAPER_SLICE_SCORE_MAPPED_EVERY, "workers": PAPER_SLICE_WORKERS,
+                "worker_gib": PAPER_SLICE_WORKER_GIB}
     return {"config": demo_config(), "depth_sources": list(DEMO_DEPTH_SOURCES), "mapped_every": DEMO_SCORE_MAPPED_EVERY,
-            "workers": DEMO_MAX_WORKERS}
+            "workers": DEMO_MAX_WORKERS, "worker_gib": DEMO_WORKER_GIB}
 
 
-def default_workers(most: int, device: str) -> int:
+def default_workers(most: int, device: str, worker_gib: float = DEMO_WORKER_GIB) -> int:
     """Worker processes when ``--workers`` is not given: on the CPU one per usable core, at most
-    ``most`` (Warp's CPU backend runs a kernel on one thread, so a second process uses the second core);
-    on a GPU, and under torchrun (whose processes share the cells already), one."""
+    ``most`` and as many as the free memory holds at ``worker_gib`` GiB each, at least one (Warp's
+    CPU backend runs a kernel on one thread, so a second process uses the second core); on a GPU, and
+    under torchrun (whose processes share the cells already), one."""
     import os
 
     import torch
@@ -75,7 +76,19 @@ def default_workers(most: int, device: str) -> int:
     if torch.device(device).type != "cpu" or dist.world_size() > 1:
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(most, cores))
+    free = _available_gib()
+    fits = int(free // worker_gib) if free is not None and worker_gib > 0 else most
+    return max(1, min(most, cores, fits))
+
+
+def _available_gib() -> Optional[float]:
+    """Memory available to new processes (Linux's MemAvailable), GiB; None where it is not known."""
+    try:
+        with open("/proc/meminfo") as f:
+            kib = next(int(line.split()[1]) for line in f if line.startswith("MemAvailable:"))
+    except (OSError, StopIteration, ValueError, IndexError):
+        return None
+    return kib / 1024 ** 2
 
 
 def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], progress: bool):
@@ -126,28 +139,68 @@ def _resumable(out: Path, settings: dict) -> bool:
     return False
 
 
-def cell_extras(run_dir, dataset_dir, device: str, figures_dir, breakdown: bool = False) -> dict:
-    """A scored cell's figures and, with ``breakdown``, its error breakdown (run in the cell's worker
-    process, beside the other cells): ``{"figures": {name: png path}, "breakdown": run_breakdown's
-    dict}``. Kept in the run folder, so a resumed demo reads them back."""
-    from .dataset import TraverseDataset
-    from .eval.breakdown import run_breakdown
-    from .eval.evaluate import _read_json, load_run
-    from .eval.figures import run_figures
-    from .mapping.outputs import write_json
+@dataclasses.dataclass(frozen=True)
+class CellExtras:
+    """The ablation's ``post`` for the demo: a scored cell's figures into ``figures_dir`` and, with
+    ``breakdown`` (the slices), its error breakdown, made in the cell's worker beside the other cells:
+    ``{"figures": {name: png path}, "breakdown": run_breakdown's dict}``. Kept in the run folder
+    (``CELL_EXTRAS_FILE``: paths relative to it, and the hash of the scores they show), so a resumed
+    demo reads them back and a run mapped and scored again is drawn again."""
 
-    kept = Path(run_dir) / CELL_EXTRAS_FILE  # a later report reads them back
-    if kept.is_file():
-        extras = _read_json(kept)
-        if all(Path(f).is_file() for f in extras["figures"].values()) and (not breakdown or "breakdown" in extras):
+    figures_dir: Path
+    breakdown: bool = False
+
+    @property
+    def stage(self) -> str:
+        return "figures and breakdown" if self.breakdown else "figures"
+
+    def kept(self, run_dir) -> Optional[dict]:
+        """What an earlier call kept for the run's present scores (figure paths absolute), else None."""
+        import json
+
+        run_dir = Path(run_dir)
+        try:
+            kept = json.loads((run_dir / CELL_EXTRAS_FILE).read_text())
+            figures = {k: (run_dir / v).resolve() for k, v in kept["figures"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):  # none yet, or damaged: made again
+            return None
+        if kept.get("scores") != _scores_hash(run_dir) or not all(p.is_file() for p in figures.values()):
+            return None
+        if self.breakdown and "breakdown" not in kept:
+            return None
+        return {**{k: v for k, v in kept.items() if k != "scores"}, "figures": {k: str(p) for k, p in figures.items()}}
+
+    def __call__(self, run_dir, dataset_dir, device: str) -> dict:
+        import os
+
+        from .dataset import TraverseDataset
+        from .eval.breakdown import run_breakdown
+        from .eval.evaluate import load_run
+        from .eval.figures import run_figures
+        from .mapping.outputs import write_json
+
+        run_dir = Path(run_dir)
+        extras = self.kept(run_dir)
+        if extras is not None:
             return extras
-    run, ds, name = load_run(run_dir, device), TraverseDataset(dataset_dir), Path(run_dir).name
-    figures = run_figures(run, ds, figures_dir, prefix=f"{name}_", title=name)
-    extras = {"figures": {k: str(Path(v).resolve()) for k, v in figures.items()}}
-    if breakdown:
-        extras["breakdown"] = run_breakdown(run, ds)
-    write_json(kept, extras)
-    return extras
+        run, ds = load_run(run_dir, device), TraverseDataset(dataset_dir)
+        figures = run_figures(run, ds, self.figures_dir, prefix=f"{run_dir.name}_", title=run_dir.name)
+        extras = {"scores": _scores_hash(run_dir),
+                  "figures": {k: os.path.relpath(Path(v).resolve(), run_dir.resolve()) for k, v in figures.items()}}
+        if self.breakdown:
+            extras["breakdown"] = run_breakdown(run, ds)
+        write_json(run_dir / CELL_EXTRAS_FILE, extras)
+        return self.kept(run_dir)
+
+
+def _scores_hash(run_dir: Path) -> Optional[str]:
+    """SHA-256 of the run's ``eval.json`` (None without one)."""
+    import hashlib
+
+    from .eval.evaluate import RESULTS_FILE
+
+    path = run_dir / RESULTS_FILE
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
 
 
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
@@ -182,7 +235,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     config = config or defaults["config"]
     depth_sources = depth_sources if depth_sources is not None else defaults["depth_sources"]
     mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
-    workers = workers if workers is not None else default_workers(defaults["workers"], device)
+    workers = workers if workers is not None else default_workers(defaults["workers"], device, defaults["worker_gib"])
     cells = ablation_grid()
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
@@ -213,7 +266,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         ds = TraverseDataset(out / DATASET_FOLDER)
     cells_start = time.perf_counter()
     # each cell's figures (and the slices' breakdown): in the cell's worker, beside the other cells
-    post = functools.partial(cell_extras, figures_dir=out / FIGURES_FOLDER, breakdown=preset in SLICE_PRESETS)
+    post = CellExtras(out / FIGURES_FOLDER, breakdown=preset in SLICE_PRESETS)
     summary = run_ablation(ds.root, out, config, device, holdout_every, progress and main, cells, mapped_every,
                            resume=resume, stages=stages, workers=workers, post=post)
     if not main:
@@ -400,8 +453,8 @@ def add_parser(sub) -> None:
                         "later run with more reuses the cells done")
     p.add_argument("--workers", type=int, default=None,
                    help="cells mapped, scored and drawn side by side, each in its own process (default on the CPU: "
-                        f"one per core, at most {DEMO_MAX_WORKERS}; the slices: at most {PAPER_SLICE_WORKERS}, for "
-                        "their memory; paper and GPUs: 1)")
+                        f"one per core, at most {DEMO_MAX_WORKERS} and {DEMO_WORKER_GIB:g} GiB of free memory each; the "
+                        f"slices: at most {PAPER_SLICE_WORKERS}, {PAPER_SLICE_WORKER_GIB:g} GiB each; paper and GPUs: 1)")
     p.add_argument("--report", default=None, metavar="PATH",
                    help="write the report there (default: OUT/report.md), its main figures copied into "
                         "images/STEM/ beside it")

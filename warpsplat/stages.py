@@ -127,26 +127,3 @@ def terminate_as_exit() -> None:
 
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
-
-PARENT_POLL_S = 1.0  # how often a worker process looks whether its parent is still there
-PARENT_GONE_GRACE_S = 30.0  # then how long its SIGTERM handling (stage times, checkpoints) may take
-
-
-def exit_with_parent(parent_pid: int) -> None:
-    """In a worker process: once ``parent_pid`` is gone, SIGTERM this process's main thread (see
-    :func:`terminate_as_exit`: what it was writing is kept) and, as a process pool catches the
-    ``SystemExit`` of its task and waits for the next, exit ``PARENT_GONE_GRACE_S`` later. So a job
-    killed outright (``kill -9``, out of memory) leaves no worker behind it. Polls from a daemon
-    thread (an orphan's parent becomes another pid)."""
-    import signal
-    import threading
-
-    def watch():
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_POLL_S)
-        # to the main thread: a signal that another thread takes would not wake its blocking reads
-        signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
-        time.sleep(PARENT_GONE_GRACE_S)
-        os._exit(128 + signal.SIGTERM)
-
-    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()

@@ -15,7 +15,6 @@ kept in the grid as *not available*, with the reason, and is never run or filled
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -93,7 +92,7 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
     out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume, timed)
     if post is not None:
-        with timed(f"figures {cell.name}"):  # what post does in every use so far (the demo's cells)
+        with timed(f"{getattr(post, 'stage', 'post')} {cell.name}"):
             out["extras"] = post(run_dir, dataset_dir, device)
     return out
 
@@ -127,9 +126,8 @@ def _cell_in_worker(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig
                     holdout_every: int, progress: bool, mapped_every: int, resume: bool, post, timed: bool) -> dict:
     """:func:`_map_and_score` in a worker process, its stages timed into ``run_dir/stages.json``."""
     from .._warp import cpu_threads
-    from ..stages import StageLog, terminate_as_exit
+    from ..stages import StageLog
 
-    terminate_as_exit()  # the job's _stop_workers: stage times and checkpoints are kept
     run_dir.mkdir(parents=True, exist_ok=True)
     log = StageLog(run_dir / WORKER_STAGES_FILE) if timed else None
     if log is not None:
@@ -139,53 +137,27 @@ def _cell_in_worker(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig
                               resume, log, post)
 
 
-WORKER_DIED = ("a cell's worker process died (exit code {code}) before its cell was scored: out of memory? Re-run the "
-               "same command to resume with fewer at once (--workers 1). From a script of your own, call it under "
-               "`if __name__ == \"__main__\":` (worker processes import the script again)")
+def _merge_worker_logs(run_dirs, stages) -> None:
+    """Add the workers' stage logs in ``run_dirs`` to the job's ``stages`` and remove them (also those
+    that a job killed outright left behind)."""
+    from ..stages import StageLog
+
+    for run_dir in run_dirs:
+        if stages is not None and (run_dir / WORKER_STAGES_FILE).is_file():
+            stages.merge(StageLog(run_dir / WORKER_STAGES_FILE))
+            (run_dir / WORKER_STAGES_FILE).unlink()
 
 
 def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages) -> list[dict]:
     """Map and score each (cell, run folder) of ``jobs``, ``workers`` at a time in worker processes
-    (Warp's CPU backend runs a kernel on one thread: a second process uses the second core). A worker
-    that dies (killed for memory, say) ends the job with an error instead of a wait for ever; a job
-    killed outright takes its workers with it."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
+    (:func:`~warpsplat.workers.in_workers`)."""
+    from ..workers import in_workers
 
-    from ..stages import StageLog, exit_with_parent
-
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                               initializer=exit_with_parent, initargs=(os.getpid(),))
     try:
-        pending = [pool.submit(_cell_in_worker, cell, args[0], run_dir, *args[1:], stages is not None)
-                   for cell, run_dir in jobs]
-        try:
-            results = [p.result() for p in pending]
-        except BrokenProcessPool as exc:
-            codes = sorted({p.exitcode for p in (pool._processes or {}).values() if p.exitcode})
-            raise ChildProcessError(WORKER_DIED.format(code=", ".join(map(str, codes)) or "unknown")) from exc
-        pool.shutdown()
-    except BaseException:
-        _stop_workers(pool)
-        raise
+        return list(in_workers(_cell_in_worker, [(cell, args[0], run_dir, *args[1:], stages is not None)
+                                                 for cell, run_dir in jobs], workers))
     finally:
-        if stages is not None:
-            for _, run_dir in jobs:
-                if (run_dir / WORKER_STAGES_FILE).is_file():
-                    stages.merge(StageLog(run_dir / WORKER_STAGES_FILE))
-                    (run_dir / WORKER_STAGES_FILE).unlink()
-    return results
-
-
-def _stop_workers(pool) -> None:
-    """SIGTERM every worker still running (each keeps its stage times and checkpoint) and wait for them."""
-    if hasattr(pool, "terminate_workers"):  # Python >= 3.14
-        pool.terminate_workers()
-    else:
-        for process in list((pool._processes or {}).values()):
-            process.terminate()
-    pool.shutdown(wait=True, cancel_futures=True)
+        _merge_worker_logs([run_dir for _, run_dir in jobs], stages)
 
 
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
@@ -200,7 +172,10 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
     :func:`_map_and_score`). ``stages``: a :class:`~warpsplat.stages.StageLog` that times each cell's
     mapping and scoring. ``workers`` > 1: that many cells at a time, each in its own process (their
     stages timed there). ``post``: a picklable ``post(run_dir, dataset_dir, device) -> dict`` run on each
-    scored cell, in its worker (e.g. figures); its result is the entry's ``"extras"``. Under torchrun
+    scored cell, in its worker (e.g. figures); its result is the entry's ``"extras"``; optional
+    attributes: ``post.stage`` (the stage's name, default "post") and ``post.kept(run_dir)`` (its
+    result kept from an earlier call, else None: a scored cell with it is read back, no worker
+    started). Under torchrun
     each process maps its share of the cells on ``device`` (its own), and only rank 0 returns the
     summary (the others: None)."""
     out_dir = Path(out_dir)
@@ -217,8 +192,11 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
                   f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}", flush=True)
     args = (dataset_dir, config, device, holdout_every, progress, mapped_every, resume, post)
-    # a scored cell is read back here, no worker started for it (its post too: the demo's keeps what it drew)
-    scored = {c.name: resume and (run_dirs[c.name] / RESULTS_FILE).is_file() for c in mine}
+    _merge_worker_logs(run_dirs.values(), stages)  # what a job killed outright left
+    # a scored cell is read back here, no worker started for it, when its post's work is kept too
+    kept = getattr(post, "kept", lambda run_dir: None)
+    scored = {c.name: resume and (run_dirs[c.name] / RESULTS_FILE).is_file()
+              and (post is None or kept(run_dirs[c.name]) is not None) for c in mine}
     in_workers = [(c, run_dirs[c.name]) for c in mine if not scored[c.name]] if workers > 1 else []
     from_workers = iter(_run_cells(in_workers, args, workers, stages) if len(in_workers) > 1 else [])
     done = {}

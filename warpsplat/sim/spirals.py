@@ -131,14 +131,10 @@ def _scene_rows(cfg: SpiralsConfig, seed: int, order: list, root: Path, device, 
         for s, split in enumerate(order):
             yield simulate_scene(cfg, seed, s, split, root, device, progress)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from ..workers import in_workers
 
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(simulate_scene, cfg, seed, s, split, root, device, False)
-                   for s, split in enumerate(order)]
-        for f in futures:
-            yield f.result()
+    yield from in_workers(simulate_scene, [(cfg, seed, s, split, root, device, False) for s, split in enumerate(order)],
+                          workers)
 
 
 def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_dir="runs/spirals", seed: int = 0,
