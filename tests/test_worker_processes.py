@@ -23,6 +23,7 @@ from warpsplat import constants, workers
 
 def task(seconds, log):
     constants.WORKER_STOP_GRACE_SECONDS = 1.0  # what the test waits for, not the default
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (a background job ignores it)
     with open(log, "a") as f:
         f.write(f"{os.getpid()}\\n")
     time.sleep(seconds)
@@ -42,6 +43,7 @@ if __name__ == "__main__":
 
 CTRL_C = PRELUDE + """
 if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     results = workers.in_workers(task, [(600, sys.argv[1])] * 4, 2)
     try:
         while not os.path.exists(sys.argv[1]) or len(open(sys.argv[1]).read().split()) < 2:
