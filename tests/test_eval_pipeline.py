@@ -9,6 +9,7 @@ numpy on small random inputs and known cases."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shutil
@@ -160,7 +161,7 @@ def test_kept_figures_are_drawn_again_once_the_run_is_scored_again(tmp_path):
     (run_dir / RESULTS_FILE).write_text('{"a": 1}')
     post = CellExtras(figures)
     assert post.kept(run_dir) is None  # nothing kept yet
-    extras = {"scores": __import__("hashlib").sha256(b'{"a": 1}').hexdigest(),
+    extras = {"scores": hashlib.sha256(b'{"a": 1}').hexdigest(),
               "figures": {"top_down": "../../figures/cell_top_down.png"}}
     (run_dir / CELL_EXTRAS_FILE).write_text(json.dumps(extras))
     assert post.kept(run_dir)["figures"] == {"top_down": str((figures / "cell_top_down.png").resolve())}

@@ -55,7 +55,7 @@ def preset_defaults(preset: str) -> dict:
     the most worker processes by default and the memory each needs (GiB; see :func:`default_workers`)."""
     if preset == "paper":
         return {"config": MapperConfig(), "depth_sources": list(PAPER_DEPTH_SOURCES),
-                "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1, "worker_gib": 0.0}
+                "mapped_every": PAPER_SCORE_MAPPED_EVERY, "workers": 1, "worker_gib": PAPER_SLICE_WORKER_GIB}
     if preset in SLICE_PRESETS:
         return {"config": slice_config(), "depth_sources": list(PAPER_SLICE_DEPTH_SOURCES),
                 "mapped_every": PAPER_SLICE_SCORE_MAPPED_EVERY, "workers": PAPER_SLICE_WORKERS,
@@ -77,7 +77,7 @@ def default_workers(most: int, device: str, worker_gib: float = DEMO_WORKER_GIB)
         return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     free = _available_gib()
-    fits = int(free // worker_gib) if free is not None and worker_gib > 0 else most
+    fits = int(free // worker_gib) if free is not None else most
     return max(1, min(most, cores, fits))
 
 
@@ -185,12 +185,13 @@ class CellExtras:
             return extras
         run, ds = load_run(run_dir, device), TraverseDataset(dataset_dir)
         figures = run_figures(run, ds, self.figures_dir, prefix=f"{run_dir.name}_", title=run_dir.name)
-        extras = {"scores": _scores_hash(run_dir),
-                  "figures": {k: os.path.relpath(Path(v).resolve(), run_dir.resolve()) for k, v in figures.items()}}
+        figures = {k: Path(v).resolve() for k, v in figures.items()}
+        extras = {"figures": {k: str(p) for k, p in figures.items()}}
         if self.breakdown:
             extras["breakdown"] = run_breakdown(run, ds)
-        write_json(run_dir / CELL_EXTRAS_FILE, extras)
-        return self.kept(run_dir)
+        write_json(run_dir / CELL_EXTRAS_FILE, {**extras, "scores": _scores_hash(run_dir), "figures": {
+            k: os.path.relpath(p, run_dir.resolve()) for k, p in figures.items()}})
+        return extras
 
 
 def _scores_hash(run_dir: Path) -> Optional[str]:

@@ -126,4 +126,3 @@ def terminate_as_exit() -> None:
     import signal
 
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
-

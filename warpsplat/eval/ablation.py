@@ -142,10 +142,12 @@ def _merge_worker_logs(run_dirs, stages) -> None:
     that a job killed outright left behind)."""
     from ..stages import StageLog
 
-    for run_dir in run_dirs:
-        if stages is not None and (run_dir / WORKER_STAGES_FILE).is_file():
-            stages.merge(StageLog(run_dir / WORKER_STAGES_FILE))
-            (run_dir / WORKER_STAGES_FILE).unlink()
+    if stages is None:
+        return
+    for log in (d / WORKER_STAGES_FILE for d in run_dirs):
+        if log.is_file():
+            stages.merge(StageLog(log))
+            log.unlink()
 
 
 def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages) -> list[dict]:
