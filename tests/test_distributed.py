@@ -93,6 +93,38 @@ def test_a_failing_rank_fails_the_launch(tmp_path):
     assert "rank 1 fails on purpose" in r.stderr
 
 
+
+LEAVE_SCRIPT = """
+import os, sys
+from warpsplat import distributed
+
+def native_threads():  # the process's threads by name, C++ ones included (gloo's: gloo_tcp_loop, pt_gloo_runloop)
+    return sorted(open(f"/proc/self/task/{t}/comm").read().strip() for t in os.listdir("/proc/self/task"))
+
+with distributed.session("cpu"):
+    import timm  # noqa: F401  # imported inside the group, as the segmentation models are (timm imports torch._dynamo)
+    distributed.barrier()
+    inside = native_threads()
+print(f"inside {inside} after {native_threads()}", flush=True)
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="reads the process's threads from Linux's /proc")
+def test_leaving_the_group_stops_its_threads(tmp_path):
+    """After the session no gloo thread runs, even when a module that binds the group at import (timm
+    through torch.distributed.nn.functional) came in inside it: a gloo thread left running into
+    interpreter shutdown can abort the process (it did, once in CI, under the demo's torchrun)."""
+    script = tmp_path / "leave.py"
+    script.write_text(LEAVE_SCRIPT)
+    r = torchrun([script], timeout=LAUNCH_TIMEOUT_S)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = [line for line in r.stdout.splitlines() if line.startswith("inside")]
+    assert len(lines) == 2, r.stdout
+    for line in lines:
+        inside, after = line.split(" after ")
+        assert "gloo" in inside  # the check sees the group's threads while it exists
+        assert "gloo" not in after, line
+
 DEMO_SCRIPT = """
 import sys
 from warpsplat import distributed

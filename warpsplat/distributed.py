@@ -10,6 +10,7 @@ device is CUDA (each process on ``cuda:LOCAL_RANK``), gloo on the CPU. NVLink mu
 from __future__ import annotations
 
 import datetime
+import importlib
 import os
 from contextlib import contextmanager
 
@@ -55,6 +56,12 @@ def init(device: str | torch.device = "cpu") -> str:
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
         torch.cuda.set_device(device)
     if not dist.is_initialized():
+        # first, while no group exists: torch.distributed.nn.functional binds group.WORLD as a default
+        # argument when imported, so an import after init_process_group (timm and torch._dynamo import it,
+        # e.g. with the segmentation models) would keep the group alive past destroy_process_group, its
+        # gloo threads running into interpreter shutdown, where one can abort the process (SIGABRT,
+        # "terminate called without an active exception")
+        importlib.import_module("torch.distributed.nn.functional")
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo",
                                 timeout=datetime.timedelta(minutes=DIST_TIMEOUT_MINUTES),
                                 **({"device_id": device} if device.type == "cuda" else {}))
