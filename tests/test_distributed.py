@@ -95,7 +95,7 @@ def test_a_failing_rank_fails_the_launch(tmp_path):
 
 
 LEAVE_SCRIPT = """
-import os, sys
+import json, os, sys
 from warpsplat import distributed
 
 def native_threads():  # the process's threads by name, C++ ones included (gloo's: gloo_tcp_loop, pt_gloo_runloop)
@@ -104,8 +104,9 @@ def native_threads():  # the process's threads by name, C++ ones included (gloo'
 with distributed.session("cpu"):
     import timm  # noqa: F401  # imported inside the group, as the segmentation models are (timm imports torch._dynamo)
     distributed.barrier()
-    inside = native_threads()
-print(f"inside {inside} after {native_threads()}", flush=True)
+    rank, inside = distributed.rank(), native_threads()
+with open(os.path.join(sys.argv[1], f"threads_{rank}.json"), "w") as f:  # a file each: their stdout interleaves
+    json.dump({"inside": inside, "after": native_threads()}, f)
 """
 
 
@@ -116,14 +117,13 @@ def test_leaving_the_group_stops_its_threads(tmp_path):
     interpreter shutdown can abort the process (it did, once in CI, under the demo's torchrun)."""
     script = tmp_path / "leave.py"
     script.write_text(LEAVE_SCRIPT)
-    r = torchrun([script], timeout=LAUNCH_TIMEOUT_S)
+    r = torchrun([script, tmp_path], timeout=LAUNCH_TIMEOUT_S)
     assert r.returncode == 0, r.stderr[-3000:]
-    lines = [line for line in r.stdout.splitlines() if line.startswith("inside")]
-    assert len(lines) == 2, r.stdout
-    for line in lines:
-        inside, after = line.split(" after ")
-        assert "gloo" in inside  # the check sees the group's threads while it exists
-        assert "gloo" not in after, line
+    for rank in (0, 1):
+        threads = json.loads((tmp_path / f"threads_{rank}.json").read_text())
+        assert any("gloo" in t for t in threads["inside"]), threads  # the check sees the group's threads
+        assert not any("gloo" in t for t in threads["after"]), threads
+
 
 DEMO_SCRIPT = """
 import sys
