@@ -196,12 +196,11 @@ class CellExtras:
 
 def _scores_hash(run_dir: Path) -> Optional[str]:
     """SHA-256 of the run's ``eval.json`` (None without one)."""
-    import hashlib
-
     from .eval.evaluate import RESULTS_FILE
+    from .perception.model_card import sha256
 
     path = run_dir / RESULTS_FILE
-    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    return sha256(path) if path.is_file() else None
 
 
 def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: int = 0,
