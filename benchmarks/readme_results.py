@@ -1,17 +1,20 @@
 """The README's results table, from the report's own code: ``python benchmarks/readme_results.py
 RUNS/demo/ablation.json`` keeps what the report's summary table reads of each run of a ``warpsplat demo``
-(in ``benchmarks/demo_summary.json``, with the date and machine) and writes that table, for the runs
-with ground-truth labels, between the README's ``results-table`` markers. ``tests/test_readme_figures.py``
-checks that the README's table is what the report's code makes of that JSON."""
+(in ``benchmarks/demo_summary.json``, with the date, machine, commit and the demo's settings) and writes
+that table, for the runs with ground-truth labels, between the README's ``results-table`` markers. ``tests/test_readme_figures.py``
+checks that the README's table is what the report's code makes of that JSON, that those settings are the
+demo's of today, and (one cell, mapped again) that today's code still gives those numbers."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import platform
+import subprocess
 import time
 from pathlib import Path
 
+from warpsplat.demo import SETTINGS_FILE
 from warpsplat.eval.report import summary_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,15 +55,25 @@ def readme_block(text: str) -> str:
     return text.split(START, 1)[1].split(END, 1)[0].strip()
 
 
+def _commit() -> str:
+    """The checkout's commit (with '+changes' when its tracked files differ from it)."""
+    git = ["git", "-C", str(ROOT)]
+    head = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(git + ["diff", "--quiet", "HEAD", "--", "warpsplat", "kernels"]).returncode != 0
+    return head + ("+changes" if dirty else "")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("ablation", help="ablation.json of a 'warpsplat demo' output folder")
     p.add_argument("--machine", default=f"{platform.machine()}, {__import__('os').cpu_count()} cores",
                    help="the machine it ran on, in words (default: %(default)s)")
     args = p.parse_args()
-    ablation = json.loads(Path(args.ablation).read_text())
+    ablation_path = Path(args.ablation)
+    ablation = json.loads(ablation_path.read_text())
+    settings = json.loads((ablation_path.parent / SETTINGS_FILE).read_text())
     summary = {"source": str(args.ablation), "date": time.strftime("%Y-%m-%d"), "machine": args.machine,
-               "entries": [slim(e) for e in ablation["cells"]]}
+               "commit": _commit(), "settings": settings, "entries": [slim(e) for e in ablation["cells"]]}
     SUMMARY.write_text(json.dumps(summary, indent=1) + "\n")
     text = README.read_text()
     head, rest = text.split(START, 1)

@@ -7,7 +7,10 @@ import importlib.util
 import json
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 
 
 def _readme_results():
@@ -45,3 +48,51 @@ def test_slim_keeps_what_the_summary_table_reads():
     slim = rr.slim(full)
     assert "dem" not in slim["results"]["methods"]["3dgs"]
     assert summary_table([slim]) == summary_table([full])
+
+
+def test_the_cited_runs_were_made_with_the_demos_settings_of_today():
+    """A change of the demo's mapper settings (or preset, seed, held-out frames) must come with a new table."""
+    from warpsplat.demo import demo_settings
+
+    summary = json.loads(_readme_results().SUMMARY.read_text())
+    assert summary["settings"] == demo_settings("demo")
+
+
+def _rows(table: str) -> dict:
+    """{(method, depth, segmentation): {column: cell text}} of a markdown summary table."""
+    lines = [ln.strip().strip("|").split("|") for ln in table.strip().splitlines()]
+    head = [c.strip() for c in lines[0]]
+    return {tuple(c.strip() for c in cells[:3]): dict(zip(head[3:], (c.strip() for c in cells[3:])))
+            for cells in lines[2:]}
+
+
+def _close(shown: str, now: str) -> bool:
+    """Two printed figures agree within 2 units of the printed last digit or 1 %, whichever is wider: floating-point
+    sums taken in another order on another CPU move the last digit, a change of method far more (issue 18's
+    seed fusion moved the SGBM map's accuracy from 10.6 to 7.2 cm)."""
+    a, b = float(shown.replace(",", "")), float(now.replace(",", ""))
+    digits = len(shown.split(".")[1]) if "." in shown else 0
+    return abs(a - b) <= max(2 * 10.0 ** -digits, 0.01 * abs(b))
+
+
+@pytest.mark.slow
+def test_todays_demo_still_makes_the_readme_table(tmp_path):
+    """The SGBM cell of the README's table, mapped and scored again by today's code (the demo's data set and
+    settings, one cell), gives the same figures; views/s, a timing, is not compared."""
+    from warpsplat.demo import run_demo
+    from warpsplat.eval.report import summary_table
+
+    run_demo(tmp_path / "demo", depth_sources=["sgbm"], semantic_sources=["gt"], workers=1, progress=False)
+    ablation = json.loads((tmp_path / "demo" / "ablation.json").read_text())
+    now = _rows(summary_table([e for e in ablation["cells"] if e["available"]]))
+    shown = _rows(_readme_results().readme_block(README.read_text()))
+    assert set(now) == {("Point cloud", "estimated (sgbm)", "ground truth (gt)"),
+                        ("3DGS", "estimated (sgbm)", "ground truth (gt)")} and set(now) <= set(shown)
+    differ = {(key, col): (shown[key][col], value) for key, cols in now.items() for col, value in cols.items()
+              if col != "Views/s" and not _close(shown[key][col], value)}
+    assert not differ, f"the README's table is not what the demo makes now (shown, now): {differ}"
+
+
+def test_close_tells_a_last_digit_from_a_change():
+    assert _close("10.6", "10.7") and _close("47,143", "47,400") and _close("0.33", "0.35")
+    assert not _close("10.6", "7.2") and not _close("47,143", "35,931") and not _close("0.33", "0.36")

@@ -13,6 +13,7 @@ The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import Optional
@@ -124,13 +125,21 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
     return TraverseDataset(root), time.perf_counter() - start
 
 
+def demo_settings(preset: str = "demo", seed: int = 0, config: Optional[MapperConfig] = None,
+                  holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None) -> dict:
+    """What a demo's runs are made with (``OUT/demo_settings.json``; a re-run with the same resumes them),
+    the preset's defaults for what is None, as JSON reads it back."""
+    defaults = preset_defaults(preset)
+    config = config or defaults["config"]
+    mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
+    return json.loads(json.dumps({"preset": preset, "seed": seed, "config": config.to_dict(),
+                                  "holdout_every": holdout_every, "mapped_every": mapped_every}))
+
+
 def _resumable(out: Path, settings: dict) -> bool:
     """True when ``out`` holds runs made with ``settings`` (they are resumed); else records them."""
-    import json
-
     from .mapping.outputs import write_json
 
-    settings = json.loads(json.dumps(settings))
     path = out / SETTINGS_FILE
     if path.is_file() and json.loads(path.read_text()) == settings:
         return True
@@ -156,8 +165,6 @@ class CellExtras:
 
     def kept(self, run_dir) -> Optional[dict]:
         """What an earlier call kept for the run's present scores (figure paths absolute), else None."""
-        import json
-
         run_dir = Path(run_dir)
         try:
             kept = json.loads((run_dir / CELL_EXTRAS_FILE).read_text())
@@ -255,8 +262,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         with stages.stage("simulate"):
             ds, sim_seconds = ensure_dataset(out / DATASET_FOLDER, preset, seed, device, progress)
         # the cells are not part of it: each has its own run folder, so a run with fewer cells is reused later
-        resume = _resumable(out, {"preset": preset, "seed": seed, "config": config.to_dict(),
-                                  "holdout_every": holdout_every, "mapped_every": mapped_every})
+        resume = _resumable(out, demo_settings(preset, seed, config, holdout_every, mapped_every))
         if not resume:  # the runs are mapped afresh: only the data set's time carries over
             stages.stages = {k: v for k, v in stages.stages.items() if k == "simulate"}
     resume = dist.broadcast_object(resume)  # after rank 0's data set is on disk
