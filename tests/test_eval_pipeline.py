@@ -33,7 +33,7 @@ from warpsplat.demo import (CELL_EXTRAS_FILE, DATASET_FOLDER, FIGURES_FOLDER, RE
 from warpsplat.eval.ablation import ABLATION_FILE, Cell, ablation_grid
 from warpsplat.eval.evaluate import RESULTS_FILE, _ViewScores, cloud_view, load_run, map_view, score_surface
 from warpsplat.eval.ground_truth import natural_dem
-from warpsplat.eval.report import write_report
+from warpsplat.eval.report import TIMING_RULE, write_report
 from warpsplat.frame import Frame
 from warpsplat.perception.semantics import SEMANTIC_SOURCES
 
@@ -274,6 +274,7 @@ def test_unavailable_cells_are_listed_under_the_table_without_numbers(demo):
     if len(SEMANTIC_SOURCES) == 1:  # only ground-truth labels: every depth source's "estimated segmentation" cell
         assert len(missing) == len(DEMO_DEPTH_SOURCES) and all("segmentation model" in e["reason"] for e in missing)
     text = write_report(out / "check.md", entries).read_text()
+    assert TIMING_RULE in text.split("## Timing")[1].split("\n## ")[0]  # what its '—' means
     summary = text.split("## Summary")[1].split("\n## ")[0]
     rows = [line for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]
     assert len(rows) == 2 * (len(entries) - len(missing))  # two methods per cell that ran, nothing else

@@ -212,6 +212,11 @@ def dem_table(entries: list[dict]) -> str:
     return _table(header, rows) if rows else ""
 
 
+TIMING_RULE = ("Wall times of this invocation: the mapping (the run, its renders and files) and the evaluation "
+               "after it; '—' where an earlier invocation did that part (a resumed job keeps what it finished, "
+               "and a demo's stage table at the end sums the time over every invocation).")
+
+
 def timing_table(entries: list[dict]) -> str:
     """Each run's counts and speed; its wall time split into the mapping (``map_seconds``: the run
     itself, renders and files included; None when this invocation found the map done) and the
@@ -269,7 +274,7 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
              "## Perception inputs (what the mapper was given, every frame)", perception_table(entries),
              "## Elevation models (the exported DEM raster of each map against the ground-truth DEM)",
              dem_table(entries),
-             "## Timing", timing_table(entries)]
+             "## Timing", TIMING_RULE, timing_table(entries)]
     for e in available:
         depth, seg = _cell_label(e)
         parts += [f"## Per class (the paper's Table 6): {depth} depth, {seg} segmentation", per_class_table(e)]
