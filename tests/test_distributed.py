@@ -6,6 +6,8 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 import torch
@@ -18,11 +20,12 @@ from warpsplat.perception.training import STATE_FILE, process_share
 LAUNCH_TIMEOUT_S = 600  # a hang fails the test instead of stalling the suite (the load of a shared machine included)
 
 
-def torchrun(args: list, nproc: int = 2, timeout: float = LAUNCH_TIMEOUT_S) -> subprocess.CompletedProcess:
-    """``torchrun --standalone --nproc-per-node nproc ARGS`` with one thread per process."""
+def torchrun(args: list, tmp: Path, nproc: int = 2, timeout: float = LAUNCH_TIMEOUT_S) -> subprocess.CompletedProcess:
+    """``torchrun --standalone --nproc-per-node nproc ARGS`` with one thread per process; its logs in ``tmp``
+    (without ``--log-dir`` torchrun leaves a ``torchelastic_*`` folder in the system's temp folder each launch)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone",
-                           f"--nproc-per-node={nproc}", *map(str, args)],
+                           f"--nproc-per-node={nproc}", f"--log-dir={tmp / 'torchrun-logs'}", *map(str, args)],
                           env=env, capture_output=True, text=True, timeout=timeout)
 
 
@@ -59,7 +62,7 @@ def test_two_processes_train_the_same_weights_as_one(tiny_spirals, tmp_path):
     r = subprocess.run([sys.executable, "-m", "warpsplat", *_train_seg_args(tiny_spirals, tmp_path / "one")],
                        env=env, capture_output=True, text=True, timeout=LAUNCH_TIMEOUT_S)
     assert r.returncode == 0, r.stderr[-3000:]
-    r = torchrun(["-m", "warpsplat", *_train_seg_args(tiny_spirals, tmp_path / "two")])
+    r = torchrun(["-m", "warpsplat", *_train_seg_args(tiny_spirals, tmp_path / "two")], tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stdout.count("epoch 2/2, complete") == 1  # rank 0 alone reports
     one, two = (load_checkpoint(tmp_path / d / STATE_FILE) for d in ("one", "two"))
@@ -88,9 +91,12 @@ def test_a_failing_rank_fails_the_launch(tmp_path):
                       "if d.rank() == 1:\n"
                       "    raise RuntimeError('rank 1 fails on purpose')\n"
                       "d.barrier()\n")
-    r = torchrun([script], timeout=120)
+    left = set(Path(tempfile.gettempdir()).glob("torchelastic_*"))
+    r = torchrun([script], tmp_path, timeout=120)
     assert r.returncode != 0
     assert "rank 1 fails on purpose" in r.stderr
+    # the launch's logs went to the test's folder, none to the system's temp folder
+    assert (tmp_path / "torchrun-logs").is_dir() and set(Path(tempfile.gettempdir()).glob("torchelastic_*")) == left
 
 
 
@@ -117,7 +123,7 @@ def test_leaving_the_group_stops_its_threads(tmp_path):
     interpreter shutdown can abort the process (it did, once in CI, under the demo's torchrun)."""
     script = tmp_path / "leave.py"
     script.write_text(LEAVE_SCRIPT)
-    r = torchrun([script, tmp_path], timeout=LAUNCH_TIMEOUT_S)
+    r = torchrun([script, tmp_path], tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     for rank in (0, 1):
         threads = json.loads((tmp_path / f"threads_{rank}.json").read_text())
@@ -176,7 +182,7 @@ def test_demo_cells_split_over_two_processes_give_the_same_report(tmp_path):
     r = subprocess.run([sys.executable, str(script), str(one)], capture_output=True, text=True,
                        timeout=LAUNCH_TIMEOUT_S, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
-    r = torchrun([script, two])
+    r = torchrun([script, two], tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     a, b = (json.loads((d / "ablation.json").read_text()) for d in (one, two))
     cells = [e for e in b["cells"] if e["available"]]
