@@ -213,8 +213,12 @@ def test_a_finished_demo_run_again_reads_every_cell_back_without_a_worker(demo, 
                     mapped_every=MAPPED_EVERY, progress=False).read_text()
     ran = [e for e in _entries(out) if e["available"]]
     assert f"0 of {len(ran)} mapped, scored and drawn in this invocation" in text
-    summary = text.split("## Summary")[1].split("\n## ")[0]
-    assert summary == report.read_text().split("## Summary")[1].split("\n## ")[0].replace(str(out), str(again))
+    first = report.read_text()
+    for section in ("## Summary", "## Timing"):  # the same scores, and the times of the invocation that made them
+        assert text.split(section)[1].split("\n## ")[0] == first.split(section)[1].split("\n## ")[0].replace(
+            str(out), str(again))
+    timing = text.split("## Timing")[1].split("\n## ")[0]
+    assert "—" not in timing.split("|---|")[1], "a kept run lost its wall times"
 
 
 def test_report_has_the_tables_and_links_existing_figures(demo):

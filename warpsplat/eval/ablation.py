@@ -207,12 +207,13 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             done[cell.name] = next(from_workers)
         else:
             done[cell.name] = _map_and_score(cell, dataset_dir, run_dirs[cell.name], *args[1:-1], stages, post)
-        result = done[cell.name]
-        timing = {} if result.get("reused") else {"wall_seconds": result["wall_seconds"],
-                                                  "map_seconds": result["map_seconds"]}
-        # this invocation's: a reused cell has no times (the report shows none), whichever rank read it back
-        write_json(run_dirs[cell.name] / CELL_FILE, {"rank": rank, "device": str(device),
-                                                     "reused": bool(result.get("reused")), **timing})
+        result, cell_file = done[cell.name], run_dirs[cell.name] / CELL_FILE
+        if result.get("reused"):  # kept from an earlier invocation: the times and process of the one that made it
+            made = read_json(cell_file) if cell_file.is_file() else {"rank": rank, "device": str(device)}
+            write_json(cell_file, {**made, "reused": True})
+        else:
+            write_json(cell_file, {"rank": rank, "device": str(device), "reused": False,
+                                   "wall_seconds": result["wall_seconds"], "map_seconds": result["map_seconds"]})
     devices = dist.all_devices(device)
     dist.barrier()  # every cell's run folder is complete
     if not dist.is_main():

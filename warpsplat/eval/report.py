@@ -212,15 +212,16 @@ def dem_table(entries: list[dict]) -> str:
     return _table(header, rows) if rows else ""
 
 
-TIMING_RULE = ("Wall times of this invocation: the mapping (the run, its renders and files) and the evaluation "
-               "after it; '—' where an earlier invocation did that part (a resumed job keeps what it finished, "
-               "and a demo's stage table at the end sums the time over every invocation).")
+TIMING_RULE = ("Wall times of the invocation that made each run (a run kept from an earlier one keeps its times): "
+               "the mapping (the run, its renders and files) and the evaluation after it. A map resumed from its "
+               "checkpoint counts the resumed part; '—': that invocation found the map already done. A demo's "
+               "stage table at the end sums every stage over every invocation.")
 
 
 def timing_table(entries: list[dict]) -> str:
     """Each run's counts and speed; its wall time split into the mapping (``map_seconds``: the run
-    itself, renders and files included; None when this invocation found the map done) and the
-    scoring after it (``wall_seconds`` less that). A run kept from an earlier invocation has neither."""
+    itself, renders and files included; None when the invocation that scored it found the map done) and
+    the scoring after it (``wall_seconds`` less that); an entry without them (no ``cell.json``) shows '—'."""
     header = ["Depth", "Segmentation", "Frames mapped", "Damaged frames skipped", "Gaussians", "Optimiser iterations",
               "Mapping FPS (3DGS)", "Iterations/s", "Mapping wall time [s]", "Evaluation wall time [s]",
               "Process (device)"]
