@@ -177,6 +177,57 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
         viewer.stop()
 
 
+class ReportingCamera:
+    """A browser's camera as viser's server holds it: the pose the page last reported (here viser's
+    default, reported before the page read the initial camera), settable, with update callbacks."""
+
+    def __init__(self):
+        self.position, self.look_at = np.array([3.0, 3.0, 3.0]), np.zeros(3)
+        self.wxyz, self.fov, self.image_width, self.image_height = np.array([1.0, 0, 0, 0]), 1.2, 900, 600
+        self.callbacks = []
+
+    def on_update(self, callback):
+        self.callbacks.append(callback)
+
+    def report(self):
+        for callback in self.callbacks:
+            callback(self)
+
+
+def test_the_first_render_shows_the_initial_camera_whatever_the_page_reported_first(tmp_path):
+    """The render panel's first picture is of the initial camera (the view the page shows once loaded),
+    not of the default pose a page reports while a large map loads; the client's camera is moved there."""
+    from types import SimpleNamespace
+
+    from warpsplat.camera import look_at
+    from warpsplat.viewer.app import MapViewer
+
+    foreign_ply(tmp_path / "map.ply", extra=True)
+    poses = []
+
+    def render_map(splats, c2w, K, width, height):
+        poses.append((c2w, K, width, height))
+        return np.zeros((height, width, 3)), np.full((height, width), np.inf), np.zeros((height, width), np.uint8)
+
+    viewer = MapViewer(load_run_scene(tmp_path / "map.ply"), port=free_port(), out_dir=tmp_path, render_map=render_map)
+    try:
+        initial = viewer.server.initial_camera
+        client = SimpleNamespace(camera=ReportingCamera())
+        viewer._render_first_view(client)
+        client.camera.report()
+        client.camera.report()  # a later report renders nothing more (a CPU render takes a while)
+        assert len(poses) == 1
+        c2w, K, width, height = poses[0]
+        expected = look_at(initial.position, initial.look_at, (0.0, 0.0, 1.0), dtype=torch.float64).numpy()
+        np.testing.assert_allclose(c2w, expected, atol=1e-9)
+        assert (width, height) == (320, 213) and K[1, 1] == pytest.approx(213 / (2 * math.tan(1.2 / 2)))
+        np.testing.assert_allclose(client.camera.position, initial.position)
+        np.testing.assert_allclose(client.camera.look_at, initial.look_at)
+        assert viewer.render_image.image.shape == (213, 3 * 320, 3)
+    finally:
+        viewer.stop()
+
+
 @pytest.mark.skipif(find_chromium() is None, reason="no Chromium: 'make browser' installs Debian's package (as root)")
 def test_browser_draws_the_splats_in_the_maps_colours(tmp_path, monkeypatch):
     import shutil
@@ -206,6 +257,15 @@ def test_browser_draws_the_splats_in_the_maps_colours(tmp_path, monkeypatch):
             while viewer.render_image.image.shape[:2] == (8, 8) and time.time() < deadline:
                 time.sleep(0.5)
             assert viewer.render_image.image.shape[:2] != (8, 8), "the render panel is still the empty placeholder"
+            # ... of the initial camera, which the page then shows and reports: its pose in viser's terms
+            # is the one the panel rendered (warpsplat's look_at axes agree with viser's camera)
+            from scipy.spatial.transform import Rotation
+
+            client = next(iter(viewer.server.get_clients().values()))
+            w, x, y, z = client.camera.wxyz
+            np.testing.assert_allclose(client.camera.position, viewer.server.initial_camera.position, atol=1e-4)
+            np.testing.assert_allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), viewer.initial_pose()[:3, :3],
+                                       atol=1e-4)
             # viser's notices (e.g. "Software WebGL rendering detected") are dismissed before a screenshot
             page.dismiss_notices()
             assert page.evaluate(NOTICES_JS + ".length") == 0

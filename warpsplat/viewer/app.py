@@ -14,7 +14,9 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+import torch
 
+from ..camera import look_at
 from ..constants import CLASS_COLORS, CLASS_NAMES, SKY
 from .scene import COLOR_MODES, RunScene, Splats
 
@@ -192,34 +194,47 @@ class MapViewer:
 
     # -- views --------------------------------------------------------------------------------------
 
-    def _client_camera(self, client) -> tuple[np.ndarray, np.ndarray, int, int]:
-        """The browser's camera as (c2w [4, 4], K [3, 3], width, height) at ``RENDER_WIDTH``."""
+    def _client_camera(self, client, c2w: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, int, int]:
+        """The browser's camera as (c2w [4, 4], K [3, 3], width, height) at ``RENDER_WIDTH``; with ``c2w``
+        given, that pose at the browser's field of view and aspect."""
         from scipy.spatial.transform import Rotation
 
         cam = client.camera
-        w, x, y, z = cam.wxyz
-        c2w = np.eye(4)
-        c2w[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
-        c2w[:3, 3] = cam.position
+        if c2w is None:
+            w, x, y, z = cam.wxyz
+            c2w = np.eye(4)
+            c2w[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
+            c2w[:3, 3] = cam.position
         aspect = cam.image_width / max(cam.image_height, 1) if cam.image_height else 4 / 3
         width, height = RENDER_WIDTH, max(1, int(round(RENDER_WIDTH / aspect)))
         f = height / (2 * math.tan(cam.fov / 2))
         return c2w, np.array([[f, 0, width / 2], [0, f, height / 2], [0, 0, 1.0]]), width, height
 
+    def initial_pose(self) -> np.ndarray:
+        """The camera-to-world pose (OpenCV axes) of the server's initial camera.  # [4, 4] float64"""
+        initial = self.server.initial_camera
+        up = initial.up if initial.up is not None else (0.0, 0.0, 1.0)
+        return look_at(initial.position, initial.look_at, up, dtype=torch.float64).numpy()
+
     def _render_first_view(self, client) -> None:
         """Fill the render panel once, when a browser's camera first reports (not on every move: a
-        render takes a while on the CPU)."""
+        render takes a while on the CPU), with the initial camera: that first report can be viser's
+        default pose, sent before the page read the initial camera while a large map loads (the page
+        then shows the initial camera without reporting it, and a late report of the default may
+        follow). The client's camera is set to the initial camera too (the depth colouring reads it)."""
         done = []
 
-        def first(_camera) -> None:
+        def first(camera) -> None:
             if not done:
                 done.append(True)
-                self._render_panel(client)
+                camera.position, camera.look_at = self.server.initial_camera.position, self.server.initial_camera.look_at
+                self._render_panel(client, self.initial_pose())
 
         client.camera.on_update(first)
 
-    def _render_panel(self, client) -> None:
-        rgb, depth, labels = self.render_map(self._splats, *self._client_camera(client))
+    def _render_panel(self, client, c2w: Optional[np.ndarray] = None) -> None:
+        """Render the browser's view (or the pose ``c2w [4, 4]`` at its field of view) into the panel."""
+        rgb, depth, labels = self.render_map(self._splats, *self._client_camera(client, c2w))
         import matplotlib
 
         d = np.where(np.isfinite(depth), depth, np.nan)
