@@ -104,3 +104,21 @@ def test_the_top_down_figure_reads_the_ground_truth_a_chunk_at_a_time(tiny_trave
     chunked, one_pass = (cv2.imread(str(tmp_path / f"{n}.png")) for n in ("chunked", "whole"))
     assert chunked is not None and chunked.shape == one_pass.shape
     np.testing.assert_array_equal(chunked, one_pass)
+
+
+@pytest.mark.parametrize("sky", [False, True])
+def test_the_top_down_legend_lists_sky_only_where_a_map_holds_it(tmp_path, monkeypatch, sky):
+    """The ground truth holds no sky, nor does a map of ground-truth labels; a model's labels can leave
+    mapped Gaussians most likely sky, drawn in the sky's colour, and then the legend names it."""
+    from warpsplat.constants import CLASS_NAMES
+
+    xyz, labels = _cloud()
+    gt_labels = np.where(labels == SKY, 0, labels)
+    mapped = labels if sky else gt_labels
+    assert (SKY in mapped) == sky
+    figs = []
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: figs.append(fig) or path)
+    figures.top_down_figure(tmp_path / "t.png", (xyz, gt_labels), [("map", xyz, mapped)], xyz[:3, :2])
+    entries = [t.get_text() for t in figs[0].legends[0].get_texts()]
+    assert (CLASS_NAMES[SKY] in entries) == sky
+    assert set(CLASS_NAMES) - {CLASS_NAMES[SKY]} <= set(entries)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER
+from warpsplat.constants import CLASS_NAMES, HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER, SKY
 from warpsplat.mapping.gaussian_map import GaussianMap
 from warpsplat.products import Grid, HazardConfig, map_products, rasterize_gaussians, rasterize_points
 from warpsplat.products.terrain import (HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN, keep_out,
@@ -307,12 +307,12 @@ def _map_axes(fig):
     return [ax for ax in fig.axes if ax.get_xlabel() == "x east [m]"]
 
 
-def _picture_products():
+def _picture_products(object_label: int = LANDER):
     ground = lattice(-1.5, 1.5, -1.0, 1.0)
     ground = ground[np.hypot(ground[:, 0] + 0.6, ground[:, 1]) > 0.35]  # a hole in the map: unknown cells
     lander = lattice(0.5, 1.0, -0.3, 0.3)  # 1.5 m above the gently tilted ground
     gmap = to_map(surface_gaussians(ground, 0.05 * ground[:, 0]),
-                  surface_gaussians(lander, np.full(len(lander), 1.5), label=LANDER))
+                  surface_gaussians(lander, np.full(len(lander), 1.5), label=object_label))
     return map_products(gmap, cell_size=0.05)
 
 
@@ -340,6 +340,21 @@ def test_every_layer_figure_has_axes_a_key_and_hatched_unknown_cells():
         np.testing.assert_array_equal(rgba[..., 3] == 0, unknown[name], err_msg=name)
         _texts_inside(fig)
         plt.close(fig)
+
+
+@pytest.mark.parametrize("object_label", [LANDER, SKY])
+def test_the_class_legend_lists_the_classes_the_picture_draws(object_label):
+    """The majority-class picture's legend names each class it draws, sky too where a model's labels left
+    mapped Gaussians most likely sky (drawn in the sky's black), and the unknown pattern."""
+    import matplotlib.pyplot as plt
+
+    from warpsplat.products.pictures import layer_figure
+
+    fig = layer_figure(_picture_products(object_label), "classes")
+    (ax,) = _map_axes(fig)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [CLASS_NAMES[REGOLITH], CLASS_NAMES[object_label],
+                                                                   "unknown"]
+    plt.close(fig)
 
 
 def test_elevation_scale_spans_the_terrain_not_the_lander():

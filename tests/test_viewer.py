@@ -177,6 +177,27 @@ def test_class_toggles_and_time_slider_choose_the_visible_splats(tmp_path):
         viewer.stop()
 
 
+def test_a_map_with_sky_labelled_gaussians_gets_a_sky_toggle(tmp_path):
+    """A model's soft labels can leave mapped Gaussians most likely sky: they get a toggle (and a legend
+    entry) that hides them, where a map without any has none."""
+    from warpsplat.ply import read_ply
+    from warpsplat.viewer.app import MapViewer
+
+    foreign_ply(tmp_path / "map.ply", extra=True)
+    cols = read_ply(tmp_path / "map.ply")
+    cols["label"] = np.where(np.arange(len(cols["label"])) % 5 == 0, SKY, cols["label"]).astype(np.uint8)
+    write_ply(tmp_path / "sky.ply", cols)
+    viewer = MapViewer(load_run_scene(tmp_path / "sky.ply"), port=free_port(), out_dir=tmp_path)
+    try:
+        assert sorted(viewer.class_toggles) == list(range(len(CLASS_NAMES)))  # the other classes' and sky's
+        s = viewer._splats
+        assert (s.labels == SKY).sum() == -(-len(s.labels) // 5)
+        viewer.class_toggles[SKY].value = False
+        np.testing.assert_array_equal(viewer.visible_mask(), s.labels != SKY)
+    finally:
+        viewer.stop()
+
+
 class ReportingCamera:
     """A browser's camera as viser's server holds it: the pose the page last reported (here viser's
     default, reported before the page read the initial camera), settable, with update callbacks."""

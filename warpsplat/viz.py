@@ -32,6 +32,14 @@ def colour_labels(labels: np.ndarray) -> np.ndarray:
     return np.asarray(CLASS_COLORS, dtype=np.uint8)[np.clip(labels, 0, len(CLASS_COLORS) - 1)]
 
 
+def map_classes(*labels: np.ndarray) -> tuple[int, ...]:
+    """The class ids a map's legend lists: every class but sky, and sky as well where one of ``labels``
+    (arrays of class ids) holds it (the mapper inserts no sky pixel, but a model's soft labels can leave
+    a mapped surface's Gaussians most likely sky: they are drawn in the sky's colour)."""
+    sky = any(bool((np.asarray(lab) == SKY).any()) for lab in labels)
+    return tuple(c for c in range(len(CLASS_NAMES)) if c != SKY or sky)
+
+
 def class_legend(fig, skip=(), extra=()) -> None:
     """One colour patch per class (less the ids in ``skip``), then the ``(name, RGB uint8)`` pairs of
     ``extra``, along the bottom of ``fig`` (outside the axes of a constrained layout; otherwise leave

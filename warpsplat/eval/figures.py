@@ -17,7 +17,7 @@ from ..constants import (FIGURE_DEPTH_ERROR_MAX, FIGURE_ERROR_FRAMES, FIGURE_HEI
                          FIGURE_TOP_DOWN_MIN_POINT_PX, FIGURE_TOP_DOWN_PIXELS, MAPPING_MAX_DEPTH, NATURAL_CLASSES,
                          SKY)
 from ..dataset import TraverseDataset  # noqa: E402
-from ..viz import class_legend, colour_labels, depth_colormap, save_figure  # noqa: E402
+from ..viz import class_legend, colour_labels, depth_colormap, map_classes, save_figure  # noqa: E402
 from .dem_eval import dem_figures  # noqa: E402
 from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
 from .ground_truth import ground_truth_chunks  # noqa: E402
@@ -159,7 +159,8 @@ def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
         ax.set_ylabel("y north (m)")
     axes[0][0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title + " (colour: class; brightness: height)", fontsize=10)
-    class_legend(fig, skip=(SKY,), extra=[("no sample / nothing mapped", (round(BACKGROUND * 255),) * 3)])  # no sky from above
+    sky = SKY in map_classes(*(labels for _, _, labels in reconstructions))  # the ground truth holds no sky
+    class_legend(fig, skip=() if sky else (SKY,), extra=[("no sample / nothing mapped", (round(BACKGROUND * 255),) * 3)])
     return save_figure(fig, path)
 
 

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from ..constants import CLASS_COLORS, CLASS_NAMES, NATURAL_CLASSES, SKY  # noqa: E402
+from ..constants import CLASS_COLORS, CLASS_NAMES, NATURAL_CLASSES  # noqa: E402
 from ..viz import colour_labels, save_figure  # noqa: E402
 from .grid import Grid  # noqa: E402
 from .products import MapProducts  # noqa: E402
@@ -122,7 +122,7 @@ def draw_layer(ax, p: MapProducts, name: str):
         return scalar_panel(ax, p.elevation, g, ELEVATION_COLORMAP, *terrain_range(p, p.elevation), "elevation",
                             "height z [m]", extend="both")
     if name == "classes":
-        present = sorted(set(np.unique(p.classes).tolist()) - {UNKNOWN_CLASS, SKY})
+        present = sorted(set(np.unique(p.classes).tolist()) - {UNKNOWN_CLASS})  # sky too, if a cell is
         return legend_panel(ax, class_image(p.classes), g, "majority class",
                             [(CLASS_NAMES[k], CLASS_COLORS[k]) for k in present])
     if name == "slope":

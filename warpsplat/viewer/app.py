@@ -17,15 +17,14 @@ import numpy as np
 import torch
 
 from ..camera import look_at
-from ..constants import CLASS_COLORS, CLASS_NAMES, SKY
+from ..constants import CLASS_COLORS, CLASS_NAMES
+from ..viz import map_classes
 from .scene import COLOR_MODES, RunScene, Splats
 
 FRUSTUM_SCALE = 0.3  # m, depth of a keyframe frustum
 POINT_SIZE = 0.02  # m, point layers
 PATH_COLOR = (255, 60, 60)
 RENDER_WIDTH = 320  # px, the warpsplat render panel
-# the classes a map stores (no Gaussian is sky: the mapper masks sky pixels out), one toggle each
-MAP_CLASSES = tuple(c for c in range(len(CLASS_NAMES)) if c != SKY)
 
 
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
@@ -72,14 +71,15 @@ class MapViewer:
         self.time = gui.add_slider("frame ≤", -1, 1, 1, 1, hint="show the Gaussians inserted up to this frame")
         self.time.on_update(lambda _: self.refresh())
         with gui.add_folder("classes"):
-            self.class_toggles = {}  # class id -> its checkbox
-            for c in MAP_CLASSES:
+            self.class_toggles = {}  # class id -> its checkbox; sky only if the map holds sky-labelled Gaussians
+            shown = map_classes(self.scene.splats.labels)
+            for c in shown:
                 box = gui.add_checkbox(CLASS_NAMES[c], True, hint=f"colour rgb{tuple(CLASS_COLORS[c])}")
                 box.on_update(lambda _: self.refresh())
                 self.class_toggles[c] = box
             gui.add_html("".join(f'<span style="display:inline-block;margin:2px 6px 2px 0"><span style="display:'
                                  f'inline-block;width:12px;height:12px;background:rgb{tuple(CLASS_COLORS[c])};'
-                                 f'margin-right:4px"></span>{CLASS_NAMES[c]}</span>' for c in MAP_CLASSES))
+                                 f'margin-right:4px"></span>{CLASS_NAMES[c]}</span>' for c in shown))
         with gui.add_folder("layers"):
             self.layer_toggles = {}
             for name in self._layer_handles:
