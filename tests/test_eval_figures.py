@@ -122,3 +122,17 @@ def test_the_top_down_legend_lists_sky_only_where_a_map_holds_it(tmp_path, monke
     entries = [t.get_text() for t in figs[0].legends[0].get_texts()]
     assert (CLASS_NAMES[SKY] in entries) == sky
     assert set(CLASS_NAMES) - {CLASS_NAMES[SKY]} <= set(entries)
+
+
+def test_the_depth_error_bar_shows_that_larger_errors_saturate(tmp_path, monkeypatch):
+    """Errors beyond the error scale's top take its colour: the bar ends in an arrow (extend "max")."""
+    from warpsplat.constants import FIGURE_DEPTH_ERROR_MAX
+
+    gt = np.full((6, 8), 5.0)
+    pred = gt + np.linspace(0.0, 3 * FIGURE_DEPTH_ERROR_MAX, gt.size).reshape(gt.shape)
+    figs = []
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path, dpi=None: figs.append(fig) or path)
+    figures.depth_error_figure(tmp_path / "d.png", [("view 0", gt, {"3DGS": pred})], 20.0, "t")
+    bars = {im.colorbar.ax.get_xlabel(): im.colorbar for ax in figs[0].axes for im in ax.get_images()
+            if im.colorbar is not None}
+    assert bars["|depth error| (m)"].extend == "max" and bars["depth (m)"].extend == "neither"

@@ -195,7 +195,7 @@ def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, t
                      aspect=40, label="depth (m)")
         if methods:
             fig.colorbar(err_im, ax=axes[:, nd:].ravel().tolist(), location="bottom", fraction=0.06, pad=0.02,
-                         aspect=25, label="|depth error| (m)")
+                         aspect=25, extend="max", label="|depth error| (m)")  # larger errors saturate
     fig.suptitle(f"{title} (grey: no value)", fontsize=10)
     return save_figure(fig, path, dpi=100)
 

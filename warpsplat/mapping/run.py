@@ -177,7 +177,7 @@ def _render_views(run_dir: Path, tag: str, mapper: Mapper, ds: TraverseDataset, 
     rows = [view_row(f"{tag} {name}", mapper.render(cam)) for name, cam in cams.items()]
     path = run_dir / "renders" / f"{tag}_novel_views.png"
     path.parent.mkdir(exist_ok=True)
-    return contact_sheet(path, rows, f"{tag} map, {len(mapper.map)} Gaussians, novel views near frame {index}\n"
+    return contact_sheet(path, rows, f"{tag} map, {len(mapper.map):,} Gaussians, novel views near frame {index}\n"
                          f"({NOVEL_VIEWS_TEXT})", max_depth=mapper.config.max_depth)
 
 
