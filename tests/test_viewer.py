@@ -198,6 +198,38 @@ def test_a_map_with_sky_labelled_gaussians_gets_a_sky_toggle(tmp_path):
         viewer.stop()
 
 
+def test_a_screenshot_is_judged_on_the_picture_it_returns(monkeypatch):
+    """The page may finish drawing while its notices are dismissed: the verdict is the returned picture's."""
+    from warpsplat.viewer import browser
+
+    blank, drawn = np.zeros((4, 4, 3), np.uint8), np.full((4, 4, 3), 200, np.uint8)
+
+    class Page:
+        def __init__(self, captures):
+            self.captures = captures
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def screenshot_until(self, until, timeout, interval):
+            return blank, until(blank)
+
+        def dismiss_notices(self):
+            return 1
+
+        def capture(self):
+            return self.captures.pop(0)
+
+    chromium = object.__new__(browser.Chromium)
+    for later, expected in ((drawn, True), (blank, False)):
+        monkeypatch.setattr(chromium, "page", lambda url, later=later: Page([later]), raising=False)
+        img, ok = chromium.screenshot("http://x", lambda im: im.mean() > 100)
+        assert ok == expected and img is later
+
+
 class ReportingCamera:
     """A browser's camera as viser's server holds it: the pose the page last reported (here viser's
     default, reported before the page read the initial camera), settable, with update callbacks."""

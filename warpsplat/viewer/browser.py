@@ -96,11 +96,12 @@ class Chromium:
                    interval: float = 1.0) -> tuple[np.ndarray, bool]:
         """Open ``url`` and take screenshots every ``interval`` s until ``until(rgb [H, W, 3] uint8)`` holds
         or ``timeout`` passes; returns the last screenshot (taken again without the page's notices, if
-        it had any) and whether ``until`` held."""
+        it had any) and whether ``until`` holds on it (or held on an earlier one)."""
         with self.page(url) as page:
             img, ok = page.screenshot_until(until, timeout, interval)
             if page.dismiss_notices():  # the picture without viser's notices over it
                 img = page.capture()
+                ok = ok or until(img)  # the page may have finished drawing meanwhile
             return img, ok
 
     def page(self, url: str) -> "Page":
