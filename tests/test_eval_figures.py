@@ -135,4 +135,4 @@ def test_the_depth_error_bar_shows_that_larger_errors_saturate(tmp_path, monkeyp
     figures.depth_error_figure(tmp_path / "d.png", [("view 0", gt, {"3DGS": pred})], 20.0, "t")
     bars = {im.colorbar.ax.get_xlabel(): im.colorbar for ax in figs[0].axes for im in ax.get_images()
             if im.colorbar is not None}
-    assert bars["|depth error| (m)"].extend == "max" and bars["depth (m)"].extend == "neither"
+    assert bars["|depth error| [m]"].extend == "max" and bars["depth [m]"].extend == "neither"

@@ -85,7 +85,7 @@ def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING
         for ax, what in zip(ax_row, names):
             ax.set_title(f"{caption}: {what}", fontsize=8)
             ax.axis("off")
-        fig.colorbar(im, ax=ax_row[1], fraction=0.05, pad=0.02, label="depth (m)")
+        fig.colorbar(im, ax=ax_row[1], fraction=0.05, pad=0.02, label="depth [m]")
     fig.suptitle(title, fontsize=10)
     truth = any(len(r) == 4 for r in rows)  # sky appears in ground truth only; a render shows "no map here"
     class_legend(fig, skip=() if truth else (SKY,), extra=[("no map here", NO_MAP_COLOR)] if rendered else ())

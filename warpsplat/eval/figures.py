@@ -155,8 +155,8 @@ def top_down_figure(path, gt, reconstructions: list, camera_xy: np.ndarray,
             ax.plot(held_out_xy[:, 0], held_out_xy[:, 1], "X", color="white", mec="black", ms=6,
                     label="held-out views")
         ax.set_title(name, fontsize=9)
-        ax.set_xlabel("x east (m)")
-        ax.set_ylabel("y north (m)")
+        ax.set_xlabel("x east [m]")
+        ax.set_ylabel("y north [m]")
     axes[0][0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title + " (colour: class; brightness: height)", fontsize=10)
     sky = SKY in map_classes(*(labels for _, _, labels in reconstructions))  # the ground truth holds no sky
@@ -192,10 +192,10 @@ def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, t
             ax.axis("off")
     if rows:
         fig.colorbar(depth_im, ax=axes[:, :nd].ravel().tolist(), location="bottom", fraction=0.06, pad=0.02,
-                     aspect=40, label="depth (m)")
+                     aspect=40, label="depth [m]")
         if methods:
             fig.colorbar(err_im, ax=axes[:, nd:].ravel().tolist(), location="bottom", fraction=0.06, pad=0.02,
-                         aspect=25, extend="max", label="|depth error| (m)")  # larger errors saturate
+                         aspect=25, extend="max", label="|depth error| [m]")  # larger errors saturate
     fig.suptitle(f"{title} (grey: no value)", fontsize=10)
     return save_figure(fig, path, dpi=100)
 

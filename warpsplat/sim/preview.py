@@ -42,8 +42,8 @@ def top_down_map(path: Path, relief: np.ndarray, extent: tuple, trajectories: li
         x0, y0, x1, y1 = box
         ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], "--", color="white", lw=0.8,
                 label="ground-truth area")
-    ax.set_xlabel("x east (m)")
-    ax.set_ylabel("y north (m)")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
     ax.set_title(title, fontsize=10)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
