@@ -45,7 +45,7 @@ def test_view_refuses_a_device_that_is_not_there(tmp_path, capsys):
 def test_make_depth_data_refuses_to_write_into_a_data_set(tiny_traverse, capsys):
     before = sorted(p.name for p in tiny_traverse.iterdir())
     assert main(["make-depth-data", "--out", str(tiny_traverse), "--preset", "tiny", "--no-progress"]) == 1
-    assert _error(capsys).startswith("warpsplat make-depth-data: error: out:")
+    assert _error(capsys).startswith("warpsplat make-depth-data: error: --out: ")
     assert sorted(p.name for p in tiny_traverse.iterdir()) == before
 
 

@@ -48,6 +48,38 @@ def test_resume_with_other_settings_is_refused_naming_each_setting(tiny_traverse
     assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before  # nothing in RUN changed
 
 
+@pytest.mark.parametrize("other, named", [(["--holdout-every", "2"], "--holdout-every 0 (now 2)"),
+                                          (["--max-depth", "10"], "--max-depth 20.0 (now 10.0)")])
+def test_resume_of_a_cut_off_run_with_another_setting_names_it_once(other, named, tiny_traverse, tmp_path, capsys):
+    from warpsplat.mapping.config import MapperConfig
+    from warpsplat.mapping.run import RunOptions, run_mapping
+
+    run = tmp_path / "run"
+    config = MapperConfig(voxel_size=0.5, iterations_per_frame=0, final_iterations=0)
+    assert run_mapping(tiny_traverse, run, RunOptions(checkpoint_every=1, stop_after=2, progress=False,
+                                                      config=config)) == {"stopped_after": 2}
+    before = (run / CHECKPOINT).read_bytes()
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", *FAST, *other]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0] and err[0].count(named.split()[0]) == 1, err
+    assert "loss." not in err[0]  # an inner name of the same option is not named beside it
+    assert (run / CHECKPOINT).read_bytes() == before
+
+
+def test_resume_of_a_finished_run_says_so_and_refuses_more_frames(tiny_traverse, tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = ["map", str(tiny_traverse), "--out", str(run), *FAST]
+    assert main(argv + ["--max-frames", "2"]) == 0
+    capsys.readouterr()
+    assert main(argv + ["--max-frames", "2", "--resume"]) == 0
+    assert "holds a finished run (2 frames mapped, up to frame 1): nothing left to map" in capsys.readouterr().out
+    before = (run / CHECKPOINT).read_bytes()
+    assert main(argv + ["--resume"]) == 1  # all 5 frames now: the finished map had its final pass
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "finished run" in err[0] and "--overwrite" in err[0], err
+    assert (run / CHECKPOINT).read_bytes() == before
+
+
 def _interrupt_at_frame(monkeypatch, index: int):
     """Ctrl-C while the depth of frame ``index`` is computed."""
     import warpsplat.mapping.run as run_module
@@ -102,7 +134,7 @@ def test_export_refuses_a_folder_that_is_not_empty_unless_overwrite(tiny_travers
     capsys.readouterr()
     assert main(export[:5] + ["0.25", "--no-progress"]) == 1
     err = capsys.readouterr().err
-    assert "not empty" in err and "--overwrite" in err
+    assert f"--dem: {dem} is not empty" in err and "--overwrite" in err
     assert np.array_equal(np.load(dem / "elevation.npy"), elevation, equal_nan=True)  # the earlier export is untouched
     assert main(export[:5] + ["0.25", "--no-progress", "--overwrite"]) == 0
     assert np.load(dem / "elevation.npy").shape != elevation.shape  # replaced by the 25 cm export

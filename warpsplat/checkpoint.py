@@ -1,4 +1,5 @@
-"""Checkpoint files: nested state dicts written atomically, so a crash mid-write keeps the last one."""
+"""Checkpoint files: nested state dicts written atomically, so a crash mid-write keeps the last one;
+the settings a resumed job is compared against."""
 
 from __future__ import annotations
 
@@ -41,3 +42,22 @@ def load(path) -> dict:
     if not isinstance(state, dict):
         raise ValueError(f"{path}: not a warpsplat checkpoint")
     return state
+
+
+def flat_settings(settings: dict, prefix: str = "") -> dict:
+    """A nested settings dict as ``{"lr.means": 3e-4, ...}``."""
+    out = {}
+    for k, v in settings.items():
+        out.update(flat_settings(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def setting_differences(before: dict, now: dict, options: dict | None = None) -> list[str]:
+    """``"NAME OLD (now NEW)"`` for each setting of the nested dicts ``before`` (what a saved job was
+    started with) and ``now`` that differs, NAME being the command-line option ``options`` gives for a
+    setting (dotted key), else the key; the same text twice (two settings of one option) once."""
+    options = options or {}
+    a, b = flat_settings(before), flat_settings(now)
+    differ = [f"{options.get(k, k)} {a.get(k)!r} (now {b.get(k)!r})" for k in sorted(set(a) | set(b))
+              if a.get(k) != b.get(k)]
+    return list(dict.fromkeys(differ))

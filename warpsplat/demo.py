@@ -105,7 +105,7 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
             print(f"[demo] {exc}; simulating again", flush=True)
         else:
             if ds.meta.get("preset") != preset or ds.meta.get("seed") != seed:
-                raise ValueError(f"out: {root} holds preset {ds.meta.get('preset')!r} seed {ds.meta.get('seed')!r}, "
+                raise ValueError(f"--out: {root} holds preset {ds.meta.get('preset')!r} seed {ds.meta.get('seed')!r}, "
                                  f"not {preset!r} seed {seed}; use another --out")
             if progress:
                 print(f"[demo] reusing the data set in {root}", flush=True)
@@ -119,7 +119,7 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
     except ValueError as exc:
         if not resume or "other settings" not in str(exc):
             raise
-        raise ValueError(f"out: {root} holds an interrupted simulation of other settings than preset {preset!r} "
+        raise ValueError(f"--out: {root} holds an interrupted simulation of other settings than preset {preset!r} "
                          f"seed {seed}; use another --out") from None
     return TraverseDataset(root), time.perf_counter() - start
 

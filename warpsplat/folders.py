@@ -10,11 +10,11 @@ from pathlib import Path
 
 
 def prepare_output(root, entries: tuple, overwrite: bool = False, reuse: bool = False,
-                   hint: str = "--overwrite replaces it") -> Path:
-    """Create the folder ``root``. A non-empty one is refused (``ValueError`` naming ``out`` and
+                   hint: str = "--overwrite replaces it", name: str = "--out") -> Path:
+    """Create the folder ``root``. A non-empty one is refused (``ValueError`` naming ``name``, the option, and
     ending in ``hint``) unless ``reuse`` (kept as it is) or ``overwrite`` (its ``entries``, the
     names this job writes, are removed; nothing else is touched)."""
-    root = check_output(root, overwrite or reuse, hint)
+    root = check_output(root, overwrite or reuse, hint, name)
     if overwrite and not reuse and root.is_dir():
         for name in entries:
             entry = root / name
@@ -40,7 +40,7 @@ def no_empty_folder_left(folder):
         raise
 
 
-def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it", name: str = "out") -> Path:
+def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it", name: str = "--out") -> Path:
     """``root`` if a job may write into it: new, or an empty folder, or (``overwrite``) a folder of
     anything; otherwise a ``ValueError`` naming ``name`` (the argument) and ending in ``hint``. Creates
     nothing."""

@@ -23,7 +23,7 @@ from typing import Optional
 import numpy as np
 
 from ..checkpoint import load as load_checkpoint
-from ..checkpoint import save_atomic
+from ..checkpoint import save_atomic, setting_differences
 from .._warp import check_device, cpu_threads
 from ..constants import SKY
 from ..dataset import DatasetError, TraverseDataset
@@ -86,10 +86,12 @@ def is_held_out(index: int, holdout_every: int) -> bool:
     return holdout_every > 0 and index % holdout_every == holdout_every - 1
 
 
-def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, skipped: list, sources: dict) -> None:
+def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, skipped: list, sources: dict,
+                     holdout_every: int) -> None:
     with mapper.lock:  # no optimiser step between the two states
         save_atomic({"mapper": mapper.state_dict(), "baseline": baseline.state_dict(),
-                     "skipped_frames": list(skipped), "sources": dict(sources)}, path)
+                     "skipped_frames": list(skipped), "sources": dict(sources),
+                     "options": {"holdout_every": holdout_every}}, path)
 
 
 def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
@@ -102,23 +104,19 @@ def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
 
 # MapperConfig fields that 'warpsplat map' sets from an option of its own (the others keep their defaults)
 CONFIG_OPTIONS = {"mode": "--mode", "voxel_size": "--voxel-size", "iterations_per_frame": "--iterations-per-frame",
-                  "final_iterations": "--final-iterations", "max_depth": "--max-depth", "seed": "--seed"}
+                  "final_iterations": "--final-iterations", "max_depth": "--max-depth", "loss.max_depth": "--max-depth",
+                  "seed": "--seed"}
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    """A nested settings dict as ``{"lr.means": 3e-4, ...}``."""
-    out = {}
-    for k, v in d.items():
-        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
-
-
-def _check_settings(ckpt: Path, saved: MapperConfig, given: MapperConfig) -> None:
-    """A resumed run goes on with the mapper settings it began with: other settings are a
-    ``ValueError`` naming each that differs (as its option, where 'warpsplat map' has one)."""
-    before, now = _flat(saved.to_dict()), _flat(given.to_dict())
-    differ = [f"{CONFIG_OPTIONS.get(k, k)} {before.get(k)!r} (now {now.get(k)!r})" for k in sorted(set(before) | set(now))
-              if before.get(k) != now.get(k)]
+def _check_settings(ckpt: Path, saved: MapperConfig, given: MapperConfig, saved_options: Optional[dict],
+                    holdout_every: int) -> None:
+    """A resumed run goes on with the mapper settings and held-out frames it began with: other settings
+    are a ``ValueError`` naming each that differs (as its option, where 'warpsplat map' has one; a
+    checkpoint from before the held-out frames were kept: those unchecked)."""
+    differ = setting_differences(saved.to_dict(), given.to_dict(), CONFIG_OPTIONS)
+    if saved_options is not None:
+        differ += setting_differences({"--holdout-every": saved_options.get("holdout_every")},
+                                      {"--holdout-every": holdout_every})
     if differ:
         raise ValueError(f"--resume: {ckpt} was mapped with other settings: {', '.join(differ)}; resume with the "
                          "same settings (or --overwrite to start again)")
@@ -197,6 +195,20 @@ def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout:
     return contact_sheet(path, rows, "held-out frames: ground truth vs rendered map", mapper.config.max_depth)
 
 
+def _say_resumed(run_dir: Path, mapper: Mapper, todo: list[int]) -> None:
+    """Say where a resumed run goes on from; ``ValueError`` when it is finished and more frames are asked
+    for (its final pass is done: the new frames would get none)."""
+    done = f"{mapper.frames_added} frame{'s' * (mapper.frames_added != 1)} mapped, up to frame {mapper.last_frame_index}"
+    if mapper.finished and todo:
+        raise ValueError(f"--resume: {run_dir} holds a finished run ({done}), which cannot take more frames; map "
+                         "them with --overwrite (or into another --out)")
+    if mapper.finished:
+        print(f"{run_dir} holds a finished run ({done}): nothing left to map; writing its files again", flush=True)
+    else:
+        then = f"going on from frame {todo[0]}" if todo else "every frame is in: going on with the final iterations"
+        print(f"resuming {run_dir} from its checkpoint: {done}; {then}", flush=True)
+
+
 def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> dict:
     """Map a traverse; returns the summary also written to ``timings.json``. On the CPU, torch runs
     on one thread meanwhile (:func:`~warpsplat._warp.cpu_threads`)."""
@@ -224,9 +236,9 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         state = load_checkpoint(ckpt)
         _check_sources(ckpt, state.get("sources"), sources)
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
-        _check_settings(ckpt, mapper.config, for_depth_source(opts.config, opts.depth_source))
-        print(f"resuming {run_dir} from its checkpoint: {mapper.frames_added} frames mapped, up to frame "
-              f"{mapper.last_frame_index}; going on from frame {mapper.last_frame_index + 1}", flush=True)
+        _check_settings(ckpt, mapper.config, for_depth_source(opts.config, opts.depth_source), state.get("options"),
+                        opts.holdout_every)
+        _say_resumed(run_dir, mapper, [i for i in to_map if i > mapper.last_frame_index])
         baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])
         skipped = list(state.get("skipped_frames", []))
@@ -269,7 +281,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                 if opts.live_every and mapped % opts.live_every == 0:
                     _write_live(run_dir, mapper)
                 if opts.checkpoint_every and mapped % opts.checkpoint_every == 0:
-                    _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
+                    _save_checkpoint(ckpt, mapper, baseline, skipped, sources, opts.holdout_every)
                     saved = (mapper.frames_added, mapper.last_frame_index)
             if i == partial_at and len(mapper.map):
                 _render_views(run_dir, "partial", mapper, ds, i)
@@ -291,13 +303,13 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         if bar is not None:
             bar.close()
         if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
-            _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
+            _save_checkpoint(ckpt, mapper, baseline, skipped, sources, opts.holdout_every)
     traverse_s = time.perf_counter() - t_start
     try:
         mapper.finish()
     except KeyboardInterrupt:  # the final iterations: the last checkpoint is still the one on disk
         raise _interrupted(run_dir, *(saved or (None, -1))) from None
-    _save_checkpoint(ckpt, mapper, baseline, skipped, sources)
+    _save_checkpoint(ckpt, mapper, baseline, skipped, sources, opts.holdout_every)
     if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
         _write_live(run_dir, mapper)
     total_s = time.perf_counter() - t_start

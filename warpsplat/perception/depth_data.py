@@ -38,7 +38,7 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
         raise ValueError(f"spirals and traverses must be >= 0 and not both 0, got {spirals} and {traverses}")
     out = Path(out)
     if (out / META_FILE).exists():
-        raise ValueError(f"out: {out} is a data set itself; make-depth-data writes its sets into a folder "
+        raise ValueError(f"--out: {out} is a data set itself; make-depth-data writes its sets into a folder "
                          "of their own (OUT/spirals_NN, OUT/traverse_NN)")
     out.mkdir(parents=True, exist_ok=True)
     folders = []

@@ -50,7 +50,7 @@ def run(args) -> int:
         raise ValueError(f"--min-coverage must lie in (0, 1], got {args.min_coverage}")
     config = HazardConfig(rock_height=args.rock_height, slope_limit=args.slope_limit,
                           keep_out_radius=args.keep_out, ground_window=args.ground_window)
-    check_output(args.dem, args.overwrite, "--overwrite replaces the files of an earlier export in it")
+    check_output(args.dem, args.overwrite, "--overwrite replaces the files of an earlier export in it", name="--dem")
     source = resolve_map(args.run)  # before any work: a missing map is one line
     with tqdm(total=len(EXPORT_STAGES), desc="export", unit="stage", disable=args.no_progress) as stages:
         stages.set_postfix_str(EXPORT_STAGES[0])

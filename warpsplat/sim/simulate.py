@@ -123,7 +123,7 @@ def simulate(preset_or_config: Union[str, SimConfig] = "tiny", out_dir="runs/sim
     resuming = resume and (root / PROGRESS_FILE).is_file()
     if resuming:
         if read_json(root / PROGRESS_FILE).get("settings") != settings:
-            raise ValueError(f"out: {root} holds an interrupted traverse of other settings; use another --out")
+            raise ValueError(f"--out: {root} holds an interrupted traverse of other settings; use another --out")
     else:
         root = prepare_folder(out_dir, overwrite)
         write_json(root / PROGRESS_FILE, {"settings": settings, "ground_truth": False})

@@ -156,11 +156,11 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
         meta = read_json_file(root / META_FILE)
         if json.loads(json.dumps({"preset": meta.get("preset"), "seed": meta.get("seed"),
                                   "config": meta.get("config")})) != settings:
-            raise ValueError(f"out: {root} holds a spirals set of other settings; use another --out")
+            raise ValueError(f"--out: {root} holds a spirals set of other settings; use another --out")
         return root  # complete already
     if resume and (root / PROGRESS_FILE).is_file():
         if read_json_file(root / PROGRESS_FILE) != settings:
-            raise ValueError(f"out: {root} holds an interrupted spirals set of other settings; use another --out")
+            raise ValueError(f"--out: {root} holds an interrupted spirals set of other settings; use another --out")
     else:
         root = prepare_folder(out_dir, overwrite)
         write_json(root / PROGRESS_FILE, settings)
