@@ -30,6 +30,18 @@ def test_map_with_a_missing_model_leaves_no_run_folder(tiny_traverse, tmp_path, 
     assert "model_dir" in _error(capsys) and not run.exists()
 
 
+@pytest.mark.parametrize("argv, unknown", [(["view", "run", "--no-progress"], "--no-progress"),
+                                           (["import", "src", "--out", "o", "--format", "tum", "--device", "cpu"],
+                                            "--device cpu")])
+def test_an_option_a_command_does_not_take_is_named_with_the_commands_usage(capsys, argv, unknown):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"usage: warpsplat {argv[0]} ")
+    assert err.strip().splitlines()[-1] == f"warpsplat {argv[0]}: error: unrecognized arguments: {unknown}"
+
+
 @pytest.mark.parametrize("port", ["-1", "65536", "http"])
 def test_view_refuses_a_bad_port_before_serving(tmp_path, capsys, port):
     with pytest.raises(SystemExit) as stop:
@@ -47,6 +59,19 @@ def test_make_depth_data_refuses_to_write_into_a_data_set(tiny_traverse, capsys)
     assert main(["make-depth-data", "--out", str(tiny_traverse), "--preset", "tiny", "--no-progress"]) == 1
     assert _error(capsys).startswith("warpsplat make-depth-data: error: --out: ")
     assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+
+
+@pytest.mark.parametrize("command", [["train-stereo", "{d}", "--steps", "1"], ["train-mono", "{d}", "--steps", "1"],
+                                     ["train-seg", "{d}", "--epochs", "1", "--warmup-epochs", "0"],
+                                     ["make-depth-data", "--preset", "tiny"]])
+def test_a_training_refuses_an_out_folder_of_something_else(tiny_spirals, tmp_path, capsys, command):
+    run = tmp_path / "run"  # what a newcomer may pass by mistake: a mapping run folder
+    run.mkdir()
+    (run / "run.json").write_text("{}")
+    argv = [a.format(d=tiny_spirals) for a in command] + ["--out", str(run), "--device", "cpu", "--no-progress"]
+    assert main(argv + (["--workers", "0"] if command[0] in ("train-stereo", "train-mono") else [])) == 1
+    assert _error(capsys).startswith(f"warpsplat {command[0]}: error: --out: {run} ")
+    assert [p.name for p in run.iterdir()] == ["run.json"]
 
 
 @pytest.mark.parametrize("command", [["train-seg", "{d}", "--out", "{o}"], ["train-seg-zoo", "{d}", "--out", "{o}"],

@@ -46,6 +46,17 @@ def test_the_description_ends_with_a_whole_sentence(command):
     assert description[-1] in ".)", f"{command}: the help stops mid-sentence: ...{description[-60:]!r}"
 
 
+@pytest.mark.parametrize("command", sorted(_commands()))
+def test_the_help_fits_the_terminal_and_shows_defaults_as_typed(command, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")
+    text = build_parser(command)._subparsers._group_actions[0].choices[command].format_help()
+    too_wide = [line for line in text.splitlines() if len(line) > 80 and "{" not in line]  # (not choice lists)
+    assert too_wide == [], f"{command}: lines the terminal would cut: {too_wide}"
+    flat = " ".join(text.split())
+    shown = re.findall(r"\(default: (None|\[[^)]*)\)", flat)
+    assert shown == [], f"{command}: defaults shown as Python writes them: {shown}"
+
+
 def test_every_long_command_takes_no_progress():
     missing = [name for name, parser in _commands().items()
                if name not in NOT_LONG and "--no-progress" not in _options(parser)]

@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -48,12 +49,24 @@ def test_every_option_of_every_command_has_help_and_shows_its_default():
                 continue
             label = f"{name} {'/'.join(action.option_strings) or action.dest}"
             assert action.help and action.help.strip(), f"{label}: no help line"
+            words = re.sub(r"\(?default[^)]*\)?", "", formatter._expand_help(action)).strip(" ;,")
+            assert words, f"{label}: the help gives only the default"
             if action.option_strings and not action.required:
                 shown = formatter._expand_help(action)
                 assert "default" in shown, f"{label}: help does not give the default: {shown!r}"
                 assert shown in " ".join(text.split()) or shown.split()[0] in text, label
                 checked += 1
     assert checked >= 25
+
+
+@pytest.mark.parametrize("command", ["train-stereo", "train-mono"])
+def test_the_data_loader_takes_no_more_workers_than_cores_unless_told(command, monkeypatch):
+    from warpsplat.perception.raft_stereo import cli as training_cli
+
+    monkeypatch.setattr(training_cli, "usable_cores", lambda: 2)
+    parse = build_parser(command).parse_args
+    assert training_cli.settings_from_args(parse([command, "d", "--out", "o"])).num_workers == 2
+    assert training_cli.settings_from_args(parse([command, "d", "--out", "o", "--workers", "3"])).num_workers == 3
 
 
 def test_help_text_wraps_and_reads_as_plain_text(capsys):

@@ -12,6 +12,7 @@ import argparse
 import importlib
 import re
 import sys
+import textwrap
 import warnings
 from typing import Optional
 
@@ -34,6 +35,7 @@ SUBCOMMANDS = {  # command -> the module that adds it (in the order of the top-l
 
 
 _REST_ROLES = re.compile(r":[a-z]+:`~?([^`]+)`")  # :func:`x` -> x
+_LIST_ITEM = re.compile(r"(\d+\.|-) ")  # the start of an item of a list in a description
 
 
 def plain(text: str) -> str:
@@ -85,12 +87,36 @@ def port_number(text: str) -> int:
     return port
 
 
+def _fill(item: str, width: int, indent: str) -> str:
+    """One paragraph or list item filled to ``width``, a list item's later lines under its text; never
+    broken inside a word, a hyphenated one included."""
+    marker = _LIST_ITEM.match(item)
+    hang = " " * len(marker.group(0)) if marker else ""
+    return textwrap.fill(item, width, initial_indent=indent, subsequent_indent=indent + hang,
+                         break_long_words=False, break_on_hyphens=False)
+
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Descriptions as written (reST markup made plain); every option's help ends with its default
-    unless it states it already (required options and positionals have none)."""
+    (none, or a list as it is typed) unless it states it already (required options and positionals
+    have none)."""
 
     def _format_text(self, text):
         return super()._format_text(plain(text))
+
+    def _fill_text(self, text, width, indent):
+        """Paragraphs (blank-line separated) and list items ('1. ', '- ') filled to the terminal's
+        width, an item's later lines under its text, instead of the source's line breaks."""
+        blocks = []
+        for paragraph in re.split(r"\n\s*\n", text.strip("\n")):
+            items: list[str] = []
+            for line in paragraph.splitlines():
+                if not items or _LIST_ITEM.match(line.strip()):
+                    items.append(line.strip())
+                else:
+                    items[-1] += " " + line.strip()
+            blocks.append("\n".join(_fill(item, width, indent) for item in items))
+        return "\n\n".join(blocks)
 
     def _get_help_string(self, action):
         text = plain(action.help or "")
@@ -98,6 +124,10 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
             return text
         if isinstance(action, argparse._StoreTrueAction):
             return f"{text} (default: off)"
+        if action.default is None or action.default == []:
+            return f"{text} (default: none)"
+        if isinstance(action.default, (list, tuple)):  # nargs: as it is typed
+            return f"{text} (default: {' '.join(map(str, action.default))})"
         return f"{text} (default: %(default)s)"
 
 
@@ -151,7 +181,11 @@ def check_device_option(args) -> None:
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(named_command(argv))
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # the command's own usage and name, not the top level's
+        command = getattr(args, "command", None)
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+        (sub[command] if command in sub else parser).error(f"unrecognized arguments: {' '.join(unknown)}")
     args.argv = argv  # the command line, for records (model cards)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -69,13 +69,13 @@ def default_workers(most: int, device: str, worker_gib: float = DEMO_WORKER_GIB)
     ``most`` and as many as the free memory holds at ``worker_gib`` GiB each, at least one (Warp's
     CPU backend runs a kernel on one thread, so a second process uses the second core); on a GPU, and
     under torchrun (whose processes share the cells already), one."""
-    import os
-
     import torch
+
+    from .workers import usable_cores
 
     if torch.device(device).type != "cpu" or dist.world_size() > 1:
         return 1
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = usable_cores()
     free = _available_gib()
     fits = int(free // worker_gib) if free is not None else most
     return max(1, min(most, cores, fits))

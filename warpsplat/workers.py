@@ -27,6 +27,11 @@ WORKER_DIED = ("a worker process died (exit code {code}) before its task ended: 
 INTERRUPTED_CODES = (128 + signal.SIGINT, -signal.SIGINT)  # a worker that Ctrl-C ended
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity where the system tells it)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 class WorkerDied(ChildProcessError):
     """A worker process ended before its task did."""
 

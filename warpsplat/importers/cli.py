@@ -32,8 +32,8 @@ def add_parser(sub) -> None:
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="keep at most N frames (default: all)")
     p.add_argument("--overwrite", action="store_true", help="replace the data set in a non-empty --out folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    g = p.add_argument_group("camera (rosbag without camera_info, tum without --tum-camera): the source's "
-                             "convention, pixel centres at integers as in OpenCV")
+    g = p.add_argument_group("camera (rosbag without camera_info, tum without --tum-camera)",
+                             "In the source's convention: pixel centres at integers, as in OpenCV.")
     for name in SHARED_OPTIONS:
         g.add_argument(f"--{name}", type=float, default=None, help=f"{name} in pixels (default: none)")
     for fmt in FORMATS:

@@ -21,7 +21,7 @@ from ..cli import argument_type
 from ..constants import DEPTH_EVAL_MAX_RANGE
 from ..dataset import META_FILE, SPIRALS_FORMAT, SpiralsDataset, TraverseDataset
 from ..eval.depth_metrics import DepthAccumulator, FpsTimer
-from .depth import depth_source, make_depth_estimator
+from .depth import depth_source, depth_source_names, make_depth_estimator
 
 LEARNED = ("raft", "mono")  # estimator kinds that take a device
 
@@ -105,7 +105,7 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("data", help="a traverse folder or a spirals set")
     p.add_argument("--methods", nargs="+", type=argument_type(depth_source), default=["bm", "sgbm", "raft"],
-                   help="depth sources: gt, sgbm, bm, raft, raft:DIR, mono:small, mono:DIR (default: %(default)s)")
+                   help=f"depth sources: {', '.join(depth_source_names())}")
     p.add_argument("--out", default="depth_bench", help="writes OUT.json and OUT.md (default: %(default)s)")
     p.add_argument("--split", choices=("train", "val", "test"), default="test", help="spirals split (default: %(default)s)")
     p.add_argument("--max-frames", type=int, default=None, help="score only the first N frames (default: all)")

@@ -5,6 +5,7 @@ Sets already written are kept, so an interrupted run continues."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,9 @@ def _randomised(cfg, rng, size):
     return dataclasses.replace(cfg, camera=cam, render=render)
 
 
+SET_FOLDER = re.compile(r"(spirals|traverse)_\d{2,}")  # the sets make-depth-data writes (OUT/spirals_00, ...)
+
+
 def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int = 0, seed: int = 100,
                     size: tuple | None = None, device: str | None = None, progress: bool = True) -> list[Path]:
     """Write ``spirals`` spirals sets and ``traverses`` traverses of ``preset`` (image ``size = (w, h)``
@@ -40,6 +44,11 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
     if (out / META_FILE).exists():
         raise ValueError(f"--out: {out} is a data set itself; make-depth-data writes its sets into a folder "
                          "of their own (OUT/spirals_NN, OUT/traverse_NN)")
+    others = sorted(p.name for p in out.iterdir() if not SET_FOLDER.fullmatch(p.name)) if out.is_dir() else []
+    if others:
+        raise ValueError(f"--out: {out} holds files of something else ({', '.join(others[:3])}"
+                         f"{', ...' if len(others) > 3 else ''}); make-depth-data writes into a new or empty folder, "
+                         "or one of its own to go on with")
     out.mkdir(parents=True, exist_ok=True)
     folders = []
     jobs = [("spirals", k, spirals_preset, simulate_spirals) for k in range(spirals)]

@@ -33,6 +33,8 @@ import torch
 from .. import distributed as dist
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic
+from ..folders import check_output
+from .model_card import CARD_FILE
 
 STATE_FILE = "train_state.pt"
 STATE_FORMAT = "warpsplat.Training"
@@ -154,6 +156,16 @@ class _ShareSampler(torch.utils.data.Sampler):
                    for s in range(self.start, self.recipe.total_steps))
 
 
+def check_model_out(out) -> Path:
+    """``out`` if a training may write its model folder there: new, empty, or a model folder already
+    (its card or its saved state: the training goes on from it); a folder of anything else (a data
+    set, a mapping run) is a ``ValueError`` naming ``--out``, before any file is written."""
+    out = Path(out)
+    model_folder = (out / STATE_FILE).is_file() or (out / CARD_FILE).is_file()
+    return check_output(out, model_folder, f"and holds no model ({CARD_FILE}) or training state ({STATE_FILE}) to go "
+                                           "on from; use a new or empty folder")
+
+
 class TrainingLoop:
     """One call of the loop on ``recipe``, saving into ``out_dir``; :meth:`run` trains."""
 
@@ -167,7 +179,7 @@ class TrainingLoop:
         self.scaler = torch.amp.GradScaler("cuda", enabled=recipe.fp16_scaling and self.device.type == "cuda")
         self.step, self.seconds = 0, 0.0  # optimiser steps and training seconds over every call
         self.step_seconds: list[float] = []  # each step's wall time in this call (benchmarks)
-        self.state_path = self.out / STATE_FILE
+        self.state_path = check_model_out(self.out) / STATE_FILE
 
     # -- state -------------------------------------------------------------------------------
     def state_dict(self) -> dict:

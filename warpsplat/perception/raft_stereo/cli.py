@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ...cli import format_size, image_size
 from ...constants import STEREO_AUGMENTATIONS
+from ...workers import usable_cores
 from ..depth_training import TrainSettings
 from .config import PRESETS
 
@@ -13,16 +14,18 @@ def add_training_options(p, defaults: TrainSettings) -> None:
     p.add_argument("data", nargs="+", help="spirals sets / traverses, or folders of them (make-depth-data)")
     p.add_argument("--out", required=True, help="model folder (weights, card, losses.png, train_state.pt)")
     p.add_argument("--steps", type=int, default=defaults.steps, help="total steps (default: %(default)s)")
-    p.add_argument("--batch-size", type=int, default=defaults.batch_size, help="(default: %(default)s)")
+    p.add_argument("--batch-size", type=int, default=defaults.batch_size, help="crops per optimiser step (default: %(default)s)")
     p.add_argument("--lr", type=float, default=defaults.lr, help="one-cycle peak (default: %(default)s)")
     h, w = defaults.crop  # TrainSettings.crop is (h, w); the command line writes WxH like every size
     p.add_argument("--crop", type=image_size, default=format_size((w, h)), metavar="WxH",
                    help="random crop size, width x height (default: %(default)s)")
     p.add_argument("--max-minutes", type=float, default=defaults.max_minutes,
                    help="stop after this many minutes with a checkpoint; re-run to continue (default: %(default)s)")
-    p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every, help="(default: %(default)s)")
-    p.add_argument("--workers", type=int, default=defaults.num_workers, help="data loader workers (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=defaults.seed, help="(default: %(default)s)")
+    p.add_argument("--checkpoint-every", type=int, default=defaults.checkpoint_every,
+                   help="steps between saved training states (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"data loader worker processes (default: {defaults.num_workers}, at most one per CPU core)")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="initialisation, crop and augmentation seed (default: %(default)s)")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -31,7 +34,7 @@ def settings_from_args(args) -> TrainSettings:
     w, h = args.crop  # --crop WxH -> TrainSettings.crop (h, w)
     return TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, crop=(h, w),
                          max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
-                         seed=args.seed, num_workers=args.workers)
+                         seed=args.seed, num_workers=args.workers if args.workers is not None else min(TrainSettings.num_workers, usable_cores()))
 
 
 def report(summary: dict, out) -> int:

@@ -32,7 +32,8 @@ import torch
 from ...distributed import barrier, is_main, world_size
 from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHECKPOINT_MINUTES, SEG_EPOCHS,
                           SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
-from ..training import STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, device_name
+from ..training import (STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, check_model_out,
+                        device_name)
 from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
@@ -233,7 +234,7 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be > 0, got {max_minutes}")
     device = torch.device(device)
-    out = Path(out_dir)
+    out = check_model_out(out_dir)  # before the data are read
     state_path = out / STATE_FILE
     if overwrite and state_path.exists() and is_main():
         state_path.unlink()
