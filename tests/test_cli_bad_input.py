@@ -14,20 +14,38 @@ def _error(capsys) -> str:
     return err.splitlines()[-1]
 
 
-@pytest.mark.parametrize("source, option", [("--depth", "lidar"), ("--semantics", "manet2")])
-def test_map_names_a_bad_source_with_its_own_message(tmp_path, capsys, source, option):
+@pytest.mark.parametrize("source, option, kind, choices", [("--depth", "lidar", "depth", "mono:small, mono:DIR"),
+                                                          ("--semantics", "manet2", "semantic", "gt, manet or model:DIR")])
+def test_map_names_a_bad_source_with_its_own_message(tmp_path, capsys, source, option, kind, choices):
     with pytest.raises(SystemExit) as stop:
         main(["map", str(tmp_path), "--out", str(tmp_path / "run"), source, option])
     assert stop.value.code == 2
     line = _error(capsys)
-    assert f"argument {source}: " in line and "must be one of" in line and repr(option) in line
+    assert f"argument {source}: {kind} source must be one of " in line and choices in line and repr(option) in line
+    assert "[" not in line  # the choices as words, not as a Python list
+
+
+@pytest.mark.parametrize("source, option", [("--depth", "lidar"), ("--semantics", "manet2")])
+def test_demo_names_a_source_its_grid_has_no_cells_of_with_the_ones_it_has(tmp_path, capsys, source, option):
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--preset", "tiny", source, option, "--no-progress"]) == 1
+    line = _error(capsys)
+    assert line.startswith(f"warpsplat demo: error: {source}: the demo's grid has cells of ") and "gt" in line and option in line
+    assert "_sources" not in line and not (tmp_path / "demo").exists()
+
+
+@pytest.mark.parametrize("option, value", [("--voxel-size", "0"), ("--max-depth", "-1"), ("--iterations-per-frame", "-1"),
+                                           ("--checkpoint-every", "-1"), ("--live-every", "-2")])
+def test_map_names_a_bad_mapper_setting_by_its_option(tiny_traverse, tmp_path, capsys, option, value):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), option, value, "--no-progress", "--device", "cpu"]) == 1
+    assert _error(capsys).startswith(f"warpsplat map: error: {option} must be ") and not run.exists()
 
 
 def test_map_with_a_missing_model_leaves_no_run_folder(tiny_traverse, tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["map", str(tiny_traverse), "--out", str(run), "--depth", f"mono:{tmp_path / 'none'}",
                  "--no-progress", "--device", "cpu"]) == 1
-    assert "model_dir" in _error(capsys) and not run.exists()
+    assert f"{tmp_path / 'none'}: no model folder there" in _error(capsys) and not run.exists()
 
 
 @pytest.mark.parametrize("argv, unknown", [(["view", "run", "--no-progress"], "--no-progress"),
@@ -101,3 +119,11 @@ def test_resume_refuses_another_depth_source(tiny_traverse, tmp_path, capsys):
     line = _error(capsys)
     assert line.startswith("warpsplat map: error: --depth:") and "'gt'" in line and "'sgbm'" in line
     assert (run / "checkpoint.pt").read_bytes() == before
+
+
+def test_train_seg_names_the_warm_up_longer_than_the_training_by_its_options(tiny_spirals, tmp_path, capsys):
+    out = tmp_path / "model"
+    assert main(["train-seg", str(tiny_spirals), "--out", str(out), "--epochs", "2", "--warmup-epochs", "3",
+                 "--device", "cpu", "--no-progress"]) == 1
+    line = _error(capsys)
+    assert "--warmup-epochs" in line and "--epochs" in line and "weight_decay" not in line and not out.exists()

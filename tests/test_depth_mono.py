@@ -196,7 +196,7 @@ def test_mono_registered_and_bad_inputs(tmp_path, traverse):
     assert isinstance(est, MonoDepth) and est.num_parameters() > 0
     with pytest.warns(RuntimeWarning):
         assert est(traverse[0]).shape == (144, 192)
-    with pytest.raises(FileNotFoundError, match="model_dir"):
+    with pytest.raises(FileNotFoundError, match="no model folder there"):
         make_depth_estimator(f"mono:{tmp_path / 'missing'}")
     with pytest.raises(ValueError, match="depth source"):
         make_depth_estimator("mono:")

@@ -45,7 +45,7 @@ def test_names():
             depth_source(bad)
         assert all(name in str(err.value) for name in ("gt", "sgbm", "bm", "raft", "mono:small", "raft:DIR",
                                                        "mono:DIR")), err.value
-    with pytest.raises(FileNotFoundError, match="model_dir"):
+    with pytest.raises(FileNotFoundError, match="no model folder there"):
         make_depth_estimator("raft:/no/such/model")
 
 
@@ -99,7 +99,7 @@ def test_raft_bad_inputs(models):
         est(make_frame(left, right[:-4]))
     with pytest.raises(ValueError, match="iters"):
         RaftStereoDepth(models[0], iters=0)
-    with pytest.raises(FileNotFoundError, match="model_dir"):
+    with pytest.raises(FileNotFoundError, match="no model folder there"):
         RaftStereoDepth(models[0].parent / "nothing")
 
 

@@ -150,3 +150,22 @@ def test_export_of_an_empty_map_says_so_in_words_and_writes_nothing(tmp_path, ca
     err = capsys.readouterr().err
     assert "holds no Gaussians" in err and "gmap" not in err and "means" not in err
     assert not (tmp_path / "dem").exists()
+
+
+def test_a_run_whose_frames_give_no_depth_in_range_says_its_map_is_empty_and_so_do_its_readers(tiny_traverse,
+                                                                                             tmp_path, capsys):
+    import warnings
+
+    run = tmp_path / "run"
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        assert main(["map", str(tiny_traverse), "--out", str(run), *FAST, "--max-depth", "0.1"]) == 0
+    assert [str(w.message) for w in said] == [f"{run}: the map is empty: no frame gave a depth within --max-depth "
+                                              "0.1 m of its camera"]
+    capsys.readouterr()
+    for command in (["eval", str(run), "--no-figures"], ["export", str(run), "--dem", str(tmp_path / "dem")],
+                    ["view", str(run), "--seconds", "0"]):
+        assert main(command + (["--no-progress"] if command[0] != "view" else [])) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "the map holds no Gaussians (its frames gave no depth within the mapping range" in err[0]
+    assert not (tmp_path / "dem").exists()

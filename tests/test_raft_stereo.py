@@ -212,7 +212,7 @@ def test_save_load_identical_outputs(tmp_path):
 
 
 def test_model_folder_errors_name_the_file(tmp_path):
-    with pytest.raises(FileNotFoundError, match="model_dir"):
+    with pytest.raises(FileNotFoundError, match="no model folder there"):
         io.load(tmp_path / "missing")
     torch.manual_seed(0)
     io.save(RAFTStereo(TINY), tmp_path / "m")

@@ -124,6 +124,11 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
     return TraverseDataset(root), time.perf_counter() - start
 
 
+def _cell_sources(cells, kind: str) -> list[str]:
+    """The depth or semantic sources (``kind``: the cell field) of the demo's grid, in its order."""
+    return list(dict.fromkeys(getattr(c, kind) for c in cells if getattr(c, kind)))
+
+
 def _resumable(out: Path, settings: dict) -> bool:
     """True when ``out`` holds runs made with ``settings`` (they are resumed); else records them."""
     import json
@@ -240,12 +245,14 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
         if unknown:
-            raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
+            raise ValueError(f"--depth: the demo's grid has cells of {', '.join(_cell_sources(cells, 'depth_source'))} "
+                             f"only, got {', '.join(sorted(unknown))}")
         cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
     if semantic_sources is not None:
         unknown = set(semantic_sources) - {c.semantic_source for c in cells if c.semantic_source}
         if unknown:
-            raise ValueError(f"semantic_sources names unregistered sources {sorted(unknown)}")
+            raise ValueError(f"--semantics: the demo's grid has cells of "
+                             f"{', '.join(_cell_sources(cells, 'semantic_source'))} only, got {', '.join(sorted(unknown))}")
         cells = [c for c in cells if c.semantic_source is None or c.semantic_source in semantic_sources]
     main = dist.is_main()  # under torchrun: rank 0 simulates and reports, every process maps its cells
     devices = dist.all_devices(device)

@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 MAP_FILE = "map.ply"
+# what eval, export and view say of a map without Gaussians (a run whose frames gave no depth in range)
+EMPTY_MAP = "the map holds no Gaussians (its frames gave no depth within the mapping range, --max-depth)"
 
 
 def resolve_map(path) -> Path:

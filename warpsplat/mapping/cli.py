@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import warnings
 
 from ..cli import argument_type
 from ..perception.depth import depth_source
@@ -45,9 +46,18 @@ def add_device_option(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args) -> MapperConfig:
-    return dataclasses.replace(MapperConfig(), mode=args.mode, voxel_size=args.voxel_size,
-                               iterations_per_frame=args.iterations_per_frame,
-                               final_iterations=args.final_iterations, max_depth=args.max_depth, seed=args.seed)
+    """The mapper settings of the command line; a bad value is a ``ValueError`` naming its option."""
+    from .run import CONFIG_OPTIONS
+
+    try:
+        return dataclasses.replace(MapperConfig(), mode=args.mode, voxel_size=args.voxel_size,
+                                   iterations_per_frame=args.iterations_per_frame,
+                                   final_iterations=args.final_iterations, max_depth=args.max_depth, seed=args.seed)
+    except ValueError as exc:  # "MapperConfig.voxel_size must be ..." -> "--voxel-size must be ..."
+        text = str(exc)
+        for name, option in CONFIG_OPTIONS.items():
+            text = text.replace(f"MapperConfig.{name} ", f"{option} ")
+        raise ValueError(text) from None
 
 
 def add_parser(sub) -> None:
@@ -80,12 +90,18 @@ def run(args) -> int:
     from .run import RunOptions, run_mapping
 
     device = check_device(args.device, "--device")
+    for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every)):
+        if value < 0:
+            raise ValueError(f"{option} must be >= 0 (0: off), got {value}")
     opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics, device=device, resume=args.resume,
                       overwrite=args.overwrite, strict=args.strict, checkpoint_every=args.checkpoint_every,
                       holdout_every=args.holdout_every, max_frames=args.max_frames, progress=not args.no_progress,
                       config=config_from_args(args), live_every=args.live_every)
     summary = run_mapping(args.dataset, args.out, opts)
     skipped = summary["skipped_frames"]
+    if summary["gaussians"] == 0:
+        warnings.warn(f"{args.out}: the map is empty: no frame gave a depth within --max-depth "
+                      f"{args.max_depth:g} m of its camera", stacklevel=1)
     print(f"mapped {summary['frames_mapped']} frames: {summary['gaussians']} Gaussians "
           f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}"
           + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))

@@ -41,7 +41,7 @@ def load_model_dir(path, kind: str) -> tuple[dict, dict]:
     """(state dict in float32, card) of the model folder ``path``, whose card must say ``kind``."""
     path = Path(path)
     if not path.is_dir():
-        raise FileNotFoundError(f"model_dir {path} is not a folder (expected {WEIGHTS_FILE} and {CARD_FILE} in it)")
+        raise FileNotFoundError(f"{path}: no model folder there (expected {WEIGHTS_FILE} and {CARD_FILE} in it)")
     card = read_card(path, kind)
     weights_path = check_weights(path, card)
     try:

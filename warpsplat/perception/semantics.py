@@ -50,7 +50,7 @@ def check_semantic_source(name) -> str:
     """``name`` if it is a registered source or ``"model:DIR"``; ValueError naming ``name`` otherwise."""
     if not isinstance(name, str) or not (name in SEMANTIC_SOURCES or (name.startswith(MODEL_PREFIX)
                                                                        and len(name) > len(MODEL_PREFIX))):
-        raise ValueError(f"name must be one of {sorted(SEMANTIC_SOURCES)} or '{MODEL_PREFIX}DIR' "
+        raise ValueError(f"semantic source must be one of {', '.join(sorted(SEMANTIC_SOURCES))} or {MODEL_PREFIX}DIR "
                          f"(a segmentation model directory), got {name!r}")
     return name
 

@@ -41,7 +41,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..folders import check_output, written_in_place
-    from ..mapfile import load_map, resolve_map
+    from ..mapfile import EMPTY_MAP, load_map, resolve_map
     from .products import map_products
     from .terrain import HazardConfig
     from .writers import write_products
@@ -56,7 +56,7 @@ def run(args) -> int:
         stages.set_postfix_str(EXPORT_STAGES[0])
         gmap = load_map(source, args.device)
         if len(gmap) == 0:
-            raise ValueError(f"{source}: the map holds no Gaussians (no frame was mapped), so there is nothing to export")
+            raise ValueError(f"{source}: {EMPTY_MAP}: nothing to export")
         stages.update(1)
         stages.set_postfix_str(EXPORT_STAGES[1])
         products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage)

@@ -11,6 +11,7 @@ from typing import Optional
 import numpy as np
 
 from ..constants import DEM_CELL_SIZE, DEM_MIN_COVERAGE, DEM_PAD
+from ..mapfile import EMPTY_MAP
 from .grid import Grid, check_positive
 from .surface import HeightRaster, map_extent, rasterize_map
 from .terrain import HazardConfig, hazard_flags, height_above_ground, keep_out, roughness, slope_degrees
@@ -70,7 +71,7 @@ def map_grid(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, pad: float = D
     """The grid over ``extent`` (default: the map's means, grown by ``pad``) at ``cell_size``."""
     cell_size = check_positive("cell_size", cell_size)
     if len(gmap) == 0:
-        raise ValueError("the map holds no Gaussians (no frame was mapped): it has no surface")
+        raise ValueError(f"{EMPTY_MAP}: it has no surface")
     return Grid.covering(extent if extent is not None else map_extent(gmap.means, pad), cell_size)
 
 

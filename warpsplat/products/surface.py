@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE
+from ..mapfile import EMPTY_MAP
 from ..reference import quat_to_rotmat
 from .grid import Grid
 
@@ -50,7 +51,7 @@ def _check_gaussians(means, quats, log_scales, opacity_logits, labels):
         if tuple(x.shape) != (n, *tail):
             raise ValueError(f"{name} must have shape [N{''.join(', ' + str(t) for t in tail)}], got {tuple(x.shape)}")
     if n == 0:
-        raise ValueError("the map holds no Gaussians (no frame was mapped): it has no surface")
+        raise ValueError(f"{EMPTY_MAP}: it has no surface")
 
 
 def rasterize_gaussians(means: torch.Tensor, quats: torch.Tensor, log_scales: torch.Tensor,
@@ -181,7 +182,7 @@ def class_support(xy: np.ndarray, labels: np.ndarray, grid: Grid, classes: np.nd
 def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE) -> HeightRaster:
     """:func:`rasterize_gaussians` of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap`."""
     if len(gmap) == 0:
-        raise ValueError("the map holds no Gaussians (no frame was mapped): it has no surface")
+        raise ValueError(f"{EMPTY_MAP}: it has no surface")
     return rasterize_gaussians(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.labels(), grid,
                                gmap.num_classes, min_coverage)
 
@@ -189,7 +190,7 @@ def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE) -> H
 def map_extent(means: torch.Tensor, pad: float = 0.0) -> tuple[float, float, float, float]:
     """``(xmin, ymin, xmax, ymax)`` of the means' xy, padded by ``pad`` metres.  # means [N, 3]"""
     if len(means) == 0:
-        raise ValueError("the map holds no Gaussians (no frame was mapped): it has no surface")
+        raise ValueError(f"{EMPTY_MAP}: it has no surface")
     lo = means.detach()[:, :2].min(0).values.tolist()
     hi = means.detach()[:, :2].max(0).values.tolist()
     return lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad

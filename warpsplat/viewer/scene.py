@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ..constants import CLASS_COLORS, NUM_CLASSES, VIEWER_GT_POINTS
-from ..mapfile import resolve_map
+from ..mapfile import EMPTY_MAP, resolve_map
 from ..mapping.gaussian_map import read_map_ply
 from ..ply import read_ply
 from ..reference import quat_to_rotmat
@@ -71,7 +71,7 @@ def splats_from_arrays(means, quats, log_scales, opacity_logits, rgb, labels=Non
          (("means", means), ("quats", quats), ("log_scales", log_scales), ("opacity", opacity_logits))}
     n = len(t["means"])
     if n == 0:
-        raise ValueError("the map holds no Gaussians (no frame was mapped): nothing to show")
+        raise ValueError(f"{EMPTY_MAP}: nothing to show")
     M = quat_to_rotmat(t["quats"]) * torch.exp(t["log_scales"])[:, None, :]
     cov = (M @ M.transpose(1, 2)).numpy().astype(np.float32)
     rgb = np.clip(np.asarray(rgb, np.float32), 0, 1)
@@ -90,7 +90,7 @@ def load_splats(path) -> Splats:
     ply = resolve_map(path)
     rows = read_map_ply(ply)
     if len(rows["means"]) == 0:
-        raise ValueError(f"{ply}: holds no Gaussians (the map is empty)")
+        raise ValueError(f"{ply}: {EMPTY_MAP}: nothing to show")
     return splats_from_arrays(rows["means"], rows["quats"], rows["log_scales"], rows["opacity_logits"],
                               rows["colors"], rows["labels"], rows["columns"].get(FRAME_COLUMN))
 

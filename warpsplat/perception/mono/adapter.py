@@ -29,13 +29,15 @@ class TransformersDepthModel:
 
     def __init__(self, model_dir, device="cpu", input_height: int | None = None, amp: bool = True):
         path = Path(model_dir)
-        if not path.is_dir() or not (path / "config.json").is_file():
-            raise FileNotFoundError(f"model_dir {path}: not a transformers model folder (no config.json)")
+        if not path.is_dir():
+            raise FileNotFoundError(f"{path}: no model folder there (expected a transformers model's config.json in it)")
+        if not (path / "config.json").is_file():
+            raise FileNotFoundError(f"{path}: not a transformers model folder (no config.json)")
         T = transformers()
         try:
             self.model = T.AutoModelForDepthEstimation.from_pretrained(str(path), local_files_only=True)
         except (OSError, ValueError, KeyError) as exc:
-            raise ValueError(f"model_dir {path}: cannot load a depth model ({type(exc).__name__}: {exc})") from exc
+            raise ValueError(f"{path}: cannot load a depth model ({type(exc).__name__}: {exc})") from exc
         self.device = torch.device(device)
         self.model = self.model.float().to(self.device).eval()
         cfg = self.model.config

@@ -46,7 +46,7 @@ class ModelSemantics(SemanticSource):
         self.model_dir = Path(model_dir)
         self.model = SegmentationModel.load(self.model_dir, device or default_device())
         if self.model.num_classes != num_classes:
-            raise ValueError(f"model_dir {self.model_dir}: the model has {self.model.num_classes} classes, "
+            raise ValueError(f"{self.model_dir}: the model has {self.model.num_classes} classes, "
                              f"not num_classes={num_classes}")
 
     def __call__(self, frame: Frame) -> Semantics:

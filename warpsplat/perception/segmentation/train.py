@@ -88,9 +88,11 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {v!r}")
         if not (0 < self.lr < 1 and 0 <= self.min_lr <= self.lr):
             raise ValueError(f"lr must lie in (0, 1) and min_lr in [0, lr], got {self.lr}, {self.min_lr}")
-        if not (0 <= self.weight_decay < 1 and 0 <= self.warmup_epochs <= self.epochs):
-            raise ValueError(f"weight_decay must lie in [0, 1) and warmup_epochs in [0, epochs], "
-                             f"got {self.weight_decay}, {self.warmup_epochs}")
+        if not 0 <= self.weight_decay < 1:
+            raise ValueError(f"weight_decay (--weight-decay) must lie in [0, 1), got {self.weight_decay}")
+        if not 0 <= self.warmup_epochs <= self.epochs:
+            raise ValueError(f"warmup_epochs (--warmup-epochs) must lie in [0, epochs (--epochs) = {self.epochs}], "
+                             f"got {self.warmup_epochs}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
