@@ -50,3 +50,33 @@ def test_a_folder_that_was_there_or_is_not_empty_stays(tmp_path):
         (written / "part").write_text("resumable work")
         raise RuntimeError("x")
     assert (written / "part").is_file()  # what a failed command wrote is kept (it resumes from it)
+
+
+def _interrupted(*args, **kwargs):
+    raise KeyboardInterrupt  # Ctrl-C part way
+
+
+def test_simulate_stopped_says_what_it_kept_and_how_to_go_on(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("warpsplat.sim.simulate"), "simulate", _interrupted)
+    out = tmp_path / "data"
+    assert main(["simulate", "--out", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"interrupted: what was written is kept in {out}: the same command with --resume goes on from it"]
+
+
+@pytest.mark.parametrize("resume, said", [(False, "nothing of the evaluation is kept; with --resume each scored part"),
+                                          (True, "the parts scored so far are kept in {parts}: the same command")])
+def test_eval_stopped_says_what_it_kept_and_how_to_go_on(tiny_traverse, tmp_path, monkeypatch, capsys, resume, said):
+    import warpsplat.eval.evaluate
+
+    from test_cli_newcomer import FAST
+
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "2", *FAST]) == 0
+    capsys.readouterr()
+    monkeypatch.setattr(warpsplat.eval.evaluate, "evaluate", _interrupted)
+    assert main(["eval", str(run), "--no-progress"] + (["--resume"] if resume else [])) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said.format(parts=run / "eval_parts") in err[0], err

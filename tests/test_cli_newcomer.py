@@ -149,6 +149,24 @@ def test_simulate_names_the_resume_and_overwrite_flags_only(tmp_path, capsys):
     assert "--overwrite" in err and "--resume" in err and "overwrite=True" not in err
 
 
+@pytest.mark.parametrize("argv, said", [
+    (["--preset", "tiny", "--seed", "0"], "holds the complete traverse data set 'tiny' (seed 0) already: nothing to resume"),
+    (["--preset", "tiny", "--seed", "1"], "holds a traverse of other settings: --seed 0 (now 1)"),
+    (["--preset", "tiny", "--dataset", "spirals"], "holds a data set of another kind, not a spirals set"),
+    (["--preset", "tiny", "--out", "{other}"], "is not empty (it holds no interrupted traverse simulation for --resume")])
+def test_simulate_resume_says_what_the_folder_holds(tiny_traverse, tmp_path, capsys, argv, said):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    before = sorted(p.name for p in tiny_traverse.iterdir())
+    argv = ["simulate", "--out", str(tiny_traverse), *[a.format(other=other) for a in argv], "--resume", "--no-progress"]
+    assert main(argv) == (0 if "nothing to resume" in said else 1)
+    captured = capsys.readouterr()
+    assert said in (captured.out if "nothing to resume" in said else captured.err.strip().splitlines()[-1])
+    assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
+
+
 def _damaged_copy(src, dst):
     """The tiny traverse with frame 1's left PNG truncated and frame 3's depth of the wrong shape."""
     shutil.copytree(src, dst)

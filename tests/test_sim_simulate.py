@@ -144,8 +144,10 @@ def test_an_interrupted_traverse_resumed_equals_an_uninterrupted_one(tmp_path):
     with pytest.raises(Interrupted):
         simulate("tiny", cut, seed=2, progress=False, device="cpu", stop_after=2)
     assert not (cut / "meta.json").exists() and (cut / FRAMES_LOG).read_text().split() == ["0", "1"]
-    with pytest.raises(ValueError, match="other settings"):
+    with pytest.raises(ValueError, match=r"other settings: --seed 2 \(now 3\); resume with the same settings"):
         simulate("tiny", cut, seed=3, progress=False, device="cpu", resume=True)
+    with pytest.raises(ValueError, match=r"other settings: --preset 'tiny' \(now 'demo'\);"):  # not its sizes too
+        simulate("demo", cut, seed=2, progress=False, device="cpu", resume=True)
     kept = cut / "left" / "000001.png"
     written = kept.stat().st_mtime_ns
     simulate("tiny", cut, seed=2, progress=False, device="cpu", resume=True)

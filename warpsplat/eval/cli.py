@@ -28,10 +28,17 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .._warp import check_device, cpu_threads
+    from .evaluate import PARTS_FOLDER
 
     device = check_device(args.device, "--device")
-    with cpu_threads(device):
-        return _run(args, device)
+    try:
+        with cpu_threads(device):
+            return _run(args, device)
+    except KeyboardInterrupt:  # say what is kept and how to go on
+        parts = Path(args.run) / PARTS_FOLDER
+        raise KeyboardInterrupt(f"the parts scored so far are kept in {parts}: the same command goes on from them"
+                                if args.resume else "nothing of the evaluation is kept; with --resume each scored "
+                                                    f"part is kept in {parts} and a cut-off evaluation goes on") from None
 
 
 def _run(args, device: str) -> int:
@@ -45,8 +52,9 @@ def _run(args, device: str) -> int:
     ds = open_dataset(loaded, args.dataset)
     out = Path(args.out) if args.out else loaded.run_dir
     out.mkdir(parents=True, exist_ok=True)
+    parts = loaded.run_dir / PARTS_FOLDER
     results = evaluate(loaded, ds, progress=not args.no_progress, mapped_every=args.mapped_every,
-                       parts_dir=loaded.run_dir / PARTS_FOLDER if args.resume else None)
+                       parts_dir=parts if args.resume else None)
     write_json(out / RESULTS_FILE, results)
     entry = entry_for(results, loaded.run_dir.name)
     figures = None if args.no_figures else {entry["name"]: run_figures(loaded, ds, out / "figures",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 from .presets import PRESET_NAMES
 
@@ -60,21 +61,33 @@ def _spirals_config(args):
 
 def run(args) -> int:
     from .._warp import check_device
+    from ..dataset import META_FILE
+    from . import spirals, writer
     from .simulate import simulate
-    from .spirals import simulate_spirals
 
+    progress_files = (writer.PROGRESS_FILE, spirals.PROGRESS_FILE)  # an unfinished traverse / spirals set
     extra = {"resume": args.resume} if args.dataset == "traverse" else {"workers": args.workers,
                                                                         "resume": args.resume}
-    job = simulate if args.dataset == "traverse" else simulate_spirals
+    job = simulate if args.dataset == "traverse" else spirals.simulate_spirals
     device = None if args.device is None else check_device(args.device, "--device")
     what = args.preset
     if args.dataset == "spirals" and (args.scenes or args.frames_per_scene):
         what = _spirals_config(args)
     elif args.scenes or args.frames_per_scene:
-        raise ValueError("scenes / frames_per_scene: only for --dataset spirals")
+        raise ValueError("--scenes, --frames-per-scene: only for --dataset spirals")
     start = time.perf_counter()
-    root = job(what, args.out, seed=args.seed, progress=not args.no_progress, device=device,
-               overwrite=args.overwrite, **extra)
+    complete = args.resume and (Path(args.out) / META_FILE).is_file() and not any(
+        (Path(args.out) / name).is_file() for name in progress_files)
+    try:
+        root = job(what, args.out, seed=args.seed, progress=not args.no_progress, device=device,
+                   overwrite=args.overwrite, **extra)
+    except KeyboardInterrupt:  # say what is kept and how to go on
+        raise KeyboardInterrupt(f"what was written is kept in {args.out}: the same command with --resume goes on "
+                                "from it") from None
+    if complete:
+        print(f"{root} holds the complete {args.dataset} data set '{args.preset}' (seed {args.seed}) already: "
+              "nothing to resume")
+        return 0
     print(f"wrote {args.dataset} data set '{args.preset}' (seed {args.seed}) to {root} "
           f"in {time.perf_counter() - start:.1f} s")
     return 0

@@ -29,7 +29,7 @@ from .presets import preset
 from .render import Renderer, SceneMesh
 from .rng import check_seed, stream
 from .traverse import build_traverse
-from .writer import PROGRESS_FILE, SequenceWriter, prepare_folder, write_json
+from .writer import META_FILE, PROGRESS_FILE, SequenceWriter, check_same_settings, prepare_folder, write_json
 
 
 def camera_matrix(cam: CameraConfig) -> np.ndarray:
@@ -121,11 +121,16 @@ def simulate(preset_or_config: Union[str, SimConfig] = "tiny", out_dir="runs/sim
     root = Path(out_dir)
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
     resuming = resume and (root / PROGRESS_FILE).is_file()
+    if resume and (root / META_FILE).is_file() and not resuming:
+        meta = read_json(root / META_FILE)
+        check_same_settings(root, {k: meta.get(k) for k in settings}, settings, "a traverse",
+                            meta.get("format") == FORMAT)
+        return root  # complete already
     if resuming:
-        if read_json(root / PROGRESS_FILE).get("settings") != settings:
-            raise ValueError(f"--out: {root} holds an interrupted traverse of other settings; use another --out")
+        check_same_settings(root, read_json(root / PROGRESS_FILE).get("settings", {}), settings,
+                            "an interrupted traverse")
     else:
-        root = prepare_folder(out_dir, overwrite)
+        root = prepare_folder(out_dir, overwrite, resume, "traverse")
         write_json(root / PROGRESS_FILE, {"settings": settings, "ground_truth": False})
     world, plan, left, right = build_traverse(cfg, seed)
     scene = SceneMesh(world.part, device)

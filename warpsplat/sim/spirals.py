@@ -30,7 +30,7 @@ from .rng import check_seed, stream
 from .simulate import camera_matrix, render_sequence, sensor_seeds, sequence_meta
 from .trajectory import right_from_left, spiral_poses, spiral_xy
 from .world import build_world
-from .writer import SequenceWriter, prepare_folder, write_json
+from .writer import SequenceWriter, check_same_settings, prepare_folder, write_json
 
 TARGETS = ("rover", "lander", "astronaut")
 TARGET_HEIGHT = {"rover": 0.8, "lander": 2.2, "astronaut": 1.0}  # m above the ground, the point looked at
@@ -154,15 +154,13 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
     if resume and (root / META_FILE).is_file() and not (root / PROGRESS_FILE).is_file():
         meta = read_json_file(root / META_FILE)
-        if json.loads(json.dumps({"preset": meta.get("preset"), "seed": meta.get("seed"),
-                                  "config": meta.get("config")})) != settings:
-            raise ValueError(f"--out: {root} holds a spirals set of other settings; use another --out")
+        check_same_settings(root, json.loads(json.dumps({k: meta.get(k) for k in settings})), settings,
+                            "a spirals set", meta.get("format") == SPIRALS_FORMAT)
         return root  # complete already
     if resume and (root / PROGRESS_FILE).is_file():
-        if read_json_file(root / PROGRESS_FILE) != settings:
-            raise ValueError(f"--out: {root} holds an interrupted spirals set of other settings; use another --out")
+        check_same_settings(root, read_json_file(root / PROGRESS_FILE), settings, "an interrupted spirals set")
     else:
-        root = prepare_folder(out_dir, overwrite)
+        root = prepare_folder(out_dir, overwrite, resume, "spirals")
         write_json(root / PROGRESS_FILE, settings)
     splits = {name: [] for name in SPLITS}
     order = [split for split, count in zip(SPLITS, cfg.scenes) for _ in range(count)]

@@ -16,11 +16,35 @@ FRAMES_LOG = "frames_written.log"  # one line per frame whose four files are com
 KNOWN_ENTRIES = DATASET_ENTRIES + (PROGRESS_FILE, FRAMES_LOG)
 
 
-def prepare_folder(root, overwrite: bool) -> Path:
-    """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries)."""
-    return prepare_output(root, KNOWN_ENTRIES, overwrite,
-                          hint="--resume goes on with an interrupted simulation in it, --overwrite replaces the data set "
-                               "in it")
+# the settings of a simulation a resumed one is compared against, as its options ("config": the preset's sizes)
+SETTING_OPTIONS = {"preset": "--preset", "seed": "--seed", "config.scenes": "--scenes",
+                   "config.frames_per_scene": "--frames-per-scene"}
+
+
+def prepare_folder(root, overwrite: bool, resume: bool = False, kind: str = "traverse") -> Path:
+    """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries).
+    ``resume``: the caller found nothing of ``kind`` to resume in ``root``, which the refusal says."""
+    hint = "--resume goes on with an interrupted simulation in it, --overwrite replaces the data set in it"
+    if resume:
+        hint = f"it holds no interrupted {kind} simulation for --resume to go on with; --overwrite replaces it"
+    return prepare_output(root, KNOWN_ENTRIES, overwrite, hint=hint)
+
+
+def check_same_settings(root: Path, saved: dict, settings: dict, what: str, same_kind: bool = True) -> None:
+    """A resumed simulation goes on with the settings it was started with (``saved``, of a data set of
+    the same kind): other ones are a ``ValueError`` naming each that differs (the preset's own sizes
+    only when the preset is the same)."""
+    from ..checkpoint import setting_differences
+
+    if not same_kind:
+        raise ValueError(f"--out: {root} holds a data set of another kind, not {what}; use another --out")
+
+    if saved.get("preset") != settings.get("preset"):
+        saved, settings = ({k: s.get(k) for k in ("preset", "seed")} for s in (saved, settings))
+    differ = setting_differences(saved, settings, SETTING_OPTIONS)
+    if differ:
+        raise ValueError(f"--out: {root} holds {what} of other settings: {', '.join(differ)}; resume with the same "
+                         "settings, or use another --out")
 
 
 class SequenceWriter:
