@@ -141,6 +141,25 @@ def test_map_on_a_folder_without_a_data_set_says_how_to_make_one(tmp_path, capsy
     assert not (tmp_path / "run").exists()
 
 
+def test_a_data_set_and_a_run_given_for_each_other_are_named_for_what_they_are(tiny_traverse, tmp_path, capsys):
+    before = sorted(p.name for p in tiny_traverse.iterdir())
+    for overwrite in ([], ["--overwrite"]):  # --out DATA: refused, --overwrite or not
+        assert main(["map", str(tiny_traverse), "--out", str(tiny_traverse), *overwrite, *FAST]) == 1
+        assert capsys.readouterr().err.strip() == (f"warpsplat map: error: --out: {tiny_traverse} is a data set folder "
+                                                   "(meta.json); a run goes into a folder of its own")
+    assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+    for command in (["eval", str(tiny_traverse)], ["export", str(tiny_traverse), "--dem", str(tmp_path / "dem")],
+                    ["view", str(tiny_traverse)]):  # a data set given for RUN
+        assert main(command) == 1
+        assert f"{tiny_traverse} is a data set, not a run: map it first ('warpsplat map {tiny_traverse} --out RUN')" \
+            in capsys.readouterr().err
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "1", *FAST]) == 0
+    capsys.readouterr()
+    assert main(["map", str(run), "--out", str(tmp_path / "run2"), *FAST]) == 1  # a run given for DATA
+    assert f"{run} is a mapping run, not a data set (its data set: {tiny_traverse})" in capsys.readouterr().err
+
+
 def test_simulate_names_the_resume_and_overwrite_flags_only(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "x").write_text("")

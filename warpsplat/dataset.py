@@ -39,6 +39,7 @@ FORMAT = "warpsplat-sequence"
 SPIRALS_FORMAT = "warpsplat-spirals"
 VERSION = 1
 META_FILE = "meta.json"
+RUN_SETTINGS_FILE = "run.json"  # what 'warpsplat map' writes into a run folder (its data set and settings)
 POSES_FILE = "poses.json"
 FRAME_FOLDERS = {"left": ".png", "right": ".png", "depth": ".npy", "labels": ".png"}
 FRAME_FOLDERS_KEY = "frame_folders"  # meta.json: the frame folders present (absent key: all of FRAME_FOLDERS)
@@ -178,6 +179,10 @@ class TraverseDataset(_Frames):
             raise DatasetError(f"{self.root}: not a data set folder (missing directory; {MAKE_ONE})", self.root)
         meta_path = self.root / META_FILE
         if not meta_path.is_file():
+            run = self.root / RUN_SETTINGS_FILE
+            if run.is_file():  # a mapping run given for its data set
+                _fail(meta_path, f"missing file: {self.root} is a mapping run, not a data set (its data set: "
+                                 f"{read_json(run).get('dataset')})")
             _fail(meta_path, f"missing file: {self.root} holds no data set ({MAKE_ONE})")
         self.meta = meta = read_json(meta_path)
         if meta.get("format") != FORMAT:

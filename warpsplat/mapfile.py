@@ -10,13 +10,22 @@ MAP_FILE = "map.ply"
 EMPTY_MAP = "the map holds no Gaussians (its frames gave no depth within the mapping range, --max-depth)"
 
 
+def not_a_run(folder) -> str:
+    """What to say of a ``folder`` that lacks a run's files: a data set is mapped first."""
+    from .dataset import META_FILE
+
+    if (Path(folder) / META_FILE).is_file():
+        return f"{folder} is a data set, not a run: map it first ('warpsplat map {folder} --out RUN')"
+    return f"is {folder} a finished 'warpsplat map' run folder?"
+
+
 def resolve_map(path) -> Path:
     """The PLY of ``path`` (a run folder or a .ply file); ``FileNotFoundError`` naming what is missing."""
     p = Path(path)
     if p.is_dir():
         p = p / MAP_FILE
         if not p.is_file():
-            raise FileNotFoundError(f"{p}: missing (is {path} a finished 'warpsplat map' run folder?)")
+            raise FileNotFoundError(f"{p}: missing ({not_a_run(path)})")
         return p
     if not p.is_file():
         raise FileNotFoundError(f"{p}: no such run folder or PLY file")

@@ -45,8 +45,9 @@ import torch
 from ..camera import project, viewmat_from_c2w
 from ..checkpoint import load as load_checkpoint
 from ..constants import DEPTH_EVAL_MAX_RANGE, NEAR_PLANE, NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD
-from ..dataset import TraverseDataset
+from ..dataset import RUN_SETTINGS_FILE, TraverseDataset
 from ..dem import Dem
+from ..mapfile import not_a_run
 from ..frame import Frame
 from ..mapping.baseline import PointCloudMapper
 from ..mapping.mapper import Mapper
@@ -69,7 +70,7 @@ VIEW_SEGMENTATION_RULE = (
     "surface pixels are measured by the depth coverage, surface drawn over ground-truth sky by 'sky as "
     "surface'.")
 METHODS = ("3dgs", "point_cloud")
-RUN_FILES = (CHECKPOINT, "run.json", "timings.json")
+RUN_FILES = (CHECKPOINT, RUN_SETTINGS_FILE, "timings.json")
 
 
 @dataclass
@@ -91,7 +92,7 @@ def load_run(run_dir, device="cpu") -> LoadedRun:
         raise FileNotFoundError(f"{run_dir}: no run folder there (make one with 'warpsplat map DATASET --out RUN')")
     for name in RUN_FILES:
         if not (run_dir / name).is_file():
-            raise FileNotFoundError(f"{run_dir / name}: missing (is {run_dir} a finished 'warpsplat map' run?)")
+            raise FileNotFoundError(f"{run_dir / name}: missing ({not_a_run(run_dir)})")
     state = load_checkpoint(run_dir / CHECKPOINT)
     if "mapper" not in state or "baseline" not in state:
         raise ValueError(f"{run_dir / CHECKPOINT}: needs 'mapper' and 'baseline' states (a 'warpsplat map' checkpoint)")
@@ -99,7 +100,7 @@ def load_run(run_dir, device="cpu") -> LoadedRun:
     baseline = PointCloudMapper(mapper.config, device=device, num_classes=mapper.num_classes)
     baseline.load_state_dict(state["baseline"])
     memory_path = run_dir / "memory.json"
-    return LoadedRun(run_dir, _read_json(run_dir / "run.json"), _read_json(run_dir / "timings.json"),
+    return LoadedRun(run_dir, _read_json(run_dir / RUN_SETTINGS_FILE), _read_json(run_dir / "timings.json"),
                      _read_json(memory_path) if memory_path.is_file() else {}, mapper, baseline)
 
 

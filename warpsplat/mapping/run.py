@@ -26,7 +26,7 @@ from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic, setting_differences
 from .._warp import check_device, cpu_threads
 from ..constants import SKY
-from ..dataset import DatasetError, TraverseDataset
+from ..dataset import META_FILE, RUN_SETTINGS_FILE, DatasetError, TraverseDataset
 from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
@@ -39,7 +39,7 @@ from .outputs import NOVEL_VIEWS_TEXT, novel_cameras, plot_losses, view_row, wri
 
 CHECKPOINT = "checkpoint.pt"
 RUN_ENTRIES = ("map.ply", "map_points.ply", "baseline_points.ply", CHECKPOINT, "losses.csv", "losses.png",
-               "renders", "timings.json", "memory.json", "run.json",
+               "renders", "timings.json", "memory.json", RUN_SETTINGS_FILE,
                "eval.json", "eval_parts")  # what --overwrite removes (with the scores of the run it replaces)
 
 
@@ -226,6 +226,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     semantics_of = make_semantic_source(opts.semantic_source)
     check_source_inputs(ds, {"--depth": (opts.depth_source, depth_of),
                              "--semantics": (opts.semantic_source, semantics_of)})
+    if (run_dir / META_FILE).is_file():  # --out DATA: the run's files would go in among the data set's
+        raise ValueError(f"--out: {run_dir} is a data set folder ({META_FILE}); a run goes into a folder of its own")
     prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
                    hint="--resume continues the run in it, --overwrite replaces it")
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
@@ -249,7 +251,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                 "semantic_source": opts.semantic_source, "device": device, "config": mapper.config.to_dict()}
 
     def write_run_json():
-        write_json(run_dir / "run.json", {**settings, "skipped_frames": skipped})
+        write_json(run_dir / RUN_SETTINGS_FILE, {**settings, "skipped_frames": skipped})
 
     todo = [i for i in to_map if i > mapper.last_frame_index]
     # held-out frames are checked first: a damaged one is dropped (or, strict, stops the run) before any work
