@@ -80,3 +80,16 @@ def test_eval_stopped_says_what_it_kept_and_how_to_go_on(tiny_traverse, tmp_path
     assert main(["eval", str(run), "--no-progress"] + (["--resume"] if resume else [])) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and said.format(parts=run / "eval_parts") in err[0], err
+
+
+def test_demo_stopped_says_what_it_kept_and_how_to_go_on(tmp_path, monkeypatch, capsys):
+    import warpsplat.demo
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt("a cell was cut off")  # what a stage says it kept
+
+    monkeypatch.setattr(warpsplat.demo, "run_demo", interrupted)
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--preset", "tiny", "--no-progress"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"interrupted: a cell was cut off; what was done is kept in {out}: run the same command again to resume it"]

@@ -155,7 +155,7 @@ def test_a_data_set_and_a_run_given_for_each_other_are_named_for_what_they_are(t
             in capsys.readouterr().err
     run = tmp_path / "run"
     assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "1", *FAST]) == 0
-    capsys.readouterr()
+    assert capsys.readouterr().out.startswith("mapped 1 frame: ")
     assert main(["map", str(run), "--out", str(tmp_path / "run2"), *FAST]) == 1  # a run given for DATA
     assert f"{run} is a mapping run, not a data set (its data set: {tiny_traverse})" in capsys.readouterr().err
 

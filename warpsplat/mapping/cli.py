@@ -87,7 +87,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .._warp import check_device
-    from .run import RunOptions, run_mapping
+    from .run import RunOptions, frames, run_mapping
 
     device = check_device(args.device, "--device")
     for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every)):
@@ -102,7 +102,7 @@ def run(args) -> int:
     if summary["gaussians"] == 0:
         warnings.warn(f"{args.out}: the map is empty: no frame gave a depth within --max-depth "
                       f"{args.max_depth:g} m of its camera", stacklevel=1)
-    print(f"mapped {summary['frames_mapped']} frames: {summary['gaussians']} Gaussians "
+    print(f"mapped {frames(summary['frames_mapped'])}: {summary['gaussians']} Gaussians "
           f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}"
           + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))
     return 0

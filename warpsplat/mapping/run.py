@@ -82,6 +82,11 @@ def check_source_inputs(ds: TraverseDataset, sources: dict) -> None:
                 raise ValueError(f"{option} {name}: {ds.root} has {MISSING_HINTS[part]}")
 
 
+def frames(n: int) -> str:
+    """``"1 frame"``, ``"2 frames"``."""
+    return f"{n} frame{'s' * (n != 1)}"
+
+
 def is_held_out(index: int, holdout_every: int) -> bool:
     return holdout_every > 0 and index % holdout_every == holdout_every - 1
 
@@ -146,7 +151,7 @@ def _interrupted(run_dir: Path, frames_in_checkpoint: Optional[int], last_frame:
     if frames_in_checkpoint is None:
         return MappingInterrupted(f"no checkpoint in {run_dir} yet; {again} starts the run again")
     return MappingInterrupted(f"{run_dir / CHECKPOINT} holds the map up to frame {last_frame} "
-                              f"({frames_in_checkpoint} frames mapped); {again} continues from it")
+                              f"({frames(frames_in_checkpoint)} mapped); {again} continues from it")
 
 
 def _write_live(run_dir: Path, mapper: Mapper) -> None:
@@ -198,7 +203,7 @@ def _render_holdout(run_dir: Path, mapper: Mapper, ds: TraverseDataset, holdout:
 def _say_resumed(run_dir: Path, mapper: Mapper, todo: list[int]) -> None:
     """Say where a resumed run goes on from; ``ValueError`` when it is finished and more frames are asked
     for (its final pass is done: the new frames would get none)."""
-    done = f"{mapper.frames_added} frame{'s' * (mapper.frames_added != 1)} mapped, up to frame {mapper.last_frame_index}"
+    done = f"{frames(mapper.frames_added)} mapped, up to frame {mapper.last_frame_index}"
     if mapper.finished and todo:
         raise ValueError(f"--resume: {run_dir} holds a finished run ({done}), which cannot take more frames; map "
                          "them with --overwrite (or into another --out)")
