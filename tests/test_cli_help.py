@@ -52,6 +52,8 @@ def test_the_help_fits_the_terminal_and_shows_defaults_as_typed(command, monkeyp
     text = build_parser(command)._subparsers._group_actions[0].choices[command].format_help()
     too_wide = [line for line in text.splitlines() if len(line) > 80 and "{" not in line]  # (not choice lists)
     assert too_wide == [], f"{command}: lines the terminal would cut: {too_wide}"
+    split = [line for line in text.splitlines() if re.search(r"[a-z]-$", line)]
+    assert split == [], f"{command}: lines that end inside a hyphenated word: {split}"
     flat = " ".join(text.split())
     shown = re.findall(r"\(default: (None|\[[^)]*)\)", flat)
     assert shown == [], f"{command}: defaults shown as Python writes them: {shown}"

@@ -118,6 +118,10 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
             blocks.append("\n".join(_fill(item, width, indent) for item in items))
         return "\n\n".join(blocks)
 
+    def _split_lines(self, text, width):
+        """An option's help wrapped as argparse does, but never inside a hyphenated word."""
+        return textwrap.wrap(" ".join(text.split()), width, break_long_words=False, break_on_hyphens=False)
+
     def _get_help_string(self, action):
         text = plain(action.help or "")
         if "default" in text or action.required or not action.option_strings or action.default is argparse.SUPPRESS:
