@@ -186,5 +186,5 @@ def test_registries():
     assert isinstance(make_semantic_source("gt"), GroundTruthSemantics)
     with pytest.raises(ValueError, match="depth source"):
         make_depth_estimator("lidar")
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="semantic source must be one of"):
         make_semantic_source("segformer")

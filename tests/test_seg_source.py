@@ -52,9 +52,9 @@ def test_model_source_gives_probabilities_that_sum_to_one_and_their_argmax(model
 
 
 def test_bad_sources_name_the_argument(model_dir, tmp_path):
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="semantic source must be one of"):
         make_semantic_source("model:")
-    with pytest.raises(ValueError, match="name"):
+    with pytest.raises(ValueError, match="semantic source must be one of"):
         check_semantic_source("segnet")
     with pytest.raises(FileNotFoundError, match="missing"):
         make_semantic_source(f"model:{tmp_path / 'missing'}")
