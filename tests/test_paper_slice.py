@@ -64,7 +64,7 @@ def test_slice_presets_map_with_the_mappers_defaults_but_the_iterations():
 
 
 @pytest.mark.parametrize("args, named", [(["--workers", "0"], "--workers"),
-                                         (["--semantics", "nosuch"], "semantic_sources")])
+                                         (["--semantics", "nosuch"], "--semantics: the demo")])
 def test_demo_refuses_bad_workers_and_sources_before_any_work(tmp_path, capsys, args, named):
     from warpsplat.cli import main
 
