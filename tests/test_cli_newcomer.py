@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -48,12 +49,24 @@ def test_every_option_of_every_command_has_help_and_shows_its_default():
                 continue
             label = f"{name} {'/'.join(action.option_strings) or action.dest}"
             assert action.help and action.help.strip(), f"{label}: no help line"
+            words = re.sub(r"\(?default[^)]*\)?", "", formatter._expand_help(action)).strip(" ;,")
+            assert words, f"{label}: the help gives only the default"
             if action.option_strings and not action.required:
                 shown = formatter._expand_help(action)
                 assert "default" in shown, f"{label}: help does not give the default: {shown!r}"
                 assert shown in " ".join(text.split()) or shown.split()[0] in text, label
                 checked += 1
     assert checked >= 25
+
+
+@pytest.mark.parametrize("command", ["train-stereo", "train-mono"])
+def test_the_data_loader_takes_no_more_workers_than_cores_unless_told(command, monkeypatch):
+    from warpsplat.perception.raft_stereo import cli as training_cli
+
+    monkeypatch.setattr(training_cli, "usable_cores", lambda: 2)
+    parse = build_parser(command).parse_args
+    assert training_cli.settings_from_args(parse([command, "d", "--out", "o"])).num_workers == 2
+    assert training_cli.settings_from_args(parse([command, "d", "--out", "o", "--workers", "3"])).num_workers == 3
 
 
 def test_help_text_wraps_and_reads_as_plain_text(capsys):
@@ -128,12 +141,49 @@ def test_map_on_a_folder_without_a_data_set_says_how_to_make_one(tmp_path, capsy
     assert not (tmp_path / "run").exists()
 
 
+def test_a_data_set_and_a_run_given_for_each_other_are_named_for_what_they_are(tiny_traverse, tmp_path, capsys):
+    before = sorted(p.name for p in tiny_traverse.iterdir())
+    for overwrite in ([], ["--overwrite"]):  # --out DATA: refused, --overwrite or not
+        assert main(["map", str(tiny_traverse), "--out", str(tiny_traverse), *overwrite, *FAST]) == 1
+        assert capsys.readouterr().err.strip() == (f"warpsplat map: error: --out: {tiny_traverse} is a data set folder "
+                                                   "(meta.json); a run goes into a folder of its own")
+    assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+    for command in (["eval", str(tiny_traverse)], ["export", str(tiny_traverse), "--dem", str(tmp_path / "dem")],
+                    ["view", str(tiny_traverse)]):  # a data set given for RUN
+        assert main(command) == 1
+        assert f"{tiny_traverse} is a data set, not a run: map it first ('warpsplat map {tiny_traverse} --out RUN')" \
+            in capsys.readouterr().err
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "1", *FAST]) == 0
+    assert capsys.readouterr().out.startswith("mapped 1 frame: ")
+    assert main(["map", str(run), "--out", str(tmp_path / "run2"), *FAST]) == 1  # a run given for DATA
+    assert f"{run} is a mapping run, not a data set (its data set: {tiny_traverse})" in capsys.readouterr().err
+
+
 def test_simulate_names_the_resume_and_overwrite_flags_only(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "x").write_text("")
     assert main(["simulate", "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert "--overwrite" in err and "--resume" in err and "overwrite=True" not in err
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["--preset", "tiny", "--seed", "0"], "holds the complete traverse data set 'tiny' (seed 0) already: nothing to resume"),
+    (["--preset", "tiny", "--seed", "1"], "holds a traverse of other settings: --seed 0 (now 1)"),
+    (["--preset", "tiny", "--dataset", "spirals"], "holds a data set of another kind, not a spirals set"),
+    (["--preset", "tiny", "--out", "{other}"], "is not empty (it holds no interrupted traverse simulation for --resume")])
+def test_simulate_resume_says_what_the_folder_holds(tiny_traverse, tmp_path, capsys, argv, said):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    before = sorted(p.name for p in tiny_traverse.iterdir())
+    argv = ["simulate", "--out", str(tiny_traverse), *[a.format(other=other) for a in argv], "--resume", "--no-progress"]
+    assert main(argv) == (0 if "nothing to resume" in said else 1)
+    captured = capsys.readouterr()
+    assert said in (captured.out if "nothing to resume" in said else captured.err.strip().splitlines()[-1])
+    assert sorted(p.name for p in tiny_traverse.iterdir()) == before
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
 
 
 def _damaged_copy(src, dst):

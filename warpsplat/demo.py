@@ -70,13 +70,13 @@ def default_workers(most: int, device: str, worker_gib: float = DEMO_WORKER_GIB)
     ``most`` and as many as the free memory holds at ``worker_gib`` GiB each, at least one (Warp's
     CPU backend runs a kernel on one thread, so a second process uses the second core); on a GPU, and
     under torchrun (whose processes share the cells already), one."""
-    import os
-
     import torch
+
+    from .workers import usable_cores
 
     if torch.device(device).type != "cpu" or dist.world_size() > 1:
         return 1
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = usable_cores()
     free = _available_gib()
     fits = int(free // worker_gib) if free is not None else most
     return max(1, min(most, cores, fits))
@@ -106,7 +106,7 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
             print(f"[demo] {exc}; simulating again", flush=True)
         else:
             if ds.meta.get("preset") != preset or ds.meta.get("seed") != seed:
-                raise ValueError(f"out: {root} holds preset {ds.meta.get('preset')!r} seed {ds.meta.get('seed')!r}, "
+                raise ValueError(f"--out: {root} holds preset {ds.meta.get('preset')!r} seed {ds.meta.get('seed')!r}, "
                                  f"not {preset!r} seed {seed}; use another --out")
             if progress:
                 print(f"[demo] reusing the data set in {root}", flush=True)
@@ -120,7 +120,7 @@ def ensure_dataset(root: Path, preset: str, seed: int, device: Optional[str], pr
     except ValueError as exc:
         if not resume or "other settings" not in str(exc):
             raise
-        raise ValueError(f"out: {root} holds an interrupted simulation of other settings than preset {preset!r} "
+        raise ValueError(f"--out: {root} holds an interrupted simulation of other settings than preset {preset!r} "
                          f"seed {seed}; use another --out") from None
     return TraverseDataset(root), time.perf_counter() - start
 
@@ -134,6 +134,11 @@ def demo_settings(preset: str = "demo", seed: int = 0, config: Optional[MapperCo
     mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
     return json.loads(json.dumps({"preset": preset, "seed": seed, "config": config.to_dict(),
                                   "holdout_every": holdout_every, "mapped_every": mapped_every}))
+
+
+def _cell_sources(cells, kind: str) -> list[str]:
+    """The depth or semantic sources (``kind``: the cell field) of the demo's grid, in its order."""
+    return list(dict.fromkeys(getattr(c, kind) for c in cells if getattr(c, kind)))
 
 
 def _resumable(out: Path, settings: dict) -> bool:
@@ -247,12 +252,14 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     if depth_sources is not None:
         unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
         if unknown:
-            raise ValueError(f"depth_sources names unregistered sources {sorted(unknown)}")
+            raise ValueError(f"--depth: the demo's grid has cells of {', '.join(_cell_sources(cells, 'depth_source'))} "
+                             f"only, got {', '.join(sorted(unknown))}")
         cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
     if semantic_sources is not None:
         unknown = set(semantic_sources) - {c.semantic_source for c in cells if c.semantic_source}
         if unknown:
-            raise ValueError(f"semantic_sources names unregistered sources {sorted(unknown)}")
+            raise ValueError(f"--semantics: the demo's grid has cells of "
+                             f"{', '.join(_cell_sources(cells, 'semantic_source'))} only, got {', '.join(sorted(unknown))}")
         cells = [c for c in cells if c.semantic_source is None or c.semantic_source in semantic_sources]
     main = dist.is_main()  # under torchrun: rank 0 simulates and reports, every process maps its cells
     devices = dist.all_devices(device)

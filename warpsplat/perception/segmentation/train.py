@@ -32,7 +32,8 @@ import torch
 from ...distributed import barrier, is_main, world_size
 from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHECKPOINT_MINUTES, SEG_EPOCHS,
                           SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
-from ..training import STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, device_name
+from ..training import (STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, check_model_out,
+                        device_name)
 from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
@@ -87,9 +88,11 @@ class TrainConfig:
                 raise ValueError(f"{name} must be an int >= 1, got {v!r}")
         if not (0 < self.lr < 1 and 0 <= self.min_lr <= self.lr):
             raise ValueError(f"lr must lie in (0, 1) and min_lr in [0, lr], got {self.lr}, {self.min_lr}")
-        if not (0 <= self.weight_decay < 1 and 0 <= self.warmup_epochs <= self.epochs):
-            raise ValueError(f"weight_decay must lie in [0, 1) and warmup_epochs in [0, epochs], "
-                             f"got {self.weight_decay}, {self.warmup_epochs}")
+        if not 0 <= self.weight_decay < 1:
+            raise ValueError(f"weight_decay (--weight-decay) must lie in [0, 1), got {self.weight_decay}")
+        if not 0 <= self.warmup_epochs <= self.epochs:
+            raise ValueError(f"warmup_epochs (--warmup-epochs) must lie in [0, epochs (--epochs) = {self.epochs}], "
+                             f"got {self.warmup_epochs}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -233,7 +236,7 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be > 0, got {max_minutes}")
     device = torch.device(device)
-    out = Path(out_dir)
+    out = check_model_out(out_dir)  # before the data are read
     state_path = out / STATE_FILE
     if overwrite and state_path.exists() and is_main():
         state_path.unlink()
