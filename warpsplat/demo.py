@@ -136,9 +136,17 @@ def demo_settings(preset: str = "demo", seed: int = 0, config: Optional[MapperCo
                                   "holdout_every": holdout_every, "mapped_every": mapped_every}))
 
 
-def _cell_sources(cells, kind: str) -> list[str]:
-    """The depth or semantic sources (``kind``: the cell field) of the demo's grid, in its order."""
-    return list(dict.fromkeys(getattr(c, kind) for c in cells if getattr(c, kind)))
+def _select_cells(cells: list, kind: str, wanted: Optional[list[str]], option: str) -> list:
+    """The cells whose depth or semantic source (``kind``: the cell field) is one of ``wanted`` (None: all;
+    a cell without that source, not available here, stays to be listed); an unknown source is refused,
+    naming the command-line ``option``."""
+    if wanted is None:
+        return cells
+    known = list(dict.fromkeys(getattr(c, kind) for c in cells if getattr(c, kind)))  # in the grid's order
+    unknown = sorted(set(wanted) - set(known))
+    if unknown:
+        raise ValueError(f"{option}: the demo's grid has cells of {', '.join(known)} only, got {', '.join(unknown)}")
+    return [c for c in cells if getattr(c, kind) is None or getattr(c, kind) in wanted]
 
 
 def _resumable(out: Path, settings: dict) -> bool:
@@ -249,18 +257,8 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     mapped_every = mapped_every if mapped_every is not None else defaults["mapped_every"]
     workers = workers if workers is not None else default_workers(defaults["workers"], device, defaults["worker_gib"])
     cells = ablation_grid()
-    if depth_sources is not None:
-        unknown = set(depth_sources) - {c.depth_source for c in cells if c.depth_source}
-        if unknown:
-            raise ValueError(f"--depth: the demo's grid has cells of {', '.join(_cell_sources(cells, 'depth_source'))} "
-                             f"only, got {', '.join(sorted(unknown))}")
-        cells = [c for c in cells if c.depth_source is None or c.depth_source in depth_sources]
-    if semantic_sources is not None:
-        unknown = set(semantic_sources) - {c.semantic_source for c in cells if c.semantic_source}
-        if unknown:
-            raise ValueError(f"--semantics: the demo's grid has cells of "
-                             f"{', '.join(_cell_sources(cells, 'semantic_source'))} only, got {', '.join(sorted(unknown))}")
-        cells = [c for c in cells if c.semantic_source is None or c.semantic_source in semantic_sources]
+    cells = _select_cells(_select_cells(cells, "depth_source", depth_sources, "--depth"),
+                          "semantic_source", semantic_sources, "--semantics")
     main = dist.is_main()  # under torchrun: rank 0 simulates and reports, every process maps its cells
     devices = dist.all_devices(device)
     stages = StageLog(out / STAGES_FILE) if main else None
