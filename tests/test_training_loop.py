@@ -37,9 +37,14 @@ def test_a_segmentation_state_of_the_earlier_loop_resumes(tmp_path):
     for k, v in saved.items():
         assert torch.equal(recipe.model.net.network.state_dict()[k], v), k
     # the same state with other settings is refused, naming them
-    other = SegmentationRecipe(dataclasses.replace(cfg, lr=1e-3), torch.device("cpu"), split, split, tmp_path, {}, "")
-    with pytest.raises(ValueError, match=f"{STATE_FILE}.*other settings.*lr"):
+    other = SegmentationRecipe(dataclasses.replace(cfg, lr=1e-3, augment=not cfg.augment,
+                                                   loss=dataclasses.replace(cfg.loss, ce_weight=0.5)),
+                               torch.device("cpu"), split, split, tmp_path, {}, "")
+    with pytest.raises(ValueError, match=f"{STATE_FILE}: holds a run with other settings: ") as refused:
         TrainingLoop(tmp_path, other, "cpu", progress=False).resume()
+    # the options of train-seg, each once, with what the state has and what was asked now
+    assert (f"augmentation (--no-augment) {cfg.augment!r} (now {not cfg.augment!r}); "
+            f"--ce-weight {cfg.loss.ce_weight!r} (now 0.5); --lr {cfg.lr!r} (now 0.001); use the same") in str(refused.value)
 
 
 class _Frames(torch.utils.data.Dataset):

@@ -84,6 +84,7 @@ class DepthRecipe(Recipe):
     name = "train"
     fp16_scaling = True
     clip_grad_norm = 1.0
+    option_names = {"weight_decay": "weight decay", "amp": "fp16 autocast"}  # no options of train-stereo/-mono
 
     def __init__(self, model: torch.nn.Module, data, loss_fn: Callable, settings: TrainSettings, device):
         self.model, self.dataset, self.loss_fn, self.settings = model, data, loss_fn, settings

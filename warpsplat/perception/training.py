@@ -32,7 +32,7 @@ import torch
 
 from .. import distributed as dist
 from ..checkpoint import load as load_checkpoint
-from ..checkpoint import save_atomic
+from ..checkpoint import flat_settings, save_atomic, setting_differences
 from ..folders import check_output
 from .model_card import CARD_FILE
 
@@ -55,6 +55,9 @@ class Recipe:
     clip_grad_norm: Optional[float] = None
     num_workers: int = 0  # data loader worker processes
     pin_memory: bool = False
+    # the command-line option of an identity setting whose name is not its last part as an option
+    # ("loss.ce_weight" is --ce-weight): a refused resume names options, not fields
+    option_names: dict = {}
 
     @staticmethod
     def collate(items):
@@ -201,10 +204,11 @@ class TrainingLoop:
             raise ValueError(f"{path}: not a {STATE_FORMAT} state of version {STATE_VERSION}; use another --out")
         mine, theirs = r.identity(), state["recipe"]
         if theirs != mine:
-            diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-            raise ValueError(f"{path}: holds a run with other settings ("
-                             + ", ".join(f"{k}={theirs.get(k)!r}, now {mine.get(k)!r}" for k in diff)
-                             + "); use the same settings to resume, or another --out (train-seg: --overwrite)")
+            options = {k: r.option_names.get(k, "--" + k.rsplit(".", 1)[-1].replace("_", "-"))
+                       for k in flat_settings(mine) | flat_settings(theirs)}
+            raise ValueError(f"{path}: holds a run with other settings: "
+                             + "; ".join(setting_differences(theirs, mine, options))
+                             + "; use the same settings to resume, or another --out (train-seg: --overwrite)")
         r.model.load_state_dict(state["model"])
         r.optimizer.load_state_dict(state["optimizer"])
         r.scheduler.load_state_dict(state["scheduler"])

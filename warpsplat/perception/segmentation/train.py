@@ -122,6 +122,8 @@ class SegmentationRecipe(Recipe):
     ``randperm(N, seed * 100003 + e)``, ``accumulation`` micro-batches of ``batch_size`` per optimiser
     step; the validation split is scored, the best model kept and the curves drawn at each epoch end."""
 
+    option_names = {"augment": "augmentation (--no-augment)", "amp": "bf16 autocast (--no-amp)"}
+
     def __init__(self, cfg: TrainConfig, device: torch.device, train: SplitImages, val: SplitImages, out: Path,
                  meta: dict, command: str):
         self.cfg, self.device, self.val, self.out, self.meta, self.command = cfg, device, val, out, meta, command
