@@ -158,6 +158,16 @@ def test_a_data_set_and_a_run_given_for_each_other_are_named_for_what_they_are(t
     assert capsys.readouterr().out.startswith("mapped 1 frame: ")
     assert main(["map", str(run), "--out", str(tmp_path / "run2"), *FAST]) == 1  # a run given for DATA
     assert f"{run} is a mapping run, not a data set (its data set: {tiny_traverse})" in capsys.readouterr().err
+    kept = sorted(p.name for p in run.iterdir())
+    for overwrite in ([], ["--overwrite"]):  # a data set written into a run folder: refused, --overwrite or not
+        assert main(["simulate", "--preset", "tiny", "--out", str(run), *overwrite, "--no-progress"]) == 1
+        assert capsys.readouterr().err.strip() == (f"warpsplat simulate: error: --out: {run} is a mapping run folder "
+                                                   "(run.json); a data set goes into a folder of its own")
+    from warpsplat.importers.writer import check_out
+
+    with pytest.raises(ValueError, match="is a mapping run folder"):
+        check_out(run, overwrite=True)
+    assert sorted(p.name for p in run.iterdir()) == kept
 
 
 def test_simulate_names_the_resume_and_overwrite_flags_only(tmp_path, capsys):

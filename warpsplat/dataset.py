@@ -64,6 +64,14 @@ class DatasetError(ValueError):
 
 
 
+def refuse_run_folder(root, name: str = "--out") -> None:
+    """A data set is not written into a mapping run's folder (``--overwrite`` or not: its files would go in
+    among the run's): ``ValueError`` naming ``name``, the option."""
+    if (Path(root) / RUN_SETTINGS_FILE).is_file():
+        raise ValueError(f"{name}: {root} is a mapping run folder ({RUN_SETTINGS_FILE}); a data set goes into a "
+                         "folder of its own")
+
+
 def frame_file(folder: str, index: int) -> str:
     """Relative path of one frame's file, e.g. ``left/000012.png``."""
     if folder not in FRAME_FOLDERS:

@@ -14,7 +14,7 @@ import numpy as np
 from .. import __version__
 from ..constants import CLASS_NAMES
 from ..dataset import (DATASET_ENTRIES, FORMAT, FRAME_FOLDERS_KEY, META_FILE, POSES_FILE, VERSION, frame_file,
-                       write_json, write_png)
+                       refuse_run_folder, write_json, write_png)
 from ..folders import check_output, prepare_output
 from .poses import check_rigid_pose
 from .recording import FrameImages, Recording
@@ -24,6 +24,7 @@ KIND = "imported"
 
 def check_out(out, overwrite: bool) -> Path:
     """``out`` if it is new, an empty folder, or (``overwrite``) one whose data set may be replaced."""
+    refuse_run_folder(out)
     return check_output(out, overwrite, "--overwrite replaces the data set in it", name="--out")
 
 

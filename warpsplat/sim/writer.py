@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset import (DATASET_ENTRIES, FRAME_FOLDERS, META_FILE, POSES_FILE, frame_file, write_json,  # noqa: F401
-                       write_png)
+from ..dataset import (DATASET_ENTRIES, FRAME_FOLDERS, META_FILE, POSES_FILE, frame_file,  # noqa: F401
+                       refuse_run_folder, write_json, write_png)
 from ..folders import prepare_output
 
 PROGRESS_FILE = "simulate_progress.json"  # settings of a traverse being written (removed when complete)
@@ -27,6 +27,7 @@ def prepare_folder(root, overwrite: bool, resume: bool = False, kind: str = "tra
     hint = "--resume goes on with an interrupted simulation in it, --overwrite replaces the data set in it"
     if resume:
         hint = f"it holds no interrupted {kind} simulation for --resume to go on with; --overwrite replaces it"
+    refuse_run_folder(root)
     return prepare_output(root, KNOWN_ENTRIES, overwrite, hint=hint)
 
 
