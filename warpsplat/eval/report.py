@@ -212,9 +212,10 @@ def dem_table(entries: list[dict]) -> str:
     return _table(header, rows) if rows else ""
 
 
-TIMING_RULE = ("Wall times of the invocation that made each run (a run kept from an earlier one keeps its times): "
-               "the mapping (the run, its renders and files) and the evaluation after it. A map resumed from its "
-               "checkpoint counts the resumed part; '—': that invocation found the map already done. A demo's "
+TIMING_RULE = ("Wall times of the job that mapped and scored each run (a demo; a run it kept from an earlier "
+               "invocation keeps that one's times): the mapping (the run, its renders and files) and the evaluation "
+               "after it. A map resumed from its checkpoint counts the resumed part; '—': not timed by that job "
+               "('warpsplat eval' of a run mapped before, or a demo that found the map already done). A demo's "
                "stage table at the end sums every stage over every invocation.")
 
 
