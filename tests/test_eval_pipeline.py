@@ -10,6 +10,7 @@ numpy on small random inputs and known cases."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import shutil
@@ -498,3 +499,24 @@ def test_the_timing_table_splits_each_runs_wall_time_into_mapping_and_evaluation
     columns = [c.strip() for c in header.strip("|").split("|")]
     assert columns[-3:-1] == ["Mapping wall time [s]", "Evaluation wall time [s]"]
     assert [[c.strip() for c in r.strip("|").split("|")][-3:-1] for r in rows] == [["30", "12"], ["—", "9"], ["—", "—"]]
+
+
+def test_a_cells_times_are_kept_with_its_scores_and_an_earlier_runs_are_dropped(tiny_traverse, tmp_path):
+    """cell.json is written with eval.json, before the figures: a job cut off while drawing keeps the times of
+    the run it scored, and a run mapped afresh does not inherit an earlier run's times."""
+    from warpsplat.eval.ablation import CELL_FILE, _map_and_score
+
+    cell = next(c for c in ablation_grid() if c.available and c.depth_source == "gt" and c.semantic_source == "gt")
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / CELL_FILE).write_text('{"rank": 7, "wall_seconds": 999.0, "map_seconds": 998.0}')  # another run's
+
+    def cut_off(*args):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _map_and_score(cell, tiny_traverse, run_dir, CONFIG, "cpu", HOLDOUT_EVERY, False, MAPPED_EVERY, False, None,
+                       cut_off)
+    kept = json.loads((run_dir / CELL_FILE).read_text())
+    assert (run_dir / RESULTS_FILE).is_file() and kept["rank"] == 0 and not kept["reused"]
+    assert 0 < kept["map_seconds"] < kept["wall_seconds"] < 998.0

@@ -101,6 +101,7 @@ def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device
             progress: bool, mapped_every: int, resume: bool, timed) -> dict:
     if resume and (run_dir / RESULTS_FILE).is_file():
         return {"results": read_json(run_dir / RESULTS_FILE), "reused": True}
+    (run_dir / CELL_FILE).unlink(missing_ok=True)  # scored now: an earlier run's times are not this one's
     start = time.perf_counter()
     map_now = not (resume and (run_dir / "timings.json").is_file())  # else the map is done: only scored now
     if map_now:
@@ -116,7 +117,10 @@ def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device
         results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every,
                            parts_dir=run_dir / PARTS_FOLDER if resume else None)
         write_json(run_dir / RESULTS_FILE, results)
-    return {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start, "results": results}
+    timing = {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start}
+    # with the scores, before the cell's post: a job cut off after them keeps them with their times
+    write_json(run_dir / CELL_FILE, {"rank": dist.rank(), "device": str(device), "reused": False, **timing})
+    return {**timing, "results": results}
 
 
 WORKER_STAGES_FILE = "stages.json"  # a worker's stage log, in its cell's run folder (merged into the job's)
@@ -207,13 +211,10 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
             done[cell.name] = next(from_workers)
         else:
             done[cell.name] = _map_and_score(cell, dataset_dir, run_dirs[cell.name], *args[1:-1], stages, post)
-        result, cell_file = done[cell.name], run_dirs[cell.name] / CELL_FILE
-        if result.get("reused"):  # kept from an earlier invocation: the times and process of the one that made it
+        cell_file = run_dirs[cell.name] / CELL_FILE  # written with the scores (_scored)
+        if done[cell.name].get("reused"):  # kept from an earlier invocation: the times and process of the one that made it
             made = read_json(cell_file) if cell_file.is_file() else {"rank": rank, "device": str(device)}
             write_json(cell_file, {**made, "reused": True})
-        else:
-            write_json(cell_file, {"rank": rank, "device": str(device), "reused": False,
-                                   "wall_seconds": result["wall_seconds"], "map_seconds": result["map_seconds"]})
     devices = dist.all_devices(device)
     dist.barrier()  # every cell's run folder is complete
     if not dist.is_main():
