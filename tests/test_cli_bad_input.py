@@ -81,6 +81,8 @@ def test_make_depth_data_refuses_to_write_into_a_data_set(tiny_traverse, capsys)
 
 @pytest.mark.parametrize("command", [["train-stereo", "{d}", "--steps", "1"], ["train-mono", "{d}", "--steps", "1"],
                                      ["train-seg", "{d}", "--epochs", "1", "--warmup-epochs", "0"],
+                                     ["train-seg-zoo", "{d}", "--archs", "manet", "--epochs", "1",
+                                      "--warmup-epochs", "0"],
                                      ["make-depth-data", "--preset", "tiny"]])
 def test_a_training_refuses_an_out_folder_of_something_else(tiny_spirals, tmp_path, capsys, command):
     run = tmp_path / "run"  # what a newcomer may pass by mistake: a mapping run folder
@@ -127,3 +129,24 @@ def test_train_seg_names_the_warm_up_longer_than_the_training_by_its_options(tin
                  "--device", "cpu", "--no-progress"]) == 1
     line = _error(capsys)
     assert "--warmup-epochs" in line and "--epochs" in line and "weight_decay" not in line and not out.exists()
+
+
+@pytest.mark.parametrize("command, kind", [(["train-stereo", "{d}", "--steps", "1", "--workers", "0"], "raft-stereo"),
+                                           (["train-mono", "{d}", "--steps", "1", "--workers", "0"], "mono-depth"),
+                                           (["train-seg", "{d}", "--epochs", "1", "--warmup-epochs", "0"],
+                                            "segmentation")])
+def test_a_training_refuses_a_model_folder_of_another_kind(tiny_spirals, tmp_path, capsys, command, kind):
+    """A model folder of another kind is not trained over (its weights were replaced and its card relabelled)."""
+    import json
+
+    from warpsplat.perception.model_card import CARD_FORMAT, CARD_VERSION
+
+    model = tmp_path / "model"
+    model.mkdir()
+    held = "mono-depth" if kind == "segmentation" else "segmentation"
+    (model / "card.json").write_text(json.dumps({"format": CARD_FORMAT, "version": CARD_VERSION, "kind": held}))
+    argv = [a.format(d=tiny_spirals) for a in command] + ["--out", str(model), "--device", "cpu", "--no-progress"]
+    assert main(argv) == 1
+    assert _error(capsys) == (f"warpsplat {command[0]}: error: --out: {model} holds a {held} model (card.json), "
+                              f"not a {kind} one; use another --out")
+    assert [p.name for p in model.iterdir()] == ["card.json"]

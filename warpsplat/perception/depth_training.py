@@ -16,7 +16,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 import torch
@@ -86,7 +86,9 @@ class DepthRecipe(Recipe):
     clip_grad_norm = 1.0
     option_names = {"weight_decay": "weight decay", "amp": "fp16 autocast"}  # no options of train-stereo/-mono
 
-    def __init__(self, model: torch.nn.Module, data, loss_fn: Callable, settings: TrainSettings, device):
+    def __init__(self, model: torch.nn.Module, data, loss_fn: Callable, settings: TrainSettings, device,
+                 card_kind: Optional[str] = None):
+        self.card_kind = card_kind
         self.model, self.dataset, self.loss_fn, self.settings = model, data, loss_fn, settings
         self.model.to(device)
         self.optimizer = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay,
@@ -141,7 +143,7 @@ def train(out_dir, model: torch.nn.Module, data: torch.utils.data.Dataset, loss_
     card). Under torchrun, rank 0 alone writes and validates."""
     start = time.perf_counter()
     out, device = Path(out_dir), torch.device(device)
-    recipe = DepthRecipe(model, data, loss_fn, settings, device)
+    recipe = DepthRecipe(model, data, loss_fn, settings, device, card.get("kind"))
     loop = TrainingLoop(out, recipe, device, Budget(max_minutes=settings.max_minutes, stop_after=stop_after,
                                                     checkpoint_every=settings.checkpoint_every, started=start),
                         progress)

@@ -58,6 +58,8 @@ class Recipe:
     # the command-line option of an identity setting whose name is not its last part as an option
     # ("loss.ce_weight" is --ce-weight): a refused resume names options, not fields
     option_names: dict = {}
+    card_kind: Optional[str] = None  # the kind of model card its folder holds (a folder of another kind is refused)
+    restart_hint = "another --out"  # how to start over instead of resuming a state of other settings
 
     @staticmethod
     def collate(items):
@@ -159,14 +161,31 @@ class _ShareSampler(torch.utils.data.Sampler):
                    for s in range(self.start, self.recipe.total_steps))
 
 
-def check_model_out(out) -> Path:
+def check_model_out(out, kind: Optional[str] = None) -> Path:
     """``out`` if a training may write its model folder there: new, empty, or a model folder already
-    (its card or its saved state: the training goes on from it); a folder of anything else (a data
-    set, a mapping run) is a ``ValueError`` naming ``--out``, before any file is written."""
+    (its card or its saved state: the training goes on from it), of ``kind`` (a card's kind, when given);
+    a folder of anything else (a data set, a mapping run, another kind of model) is a ``ValueError``
+    naming ``--out``, before any file is written."""
     out = Path(out)
+    if kind is not None and (out / CARD_FILE).is_file():
+        held = _card_kind(out / CARD_FILE)
+        if held != kind:
+            raise ValueError(f"--out: {out} holds a {held} model ({CARD_FILE}), not a {kind} one; use another --out")
     model_folder = (out / STATE_FILE).is_file() or (out / CARD_FILE).is_file()
     return check_output(out, model_folder, f"and holds no model ({CARD_FILE}) or training state ({STATE_FILE}) to go "
                                            "on from; use a new or empty folder")
+
+
+def _card_kind(path: Path) -> str:
+    """The kind of the model card at ``path`` (of any format this version reads), or 'unreadable'."""
+    import json
+
+    from .model_card import upgrade
+
+    try:
+        return str(upgrade(json.loads(path.read_text())).get("kind", "unknown"))
+    except (OSError, ValueError, AttributeError):
+        return "unreadable"
 
 
 class TrainingLoop:
@@ -182,7 +201,7 @@ class TrainingLoop:
         self.scaler = torch.amp.GradScaler("cuda", enabled=recipe.fp16_scaling and self.device.type == "cuda")
         self.step, self.seconds = 0, 0.0  # optimiser steps and training seconds over every call
         self.step_seconds: list[float] = []  # each step's wall time in this call (benchmarks)
-        self.state_path = check_model_out(self.out) / STATE_FILE
+        self.state_path = check_model_out(self.out, recipe.card_kind) / STATE_FILE
 
     # -- state -------------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -208,7 +227,7 @@ class TrainingLoop:
                        for k in flat_settings(mine) | flat_settings(theirs)}
             raise ValueError(f"{path}: holds a run with other settings: "
                              + "; ".join(setting_differences(theirs, mine, options))
-                             + "; use the same settings to resume, or another --out (train-seg: --overwrite)")
+                             + f"; use the same settings to resume, or {r.restart_hint}")
         r.model.load_state_dict(state["model"])
         r.optimizer.load_state_dict(state["optimizer"])
         r.scheduler.load_state_dict(state["scheduler"])

@@ -131,7 +131,7 @@ def train_mono(data, out_dir, size: str = "small", settings: TrainSettings = Tra
     """Train (or continue) the small monocular model folder ``out_dir`` on ``data``'s train split."""
     train_seqs, val_seqs = open_sequences(data, "train"), open_sequences(data, "val")
     model = build_small_model(size, settings.seed)
-    card = {"description": "Depth-Anything-V2-style monocular model trained from scratch on warpsplat's synthetic "
+    card = {"kind": KIND, "description": "Depth-Anything-V2-style monocular model trained from scratch on warpsplat's synthetic "
                            "spirals data (relative inverse depth; metric through the sparse scale fit)",
             "size": size,
             "training": {"data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],

@@ -106,7 +106,7 @@ def train_stereo(data, out_dir, preset: str | RaftStereoConfig = "small", settin
     torch.manual_seed(settings.seed)
     if init is None:
         model = RAFTStereo(cfg)
-    card = {"description": "RAFT-Stereo trained from scratch on warpsplat's synthetic lunar stereo pairs",
+    card = {"kind": io.KIND, "description": "RAFT-Stereo trained from scratch on warpsplat's synthetic lunar stereo pairs",
             "training": {"data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],
                          "train_frames": sum(len(s) for s in train_seqs), "val_frames": sum(len(s) for s in val_seqs),
                          "loss": f"sequence L1 disparity loss, gamma {LOSS_GAMMA}", "optimizer": "AdamW + OneCycle",

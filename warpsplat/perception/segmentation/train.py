@@ -38,7 +38,7 @@ from .augment import RoverAugment, random_crop
 from .curves import plot_curves
 from .data import SplitImages, load_split
 from .losses import SegLossConfig, segmentation_loss
-from .model import CARD_FILE, SegmentationModel, read_card
+from .model import CARD_FILE, KIND, SegmentationModel, read_card
 from .schedule import make_scheduler
 from .scoring import score_split
 from .zoo import check_arch, default_encoder
@@ -123,6 +123,8 @@ class SegmentationRecipe(Recipe):
     step; the validation split is scored, the best model kept and the curves drawn at each epoch end."""
 
     option_names = {"augment": "augmentation (--no-augment)", "amp": "bf16 autocast (--no-amp)"}
+    card_kind = KIND
+    restart_hint = "another --out, or --overwrite"
 
     def __init__(self, cfg: TrainConfig, device: torch.device, train: SplitImages, val: SplitImages, out: Path,
                  meta: dict, command: str):
@@ -238,7 +240,7 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if max_minutes is not None and not max_minutes > 0:
         raise ValueError(f"max_minutes must be > 0, got {max_minutes}")
     device = torch.device(device)
-    out = check_model_out(out_dir)  # before the data are read
+    out = check_model_out(out_dir, KIND)  # before the data are read
     state_path = out / STATE_FILE
     if overwrite and state_path.exists() and is_main():
         state_path.unlink()

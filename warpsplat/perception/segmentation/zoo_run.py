@@ -13,7 +13,21 @@ from typing import Optional
 from ...distributed import broadcast_object
 from .data import load_split
 from .train import HISTORY_FILE, TrainConfig, train_segmentation
-from .zoo import check_arch
+from .zoo import ARCHITECTURES, check_arch
+
+
+def check_zoo_out(out_root) -> Path:
+    """``out_root`` if a zoo may train into it: new, empty, or holding only architecture folders (a zoo
+    to go on with); a folder of anything else (a data set, a mapping run) is a ``ValueError`` naming
+    ``--out``, before any file is written."""
+    out_root = Path(out_root)
+    if out_root.exists() and not out_root.is_dir():
+        raise ValueError(f"--out: {out_root} exists and is not a folder")
+    other = sorted(p.name for p in out_root.iterdir() if p.name not in ARCHITECTURES) if out_root.is_dir() else []
+    if other:
+        raise ValueError(f"--out: {out_root} holds {', '.join(other[:3])}{' ...' if len(other) > 3 else ''}, not a "
+                         "zoo's architecture folders; use a new or empty folder")
+    return out_root
 
 
 def finished(run_dir: Path, epochs: int) -> bool:
@@ -32,7 +46,7 @@ def train_zoo(dataset_dir, out_root, archs: list[str], template: TrainConfig, de
     encoder from ``encoders[arch]`` or the architecture's default). Returns ``{arch: summary}``;
     stops (``complete`` False) when ``max_minutes`` runs out."""
     archs = [check_arch(a) for a in archs]
-    out_root = Path(out_root)
+    out_root = check_zoo_out(out_root)
     start = time.perf_counter()
     data = None
     results = {}
