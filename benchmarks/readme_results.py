@@ -56,11 +56,15 @@ def readme_block(text: str) -> str:
 
 
 def _commit() -> str:
-    """The checkout's commit (with '+changes' when its tracked files differ from it)."""
+    """The commit of the checkout writing the table (the code of the demo run it cites, when that ran from
+    the same checkout), with '+changes' when its package or kernels differ from it; 'unknown' without git."""
     git = ["git", "-C", str(ROOT)]
-    head = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(git + ["diff", "--quiet", "HEAD", "--", "warpsplat", "kernels"]).returncode != 0
-    return head + ("+changes" if dirty else "")
+    head = subprocess.run(git + ["rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    if head.returncode != 0:
+        return "unknown"
+    changes = subprocess.run(git + ["status", "--porcelain", "--", "warpsplat", "kernels"], capture_output=True,
+                             text=True).stdout.strip()
+    return head.stdout.strip() + ("+changes" if changes else "")
 
 
 def main() -> int:

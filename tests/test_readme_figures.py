@@ -67,12 +67,16 @@ def _rows(table: str) -> dict:
 
 
 def _close(shown: str, now: str) -> bool:
-    """Two printed figures agree within 2 units of the printed last digit or 1 %, whichever is wider: floating-point
-    sums taken in another order on another CPU move the last digit, a change of method far more (issue 18's
-    seed fusion moved the SGBM map's accuracy from 10.6 to 7.2 cm)."""
-    a, b = float(shown.replace(",", "")), float(now.replace(",", ""))
+    """Two printed figures agree within one unit of the printed last digit or 1 %, whichever is wider (a cell
+    without a number, '—', only equals itself). On the machine that made the table they are equal; floating-point
+    sums taken in another order on another CPU (the project's machines are Intel or AMD) may move the last digit,
+    a change of method moves far more (issue 18's seed fusion: the SGBM map's accuracy from 10.6 to 7.2 cm)."""
+    try:
+        a, b = float(shown.replace(",", "")), float(now.replace(",", ""))
+    except ValueError:
+        return shown == now
     digits = len(shown.split(".")[1]) if "." in shown else 0
-    return abs(a - b) <= max(2 * 10.0 ** -digits, 0.01 * abs(b))
+    return abs(a - b) <= max(10.0 ** -digits, 0.01 * abs(b)) + 1e-9
 
 
 @pytest.mark.slow
@@ -94,5 +98,6 @@ def test_todays_demo_still_makes_the_readme_table(tmp_path):
 
 
 def test_close_tells_a_last_digit_from_a_change():
-    assert _close("10.6", "10.7") and _close("47,143", "47,400") and _close("0.33", "0.35")
-    assert not _close("10.6", "7.2") and not _close("47,143", "35,931") and not _close("0.33", "0.36")
+    assert _close("10.6", "10.7") and _close("47,143", "47,400") and _close("0.33", "0.34") and _close("—", "—")
+    assert not _close("10.6", "10.8") and not _close("10.6", "7.2") and not _close("47,143", "35,931")
+    assert not _close("0.33", "0.35") and not _close("—", "0.3")
