@@ -71,8 +71,12 @@ def test_resume_of_a_finished_run_says_so_and_refuses_more_frames(tiny_traverse,
     argv = ["map", str(tiny_traverse), "--out", str(run), *FAST]
     assert main(argv + ["--max-frames", "2"]) == 0
     capsys.readouterr()
+    timings = json.loads((run / "timings.json").read_text())
     assert main(argv + ["--max-frames", "2", "--resume"]) == 0
     assert "holds a finished run (2 frames mapped, up to frame 1): nothing left to map" in capsys.readouterr().out
+    again = json.loads((run / "timings.json").read_text())  # the files written again keep the run's own times
+    assert {k: again[k] for k in ("total_seconds", "traverse_seconds", "frames_this_session")} == \
+        {k: timings[k] for k in ("total_seconds", "traverse_seconds", "frames_this_session")}
     before = (run / CHECKPOINT).read_bytes()
     assert main(argv + ["--resume"]) == 1  # all 5 frames now: the finished map had its final pass
     err = capsys.readouterr().err.strip().splitlines()

@@ -26,7 +26,7 @@ from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic, setting_differences
 from .._warp import check_device, cpu_threads
 from ..constants import SKY
-from ..dataset import META_FILE, RUN_SETTINGS_FILE, DatasetError, TraverseDataset
+from ..dataset import META_FILE, RUN_SETTINGS_FILE, DatasetError, TraverseDataset, read_json
 from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
@@ -252,6 +252,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     else:
         mapper = Mapper(for_depth_source(opts.config, opts.depth_source), device=device, prior_height=prior)
         baseline = PointCloudMapper(opts.config, device=device)
+    finished_before = opts.resume and ckpt.is_file() and mapper.finished
     settings = {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
                 "semantic_source": opts.semantic_source, "device": device, "config": mapper.config.to_dict()}
 
@@ -320,6 +321,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
         _write_live(run_dir, mapper)
     total_s = time.perf_counter() - t_start
+    if finished_before and (run_dir / "timings.json").is_file():  # only its files written again: its times stay
+        earlier = read_json(run_dir / "timings.json")
+        traverse_s, total_s = earlier.get("traverse_seconds", traverse_s), earlier.get("total_seconds", total_s)
+        mapped = earlier.get("frames_this_session", mapped)
     return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
 
 
