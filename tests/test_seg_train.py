@@ -105,7 +105,9 @@ def test_init_starts_from_a_model_directory_with_a_fresh_optimiser(tiny_spirals,
     with pytest.raises(FileNotFoundError, match="nowhere"):
         train_segmentation(tiny_spirals, tmp_path / "bad", _config(init=str(tmp_path / "nowhere")), progress=False)
     other = dict(tiny_model_kwargs("manet"), arch_options={"decoder_channels": [16, 16, 8, 8, 4]})
-    with pytest.raises(ValueError, match="init"):
+    with pytest.raises(ValueError, match=r"--init: .* holds a manet/\S+ model of 6 classes \(decoder_channels "
+                                         r"\[16, 16, 8, 8, 8\]\), not a manet/\S+ model of 6 classes "
+                                         r"\(decoder_channels \[16, 16, 8, 8, 4\]\) as this training's --arch"):
         train_segmentation(tiny_spirals, tmp_path / "bad2", _config(**other, init=str(tmp_path / "first")),
                            progress=False)
 

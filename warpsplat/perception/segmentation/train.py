@@ -220,7 +220,12 @@ def init_weights(model: SegmentationModel, model_dir) -> None:
     keys = ("arch", "encoder", "num_classes", "arch_options")
     theirs, ours = ({k: c[k] for k in keys} for c in (source.config, model.config))
     if json.loads(json.dumps(theirs)) != json.loads(json.dumps(ours)):
-        raise ValueError(f"init: {model_dir} holds {theirs}, not the run's {ours}")
+        def said(c: dict) -> str:
+            options = ", ".join(f"{k} {v}" for k, v in sorted(c["arch_options"].items()))
+            return f"a {c['arch']}/{c['encoder']} model of {c['num_classes']} classes" + (f" ({options})" if options else "")
+
+        raise ValueError(f"--init: {model_dir} holds {said(theirs)}, not {said(ours)} as this training's --arch, "
+                         "--encoder and options ask")
     model.net.network.load_state_dict(source.net.network.state_dict())
 
 
