@@ -40,6 +40,14 @@ def no_empty_folder_left(folder):
         raise
 
 
+def foreign_entries(root, is_own) -> str:
+    """The names in the folder ``root`` that ``is_own(name)`` does not claim, as a short list for a
+    message (``"a, b, c, ..."``); empty when there are none or ``root`` is no folder."""
+    root = Path(root)
+    other = sorted(p.name for p in root.iterdir() if not is_own(p.name)) if root.is_dir() else []
+    return ", ".join(other[:3]) + (", ..." if len(other) > 3 else "")
+
+
 def check_output(root, overwrite: bool = False, hint: str = "--overwrite replaces it", name: str = "--out") -> Path:
     """``root`` if a job may write into it: new, or an empty folder, or (``overwrite``) a folder of
     anything; otherwise a ``ValueError`` naming ``name`` (the argument) and ending in ``hint``. Creates

@@ -14,6 +14,7 @@ from ..cli import image_size
 from ..constants import DEPTH_DATA_BASELINE_RANGE as BASELINE_RANGE
 from ..constants import DEPTH_DATA_SUN_ELEVATION as SUN_ELEVATION_RANGE
 from ..dataset import META_FILE
+from ..folders import foreign_entries
 
 
 def _randomised(cfg, rng, size):
@@ -44,11 +45,10 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
     if (out / META_FILE).exists():
         raise ValueError(f"--out: {out} is a data set itself; make-depth-data writes its sets into a folder "
                          "of their own (OUT/spirals_NN, OUT/traverse_NN)")
-    others = sorted(p.name for p in out.iterdir() if not SET_FOLDER.fullmatch(p.name)) if out.is_dir() else []
+    others = foreign_entries(out, SET_FOLDER.fullmatch)
     if others:
-        raise ValueError(f"--out: {out} holds files of something else ({', '.join(others[:3])}"
-                         f"{', ...' if len(others) > 3 else ''}); make-depth-data writes into a new or empty folder, "
-                         "or one of its own to go on with")
+        raise ValueError(f"--out: {out} holds files of something else ({others}); make-depth-data writes into a new "
+                         "or empty folder, or one of its own to go on with")
     out.mkdir(parents=True, exist_ok=True)
     folders = []
     jobs = [("spirals", k, spirals_preset, simulate_spirals) for k in range(spirals)]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 from .presets import PRESET_NAMES
 
@@ -61,11 +60,10 @@ def _spirals_config(args):
 
 def run(args) -> int:
     from .._warp import check_device
-    from ..dataset import META_FILE
     from . import spirals, writer
     from .simulate import simulate
 
-    progress_files = (writer.PROGRESS_FILE, spirals.PROGRESS_FILE)  # an unfinished traverse / spirals set
+    progress_file = writer.PROGRESS_FILE if args.dataset == "traverse" else spirals.PROGRESS_FILE
     extra = {"resume": args.resume} if args.dataset == "traverse" else {"workers": args.workers,
                                                                         "resume": args.resume}
     job = simulate if args.dataset == "traverse" else spirals.simulate_spirals
@@ -76,8 +74,7 @@ def run(args) -> int:
     elif args.scenes or args.frames_per_scene:
         raise ValueError("--scenes, --frames-per-scene: only for --dataset spirals")
     start = time.perf_counter()
-    complete = args.resume and (Path(args.out) / META_FILE).is_file() and not any(
-        (Path(args.out) / name).is_file() for name in progress_files)
+    complete = args.resume and writer.is_complete(args.out, progress_file)  # the job returns it as it is
     try:
         root = job(what, args.out, seed=args.seed, progress=not args.no_progress, device=device,
                    overwrite=args.overwrite, **extra)

@@ -29,7 +29,8 @@ from .presets import preset
 from .render import Renderer, SceneMesh
 from .rng import check_seed, stream
 from .traverse import build_traverse
-from .writer import META_FILE, PROGRESS_FILE, SequenceWriter, check_same_settings, prepare_folder, write_json
+from .writer import (META_FILE, PROGRESS_FILE, SequenceWriter, check_same_settings, is_complete, prepare_folder,
+                     write_json)
 
 
 def camera_matrix(cam: CameraConfig) -> np.ndarray:
@@ -121,7 +122,7 @@ def simulate(preset_or_config: Union[str, SimConfig] = "tiny", out_dir="runs/sim
     root = Path(out_dir)
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
     resuming = resume and (root / PROGRESS_FILE).is_file()
-    if resume and (root / META_FILE).is_file() and not resuming:
+    if resume and is_complete(root):
         meta = read_json(root / META_FILE)
         check_same_settings(root, {k: meta.get(k) for k in settings}, settings, "a traverse",
                             meta.get("format") == FORMAT)

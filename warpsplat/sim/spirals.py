@@ -30,7 +30,7 @@ from .rng import check_seed, stream
 from .simulate import camera_matrix, render_sequence, sensor_seeds, sequence_meta
 from .trajectory import right_from_left, spiral_poses, spiral_xy
 from .world import build_world
-from .writer import SequenceWriter, check_same_settings, prepare_folder, write_json
+from .writer import SequenceWriter, check_same_settings, is_complete, prepare_folder, write_json
 
 TARGETS = ("rover", "lander", "astronaut")
 TARGET_HEIGHT = {"rover": 0.8, "lander": 2.2, "astronaut": 1.0}  # m above the ground, the point looked at
@@ -152,7 +152,7 @@ def simulate_spirals(preset_or_config: Union[str, SpiralsConfig] = "tiny", out_d
     device = None if device is None else check_device(device, "device")  # before the folder is made
     root = Path(out_dir)
     settings = json.loads(json.dumps({"preset": cfg.name, "seed": int(seed), "config": to_dict(cfg)}))
-    if resume and (root / META_FILE).is_file() and not (root / PROGRESS_FILE).is_file():
+    if resume and is_complete(root, PROGRESS_FILE):
         meta = read_json_file(root / META_FILE)
         check_same_settings(root, json.loads(json.dumps({k: meta.get(k) for k in settings})), settings,
                             "a spirals set", meta.get("format") == SPIRALS_FORMAT)

@@ -21,6 +21,13 @@ SETTING_OPTIONS = {"preset": "--preset", "seed": "--seed", "config.scenes": "--s
                    "config.frames_per_scene": "--frames-per-scene"}
 
 
+def is_complete(root, progress_file: str = PROGRESS_FILE) -> bool:
+    """Whether ``root`` holds a finished data set: its ``meta.json`` (written last) and no ``progress_file``
+    of a simulation still going on (a traverse's :data:`PROGRESS_FILE`, or the spirals' own)."""
+    root = Path(root)
+    return (root / META_FILE).is_file() and not (root / progress_file).is_file()
+
+
 def prepare_folder(root, overwrite: bool, resume: bool = False, kind: str = "traverse") -> Path:
     """Create ``root``; refuse a non-empty one unless ``overwrite`` (which removes only data-set entries).
     ``resume``: the caller found nothing of ``kind`` to resume in ``root``, which the refusal says."""

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Optional
 
 from ...distributed import broadcast_object
+from ...folders import check_output, foreign_entries
 from .data import load_split
 from .train import HISTORY_FILE, TrainConfig, train_segmentation
 from .zoo import ARCHITECTURES, check_arch
@@ -20,13 +21,11 @@ def check_zoo_out(out_root) -> Path:
     """``out_root`` if a zoo may train into it: new, empty, or holding only architecture folders (a zoo
     to go on with); a folder of anything else (a data set, a mapping run) is a ``ValueError`` naming
     ``--out``, before any file is written."""
-    out_root = Path(out_root)
-    if out_root.exists() and not out_root.is_dir():
-        raise ValueError(f"--out: {out_root} exists and is not a folder")
-    other = sorted(p.name for p in out_root.iterdir() if p.name not in ARCHITECTURES) if out_root.is_dir() else []
+    out_root = check_output(out_root, overwrite=True)  # only a file in its place is refused here
+    other = foreign_entries(out_root, lambda name: name in ARCHITECTURES)
     if other:
-        raise ValueError(f"--out: {out_root} holds {', '.join(other[:3])}{' ...' if len(other) > 3 else ''}, not a "
-                         "zoo's architecture folders; use a new or empty folder")
+        raise ValueError(f"--out: {out_root} holds {other}, not a zoo's architecture folders; use a new or empty "
+                         "folder")
     return out_root
 
 
