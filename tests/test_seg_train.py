@@ -8,6 +8,7 @@ import torch
 from seg_helpers import tiny_model_kwargs
 
 from warpsplat.cli import main
+from warpsplat.perception.segmentation.augment import resize_batch, scaled_window
 from warpsplat.perception.segmentation.data import load_split
 from warpsplat.perception.segmentation.model import CARD_FILE, SegmentationModel
 from warpsplat.perception.segmentation.scoring import score_split
@@ -54,8 +55,10 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tiny_spirals, tmp_path):
     a, b = (load_checkpoint(tmp_path / d / STATE_FILE) for d in ("whole", "parts"))
     for k in a["model"]:
         assert torch.equal(a["model"][k], b["model"][k]), k
-    strip = [{k: v for k, v in r.items() if k != "seconds"} for r in a["history"]]
-    assert strip == [{k: v for k, v in r.items() if k != "seconds"} for r in b["history"]]
+    timing = ("seconds", "images_per_s")
+    strip = [{k: v for k, v in r.items() if k not in timing} for r in a["history"]]
+    assert strip == [{k: v for k, v in r.items() if k not in timing} for r in b["history"]]
+    assert all(r["images_per_s"] > 0 for r in a["history"] + b["history"])
     assert torch.equal(a["rng"], b["rng"])
     # a finished run does nothing more; other settings are refused, naming what differs
     again = train_segmentation(tiny_spirals, tmp_path / "parts", cfg, progress=False)
@@ -125,3 +128,46 @@ def test_train_seg_cli_class_weights_and_init_reach_the_card(tiny_spirals, tmp_p
     with pytest.raises(SystemExit):
         main(base + ["--out", str(tmp_path / "c"), "--class-weights", "1,3"])
     assert main(base + ["--out", str(tmp_path / "d"), "--init", str(tmp_path / "nowhere")]) == 1
+
+
+def test_scaled_window_cuts_crop_over_scale_and_resizes_by_scale():
+    # a 1024x768 frame trained at 320x240 crops: scale 1 cuts the crop; 0.3125 the whole frame, resized to 320x240
+    assert scaled_window((1024, 768), (320, 240), 1.0) == ((320, 240), (320, 240))
+    assert scaled_window((1024, 768), (512, 384), 0.5) == ((1024, 768), (512, 384))
+    assert scaled_window((1024, 768), (512, 384), 0.3125) == ((1024, 768), (320, 240))
+    assert scaled_window((1024, 768), (256, 192), 0.5) == ((512, 384), (256, 192))
+
+
+def test_resize_batch_averages_images_and_keeps_label_ids():
+    images = torch.arange(2 * 3 * 4 * 4, dtype=torch.float32).view(2, 3, 4, 4)
+    labels = torch.tensor([[0, 0, 5, 5], [0, 0, 5, 5], [2, 2, 1, 1], [2, 2, 1, 1]]).expand(2, 4, 4).contiguous()
+    x, y = resize_batch(images, labels, (2, 2))
+    assert x.shape == (2, 3, 2, 2) and y.shape == (2, 2, 2) and y.dtype == labels.dtype
+    assert torch.allclose(x[0, 0, 0, 0], images[0, 0, :2, :2].mean())  # area: the mean of the 2x2 block
+    assert y[0].tolist() == [[0, 5], [2, 1]]
+    same = resize_batch(images, labels, (4, 4))
+    assert same[0] is images and same[1] is labels
+
+
+def test_training_at_several_scales_runs_and_a_resume_of_other_scales_is_refused(tiny_spirals, tmp_path, monkeypatch):
+    seen = []
+    original = SegmentationModel.forward
+    monkeypatch.setattr(SegmentationModel, "forward", lambda self, x: seen.append(tuple(x.shape[-2:])) or original(self, x))
+    cfg = _config(scales=(1.0, 0.5), crop=(48, 36), epochs=3)
+    r = train_segmentation(tiny_spirals, tmp_path / "run", cfg, progress=False)
+    assert r["complete"]
+    # (H, W) of the passes: 48x36 crops at scale 1, the whole 64x48 frame halved at 0.5, whole frames to validate
+    assert set(seen) == {(36, 48), (24, 32), (48, 64)}, seen
+    assert json.loads((tmp_path / "run" / HISTORY_FILE).read_text())["config"]["scales"] == [1.0, 0.5]
+    with pytest.raises(ValueError, match="scales"):
+        train_segmentation(tiny_spirals, tmp_path / "run", _config(scales=(1.0,), crop=(48, 36), epochs=3),
+                           progress=False)
+    for bad in ((), (0.0,), (1.5,), (True,)):
+        with pytest.raises(ValueError, match="--scales"):
+            _config(scales=bad)
+
+
+def test_train_seg_cli_refuses_bad_scales(tiny_spirals, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["train-seg", str(tiny_spirals), "--out", str(tmp_path / "m"), "--scales", "1,2"])
+    assert "--scales" in capsys.readouterr().err

@@ -6,6 +6,7 @@ Random draws come from torch's global generator (seeded and checkpointed by the 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 from ...constants import SEG_AUG_BRIGHTNESS, SEG_AUG_CROP_SCALE, SEG_AUG_FLIP_PROB, SEG_AUG_GAMMA
 
@@ -47,3 +48,21 @@ def random_crop(images: torch.Tensor, labels: torch.Tensor, size: tuple) -> tupl
     top = int(torch.randint(0, H - h + 1, ()))
     left = int(torch.randint(0, W - w + 1, ()))
     return images[..., top:top + h, left:left + w], labels[..., top:top + h, left:left + w]
+
+
+def resize_batch(images: torch.Tensor, labels: torch.Tensor, size: tuple) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch at ``size`` (width, height): images area-averaged, labels nearest.
+    # [B, C, H, W], [B, H, W] -> [B, C, h, w], [B, h, w]"""
+    w, h = size
+    if tuple(images.shape[-2:]) == (h, w):
+        return images, labels
+    return (F.interpolate(images, size=(h, w), mode="area"),
+            F.interpolate(labels[:, None].float(), size=(h, w), mode="nearest")[:, 0].to(labels.dtype))
+
+
+def scaled_window(frame: tuple, crop: tuple, scale: float) -> tuple[tuple, tuple]:
+    """For frames of ``frame`` (width, height) px trained at ``scale``: the window (W, H) to cut from
+    the frame, ``crop`` / scale clipped to the frame, and the size (W, H) it is resized to."""
+    W, H = frame
+    window = (min(W, round(crop[0] / scale)), min(H, round(crop[1] / scale)))
+    return window, (max(1, round(window[0] * scale)), max(1, round(window[1] * scale)))

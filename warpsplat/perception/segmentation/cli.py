@@ -43,6 +43,17 @@ def class_weights_arg(text: str) -> tuple:
     return values
 
 
+def scales_arg(text: str) -> tuple:
+    """``S,S,...`` (numbers in (0, 1]) -> a tuple of floats."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if not values or not all(0 < v <= 1 for v in values):
+        raise argparse.ArgumentTypeError(f"expected comma-separated scales in (0, 1], e.g. 1,0.5, got {text!r}")
+    return values
+
+
 def _add_recipe(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", help="a spirals data set folder ('warpsplat simulate --dataset spirals')")
     p.add_argument("--out", required=True, help="output folder (a model directory; re-running resumes)")
@@ -57,6 +68,11 @@ def _add_recipe(p: argparse.ArgumentParser) -> None:
                    help="train at this size (frames resized once; default: the data set's)")
     p.add_argument("--crop", type=image_size, default=None, metavar="WxH",
                    help="train on random windows of this size, validate on whole frames (default: none)")
+    p.add_argument("--scales", type=scales_arg, default=None, metavar="S,S,...",
+                   help="draw each micro-batch at one of these image scales in (0, 1], uniformly: a window of "
+                        "crop / scale is cut and resized by scale, so one model serves cameras of one field of view "
+                        "at several resolutions (1,0.5,0.3125: 1024x768 frames at 512x384 and 320x240 too) "
+                        "(default: the frames' own scale)")
     p.add_argument("--epochs", type=int, default=SEG_EPOCHS, help=f"epochs (default: {SEG_EPOCHS})")
     p.add_argument("--batch-size", type=int, default=SEG_BATCH_SIZE, help=f"images per batch (default: {SEG_BATCH_SIZE})")
     p.add_argument("--accumulation", type=int, default=SEG_ACCUMULATION,
@@ -101,7 +117,7 @@ def _config(args, arch: str, encoder):
         options["decoder_channels"] = values if len(values) > 1 else values[0]
     return TrainConfig(arch=arch, encoder=encoder, arch_options=options,
                        encoder_weights=None if args.encoder_weights == "none" else args.encoder_weights,
-                       size=args.size, crop=args.crop, epochs=args.epochs, batch_size=args.batch_size,
+                       size=args.size, crop=args.crop, scales=args.scales, epochs=args.epochs, batch_size=args.batch_size,
                        accumulation=args.accumulation, lr=args.lr, min_lr=args.min_lr, weight_decay=args.weight_decay,
                        warmup_epochs=args.warmup_epochs,
                        loss=SegLossConfig(args.ce_weight, args.dice_weight, args.focal_weight, args.focal_gamma,

@@ -34,7 +34,7 @@ from ...constants import (NUM_CLASSES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_CHE
                           SEG_LR, SEG_MIN_LR, SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
 from ..training import (STATE_FILE, STATE_FORMAT, STATE_VERSION, Budget, Recipe, TrainingLoop, check_model_out,
                         device_name)
-from .augment import RoverAugment, random_crop
+from .augment import RoverAugment, random_crop, resize_batch, scaled_window
 from .curves import plot_curves
 from .data import SplitImages, load_split
 from .losses import SegLossConfig, segmentation_loss
@@ -58,6 +58,9 @@ class TrainConfig:
     encoder_weights: Optional[str] = None  # "imagenet" to start from downloaded ImageNet weights
     size: Optional[tuple] = None  # (W, H) px the frames are resized to; None: the data set's size
     crop: Optional[tuple] = None  # (W, H) px: train on random windows of this size (validate on whole frames)
+    # image scales a micro-batch is drawn at, uniformly (e.g. (1.0, 0.5, 0.3125): one model for a
+    # 1024x768 and a 320x240 camera of the same field of view); None: the frames' own scale only
+    scales: Optional[tuple] = None
     epochs: int = SEG_EPOCHS
     batch_size: int = SEG_BATCH_SIZE
     accumulation: int = SEG_ACCUMULATION
@@ -82,6 +85,12 @@ class TrainConfig:
                 if len(v) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v):
                     raise ValueError(f"{name} must be (width, height) in px, got {v!r}")
                 setattr(self, name, (int(v[0]), int(v[1])))
+        if self.scales is not None:
+            scales = tuple(self.scales)
+            if not scales or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 1
+                                     for v in scales):
+                raise ValueError(f"scales (--scales) must be numbers in (0, 1], got {self.scales!r}")
+            self.scales = tuple(float(v) for v in scales)
         for name in ("epochs", "batch_size", "accumulation"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -98,8 +107,9 @@ class TrainConfig:
         d = dataclasses.asdict(self)
         if d["loss"]["class_weights"] is None:  # as runs before class weights and init existed saved it
             del d["loss"]["class_weights"]
-        if d["init"] is None:
-            del d["init"]
+        for name in ("init", "scales"):  # as runs before these options existed saved it
+            if d[name] is None:
+                del d[name]
         return json.loads(json.dumps(d))  # tuples -> lists, as they come back from a checkpoint
 
 
@@ -149,10 +159,13 @@ class SegmentationRecipe(Recipe):
         """Put the training frames on the device and build the augmentation at the training size."""
         images, labels = self.train_split.images.to(self.device), self.train_split.labels.to(self.device)
         self.dataset = SplitFrames(images, labels)
-        H, W = images.shape[1:3]
-        if self.cfg.crop is not None:
-            W, H = min(self.cfg.crop[0], W), min(self.cfg.crop[1], H)
-        self.augment = RoverAugment(H, W).to(self.device) if self.cfg.augment else None
+        self._augmenters = {}  # (H, W) -> RoverAugment at that training size
+
+    def _augment(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        H, W = x.shape[-2:]
+        if (H, W) not in self._augmenters:
+            self._augmenters[H, W] = RoverAugment(H, W).to(self.device)
+        return self._augmenters[H, W](x, y)
 
     @staticmethod
     def collate(batch):
@@ -172,10 +185,15 @@ class SegmentationRecipe(Recipe):
         cfg = self.cfg
         x = batch["images"].permute(0, 3, 1, 2).float() / 255.0
         y = batch["labels"].long()
-        if cfg.crop is not None:
+        if cfg.scales is not None:
+            scale = cfg.scales[int(torch.randint(len(cfg.scales), ()))]
+            frame = (x.shape[-1], x.shape[-2])
+            window, size = scaled_window(frame, cfg.crop or frame, scale)
+            x, y = resize_batch(*random_crop(x, y, window), size)
+        elif cfg.crop is not None:
             x, y = random_crop(x, y, cfg.crop)
-        if self.augment is not None:
-            x, y = self.augment(x, y)
+        if cfg.augment:
+            x, y = self._augment(x, y)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp and self.device.type == "cuda"):
             logits = model(x)
         return segmentation_loss(logits.float(), y, cfg.loss)[0]
@@ -259,6 +277,8 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if not isinstance(train, SplitImages) or not isinstance(val, SplitImages):
         raise TypeError("data must map 'train' and 'val' to SplitImages")
     torch.manual_seed(cfg.seed)
+    if device.type == "cuda":
+        torch.backends.cudnn.benchmark = True  # a few fixed training shapes (crop, scales): let cuDNN pick its kernels
     recipe = SegmentationRecipe(cfg, device, train, val, out, _dataset_meta(dataset_dir), command)
     loop = TrainingLoop(out, recipe, device, Budget(max_minutes=max_minutes, min_steps=1,
                                                     checkpoint_minutes=SEG_CHECKPOINT_MINUTES, started=start),
@@ -279,7 +299,10 @@ def _end_epoch(run: SegmentationRecipe, loop: TrainingLoop, val: SplitImages, ou
     row = {"epoch": epoch, "step": loop.step, "lr": run.optimizer.param_groups[0]["lr"],
            "train_loss": run.loss_sum / max(run.frames_seen, 1), "val_loss": scores["loss"],
            "val_mean_iou": scores["mean_iou"], "val_pixel_accuracy": scores["pixel_accuracy"],
-           "val_iou": scores["iou"], "seconds": loop.seconds}
+           "val_iou": scores["iou"], "seconds": loop.seconds,
+           # training images per second of this epoch's wall time (validation of the epoch before included)
+           "images_per_s": run.frames_seen / max(loop.seconds - (run.history[-1]["seconds"] if run.history else 0.0),
+                                                 1e-9)}
     run.history.append(row)
     run.loss_sum, run.frames_seen = 0.0, 0
     if scores["mean_iou"] > run.best["val_mean_iou"]:
