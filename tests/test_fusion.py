@@ -5,13 +5,14 @@ keeps (and sharpens) the seeds they agree with."""
 import dataclasses
 import math
 
+import pytest
 import torch
 
 from warpsplat.camera import intrinsics
-from warpsplat.constants import REGOLITH
+from warpsplat.constants import REGOLITH, STEREO_DISPARITY_SIGMA
 from warpsplat.frame import Frame
 from warpsplat.mapping.config import FusionConfig, MapperConfig
-from warpsplat.mapping.fusion import depth_sigma, fuse_depth, sample_depth
+from warpsplat.mapping.fusion import depth_sigma, fuse_depth, sample_depth, step_gain
 from warpsplat.mapping.mapper import Mapper
 
 K = intrinsics(100.0, 100.0, 32.0, 24.0)  # 64 x 48
@@ -136,8 +137,6 @@ def test_the_fusion_state_survives_a_checkpoint_round_trip():
 
 
 def test_bad_fusion_settings_name_the_field():
-    import pytest
-
     with pytest.raises(ValueError, match="fusion.gate"):
         MapperConfig(fusion=FusionConfig(gate=0.0))
     with pytest.raises(ValueError, match="fusion.cull_violations"):
@@ -149,8 +148,12 @@ def test_ground_truth_depth_is_fused_as_exact_and_stereo_keeps_its_noise():
     from warpsplat.mapping.config import for_depth_source
 
     base = MapperConfig()
+    assert base.fusion.disparity_sigma is None  # the depth source's own noise model
     assert for_depth_source(base, "gt").fusion.disparity_sigma == 0.0
-    assert for_depth_source(base, "sgbm") is base
+    assert for_depth_source(base, "sgbm").fusion.disparity_sigma == STEREO_DISPARITY_SIGMA
+    assert for_depth_source(base, "raft:some/model").fusion.disparity_sigma == STEREO_DISPARITY_SIGMA
+    chosen = dataclasses.replace(base, fusion=FusionConfig(disparity_sigma=0.3))
+    assert for_depth_source(chosen, "gt") is chosen  # a noise set by the caller is kept
     z = torch.tensor([2.0, 10.0])
     assert torch.equal(depth_sigma(z, 100.0, 0.3, 0.0, 0.01), torch.full((2,), 0.01))  # only the floor
 
@@ -164,3 +167,86 @@ def test_with_exact_depth_a_gaussian_at_a_depth_edge_is_not_pulled_onto_the_surf
     exact = fuse_depth(mean, torch.tensor([0.01**2]), depth, K, torch.eye(4), 0.3, 0.0, 0.01, 3.0, 20.0)
     assert noisy.agreed.item() and float(noisy.means[0, 2]) > 5.05  # the stereo model's gate mixes the two
     assert not exact.agreed.item() and torch.equal(exact.means, mean)  # exact depth: an edge, no verdict
+
+
+def test_an_exact_seed_does_not_move_under_the_optimiser_and_an_unknown_one_does():
+    from warpsplat.constants import UNKNOWN_DEPTH_VARIANCE
+
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       fusion=FusionConfig(disparity_sigma=0.0))  # exact depth: seeds of variance 0
+    m = Mapper(cfg)
+    m.add_frame(_wall_frame(0, 0.0, torch.full((48, 64), 5.0)))
+    assert torch.count_nonzero(m.fusion.variance) == 0
+    seeds = m.map.means.detach().clone()
+    with torch.no_grad():  # a wrong colour and opacity: the photometric and depth terms pull at the means
+        m.map.colors.add_(0.3)
+    m.optimize(5)
+    assert torch.equal(m.map.means.detach(), seeds)
+    assert not torch.equal(m.map.colors.detach(), torch.full_like(m.map.colors, 0.3))  # the rest did learn
+    m.fusion.variance.fill_(UNKNOWN_DEPTH_VARIANCE)  # unknown depth: the whole step
+    m.optimize(3)
+    assert (m.map.means.detach() - seeds).abs().max() > 1e-4
+
+
+def test_the_variance_scaled_step_by_hand(monkeypatch):
+    cfg = MapperConfig(voxel_size=0.2, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       fusion=FusionConfig(disparity_sigma=0.1, anchor_sigma=0.02))
+    m = Mapper(cfg)
+    m.add_frame(_wall_frame(0, 0.0, torch.full((16, 16), 5.0)))
+    n = len(m.map)
+    variance = torch.linspace(0.0, 4e-4, n)  # 0 .. (2 cm)^2
+    m.fusion.variance = variance.clone()
+    before = m.map.means.detach().clone()
+    # the plain Adam step of the same state, taken on a copy of the optimiser
+    free = Mapper.from_state_dict(m.state_dict())
+    free.fusion = None
+    free.optimize(1)
+    m.optimize(1)
+    full = free.map.means.detach() - before
+    gain = variance / (variance + 0.02 ** 2)  # 0 .. 0.5
+    assert full.abs().max() > 0
+    # float32 means near 5 m: a few ulps (4.8e-7 each) of error, against steps of 3e-4 m
+    assert torch.allclose(m.map.means.detach() - before, gain[:, None] * full, atol=2e-6, rtol=0)
+    assert float(step_gain(torch.tensor([0.0, 4e-4]), 0.02)[1]) == pytest.approx(0.5)
+
+
+def test_an_exact_seed_is_not_moved_by_fusion_and_an_unknown_one_takes_the_measurement():
+    depth = torch.full((48, 64), 4.0)
+    K3 = K.clone()
+    viewmat = torch.eye(4)
+    means = torch.tensor([[0.0, 0.0, 4.02], [0.0, 0.0, 3.5]])
+    votes = fuse_depth(means, torch.tensor([0.0, 1e4]), depth, K3, viewmat, 0.3, 0.5, 0.01, 3.0, 20.0)
+    assert votes.agreed.tolist() == [True, True]
+    assert torch.equal(votes.means[0], means[0]) and float(votes.variance[0]) == 0.0  # exact: stays
+    assert float(votes.means[1, 2]) == pytest.approx(4.0, abs=1e-4)  # unknown: takes the measured depth
+
+
+@pytest.mark.parametrize("reseed", [False, True])
+def test_a_voxel_emptied_after_seeding_is_seeded_again_only_with_reseed_empty(reseed):
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       reseed_empty=reseed, fusion=FusionConfig(disparity_sigma=0.0))
+    m = Mapper(cfg)
+    frame = _wall_frame(0, 0.0, torch.full((48, 64), 5.0))
+    m.add_frame(frame)
+    n = len(m.map)
+    keep = torch.ones(n, dtype=torch.bool)
+    keep[:3] = False  # three Gaussians gone (a prune, or fusion moved them into a neighbour voxel)
+    gone = m.map.means.detach()[:3].clone()
+    m.map.prune(keep)
+    m.add_frame(_wall_frame(1, 0.0, torch.full((48, 64), 5.0)))  # the same wall again
+    assert m.frame_log[-1]["added"] == (3 if reseed else 0)
+    if reseed:  # the new seeds lie in the emptied voxels
+        voxel = lambda p: torch.floor(p / 0.1).long()  # noqa: E731
+        assert {tuple(v) for v in voxel(m.map.means.detach()[-3:]).tolist()} == {tuple(v) for v in voxel(gone).tolist()}
+
+
+def test_a_checkpoint_saved_before_fusion_resumes_with_unknown_variances_not_the_floor():
+    from warpsplat.constants import UNKNOWN_DEPTH_VARIANCE
+
+    m = _mapper(True)
+    m.add_frame(_wall_frame(0, 0.0, torch.full((48, 64), 5.0)))
+    state = m.state_dict()
+    del state["fusion"]  # as checkpoints before seed fusion were written
+    again = Mapper.from_state_dict(state)
+    assert torch.equal(again.fusion.variance, torch.full((len(m.map),), UNKNOWN_DEPTH_VARIANCE))
+    assert float(step_gain(again.fusion.variance, again.config.fusion.anchor_sigma).min()) > 0.999  # moves freely

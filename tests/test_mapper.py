@@ -275,7 +275,8 @@ def test_the_optimiser_loop_reads_the_device_once_per_iteration(device):
 
 def _reference_totals(m: Mapper, iterations: int) -> list[float]:
     """The loop as it was before issue 13, on a copy of ``m``'s map: upload a sampled keyframe, masks,
-    label checks and float logs every iteration, torch's default Adam."""
+    label checks and float logs every iteration, torch's default Adam (each mean's step scaled by its
+    depth variance, issue 29)."""
     from warpsplat.camera import Camera, viewmat_from_c2w
     from warpsplat.mapping.losses import LossTarget, scale_ratio_loss, total_loss
     from warpsplat.mapping.mapper import semantic_target
@@ -296,10 +297,15 @@ def _reference_totals(m: Mapper, iterations: int) -> list[float]:
         loss, logged = total_loss(out, LossTarget(view.rgb, view.depth, semantic_target(view)), c.loss)
         ratio = scale_ratio_loss(params["log_scales"], c.loss.max_scale_ratio)
         (loss + c.loss.scale_ratio_weight * ratio).backward()
+        before = params["means"].detach().clone()
         opt.step()
         opt.zero_grad()
         with torch.no_grad():
             params["colors"].clamp_(0.0, 1.0)
+            if m.fusion is not None:  # a mean takes var / (var + anchor^2) of its step (issue 29)
+                var = m.fusion.variance[:, None]
+                gain = var / (var + c.fusion.anchor_sigma ** 2)
+                params["means"].copy_(before + gain * (params["means"] - before))
         totals.append(logged["total"] + c.loss.scale_ratio_weight * ratio.item())
     return totals
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import CLASS_NAMES, HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER, SKY
+from warpsplat.constants import CLASS_NAMES, DEM_SURFACE, HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER, SKY
 from warpsplat.mapping.gaussian_map import GaussianMap
 from warpsplat.products import Grid, HazardConfig, map_products, rasterize_gaussians, rasterize_points
 from warpsplat.products.terrain import (HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN, keep_out,
@@ -121,13 +121,13 @@ def test_density_surface_matches_a_dense_brute_force(monkeypatch):
     np.testing.assert_array_equal(banded.classes, got.classes)
 
 
-# -- analytic scenes -----------------------------------------------------------------------------------
+# -- analytic scenes (the density surface: what it draws between and under the means) ------------------
 
 @pytest.mark.parametrize("z0", [0.0, 0.37])
 def test_plane_gives_its_height_zero_slope_roughness_and_no_hazard(z0):
     xy = lattice(-1, 1, -1, 1)
     gmap = to_map(surface_gaussians(xy, np.full(len(xy), z0)))
-    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8))
+    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8), surface="density")
     assert p.grid.shape == (32, 32)
     assert np.isfinite(p.elevation).all()
     np.testing.assert_allclose(p.elevation, z0, atol=1e-12)
@@ -144,7 +144,7 @@ def test_slope_gives_the_analytic_heights_and_angle(degrees, steep):
     t = math.tan(math.radians(degrees))
     xy = lattice(-1, 1, -1, 1)
     gmap = to_map(surface_gaussians(xy, t * xy[:, 0] + 0.1, tilt_x=t))
-    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8))
+    p = map_products(gmap, cell_size=0.05, extent=(-0.8, -0.8, 0.8, 0.8), surface="density")
     centres = p.grid.centres()
     np.testing.assert_allclose(p.elevation, t * centres[..., 0] + 0.1, atol=2e-4)
     np.testing.assert_allclose(p.slope, degrees, atol=0.3)
@@ -162,7 +162,7 @@ def test_box_is_a_rock_hazard_with_its_height():
     top = lattice(-0.24, 0.24, -0.24, 0.24)
     gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
                   surface_gaussians(top, np.full(len(top), h), label=ROCK))
-    p = map_products(gmap, cell_size=0.05, extent=(-1.0, -1.0, 1.0, 1.0), config=HazardConfig(rock_height=0.1))
+    p = map_products(gmap, cell_size=0.05, extent=(-1.0, -1.0, 1.0, 1.0), config=HazardConfig(rock_height=0.1), surface="density")
     c = p.grid.centres()
     r = np.abs(c).max(-1)  # Chebyshev distance from the box centre
     on_top, off = r < 0.15, r > 0.45
@@ -181,7 +181,7 @@ def test_keep_out_surrounds_the_lander_and_unknown_cells_are_flagged():
     lander = lattice(0.4, 0.7, 0.4, 0.7)  # 64 Gaussians over about 0.1 m^2: enough support
     gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
                   surface_gaussians(lander, np.full(len(lander), 0.05), label=LANDER))
-    p = map_products(gmap, cell_size=0.05, extent=(-1.5, -1.5, 2.0, 2.0), config=HazardConfig(keep_out_radius=0.5))
+    p = map_products(gmap, cell_size=0.05, extent=(-1.5, -1.5, 2.0, 2.0), config=HazardConfig(keep_out_radius=0.5), surface="density")
     c = p.grid.centres()
     lander_cells = p.classes == LANDER
     assert lander_cells.any()
@@ -205,7 +205,7 @@ def test_stray_object_gaussians_make_no_keep_out_zone_but_a_real_object_does():
               surface_gaussians(lattice(1.5, 1.54, -2.0, -1.96), np.full(4, 0.05), label=ROVER)]  # 4 together
     gmap = to_map(surface_gaussians(ground, np.zeros(len(ground))),
                   surface_gaussians(rover, np.full(len(rover), 0.3), label=ROVER), *strays)
-    p = map_products(gmap, cell_size=0.05, extent=(-3.0, -3.0, 3.0, 3.0))
+    p = map_products(gmap, cell_size=0.05, extent=(-3.0, -3.0, 3.0, 3.0), surface="density")
     c = p.grid.centres()
     keep = (p.hazard & HAZARD_KEEP_OUT) > 0
     for stray in strays:  # each stray still colours its cells (the support rule drops it, not the raster)
@@ -313,7 +313,7 @@ def _picture_products(object_label: int = LANDER):
     lander = lattice(0.5, 1.0, -0.3, 0.3)  # 1.5 m above the gently tilted ground
     gmap = to_map(surface_gaussians(ground, 0.05 * ground[:, 0]),
                   surface_gaussians(lander, np.full(len(lander), 1.5), label=object_label))
-    return map_products(gmap, cell_size=0.05)
+    return map_products(gmap, cell_size=0.05, surface="density")  # the lander's top, not its mean with the ground below
 
 
 def test_every_layer_figure_has_axes_a_key_and_hatched_unknown_cells():
@@ -405,6 +405,33 @@ def test_bad_inputs_name_the_argument():
         HazardConfig(keep_out_min_gaussians=0)
     with pytest.raises(ValueError, match="extent"):
         map_products(gmap, extent=(1.0, 0.0, 0.0, 1.0))
+
+
+# -- which surface the elevation is read from ------------------------------------------------------
+
+def test_means_then_density_takes_the_means_where_a_cell_holds_one_and_the_density_elsewhere(tmp_path):
+    # a plane at 0.1 m sampled every 4 cm, and one bump: a Gaussian 5 cm up in the middle of a 10 cm cell
+    xy = lattice(-1, 1, -1, 1, step=0.08)
+    gmap = to_map(surface_gaussians(xy, np.full(len(xy), 0.1)),
+                  surface_gaussians(np.array([[0.025, 0.025]]), np.array([0.15]), label=ROCK))
+    grid = Grid(-0.6, -0.6, 0.05, 24, 24)
+    means = map_products(gmap, grid=grid, surface="means")
+    density = map_products(gmap, grid=grid, surface="density")
+    both = map_products(gmap, grid=grid)  # the export's default
+    assert both.surface == DEM_SURFACE == "means+density" and means.surface == "means"
+    has_mean = np.isfinite(means.elevation)
+    assert 0.1 < has_mean.mean() < 0.9  # 8 cm spacing, 5 cm cells: some cells hold no mean
+    np.testing.assert_array_equal(both.elevation[has_mean], means.elevation[has_mean])
+    np.testing.assert_array_equal(both.elevation[~has_mean], density.elevation[~has_mean])
+    np.testing.assert_array_equal(both.classes[has_mean], means.classes[has_mean])
+    bump = grid.cell_of(np.array([[0.025, 0.025]]))[0][0]
+    assert both.elevation.reshape(-1)[bump] == pytest.approx((0.1 + 0.15) / 2)  # the mean of the two means there
+    assert np.isfinite(both.elevation).sum() >= np.isfinite(density.elevation).sum()
+    side = write_products(tmp_path / "dem", both)["dem.json"]
+    card = json.loads(side.read_text())
+    assert card["surface"] == "means+density" and "means" in card["surface_rule"] and "density" in card["surface_rule"]
+    with pytest.raises(ValueError, match="surface must be one of means\\+density, means, density"):
+        map_products(gmap, grid=grid, surface="mesh")
 
 
 # -- the evaluation's DEM path ---------------------------------------------------------------------

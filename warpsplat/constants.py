@@ -115,6 +115,12 @@ MAP_MIN_CAPACITY = 1024  # rows a map or point cloud allocates before its first 
 MAP_GROWTH_FACTOR = 2.0  # capacity multiplies by this when full: appends cost amortised O(1) per row
 INITIAL_OPACITY = 0.1  # opacity of a new Gaussian unless the caller gives one (3DGS's initial value)
 MAPPING_MAX_DEPTH = 20.0  # m; mapping range: farther depths are "empty space" for the losses (= the eval range)
+# px; the disparity noise of a stereo depth source's noise model (seed fusion), SGBM's on the demo
+# traverse (median 0.17-0.37 px, 68th percentile 0.25-0.71 px); RAFT-Stereo and mono are not measured yet
+STEREO_DISPARITY_SIGMA = 0.5
+# m^2; the depth variance of a Gaussian nobody measured (added without a seed variance, or resumed from
+# a checkpoint saved before seed fusion): the first measurement takes over and the optimiser moves it freely
+UNKNOWN_DEPTH_VARIANCE = 1.0e4
 SSIM_WINDOW = 11  # px, side of the Gaussian window (sigma 1.5) of the D-SSIM term
 DSSIM_LAMBDA = 0.2  # reconstruction = (1 - lambda) L1 + lambda (1 - SSIM) / 2
 SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 1] before the log
@@ -213,6 +219,14 @@ SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q
 DEM_CELL_SIZE = 0.05  # m; default cell side of the exported elevation model
 DEM_BLUR = 0.3  # cells^2 added to each Gaussian's footprint variance (3DGS's 0.3 px^2 anti-alias blur)
 DEM_MIN_COVERAGE = 0.5  # a cell is known where the top-down composited opacity reaches this
+# the surfaces a Gaussian map's elevation model can be read from (products.surface.rasterize_map):
+# "means": the mean height of the Gaussians' means in each cell (the point cloud's DEM code, like with
+# like); "density": the density seen from above (every Gaussian's footprint, floaters included);
+# "means+density": the means where a cell holds one, the density elsewhere. Demo traverse, exact depth,
+# 2.5 cm cells: LAC 48.0 / 63.4 / 65.5 %, height MAE 0.18 / 0.64 / 0.59 cm (the means are accurate but
+# cover 7 % of the cells, the density 39 %); whole paper traverse, exact depth: means 91.9, density 77.0 %
+DEM_SURFACES = ("means+density", "means", "density")
+DEM_SURFACE = "means+density"  # what an export and the evaluation read, unless told otherwise
 DEM_CHUNK_PAIRS = 4_000_000  # Gaussian-cell pairs per pass of the DEM rasteriser (bounds its memory)
 DEM_PAD = 0.25  # m; the default DEM extent is the means' xy box grown by this
 ROUGHNESS_WINDOW = 0.25  # m; side of the window of the local plane fit whose RMS residual is roughness

@@ -1,6 +1,6 @@
 """Elevation-model scores of a run, on the rasters of the map products (one DEM code path): each
-method's DEM (3DGS: the density surface of :func:`warpsplat.products.rasterize_map`; point cloud: the
-mean height per cell) against the ground-truth DEM of the natural surface, and the LAC score of the
+method's DEM (3DGS: :func:`warpsplat.products.rasterize_map` of the export's surface, its means per
+cell filled by its density, and of each surface apart; point cloud: the mean height per cell) against the ground-truth DEM of the natural surface, and the LAC score of the
 same rasters on the LAC cells. The report shows the 3DGS DEM error map and its hazard map."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..constants import DEM_CELL_SIZE, NUM_CLASSES
+from ..constants import DEM_CELL_SIZE, DEM_SURFACE, DEM_SURFACES, NUM_CLASSES
 from ..dem import Dem
 from ..products.grid import Grid
 from ..products.products import products_from_raster
@@ -30,23 +30,35 @@ def eval_grid(run, dem: Dem, cell_size: float = DEM_CELL_SIZE) -> Grid:
     return Grid.covering((x0, y0, x1, y1), cell_size)
 
 
-def method_rasters(run, grid: Grid) -> dict:
-    """``{"3dgs": HeightRaster, "point_cloud": HeightRaster}`` on ``grid``."""
+def method_rasters(run, grid: Grid, surface: str = DEM_SURFACE) -> dict:
+    """``{"3dgs": HeightRaster, "point_cloud": HeightRaster}`` on ``grid``, the 3DGS one read from
+    ``surface`` (the export's, ``DEM_SURFACES``)."""
     cloud = run.baseline.cloud
-    return {"3dgs": rasterize_map(run.mapper.map, grid),
+    return {"3dgs": rasterize_map(run.mapper.map, grid, surface=surface),
             "point_cloud": rasterize_points(cloud.points.cpu().numpy(), cloud.labels.cpu().numpy(), grid, NUM_CLASSES)}
 
 
+def _dem_scores(raster, grid: Grid, on_lac, lac_cells: Grid, height_dem: Dem, lac_dem: Dem) -> dict:
+    _, summary = dem_error(raster.height, grid, height_dem)
+    return {"dem": {**summary, "cell_size": grid.cell_size},
+            "lac": asdict(lac_score_of_raster(on_lac.height, lac_cells, lac_dem))}
+
+
 def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
-    """Per method ``{"dem": dem_error summary + cell size, "lac": LAC score of its raster}``."""
+    """Per method ``{"dem": dem_error summary + cell size, "lac": LAC score of its raster}``; for 3DGS
+    of the export's surface (``DEM_SURFACE``, named under ``"dem_surface"``), and of every surface under
+    ``"dem_surfaces"``."""
     grid = eval_grid(run, height_dem)
     lac_cells = lac_grid(lac_dem)
-    on_lac = method_rasters(run, lac_cells)
-    out = {}
-    for m, raster in method_rasters(run, grid).items():
-        _, summary = dem_error(raster.height, grid, height_dem)
-        out[m] = {"dem": {**summary, "cell_size": grid.cell_size},
-                  "lac": asdict(lac_score_of_raster(on_lac[m].height, lac_cells, lac_dem))}
+    cloud = run.baseline.cloud
+    xyz, labels = cloud.points.cpu().numpy(), cloud.labels.cpu().numpy()
+    out = {"point_cloud": _dem_scores(rasterize_points(xyz, labels, grid, NUM_CLASSES), grid,
+                                      rasterize_points(xyz, labels, lac_cells, NUM_CLASSES), lac_cells,
+                                      height_dem, lac_dem)}
+    surfaces = {s: _dem_scores(rasterize_map(run.mapper.map, grid, surface=s), grid,
+                               rasterize_map(run.mapper.map, lac_cells, surface=s), lac_cells, height_dem, lac_dem)
+                for s in DEM_SURFACES}
+    out["3dgs"] = {**surfaces[DEM_SURFACE], "dem_surface": DEM_SURFACE, "dem_surfaces": surfaces}
     return out
 
 
@@ -59,5 +71,5 @@ def dem_figures(run, ds, out_dir, prefix: str = "", title: str = "") -> dict:
     raster = method_rasters(run, grid)["3dgs"]
     err, _ = dem_error(raster.height, grid, height_dem)
     path = Path(out_dir) / f"{prefix}dem_error_and_hazards.png"
-    return {"dem_error_and_hazards": dem_error_figure(path, err, products_from_raster(raster),
+    return {"dem_error_and_hazards": dem_error_figure(path, err, products_from_raster(raster, surface=DEM_SURFACE),
                                                       f"{title} 3DGS elevation model ({grid.cell_size * 100:g} cm cells)")}

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Optional
 
-from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
+from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH, STEREO_DISPARITY_SIGMA
 from .losses import LossConfig
 
 
@@ -71,26 +72,35 @@ class FusionConfig:
     """
 
     enabled: bool = True
-    # px; 0: exact depth (only min_sigma), what ground-truth depth gets (``for_depth_source``). With
-    # ground-truth depth the stereo model's wide gates fused across depth edges (demo, front end:
+    # px; None: the depth source's own noise model (``for_depth_source``: ground truth 0, exact; SGBM, BM
+    # and the learned models STEREO_DISPARITY_SIGMA), STEREO_DISPARITY_SIGMA where no source is named.
+    # 0: exact depth: seeds keep their measured depth (variance 0) and min_sigma only gates the votes.
+    # With ground-truth depth the stereo model's wide gates fused across depth edges (demo, front end:
     # accuracy 1.66 -> 2.39 cm, precision 100 -> 94.9 %)
-    disparity_sigma: float = 0.5
+    disparity_sigma: Optional[float] = None
     min_sigma: float = 0.01  # m
     gate: float = 3.0  # sigmas: agreement within, seen through beyond
     # removed with this many see-through votes and more of them than agreements (the seed's counts as
     # one), so 1 removes what 2 does
     cull_violations: int = 2
+    # m; the optimiser moves a mean by var / (var + anchor_sigma^2) of its Adam step (``var`` its depth
+    # variance): a seed of exact depth stays where it was measured, an uncertain one moves freely
+    anchor_sigma: float = 0.01
 
-
-EXACT_DEPTH_SOURCES = ("gt",)  # depth sources without stereo noise
+    @property
+    def stereo_sigma(self) -> float:
+        """The disparity noise in force (px): the config's, else the stereo default."""
+        return STEREO_DISPARITY_SIGMA if self.disparity_sigma is None else float(self.disparity_sigma)
 
 
 def for_depth_source(config: "MapperConfig", depth_source: str) -> "MapperConfig":
-    """``config`` for a run on ``depth_source``: ground-truth depth is exact, so its fusion uses no
-    stereo noise (``fusion.disparity_sigma`` 0); other sources keep the config's."""
-    if depth_source not in EXACT_DEPTH_SOURCES or config.fusion.disparity_sigma == 0:
+    """``config`` for a run on ``depth_source``: a fusion noise left open (``disparity_sigma`` None) becomes
+    the source's own (``DepthEstimator.disparity_sigma``: ground truth 0, exact); one set is kept."""
+    from ..perception.depth import source_disparity_sigma
+
+    if config.fusion.disparity_sigma is not None:
         return config
-    return replace(config, fusion=replace(config.fusion, disparity_sigma=0.0))
+    return replace(config, fusion=replace(config.fusion, disparity_sigma=source_disparity_sigma(depth_source)))
 
 
 @dataclass
@@ -129,6 +139,9 @@ class MapperConfig:
     # precise. Off (= max_depth): on the demo traverse 10 m raised SGBM precision (44.3% -> 48.6%) but
     # lost recall (16.5% -> 12.9%, F-score 24.0% -> 20.4%; with ground truth F 47.6% -> 29.6%)
     seed_max_depth: float = MAPPING_MAX_DEPTH
+    # a voxel seen before but holding no Gaussian now (fusion moved its Gaussian into a neighbour, or a
+    # prune removed it) is seeded again from the next frame that sees a surface in it
+    reseed_empty: bool = False
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
     mode: str = "sync"
@@ -164,6 +177,8 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        if not isinstance(self.reseed_empty, bool):
+            raise ValueError(f"MapperConfig.reseed_empty must be True or False, got {self.reseed_empty!r}")
         if self.depth_mode not in ("plane", "center"):
             raise ValueError(f"MapperConfig.depth_mode must be 'plane' or 'center', got {self.depth_mode!r}")
         if isinstance(self.normal_offset, bool) or not isinstance(self.normal_offset, int) or self.normal_offset < 0:
@@ -174,8 +189,10 @@ class MapperConfig:
         if not 0 < self.initial_opacity < 1:
             raise ValueError(f"MapperConfig.initial_opacity must lie in (0, 1), got {self.initial_opacity!r}")
         fu = self.fusion
-        for name in ("disparity_sigma", "min_sigma", "gate"):
+        for name in ("disparity_sigma", "min_sigma", "gate", "anchor_sigma"):
             v = getattr(fu, name)
+            if name == "disparity_sigma" and v is None:  # the depth source's
+                continue
             zero_ok = name == "disparity_sigma"  # 0: exact depth
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < float("inf") or (zero_ok and v == 0)):
                 kind = "a finite number >= 0" if zero_ok else "a positive finite number"

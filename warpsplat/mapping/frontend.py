@@ -125,9 +125,19 @@ def frame_samples(inputs: FrameInputs, device, max_depth: float, num_classes: in
     return PointSamples(points, colors, logits, int(points.shape[0]), normals)
 
 
-def new_voxel_points(samples: PointSamples, voxels: VoxelHashSet) -> PointSamples:
-    """The samples that claimed a voxel never seen before (one per voxel); inserts them into ``voxels``."""
+def new_voxel_points(samples: PointSamples, voxels: VoxelHashSet,
+                     occupied: Optional[VoxelHashSet] = None) -> PointSamples:
+    """The samples that claimed a voxel never seen before (one per voxel); inserts them into ``voxels``.
+    With ``occupied`` (the voxels the map's means lie in now), also one sample per voxel seen before
+    that no Gaussian holds any more (fusion moved its Gaussian out, or pruning removed it)."""
     is_new = voxels.insert(samples.points)
+    if occupied is not None:
+        empty = ~is_new & ~occupied.contains(samples.points)
+        if bool(empty.any()):
+            claims = VoxelHashSet(voxels.voxel_size, device=voxels.device)  # one sample per emptied voxel
+            refill = torch.zeros_like(is_new)
+            refill[empty] = claims.insert(samples.points[empty])
+            is_new = is_new | refill
     normals = None if samples.normals is None else samples.normals[is_new]
     return PointSamples(samples.points[is_new], samples.colors[is_new], samples.semantic_logits[is_new],
                         samples.num_dense, normals)

@@ -8,8 +8,9 @@ keeps the variance of its depth estimate, and each new frame in which it project
 depth (and no depth edge) votes:
 
 - **agrees** (``|z_m - z| <= gate * sqrt(var + sigma_m^2)``): the mean moves along the new camera's ray
-  to the inverse-variance weighted depth, ``z' = (z / var + z_m / sigma_m^2) / (1 / var + 1 / sigma_m^2)``,
-  and ``var' = 1 / (1 / var + 1 / sigma_m^2)``: as the rover comes nearer, the nearest views dominate;
+  to the inverse-variance weighted depth, ``z' = z + k (z_m - z)`` with the gain ``k = var / (var +
+  sigma_m^2)``, and ``var' = (1 - k) var``: as the rover comes nearer, the nearest views dominate; a
+  seed of exact depth (``var`` 0, ground truth) stays where it was measured;
 - **is seen through** (``z_m - z > gate * sqrt(...)``: the frame sees a surface behind it, so the
   Gaussian floats in free space): one violation;
 - **is hidden** (the frame sees a surface in front of it): no verdict (it may be occluded).
@@ -26,7 +27,14 @@ from typing import Optional
 
 import torch
 
+from ..constants import UNKNOWN_DEPTH_VARIANCE
 from .gaussian_map import GaussianMap, MapChange, compact_rows, resize_rows
+
+
+def step_gain(variance: torch.Tensor, anchor_sigma: float) -> torch.Tensor:
+    """The part of an optimiser step a mean takes, by how uncertain its depth is: ``var / (var +
+    anchor_sigma^2)``, 0 for an exact seed, towards 1 for an unknown one.  # [N] -> [N]"""
+    return variance / (variance + anchor_sigma * anchor_sigma)
 
 
 def depth_sigma(z: torch.Tensor, fx: float, baseline: Optional[float], disparity_sigma: float,
@@ -91,21 +99,21 @@ def fuse_depth(means: torch.Tensor, variance: torch.Tensor, depth: torch.Tensor,
     bound = gate * torch.sqrt(variance + var_m)
     agreed = valid & ((z_m - z).abs() <= bound)
     violated = valid & (z_m - z > bound)
-    w_old, w_new = 1.0 / variance, 1.0 / var_m
-    z_fused = (z * w_old + z_m * w_new) / (w_old + w_new)
+    gain = variance / (variance + var_m)  # var_m >= min_sigma^2 > 0; 0 for an exact seed
+    z_fused = z + gain * (z_m - z)
     scale = torch.where(agreed, z_fused / zs, torch.ones_like(z))
     pc_new = pc * scale[:, None]
     new_means = (pc_new - t) @ R  # back to world (R orthonormal)
-    new_var = torch.where(agreed, 1.0 / (w_old + w_new), variance)
+    new_var = torch.where(agreed, (1.0 - gain) * variance, variance)
     return FusionVotes(torch.where(agreed[:, None], new_means, means), new_var, agreed, violated)
 
 
 class SeedFusionState:
     """Per Gaussian of ``gmap``: ``variance [N]`` (m^2) of its depth estimate, ``support [N]`` and
     ``violations [N]`` (int32 vote counts), kept in step with every add, prune and load of the map
-    through its change hook. Rows added without :meth:`set_new` get the ``default_variance``."""
+    through its change hook. Rows added without :meth:`set_new` get the ``default_variance`` (unknown)."""
 
-    def __init__(self, gmap: GaussianMap, default_variance: float):
+    def __init__(self, gmap: GaussianMap, default_variance: float = UNKNOWN_DEPTH_VARIANCE):
         self.default_variance = float(default_variance)
         dev = gmap.device
         self.variance = torch.empty(0, device=dev)

@@ -38,7 +38,7 @@ from ..frame import Frame
 from ..render import RenderOutput, render
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
-from .fusion import SeedFusionState, depth_sigma, fuse_depth
+from .fusion import SeedFusionState, depth_sigma, fuse_depth, step_gain
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .insertions import InsertionLog
 from .keyframes import KeyframeBuffer, dequantize_probs, moved, quantize_probs
@@ -112,7 +112,7 @@ class Mapper:
         self.insertions = InsertionLog(self.map)  # insertion frame of each Gaussian (viewer time slider)
         self.voxels = VoxelHashSet(self.config.voxel_size, device=self.device)
         c = self.config
-        self.fusion = SeedFusionState(self.map, c.fusion.min_sigma ** 2) if c.fusion.enabled else None
+        self.fusion = SeedFusionState(self.map) if c.fusion.enabled else None
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
                                         c.keyframe_recent_prob, prepare=self._prepare_view,
                                         prepared_bytes=c.keyframe_device_bytes)
@@ -168,7 +168,7 @@ class Mapper:
                                 self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
             fused = self._fuse(inputs) if self.fusion is not None else {}
-            new = new_voxel_points(samples, self.voxels)
+            new = new_voxel_points(samples, self.voxels, self._occupied_voxels())
             self.insertions.current = frame.index
             start = len(self.map)
             added = self._add_gaussians(new)
@@ -197,7 +197,7 @@ class Mapper:
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
             votes = fuse_depth(self.map.means.detach(), self.fusion.variance, inputs.depth.to(self.device),
-                               f.K.float(), viewmat, f.baseline, fc.disparity_sigma, fc.min_sigma, fc.gate,
+                               f.K.float(), viewmat, f.baseline, fc.stereo_sigma, fc.min_sigma, fc.gate,
                                self.config.max_depth)
             self.map.means.copy_(votes.means)
             self.fusion.variance = votes.variance
@@ -209,12 +209,22 @@ class Mapper:
             culled = self.map.prune(~cull)
         return {"fused": int(votes.agreed.sum()), "culled": culled}
 
+    def _occupied_voxels(self) -> Optional[VoxelHashSet]:
+        """The voxels the map's means lie in now, when emptied voxels are seeded again (``reseed_empty``)."""
+        if not self.config.reseed_empty or len(self.map) == 0:
+            return None
+        occupied = VoxelHashSet(self.config.voxel_size, device=self.device, capacity=2 * len(self.map))
+        occupied.insert(self.map.means.detach())
+        return occupied
+
     def _seed_variance(self, frame: Frame, points: torch.Tensor) -> torch.Tensor:
-        """Depth variance [n] of seeds ``points [n, 3]`` back-projected from ``frame``."""
+        """Depth variance [n] of seeds ``points [n, 3]`` back-projected from ``frame``: 0 for exact depth."""
         fc = self.config.fusion
+        if fc.stereo_sigma == 0:
+            return torch.zeros(points.shape[0], device=points.device)
         viewmat = viewmat_from_c2w(frame.c2w.float()).to(points)
         z = (points @ viewmat[:3, :3].T + viewmat[:3, 3])[:, 2].clamp_min(1e-6)
-        return depth_sigma(z, float(frame.K[0, 0]), frame.baseline, fc.disparity_sigma, fc.min_sigma) ** 2
+        return depth_sigma(z, float(frame.K[0, 0]), frame.baseline, fc.stereo_sigma, fc.min_sigma) ** 2
 
     def _add_gaussians(self, new) -> int:
         n = len(new)
@@ -309,8 +319,13 @@ class Mapper:
         with section("backward"):
             total.backward()
         with section("adam"):
+            before = self.map.means.detach().clone() if self.fusion is not None else None
             self.optimizer.step()
             self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
+            if before is not None:  # each mean takes the part of its step its depth's uncertainty allows
+                gain = step_gain(self.fusion.variance, c.fusion.anchor_sigma)[:, None]
+                with torch.no_grad():
+                    self.map.means.lerp_(before, 1.0 - gain)
             self.map.clamp_colors_()
         self.iteration += 1
         row = {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),

@@ -7,6 +7,7 @@ import math
 
 import torch
 
+from ..constants import STEREO_DISPARITY_SIGMA
 from ..frame import Frame
 
 
@@ -15,6 +16,9 @@ class DepthEstimator(abc.ABC):
 
     name: str = ""
     needs: tuple = ()  # the frame parts besides rgb it reads ("right", "depth"): data sets must hold them
+    # the noise model the mapper's seed fusion gives this source's depth: a stereo match's disparity
+    # error (px), its depth error sigma_d z^2 / (f b); 0: exact depth (ground truth)
+    disparity_sigma: float = STEREO_DISPARITY_SIGMA
 
     @abc.abstractmethod
     def __call__(self, frame: Frame) -> torch.Tensor: ...

@@ -30,6 +30,7 @@ class GroundTruthDepth(DepthEstimator):
 
     name = "gt"
     needs = ("depth",)
+    disparity_sigma = 0.0  # exact
 
     def __call__(self, frame: Frame) -> torch.Tensor:
         _check_frame(frame)
@@ -54,6 +55,7 @@ def _mono(model="small", **options):
 
 
 _raft.name, _mono.name = "raft", "mono"
+_raft.disparity_sigma = _mono.disparity_sigma = DepthEstimator.disparity_sigma  # not measured yet: stereo's
 
 DEPTH_ESTIMATORS: dict = {e.name: e for e in (GroundTruthDepth, SGBMDepth, BMDepth, _raft)}
 # sources written "kind:argument": the argument is the model (folder, or a shipped model's short name)
@@ -76,6 +78,13 @@ def depth_source_names() -> list[str]:
 
     return (sorted(DEPTH_ESTIMATORS) + [f"mono:{name}" for name in sorted(MONO_SHIPPED)]
             + [f"{kind}:DIR" for kind in sorted(PARAMETRIC_ESTIMATORS)])
+
+
+def source_disparity_sigma(name: str) -> float:
+    """The disparity noise (px; 0: exact) of the depth source ``name``'s noise model, without building it."""
+    depth_source(name)
+    kind, sep, _ = name.partition(":")
+    return float((PARAMETRIC_ESTIMATORS[kind] if sep else DEPTH_ESTIMATORS[name]).disparity_sigma)
 
 
 def make_depth_estimator(name: str, **options) -> DepthEstimator:

@@ -1,13 +1,14 @@
 """``warpsplat export RUN --dem OUT``: the map products a rover planner consumes, rasterised from the
-map's density: elevation, majority class, slope, roughness, height above ground and hazards, as float32 /
-uint8 .npy with a JSON sidecar (georeference), GeoTIFF and colour PNGs. OUT must be new or empty unless
+map (--surface: its means per cell, filled by its density): elevation, majority class, slope,
+roughness, height above ground and hazards, as float32 / uint8 .npy with a JSON sidecar (georeference
+and the surface rule), GeoTIFF and colour PNGs. OUT must be new or empty unless
 --overwrite (files of the same names are replaced); the files are written beside it first and moved in
 when all are done."""
 
 from __future__ import annotations
 
-from ..constants import (DEM_CELL_SIZE, DEM_MIN_COVERAGE, GROUND_WINDOW, KEEP_OUT_RADIUS, ROCK_HAZARD_HEIGHT,
-                         SLOPE_HAZARD_DEG)
+from ..constants import (DEM_CELL_SIZE, DEM_MIN_COVERAGE, DEM_SURFACE, DEM_SURFACES, GROUND_WINDOW, KEEP_OUT_RADIUS,
+                         ROCK_HAZARD_HEIGHT, SLOPE_HAZARD_DEG)
 
 
 def add_parser(sub) -> None:
@@ -18,8 +19,12 @@ def add_parser(sub) -> None:
     p.add_argument("--cell-size", type=float, default=DEM_CELL_SIZE, help="cell side, m (default %(default)s)")
     p.add_argument("--extent", type=float, nargs=4, default=None, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="area, m (default: the Gaussians' xy box plus a margin)")
+    p.add_argument("--surface", choices=DEM_SURFACES, default=DEM_SURFACE,
+                   help="what the elevation is read from: the Gaussians' means per cell, filled by the density "
+                        "where a cell holds none (the best LAC measured); the means alone; the density alone "
+                        "(default %(default)s)")
     p.add_argument("--min-coverage", type=float, default=DEM_MIN_COVERAGE,
-                   help="composited opacity a cell needs to be known (default %(default)s)")
+                   help="composited opacity a density cell needs to be known (default %(default)s)")
     p.add_argument("--rock-height", type=float, default=ROCK_HAZARD_HEIGHT,
                    help="obstacle height above the local ground that is a hazard, m (default %(default)s)")
     p.add_argument("--slope-limit", type=float, default=SLOPE_HAZARD_DEG, help="steepest safe slope, degrees "
@@ -59,7 +64,7 @@ def run(args) -> int:
             raise ValueError(f"{source}: {EMPTY_MAP}: nothing to export")
         stages.update(1)
         stages.set_postfix_str(EXPORT_STAGES[1])
-        products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage)
+        products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage, surface=args.surface)
         stages.update(1)
         stages.set_postfix_str(EXPORT_STAGES[2])
         with written_in_place(args.dem) as staging:

@@ -10,7 +10,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..constants import DEM_CELL_SIZE, DEM_MIN_COVERAGE, DEM_PAD
+from ..constants import DEM_CELL_SIZE, DEM_MIN_COVERAGE, DEM_PAD, DEM_SURFACE
 from ..mapfile import EMPTY_MAP
 from .grid import Grid, check_positive
 from .surface import HeightRaster, map_extent, rasterize_map
@@ -43,6 +43,7 @@ class MapProducts:
     obstacle: np.ndarray  # float64 m
     hazard: np.ndarray  # uint8 flags
     config: HazardConfig
+    surface: str = ""  # what the elevation was read from (DEM_SURFACES; "" a point set's cells)
 
     @property
     def traversable(self) -> np.ndarray:
@@ -54,8 +55,8 @@ class MapProducts:
         return {name: getattr(self, name) for name in (*FLOAT_LAYERS, *INT_LAYERS)}
 
 
-def products_from_raster(raster: HeightRaster, config: Optional[HazardConfig] = None) -> MapProducts:
-    """Slope, roughness, obstacles and hazards of a height raster."""
+def products_from_raster(raster: HeightRaster, config: Optional[HazardConfig] = None, surface: str = "") -> MapProducts:
+    """Slope, roughness, obstacles and hazards of a height raster (read from ``surface``)."""
     config = config or HazardConfig()
     z, c = raster.height, raster.grid.cell_size
     slope = slope_degrees(z, c)
@@ -64,7 +65,7 @@ def products_from_raster(raster: HeightRaster, config: Optional[HazardConfig] = 
                     config.keep_out_min_area)
     hazard = hazard_flags(slope, obstacle, keep, np.isfinite(z), config)
     return MapProducts(raster.grid, z, raster.coverage, raster.classes, slope, roughness(z, c, config.roughness_window),
-                       obstacle, hazard, config)
+                       obstacle, hazard, config, surface)
 
 
 def map_grid(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, pad: float = DEM_PAD) -> Grid:
@@ -76,8 +77,9 @@ def map_grid(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, pad: float = D
 
 
 def map_products(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, config: Optional[HazardConfig] = None,
-                 min_coverage: float = DEM_MIN_COVERAGE, grid: Optional[Grid] = None) -> MapProducts:
+                 min_coverage: float = DEM_MIN_COVERAGE, grid: Optional[Grid] = None,
+                 surface: str = DEM_SURFACE) -> MapProducts:
     """All products of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap` on ``grid`` (default:
-    :func:`map_grid` of ``cell_size`` and ``extent``)."""
+    :func:`map_grid` of ``cell_size`` and ``extent``), the elevation read from ``surface`` (``DEM_SURFACES``)."""
     grid = grid if grid is not None else map_grid(gmap, cell_size, extent)
-    return products_from_raster(rasterize_map(gmap, grid, min_coverage), config)
+    return products_from_raster(rasterize_map(gmap, grid, min_coverage, surface), config, surface)

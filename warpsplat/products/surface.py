@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE
+from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE, DEM_SURFACE, DEM_SURFACES
 from ..mapfile import EMPTY_MAP
 from ..reference import quat_to_rotmat
 from .grid import Grid
@@ -179,12 +179,32 @@ def class_support(xy: np.ndarray, labels: np.ndarray, grid: Grid, classes: np.nd
     return support.reshape(grid.shape)
 
 
-def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE) -> HeightRaster:
-    """:func:`rasterize_gaussians` of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap`."""
+def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE, surface: str = DEM_SURFACE) -> HeightRaster:
+    """The height raster of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap` read from ``surface``
+    (``DEM_SURFACES``): its means per cell (:func:`rasterize_points`), its density seen from above
+    (:func:`rasterize_gaussians`), or the means where a cell holds one and the density elsewhere."""
+    if surface not in DEM_SURFACES:
+        raise ValueError(f"surface must be one of {', '.join(DEM_SURFACES)}, got {surface!r}")
     if len(gmap) == 0:
         raise ValueError(f"{EMPTY_MAP}: it has no surface")
-    return rasterize_gaussians(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.labels(), grid,
-                               gmap.num_classes, min_coverage)
+    means = None
+    if surface != "density":
+        means = rasterize_points(gmap.means.detach().cpu().numpy(), gmap.labels().cpu().numpy(), grid, gmap.num_classes)
+        if surface == "means":
+            return means
+    density = rasterize_gaussians(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.labels(), grid,
+                                  gmap.num_classes, min_coverage)
+    return density if means is None else fill_unknown(means, density)
+
+
+def fill_unknown(first: HeightRaster, then: HeightRaster) -> HeightRaster:
+    """``first`` where it knows a cell's height, ``then`` elsewhere (every layer alike; one grid)."""
+    if first.grid != then.grid:
+        raise ValueError("the two rasters must lie on one grid")
+    known = np.isfinite(first.height)
+    pick = lambda a, b: np.where(known, a, b)  # noqa: E731
+    return HeightRaster(first.grid, pick(first.height, then.height), pick(first.coverage, then.coverage),
+                        pick(first.classes, then.classes).astype(np.uint8), pick(first.support, then.support))
 
 
 def map_extent(means: torch.Tensor, pad: float = 0.0) -> tuple[float, float, float, float]:

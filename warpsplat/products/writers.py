@@ -63,6 +63,15 @@ def read_geotiff(path) -> tuple[np.ndarray, Grid]:
     return data[::-1].copy(), Grid(float(tie[3]), float(tie[4]) - ny * c, c, nx, ny)
 
 
+# what each DEM surface is, as the sidecar says it
+SURFACE_RULES = {
+    "means+density": "each cell's height is the mean height of the Gaussians' means in it; a cell with none "
+                     "takes the map's density seen from above (top-down composited footprints)",
+    "means": "each cell's height is the mean height of the Gaussians' means in it (unknown where none lies)",
+    "density": "the map's density seen from above: the top-down composited footprints of every Gaussian",
+}
+
+
 def sidecar(products: MapProducts, source: str = "") -> dict:
     """The JSON sidecar: grid, frame, layers (file, dtype, units), classes, hazard flags, limits."""
     layers = {name: {"npy": f"{name}.npy", "tif": f"{name}.tif", "dtype": "float32", "units": u, "description": d}
@@ -70,7 +79,8 @@ def sidecar(products: MapProducts, source: str = "") -> dict:
     layers.update({name: {"npy": f"{name}.npy", "tif": f"{name}.tif", "dtype": "uint8", "units": u, "description": d}
                    for name, (u, d) in INT_LAYERS.items()})
     known = np.isfinite(products.elevation)
-    return {"format": FORMAT, "version": 1, "source": source, "grid": products.grid.to_dict(),
+    return {"format": FORMAT, "version": 1, "source": source, "surface": products.surface,
+            "surface_rule": SURFACE_RULES.get(products.surface, ""), "grid": products.grid.to_dict(),
             "extent": list(products.grid.extent),
             "frame": "the run's world frame: x east, y north, z up, metres (local, no datum)",
             "registration": "cell [i, j] covers x in [x0 + j c, x0 + (j+1) c), y in [y0 + i c, y0 + (i+1) c); "
