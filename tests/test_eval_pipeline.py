@@ -264,7 +264,7 @@ def test_run_figures_read_the_ground_truth_in_chunks_and_draw_the_demos_top_down
         monkeypatch.setattr(module, "ground_truth_chunks", small_chunks)
     sizes = record_chunk_reads(monkeypatch)
     ground_truth_module._natural_dems.cache_clear()  # the DEM masks are read in chunks again too
-    figs = run_figures(run, ds, tmp_path, prefix=f"{e['name']}_", title=e["name"])
+    figs = run_figures(run, ds, tmp_path, prefix=f"{e['name']}_")  # titled as the demo titles it
     # four chunks a pass: the top-down figure's bounds and raster passes, one pass for both DEM masks
     assert max(sizes) <= size and len(sizes) == 3 * 4, sizes
     for name in ("top_down", "dem_error_and_hazards"):  # the same pictures as the demo's (one chunk)

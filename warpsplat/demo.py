@@ -1,4 +1,4 @@
-"""``warpsplat demo``: the README's main job, end to end on the built-in synthetic lunar traverse.
+"""``warpsplat demo``: the main job of the README's 'make demo', end to end on the built-in synthetic lunar traverse.
 
 1. simulate the traverse into ``OUT/dataset`` (kept and reused when it is already there);
 2. map it with the 3DGS mapper and the point-cloud baseline, once per available cell of the
@@ -7,7 +7,7 @@
 4. write ``OUT/report.md`` with the tables and figures, and say where it is.
 
 The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short on a 2-core CPU
-(measured times: the README); the report says which they are.
+(measured times: docs/quickstart.md); the report says which they are.
 """
 
 from __future__ import annotations
@@ -195,8 +195,10 @@ class CellExtras:
 
         from .dataset import TraverseDataset
         from .eval.breakdown import run_breakdown
+        from .eval.breakdown_figure import range_precision_figure, range_rows
         from .eval.evaluate import load_run
         from .eval.figures import run_figures
+        from .eval.titles import run_title
         from .mapping.outputs import write_json
 
         run_dir = Path(run_dir)
@@ -204,11 +206,15 @@ class CellExtras:
         if extras is not None:
             return extras
         run, ds = load_run(run_dir, device), TraverseDataset(dataset_dir)
-        figures = run_figures(run, ds, self.figures_dir, prefix=f"{run_dir.name}_", title=run_dir.name)
-        figures = {k: Path(v).resolve() for k, v in figures.items()}
-        extras = {"figures": {k: str(p) for k, p in figures.items()}}
-        if self.breakdown:
+        figures = run_figures(run, ds, self.figures_dir, prefix=f"{run_dir.name}_")
+        extras = {}
+        if self.breakdown:  # and its picture: precision and recall by range, 3DGS against the point cloud
             extras["breakdown"] = run_breakdown(run, ds)
+            figures["range_precision"] = range_precision_figure(
+                self.figures_dir / f"{run_dir.name}_range_precision.png", range_rows(extras["breakdown"]),
+                f"{run_title(run.settings, run_dir.name)}: 3DGS against the point cloud by range")
+        figures = {k: Path(v).resolve() for k, v in figures.items()}
+        extras = {"figures": {k: str(p) for k, p in figures.items()}, **extras}
         write_json(run_dir / CELL_EXTRAS_FILE, {**extras, "scores": _scores_hash(run_dir), "figures": {
             k: os.path.relpath(p, run_dir.resolve()) for k, p in figures.items()}})
         return extras
@@ -412,7 +418,7 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
              "The mapper's default settings but the optimiser iterations a 2-core CPU affords" if preset in SLICE_PRESETS
              else
              "Demo mapper settings, chosen to keep `warpsplat demo --preset demo` short on a 2-core CPU (measured "
-             "times: the README)")
+             "times: docs/quickstart.md)")
     caveat = ("" if preset in ("paper", *SLICE_PRESETS) else " The 3DGS map is therefore barely optimised: its numbers show the "
               "pipeline, not the method's ceiling (the paper preset with the default settings is the job for a GPU).")
     notes = [
@@ -448,7 +454,7 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--preset", choices=DEMO_PRESETS, default="demo",
-                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: the README); paper: the "
+                   help="demo: 320x240, 31 frames; tiny: 64x48, 5 frames (how long: docs/quickstart.md); paper: the "
                         "120 m traverse at 1024x768 with 1 cm ground truth and the mapper's defaults, for one GPU "
                         "(benchmarks/paper_demo.sh); paper-slice: its first 10 m in its world cropped to what they "
                         "see, the mapper's defaults but the optimiser iterations a 2-core CPU affords, ground truth "

@@ -57,8 +57,7 @@ def _run(args, device: str) -> int:
                        parts_dir=parts if args.resume else None)
     write_json(out / RESULTS_FILE, results)
     entry = entry_for(results, loaded.run_dir.name)
-    figures = None if args.no_figures else {entry["name"]: run_figures(loaded, ds, out / "figures",
-                                                                       title=loaded.run_dir.name)}
+    figures = None if args.no_figures else {entry["name"]: run_figures(loaded, ds, out / "figures")}
     report = write_report(out / "report.md", [entry], title=f"warpsplat evaluation of {loaded.run_dir}",
                           intro=f"Data set: `{ds.root}` ({len(ds)} frames, {ds.width}x{ds.height}).",
                           figures=figures)

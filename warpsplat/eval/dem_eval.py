@@ -53,11 +53,12 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
 def dem_figures(run, ds, out_dir, prefix: str = "", title: str = "") -> dict:
     """``{"dem_error_and_hazards": png}``: the 3DGS DEM minus the ground-truth DEM, beside its hazard map."""
     from ..products.pictures import dem_error_figure
+    from .titles import titled
 
     height_dem, _ = natural_dems(ds)  # its ground truth read a chunk at a time
     grid = eval_grid(run, height_dem)
     raster = method_rasters(run, grid)["3dgs"]
     err, _ = dem_error(raster.height, grid, height_dem)
     path = Path(out_dir) / f"{prefix}dem_error_and_hazards.png"
-    return {"dem_error_and_hazards": dem_error_figure(path, err, products_from_raster(raster),
-                                                      f"{title} 3DGS elevation model ({grid.cell_size * 100:g} cm cells)")}
+    what = f"3DGS elevation model ({grid.cell_size * 100:g} cm cells)"
+    return {"dem_error_and_hazards": dem_error_figure(path, err, products_from_raster(raster), titled(title, what))}

@@ -22,6 +22,7 @@ from .dem_eval import dem_figures  # noqa: E402
 from .evaluate import LoadedRun, cloud_view, map_view, run_frames  # noqa: E402
 from .ground_truth import ground_truth_chunks  # noqa: E402
 from .surface_metrics import PointChunks  # noqa: E402
+from .titles import run_title, titled  # noqa: E402
 
 BACKGROUND = 1.0  # grey level of cells holding no point: white, lighter than any shaded class colour
 SHADE_LOW = 0.45  # brightness of the lowest heights (the highest get 1): low terrain stays far from BACKGROUND
@@ -202,7 +203,9 @@ def depth_error_figure(path, rows: list, max_depth: float = MAPPING_MAX_DEPTH, t
 
 def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", title: str = "") -> dict[str, Path]:
     """Draw a run's figures into ``out_dir`` (names start with ``prefix``) and list the run's own
-    pictures: ``{"top_down", "depth_errors", "losses", "partial_novel_views", ...}`` -> paths."""
+    pictures: ``{"top_down", "depth_errors", "losses", "partial_novel_views", ...}`` -> paths. Titles
+    name the run by ``title``, by default its sources in words ("SGBM depth, MANet labels")."""
+    title = title or run_title(run.settings, run.run_dir.name)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     frames = run_frames(run, ds)
@@ -215,7 +218,7 @@ def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", 
         [(f"point cloud ({len(points):,} points)", points.cpu().numpy(), labels.cpu().numpy()),
          (f"3DGS means ({len(run.mapper.map):,} Gaussians)", run.mapper.map.means.detach().cpu().numpy(),
           run.mapper.map.labels().cpu().numpy())],
-        cams[shown], cams[held] if held else None, f"{title} from above",
+        cams[shown], cams[held] if held else None, titled(title, "from above"),
         min_cell=1.5 * float(ds.meta.get("gt_points", {}).get("spacing", 0.0)))}
     picks = held if held else frames["mapped"]
     picks = [picks[int(round(k))] for k in np.linspace(0, len(picks) - 1, min(FIGURE_ERROR_FRAMES, len(picks)))]
@@ -225,7 +228,7 @@ def run_figures(run: LoadedRun, ds: TraverseDataset, out_dir, prefix: str = "", 
         rows.append((f"{'held-out' if held else 'mapped'} {i}", f.depth.numpy(),
                      {"3DGS": map_view(run.mapper, f)[0], "point cloud": cloud_view(points, labels, f)[0]}))
     figs["depth_errors"] = depth_error_figure(out_dir / f"{prefix}depth_errors.png", rows,
-                                              run.mapper.config.max_depth, f"{title} per-pixel depth error")
+                                              run.mapper.config.max_depth, titled(title, "per-pixel depth error"))
     figs.update(dem_figures(run, ds, out_dir, prefix, title))  # DEM error map and hazard map
     own = {"losses": run.run_dir / "losses.png"}
     own.update({p.stem: p for p in sorted((run.run_dir / "renders").glob("*.png"))})

@@ -1,0 +1,103 @@
+"""The documentation's first pictures, from what the project measured (nothing here maps or scores):
+
+    python benchmarks/docs_figures.py range --report docs/paper_slice.md     # docs/images/paper_slice_range_precision.png
+    python benchmarks/docs_figures.py run --run runs/demo/runs/depth-sgbm_seg-manet
+        # docs/images/demo_heldout_view.png and demo_top_down.png
+
+``range`` draws the report's own table "By range of the nearest mapped view" of its SGBM-depth,
+MANet-label cell (precision and recall of 3DGS against the point cloud by range), as the demo draws a
+slice's breakdown; ``run`` renders a scored run's map at one held-out frame beside that frame's
+ground truth (RGB, depth, classes), and its top-down figure as the demo draws it.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+IMAGES = ROOT / "docs" / "images"
+SECTION = "### estimated (sgbm) depth, estimated (manet) segmentation"
+TABLE = "By range of the nearest mapped view:"
+# report column -> breakdown key, per method (the report's names: warpsplat.eval.breakdown.breakdown_table)
+COLUMNS = {"points [%]": "rec_share", "Prec. [%]": "precision", "GT [%]": "gt_share", "Recall [%]": "recall"}
+METHODS = {"3DGS": "3dgs", "Point cloud": "point_cloud"}
+
+
+def report_range_rows(report: str, section: str = SECTION) -> dict[str, list[dict]]:
+    """``{method: [{"bin", "precision", "rec_share", "recall", "gt_share"}]}`` (fractions) read from a
+    demo report's range table of one cell."""
+    table = report.split(section, 1)[1].split(TABLE, 1)[1].strip().split("\n\n", 1)[0]
+    lines = [ln for ln in table.splitlines() if ln.startswith("|")]
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows: dict[str, list[dict]] = {m: [] for m in METHODS.values()}
+    for line in lines[2:]:
+        cells = dict(zip(head, (c.strip() for c in line.strip("|").split("|"))))
+        for shown, method in METHODS.items():
+            row = {"bin": cells["Bin"]}
+            for column, key in COLUMNS.items():
+                value = cells[f"{shown} {column}"]
+                row[key] = None if value in ("", "—") else float(value) / 100
+            rows[method].append(row)
+    return rows
+
+
+def range_figure(report_path: Path, out: Path) -> Path:
+    from warpsplat.eval.breakdown import UNSEEN
+    from warpsplat.eval.breakdown_figure import range_precision_figure
+
+    rows = report_range_rows(report_path.read_text())
+    rows = {m: [r for r in rs if r["bin"] != UNSEEN] for m, rs in rows.items()}
+    return range_precision_figure(out, rows, "The paper slice (CPU), SGBM depth, MANet labels: "
+                                             "3DGS against the point cloud by range")
+
+
+def run_pictures(run_dir: Path, out_dir: Path, pick: int) -> list[Path]:
+    import shutil
+    import tempfile
+
+    import torch
+
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.eval.evaluate import load_run, run_frames
+    from warpsplat.eval.figures import run_figures
+    from warpsplat.eval.titles import run_title
+    from warpsplat.mapping.outputs import view_row
+    from warpsplat.viz import contact_sheet
+
+    torch.set_num_threads(1)
+    run = load_run(run_dir)
+    ds = TraverseDataset(run.settings["dataset"])
+    held = run_frames(run, ds)["held_out"]
+    i = held[min(pick, len(held) - 1)]
+    f = ds[i]
+    rendered = run.mapper.render(run.mapper.camera_for(f.c2w, f.K, f.width, f.height))
+    rows = [(f"frame {i}, ground truth", f.rgb.numpy(), f.depth.numpy(), f.labels.numpy()),
+            view_row(f"frame {i}, 3DGS map", rendered)]
+    title = (f"A held-out frame (never mapped) of the demo traverse, {run_title(run.settings)}: "
+             "ground truth and the map's render")
+    written = [contact_sheet(out_dir / "demo_heldout_view.png", rows, title, run.mapper.config.max_depth)]
+    with tempfile.TemporaryDirectory() as tmp:
+        written.append(Path(shutil.copy(run_figures(run, ds, tmp)["top_down"], out_dir / "demo_top_down.png")))
+    return written
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("range", help="precision and recall by range, from a report's table")
+    r.add_argument("--report", type=Path, default=ROOT / "docs" / "paper_slice.md")
+    r.add_argument("--out", type=Path, default=IMAGES / "paper_slice_range_precision.png")
+    v = sub.add_parser("run", help="a held-out frame beside the map's render of it, and the map from above")
+    v.add_argument("--run", type=Path, required=True, help="a scored run folder")
+    v.add_argument("--held-out", type=int, default=1, help="which held-out frame (0: the first)")
+    v.add_argument("--out-dir", type=Path, default=IMAGES)
+    args = p.parse_args(argv)
+    paths = [range_figure(args.report, args.out)] if args.what == "range" else run_pictures(args.run, args.out_dir,
+                                                                                              args.held_out)
+    print("wrote " + ", ".join(map(str, paths)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
