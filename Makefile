@@ -42,8 +42,14 @@ browser:
 test: setup browser
 	$(BIN)/python -m pytest -q
 
+# The documentation site (MkDocs + mkdocstrings, mkdocs.yml), built offline into site/; strict: a broken
+# link or an API reference that does not resolve fails the build. Open site/index.html in a browser.
+.PHONY: docs
+docs: setup
+	$(BIN)/mkdocs build --strict --site-dir site
+
 bench: setup
 	$(BIN)/python benchmarks/bench_rasterizer.py
 
 clean:
-	rm -rf $(VENV) .cache .pytest_cache build *.egg-info
+	rm -rf $(VENV) .cache .pytest_cache build site *.egg-info

@@ -1,9 +1,9 @@
-"""The README's results table, from the report's own code: ``python benchmarks/readme_results.py
-RUNS/demo/ablation.json`` keeps what the report's summary table reads of each run of a ``warpsplat demo``
+"""The demo traverse's results table (docs/results.md, once the README's), from the report's own code:
+``python benchmarks/readme_results.py RUNS/demo/ablation.json`` keeps what the report's summary table reads of each run of a ``warpsplat demo``
 (in ``benchmarks/demo_summary.json``, with the date, machine, commit and the demo's settings) and writes
-that table, for the runs with ground-truth labels, between the README's ``results-table`` markers. ``tests/test_readme_figures.py``
-checks that the README's table is what the report's code makes of that JSON, that those settings are the
-demo's of today, and (one cell, mapped again) that today's code still gives those numbers."""
+that table, for the runs with ground-truth labels, between the page's ``results-table`` markers.
+``tests/test_readme_figures.py`` checks that the page's table is what the report's code makes of that
+JSON, that those settings are the demo's of today, and (one cell, mapped again) that today's code still gives those numbers."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from warpsplat.demo import SETTINGS_FILE
 from warpsplat.eval.report import summary_table
 
 ROOT = Path(__file__).resolve().parents[1]
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "results.md"  # the page that holds the table
 SUMMARY = ROOT / "benchmarks" / "demo_summary.json"
 START, END = "<!-- results-table: start (benchmarks/readme_results.py) -->", "<!-- results-table: end -->"
 # what summary_table reads of a method's results
@@ -42,7 +42,7 @@ def slim(entry: dict) -> dict:
 
 
 def readme_entries(summary: dict) -> list[dict]:
-    """The runs the README shows: those mapped with the ground-truth labels."""
+    """The runs the table shows: those mapped with the ground-truth labels."""
     return [e for e in summary["entries"] if e.get("available") and e["cell"].get("semantic_source") == "gt"]
 
 
@@ -51,7 +51,7 @@ def readme_table(summary: dict) -> str:
 
 
 def readme_block(text: str) -> str:
-    """The README's text between the markers (stripped)."""
+    """The page's text between the markers (stripped)."""
     return text.split(START, 1)[1].split(END, 1)[0].strip()
 
 
@@ -79,11 +79,11 @@ def main() -> int:
     summary = {"source": str(args.ablation), "date": time.strftime("%Y-%m-%d"), "machine": args.machine,
                "commit": _commit(), "settings": settings, "entries": [slim(e) for e in ablation["cells"]]}
     SUMMARY.write_text(json.dumps(summary, indent=1) + "\n")
-    text = README.read_text()
+    text = PAGE.read_text()
     head, rest = text.split(START, 1)
-    README.write_text(f"{head}{START}\n{readme_table(summary)}\n{END}{rest.split(END, 1)[1]}")
+    PAGE.write_text(f"{head}{START}\n{readme_table(summary)}\n{END}{rest.split(END, 1)[1]}")
     print(readme_table(summary))
-    print(f"wrote {SUMMARY} and the table in {README}")
+    print(f"wrote {SUMMARY} and the table in {PAGE}")
     return 0
 
 

@@ -1,5 +1,6 @@
 """Every command's help reads as whole sentences, every command that runs for long takes --no-progress,
-and the README's command lines name options that exist (all of them for the short commands)."""
+and the command lines of the README's table and of the getting-started page's block name options that
+exist (the block: all of them for the short commands)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ import pytest
 
 from warpsplat.cli import build_parser
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-# commands whose README line names every option they take
+ROOT = Path(__file__).resolve().parents[1]
+README, QUICKSTART = ROOT / "README.md", ROOT / "docs" / "quickstart.md"
+# commands whose line in the getting-started page's "Command line" block names every option they take
 COMPLETE_README_LINES = ("view",)
 NOT_LONG = ("view",)  # a server until Ctrl-C or --seconds: nothing to show progress of
 
@@ -26,17 +28,27 @@ def _options(parser: argparse.ArgumentParser) -> set[str]:
     return {o for a in parser._actions for o in a.option_strings if o.startswith("--") and o != "--help"}
 
 
-def _readme_command_lines() -> dict[str, list[str]]:
-    """The options each ``warpsplat COMMAND ...`` line of the README's "Command line" block names."""
-    text = README.read_text()
-    block = text.split("## Command line", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
+def _command_lines(lines_of_text) -> dict[str, list[str]]:
+    """The options each ``warpsplat COMMAND ...`` line names (after a '#': a comment)."""
     lines: dict[str, list[str]] = {}
-    for line in block.splitlines():
+    for line in lines_of_text:
         words = line.split()
         if len(words) > 1 and words[0] == "warpsplat" and words[1].islower():  # not 'warpsplat COMMAND --help'
             usage = line.split("#", 1)[0]
             lines.setdefault(words[1], []).extend(re.findall(r"--[a-z][a-z0-9-]*", usage))
     return lines
+
+
+def _readme_command_lines() -> dict[str, list[str]]:
+    """The options each ``warpsplat COMMAND ...`` line of the getting-started page's "Command line" block names."""
+    block = QUICKSTART.read_text().split("## Command line", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
+    return _command_lines(block.splitlines())
+
+
+def _readme_table_lines() -> dict[str, list[str]]:
+    """The same of the README's command table (its first column's code spans)."""
+    table = README.read_text().split("## Commands", 1)[1].split("\n\n", 2)[1]
+    return _command_lines(re.findall(r"^\| `(warpsplat [^`]*)`", table, re.M))
 
 
 @pytest.mark.parametrize("command", sorted(_commands()))
@@ -74,3 +86,11 @@ def test_the_readme_command_lines_name_only_options_that_exist():
     for name in COMPLETE_README_LINES:
         left_out = sorted(_options(commands[name]) - set(lines[name]))
         assert left_out == [], f"README's 'warpsplat {name}' line leaves out {left_out}"
+
+
+def test_the_readme_command_table_names_only_commands_and_options_that_exist():
+    commands, lines = _commands(), _readme_table_lines()
+    assert {"demo", "map", "eval", "view", "export"} <= set(lines) and set(lines) <= set(commands)
+    for name, named in lines.items():
+        unknown = sorted(set(named) - _options(commands[name]))
+        assert unknown == [], f"README's table: 'warpsplat {name}' names options it does not take: {unknown}"

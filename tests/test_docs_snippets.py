@@ -15,19 +15,21 @@ BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
 
 def _snippets() -> list:
-    found = []
+    """One case per distinct snippet (the README's library example is also the getting-started page's:
+    run once, named after both)."""
+    found: dict[str, list[str]] = {}
     for doc in DOCUMENTS:
         for k, m in enumerate(BLOCK.finditer(doc.read_text())):
-            found.append(pytest.param(doc, m.group(1), id=f"{doc.relative_to(ROOT)}#{k + 1}"))
-    return found
+            found.setdefault(m.group(1), []).append(f"{doc.relative_to(ROOT)}#{k + 1}")
+    return [pytest.param(ROOT / where[0].split("#")[0], code, id="+".join(where)) for code, where in found.items()]
 
 
 SNIPPETS = _snippets()
 
 
 def test_the_documents_hold_python_examples():
-    names = {p.values[0].name for p in SNIPPETS}
-    assert {"README.md", "dataset.md"} <= names and len(SNIPPETS) >= 3
+    names = {where.split("#")[0].split("/")[-1] for p in SNIPPETS for where in p.id.split("+")}
+    assert {"README.md", "dataset.md", "quickstart.md"} <= names and len(SNIPPETS) >= 3
 
 
 @pytest.mark.parametrize("doc, code", SNIPPETS)

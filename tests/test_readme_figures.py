@@ -1,23 +1,21 @@
-"""The README's results table is what the report's own code makes of the demo runs it cites
-(benchmarks/demo_summary.json, written with the table by benchmarks/readme_results.py)."""
+"""The demo traverse's results table (docs/results.md: the README's until the README became a product
+page) is what the report's own code makes of the demo runs it cites (benchmarks/demo_summary.json,
+written with the table by benchmarks/readme_results.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from benchmark_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "results.md"  # the page with the table
 
 
 def _readme_results():
-    spec = importlib.util.spec_from_file_location("readme_results", ROOT / "benchmarks" / "readme_results.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("readme_results")
 
 
 def test_the_readme_results_table_is_the_reports_table_of_the_cited_runs():
@@ -25,7 +23,7 @@ def test_the_readme_results_table_is_the_reports_table_of_the_cited_runs():
     summary = json.loads(rr.SUMMARY.read_text())
     shown = rr.readme_entries(summary)
     assert len(shown) == 2 and {e["cell"]["depth_source"] for e in shown} == {"gt", "sgbm"}
-    assert rr.readme_block(rr.README.read_text()) == rr.readme_table(summary)
+    assert rr.readme_block(rr.PAGE.read_text()) == rr.readme_table(summary)
 
 
 def test_slim_keeps_what_the_summary_table_reads():
@@ -81,7 +79,7 @@ def _close(shown: str, now: str) -> bool:
 
 @pytest.mark.slow
 def test_todays_demo_still_makes_the_readme_table(tmp_path):
-    """The SGBM cell of the README's table, mapped and scored again by today's code (the demo's data set and
+    """The SGBM cell of the page's table, mapped and scored again by today's code (the demo's data set and
     settings, one cell), gives the same figures; views/s, a timing, is not compared."""
     from warpsplat.demo import run_demo
     from warpsplat.eval.report import summary_table
@@ -89,12 +87,12 @@ def test_todays_demo_still_makes_the_readme_table(tmp_path):
     run_demo(tmp_path / "demo", depth_sources=["sgbm"], semantic_sources=["gt"], workers=1, progress=False)
     ablation = json.loads((tmp_path / "demo" / "ablation.json").read_text())
     now = _rows(summary_table([e for e in ablation["cells"] if e["available"]]))
-    shown = _rows(_readme_results().readme_block(README.read_text()))
+    shown = _rows(_readme_results().readme_block(PAGE.read_text()))
     assert set(now) == {("Point cloud", "estimated (sgbm)", "ground truth (gt)"),
                         ("3DGS", "estimated (sgbm)", "ground truth (gt)")} and set(now) <= set(shown)
     differ = {(key, col): (shown[key][col], value) for key, cols in now.items() for col, value in cols.items()
               if col != "Views/s" and not _close(shown[key][col], value)}
-    assert not differ, f"the README's table is not what the demo makes now (shown, now): {differ}"
+    assert not differ, f"the page's table is not what the demo makes now (shown, now): {differ}"
 
 
 def test_close_tells_a_last_digit_from_a_change():
