@@ -32,7 +32,8 @@ def test_tiny_slice_job_in_two_workers_equals_one_process(tmp_path):
         assert heading in text
     assert "| 3DGS | ground truth (gt) | ground truth (gt) |" in text and "/ 4.7 |" in text
     figures = sorted(p.name for p in (doc.parent / "images" / "paper_slice").iterdir())
-    assert figures and all(p.split("_", 2)[-1] in ("top_down.png", "depth_errors.png") for p in figures)
+    kinds = {p.split("_", 2)[-1] for p in figures}  # each cell's: the breakdown drawn by range too
+    assert figures and kinds == {"top_down.png", "depth_errors.png", "range_precision.png"}
     assert "](images/paper_slice/" in text
 
     stages = json.loads((tmp_path / "two" / STAGES_FILE).read_text())

@@ -171,20 +171,24 @@ class _Pairs(torch.utils.data.Dataset):
                 "depth": torch.full((H, W), fx * b / shift), "fx": torch.tensor(fx), "baseline": torch.tensor(b)}
 
 
-def _train(out, steps, stop_after=None):
+def _train(out, steps, stop_after=None, augment="camera"):
+    """The training loop on ``_Pairs`` with ``train-stereo``'s default augmentation (a real camera's)."""
     torch.manual_seed(0)
     model = RAFTStereo(TINY)
     s = TrainSettings(steps=steps, batch_size=2, lr=1e-3, crop=None, num_workers=0, checkpoint_every=100)
-    summary = train(out, model, _Pairs(), stereo_loss, lambda m, p, c: io.save(m, p, c), None, s, "cpu",
+    loss = functools.partial(stereo_loss, augment=augment)
+    summary = train(out, model, _Pairs(), loss, lambda m, p, c: io.save(m, p, c), None, s, "cpu",
                     {"kind": "raft-stereo"}, progress=False, stop_after=stop_after)
     return model, summary
 
 
-def test_training_lowers_the_loss_and_resumes_exactly(tmp_path):
+def test_camera_augmented_training_lowers_the_loss_and_resumes_exactly(tmp_path):
+    """One test where two trained alike (issue 32: the suite's heaviest): the loss falls under the camera
+    augmentation, and a run stopped and resumed gives the uninterrupted run's weights, augmentation included."""
     model, summary = _train(tmp_path / "a", 12)
     losses = [v for _, v in json.loads((tmp_path / "a" / "losses.json").read_text())]
     assert summary["complete"] and len(losses) == 12
-    assert sum(losses[-4:]) / 4 < 0.7 * sum(losses[:4]) / 4
+    assert sum(losses[-4:]) / 4 < 0.8 * sum(losses[:4]) / 4
     assert (tmp_path / "a" / "losses.png").stat().st_size > 1000
     # stopped after 5 steps, then resumed: the same weights as the uninterrupted run (CPU is deterministic)
     _, first = _train(tmp_path / "b", 12, stop_after=5)
@@ -195,6 +199,8 @@ def test_training_lowers_the_loss_and_resumes_exactly(tmp_path):
     assert second["complete"] and second["steps_done"] == 12
     for k, v in model.state_dict().items():
         torch.testing.assert_close(resumed.state_dict()[k], v, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="augment"):
+        stereo_loss(model, _Pairs()[0], torch.Generator(), False, augment="strong")
 
 
 def test_save_load_identical_outputs(tmp_path):
@@ -227,19 +233,6 @@ def test_model_folder_errors_name_the_file(tmp_path):
         io.load(tmp_path / "m")
     with pytest.raises(ValueError, match="n_gru_layers"):
         RaftStereoConfig(n_gru_layers=4)
-
-
-def test_camera_augmented_training_lowers_the_loss(tmp_path):
-    torch.manual_seed(0)
-    model = RAFTStereo(TINY)
-    s = TrainSettings(steps=12, batch_size=2, lr=1e-3, crop=None, num_workers=0, checkpoint_every=100)
-    loss = functools.partial(stereo_loss, augment="camera")
-    train(tmp_path, model, _Pairs(), loss, lambda m, p, c: io.save(m, p, c), None, s, "cpu",
-          {"kind": "raft-stereo"}, progress=False)
-    losses = [v for _, v in json.loads((tmp_path / "losses.json").read_text())]
-    assert sum(losses[-4:]) / 4 < 0.8 * sum(losses[:4]) / 4
-    with pytest.raises(ValueError, match="augment"):
-        stereo_loss(model, _Pairs()[0], torch.Generator(), False, augment="strong")
 
 
 def test_train_stereo_init_continues_from_a_model_folder(tiny_spirals, tmp_path):

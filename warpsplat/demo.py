@@ -330,7 +330,8 @@ def _launch_note(devices: list[str]) -> str:
 
 
 CELL_EXTRAS_FILE = "cell_extras.json"  # in the run folder: a cell's figure paths (and a slice's breakdown)
-DOC_FIGURES = ("top_down", "depth_errors")  # the figures a report outside the run folder takes along
+# the figures a report outside the run folder takes along (range_precision: the slices')
+DOC_FIGURES = ("top_down", "depth_errors", "range_precision")
 
 
 def _copy_figures(figures: dict, folder: Path) -> dict:
