@@ -238,7 +238,8 @@ def test_background_worker_surfaces_errors():
 
 
 def test_point_cloud_baseline_uses_the_same_voxel_filter(device):
-    cfg = dataclasses.replace(FAST, iterations_per_frame=0)
+    # the mapper's never-seen filter; reseed_empty (3DGS only) also refills the voxels fusion emptied
+    cfg = dataclasses.replace(FAST, iterations_per_frame=0, reseed_empty=False)
     m, b = Mapper(cfg, device=device), PointCloudMapper(cfg, device=device)
     for f in ground_traverse(3):
         m.add_frame(f)
