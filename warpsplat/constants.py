@@ -214,6 +214,15 @@ SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where be
 SEG_CHECKPOINT_MINUTES = 2.0  # train-seg writes its state at least this often (a kill loses less)
 SEG_FPS_WARMUP_RUNS = 5  # bench-seg: untimed runs before the timed ones
 SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)
+# bench-seg's rock recall by size and range: a rock is an 8-connected component of a test frame's
+# ground-truth rock mask (neighbours whose z-depths differ by more than SEG_ROCK_DEPTH_JUMP of the
+# nearer one are not connected: one rock occluding another), its diameter that of the circle of its
+# visible metric area, its range its median z-depth
+SEG_ROCK_SIZE_EDGES = (0.10, 0.20)  # m; diameter bins < 10, 10-20, >= 20 cm
+SEG_ROCK_RANGE_EDGES = (5.0, 10.0)  # m; range bins < 5, 5-10, >= 10 m
+SEG_ROCK_DEPTH_JUMP = 0.15  # relative z-depth step that separates two touching rocks
+SEG_HAZARD_ROCK_SIZE = 0.20  # m; issue 28's target: rock recall >= 95 % for rocks of this diameter or more
+SEG_HAZARD_ROCK_RANGE = 10.0  # m; ... within this range
 
 # --- Map products: elevation model, slope, roughness, hazards (warpsplat.products) ----------------
 DEM_CELL_SIZE = 0.05  # m; default cell side of the exported elevation model

@@ -1,4 +1,5 @@
-"""A spirals split in memory, once, as uint8 tensors (optionally downscaled), for training and scoring."""
+"""A spirals split in memory, once, as uint8 tensors (optionally downscaled), for training and scoring;
+with the ground-truth depth and focal lengths on request (the bench's rocks), never for training."""
 
 from __future__ import annotations
 
@@ -17,10 +18,13 @@ LOAD_THREADS = min(8, os.cpu_count() or 1)  # threads decoding the PNGs of a spl
 
 @dataclass
 class SplitImages:
-    """All frames of one split: ``images [N, H, W, 3]`` uint8 RGB, ``labels [N, H, W]`` uint8 class ids."""
+    """All frames of one split: ``images [N, H, W, 3]`` uint8 RGB, ``labels [N, H, W]`` uint8 class ids;
+    if loaded, ``depth [N, H, W]`` float32 z-depth (m, inf: sky) and ``focal [N, 2]`` float64 (fx, fy) px."""
 
     images: torch.Tensor
     labels: torch.Tensor
+    depth: Optional[torch.Tensor] = None
+    focal: Optional[torch.Tensor] = None
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
@@ -34,15 +38,25 @@ def resize_pair(rgb: np.ndarray, labels: np.ndarray, size: Optional[tuple[int, i
             cv2.resize(labels, tuple(size), interpolation=cv2.INTER_NEAREST))
 
 
-def _read(seq, j: int, size) -> tuple[torch.Tensor, torch.Tensor]:
+def _read(seq, j: int, size, depth: bool) -> tuple:
+    """(rgb, labels) of frame j of a sequence at ``size``, with (depth, focal) if ``depth``: depth resized
+    nearest (no depth mixed across an edge), the focal lengths scaled with the image."""
     rgb, lab = resize_pair(seq.rgb(j).numpy(), seq.labels(j).numpy(), size)
-    return torch.from_numpy(np.ascontiguousarray(rgb)), torch.from_numpy(np.ascontiguousarray(lab))
+    out = (torch.from_numpy(np.ascontiguousarray(rgb)), torch.from_numpy(np.ascontiguousarray(lab)))
+    if not depth:
+        return out
+    z = seq.depth(j).numpy()
+    scale = (lab.shape[1] / z.shape[1], lab.shape[0] / z.shape[0])
+    if scale != (1.0, 1.0):
+        z = cv2.resize(z, (lab.shape[1], lab.shape[0]), interpolation=cv2.INTER_NEAREST)
+    K = seq.K.double()
+    return out + (torch.from_numpy(np.ascontiguousarray(z)), torch.stack([K[0, 0] * scale[0], K[1, 1] * scale[1]]))
 
 
 def load_split(root, split: str, size: Optional[tuple[int, int]] = None, progress: bool = False,
-               threads: int = LOAD_THREADS) -> SplitImages:
+               threads: int = LOAD_THREADS, depth: bool = False) -> SplitImages:
     """Every left image and label image of ``split`` of the spirals set at ``root``, at ``size`` (W, H),
-    decoded by ``threads`` threads (OpenCV releases the GIL)."""
+    decoded by ``threads`` threads (OpenCV releases the GIL); ``depth``: the depth and focal lengths too."""
     from ...dataset import SpiralsDataset
 
     ds = SpiralsDataset(root, split)
@@ -50,9 +64,10 @@ def load_split(root, split: str, size: Optional[tuple[int, int]] = None, progres
         raise ValueError(f"split {split!r} of {root} holds no frames")
     jobs = [(seq, j) for seq in ds.sequences for j in range(len(seq))]
     with ThreadPoolExecutor(max(1, threads)) as pool:
-        pairs = list(tqdm(pool.map(lambda job: _read(*job, size), jobs), total=len(jobs), desc=f"load {split}",
+        pairs = list(tqdm(pool.map(lambda job: _read(*job, size, depth), jobs), total=len(jobs), desc=f"load {split}",
                           unit="frame", disable=not progress, leave=False))
-    shapes = {tuple(i.shape) for i, _ in pairs}
+    shapes = {tuple(p[0].shape) for p in pairs}
     if len(shapes) != 1:
         raise ValueError(f"split {split!r} of {root} mixes image sizes {sorted(shapes)}; pass a size")
-    return SplitImages(torch.stack([i for i, _ in pairs]), torch.stack([lab for _, lab in pairs]))
+    stacked = [torch.stack(column) for column in zip(*pairs)]
+    return SplitImages(*stacked)
