@@ -12,6 +12,8 @@ from warpsplat.perception.segmentation.bench import BENCH_JSON_KEYS, markdown_ta
 from warpsplat.perception.segmentation.cli import BENCH_JSON, BENCH_MD
 from warpsplat.perception.segmentation.data import load_split
 from warpsplat.perception.segmentation.model import SegmentationModel
+from warpsplat.perception.segmentation.rock_recall import rock_distribution
+from warpsplat.perception.segmentation.rocks import split_rocks
 from warpsplat.perception.segmentation.scoring import score_split
 
 
@@ -40,6 +42,18 @@ def test_zoo_training_then_table_4(tiny_spirals, tmp_path):
         assert set(BENCH_JSON_KEYS) <= set(r)
     text = (out / BENCH_MD).read_text()
     assert all(f"| {name} |" in text for name in rows) and all(c in text for c in CLASS_NAMES)
+    # rock recall by size and range, and the split's rocks beside the scores
+    full = load_split(tiny_spirals, "test", depth=True)
+    rocks = split_rocks(full.labels.numpy(), full.depth.numpy(), full.focal.numpy())
+    assert len(rocks) > 0 and doc["rock_sizes"] == rock_distribution(rocks)
+    assert sum(doc["rock_sizes"]["per_size"]) == doc["rock_sizes"]["total"] == len(rocks)
+    ref = score_split(SegmentationModel.load(zoo / "fpn"), full, native=True, rocks=rocks)
+    assert rows["fpn"]["rock_recall"] == ref["rock_recall"] and rows["fpn"]["rock_hazard"] == ref["rock_hazard"]
+    assert sum(c["rocks"] for c in rows["fpn"]["rock_recall"]) == len(rocks)
+    assert "rock_recall" not in rows["pan"]
+    recall_md = text.split("## Rock recall by size and range")[1].split("## The test split's rocks")
+    assert all(f"| {name} |" in recall_md[0] for name in rows)
+    assert f"| all | {' | '.join(map(str, doc['rock_sizes']['per_range']))} | {len(rocks)} (" in recall_md[1]
 
 
 def test_markdown_table_prints_each_score():

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from warpsplat.constants import REGOLITH, ROCK, SKY
+from warpsplat.perception.segmentation.bench import rock_distribution_table, rock_recall_table
 from warpsplat.perception.segmentation.data import load_split
 from warpsplat.perception.segmentation.rock_recall import RANGE_BINS, SIZE_BINS, RockRecall, rock_distribution
 from warpsplat.perception.segmentation.rocks import frame_rocks, split_rocks
@@ -131,12 +132,23 @@ def test_recall_over_batches_of_frames():
         whole.update(0, pred[:, :10])
 
 
-def test_distribution():
+def test_distribution_and_tables():
     labels, depth, _, _ = scene()
     dist = rock_distribution(frame_rocks(labels, depth, F, F))
     # < 10 cm: D, E (cut); 10-20 cm: A; >= 20 cm: G, P, Q within 5 m, B at 8 m, C at 12 m
     assert dist["rocks"] == [[2, 0, 0], [1, 0, 0], [3, 1, 1]] and dist["cut"] == [[1, 0, 0], [0, 0, 0], [0, 0, 0]]
     assert dist["per_size"] == [2, 1, 5] and dist["per_range"] == [6, 1, 1] and dist["total"] == 8
+    table = rock_distribution_table(dist).splitlines()
+    assert table[2] == "| < 10 cm | 2 (1 cut) | 0 (0 cut) | 0 (0 cut) | 2 |"
+    assert table[-3] == "| all | 6 | 1 | 1 | 8 (1 cut) |"
+    assert dist["hazard"] == {"rocks": 4, "cut": 0}  # G, P, Q, B
+    assert table[-1] == "Hazard rocks (>= 20 cm within 10 m): 4 (0 cut)."
+    cells = [{"recall": 0.01 * i} for i in range(9)]
+    rows = [{"model": "m", "rock_recall": cells, "rock_hazard": {"recall": 0.955}}, {"model": "untrained"}]
+    lines = rock_recall_table(rows).splitlines()
+    assert lines[0].startswith("| model | < 10 cm, < 5 m | < 10 cm, 5-10 m |") and "hazard (>= 20 cm, < 10 m)" in lines[0]
+    assert lines[2] == "| m | 0.0 | 1.0 | 2.0 | 3.0 | 4.0 | 5.0 | 6.0 | 7.0 | 8.0 | 95.5 |"
+    assert lines[3] == "| untrained |" + " — |" * 10
 
 
 def test_load_split_reads_depth_on_request(tiny_spirals):

@@ -218,21 +218,25 @@ def run_bench(args) -> int:
     import torch
 
     from ...benchmarking import write_results
-    from .bench import bench_row, markdown_table, model_candidates
+    from .bench import bench_row, markdown_table, model_candidates, rock_distribution_table, rock_recall_table
     from .data import load_split
     from .model import SegmentationModel
+    from .rock_recall import rock_distribution
+    from .rocks import split_rocks
 
     device = torch.device(args.device or default_device())
     candidates = model_candidates(args.archs, args.models_root, args.models)
     if not candidates:
         raise ValueError("archs / models: name at least one architecture or model directory")
-    test = None
+    test = rocks = None
     if any(d is not None for _, d in candidates):
-        test = load_split(args.dataset, "test", None, not args.no_progress)
+        test = load_split(args.dataset, "test", None, not args.no_progress, depth=True)
+        rocks = split_rocks(test.labels.numpy(), test.depth.numpy(), test.focal.numpy())
+        test.depth = None  # the rocks keep what the scores need
     rows = []
     for name, d in candidates:
         model = SegmentationModel.load(d, device) if d is not None else SegmentationModel(name)
-        rows.append(bench_row(name, model, test, device, args.fps_runs, d, args.fps_size))
+        rows.append(bench_row(name, model, test, device, args.fps_runs, d, args.fps_size, rocks))
         print(f"[bench-seg] {name}: {rows[-1]['fps']:.1f} FPS" + (f", mIoU {100 * rows[-1]['mean_iou']:.1f}%"
                                                                if rows[-1].get("mean_iou") is not None else ""),
               flush=True)
@@ -240,8 +244,13 @@ def run_bench(args) -> int:
     table = markdown_table(rows, device_name)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / BENCH_MD).write_text(f"Test split of `{args.dataset}`; FPS at {format_size(args.fps_size)} "
-                                f"on {device_name}.\n\n{table}\n")
-    write_results(out / BENCH_JSON, dataset=str(args.dataset), device=device_name, rows=rows)
+    text = f"Test split of `{args.dataset}`; FPS at {format_size(args.fps_size)} on {device_name}.\n\n{table}\n"
+    extra = {}
+    if rocks is not None:
+        extra["rock_sizes"] = dist = rock_distribution(rocks)
+        text += (f"\n## Rock recall by size and range (%)\n\nRule: {dist['rule']}.\n\n{rock_recall_table(rows)}\n"
+                 f"\n## The test split's rocks\n\n{rock_distribution_table(dist)}\n")
+    (out / BENCH_MD).write_text(text)
+    write_results(out / BENCH_JSON, dataset=str(args.dataset), device=device_name, **extra, rows=rows)
     print(table)
     return 0

@@ -63,10 +63,14 @@ class RockRecall:
                 cells.append({"size": size, "range": rng, "size_m": _bounds(SEG_ROCK_SIZE_EDGES, i),
                               "range_m": _bounds(SEG_ROCK_RANGE_EDGES, j),
                               **_recall((size_bin == i) & (range_bin == j), r, pixels, self.hits)})
-        hazard = (r.diameter >= SEG_HAZARD_ROCK_SIZE) & (r.range < SEG_HAZARD_ROCK_RANGE)
         return {"rock_recall": cells, "rock_hazard": {"size_m": [SEG_HAZARD_ROCK_SIZE, None],
                                                       "range_m": [0.0, SEG_HAZARD_ROCK_RANGE],
-                                                      **_recall(hazard, r, pixels, self.hits)}}
+                                                      **_recall(hazard(r), r, pixels, self.hits)}}
+
+
+def hazard(rocks: SplitRocks) -> np.ndarray:
+    """Which rocks are hazards: SEG_HAZARD_ROCK_SIZE or more within SEG_HAZARD_ROCK_RANGE.  # [R] bool"""
+    return (rocks.diameter >= SEG_HAZARD_ROCK_SIZE) & (rocks.range < SEG_HAZARD_ROCK_RANGE)
 
 
 def _recall(select: np.ndarray, rocks: SplitRocks, pixels: np.ndarray, hits: np.ndarray) -> dict:
@@ -82,7 +86,7 @@ def bins(rocks: SplitRocks) -> tuple[np.ndarray, np.ndarray]:
 
 def rock_distribution(rocks: SplitRocks) -> dict:
     """The split's rock counts: ``rocks [size bin][range bin]``, ``per_size``, ``per_range``, ``cut``
-    (the same, touching the border), ``total``, with the bins and the rule."""
+    (the same, touching the border), ``total``, ``hazard`` ({rocks, cut}), with the bins and the rule."""
     size_bin, range_bin = bins(rocks)
     grid = np.zeros((len(SIZE_BINS), len(RANGE_BINS)), np.int64)
     cut = np.zeros_like(grid)
@@ -91,4 +95,5 @@ def rock_distribution(rocks: SplitRocks) -> dict:
     return {"rule": RULE, "size_bins": SIZE_BINS, "range_bins": RANGE_BINS, "size_edges_m": list(SEG_ROCK_SIZE_EDGES),
             "range_edges_m": list(SEG_ROCK_RANGE_EDGES), "rocks": grid.tolist(), "cut": cut.tolist(),
             "per_size": grid.sum(1).tolist(), "per_range": grid.sum(0).tolist(), "total": len(rocks),
-            "total_cut": int(rocks.border.sum())}
+            "total_cut": int(rocks.border.sum()),
+            "hazard": {"rocks": int(hazard(rocks).sum()), "cut": int((hazard(rocks) & rocks.border).sum())}}
