@@ -121,7 +121,9 @@ STEREO_DISPARITY_SIGMA = 0.5
 # m^2; the depth variance of a Gaussian nobody measured (added without a seed variance, or resumed from
 # a checkpoint saved before seed fusion): the first measurement takes over and the optimiser moves it freely
 UNKNOWN_DEPTH_VARIANCE = 1.0e4
-SSIM_WINDOW = 11  # px, side of the Gaussian window (sigma 1.5) of the D-SSIM term
+SSIM_WINDOW = 11  # px, side of the Gaussian window of the D-SSIM term
+SSIM_SIGMA = 1.5  # px, standard deviation of that window
+SSIM_C1, SSIM_C2 = 0.01**2, 0.03**2  # SSIM's stabilising constants for data range 1 (Wang et al. 2004)
 DSSIM_LAMBDA = 0.2  # reconstruction = (1 - lambda) L1 + lambda (1 - SSIM) / 2
 SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 1] before the log
 # bytes of prepared keyframes (targets, masks, camera) the mapper keeps on its device; the ones past it

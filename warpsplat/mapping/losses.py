@@ -10,14 +10,13 @@ no depth value (0, negative, NaN, inf: the data sets' "none") that are not sky a
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, fields
 from typing import Optional
 
 import torch
-import torch.nn.functional as F
 
-from ..constants import DSSIM_LAMBDA, MAPPING_MAX_DEPTH, SEMANTIC_PROB_EPS, SKY, SSIM_WINDOW
+from ..constants import DSSIM_LAMBDA, MAPPING_MAX_DEPTH, SEMANTIC_PROB_EPS, SKY
+from .ssim import gaussian_window, ssim  # noqa: F401  (re-exported: the D-SSIM term's)
 
 
 @dataclass
@@ -141,47 +140,6 @@ def l1_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean absolute difference.  # pred, target [H, W, C] -> []"""
     _check_same_shape("pred", pred, "target", target)
     return (pred - target).abs().mean()
-
-
-@functools.lru_cache(maxsize=16)
-def gaussian_window(window: int, sigma: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """The sampled 1-D Gaussian of ``window`` taps, normalised to sum 1 (cached per device: made and
-    uploaded once, not every call; do not write to it).  # [window]"""
-    x = torch.arange(window, dtype=torch.float64) - window // 2
-    g = torch.exp(-(x**2) / (2.0 * sigma**2))
-    return (g / g.sum()).to(device=device, dtype=dtype)
-
-
-def _blur(x: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-    """Separable blur of every channel by the 1-D window ``g``, reflect padding.  # [C, H, W] -> [C, H, W]"""
-    c, w, r = x.shape[0], g.shape[0], g.shape[0] // 2
-    x = F.conv2d(F.pad(x[None], (r, r, 0, 0), mode="reflect"), g.view(1, 1, 1, w).expand(c, 1, 1, w), groups=c)
-    return F.conv2d(F.pad(x, (0, 0, r, r), mode="reflect"), g.view(1, 1, w, 1).expand(c, 1, w, 1), groups=c)[0]
-
-
-def ssim(pred: torch.Tensor, target: torch.Tensor, window: int = SSIM_WINDOW) -> torch.Tensor:
-    """Mean SSIM (Gaussian window of side ``window``, sigma 1.5, reflect padding, data range 1).
-
-    ``pred, target [H, W, C]`` in [0, 1] -> ``[]``; constants c1 = 0.01^2, c2 = 0.03^2 and no other
-    epsilon, so identical images score exactly 1. The local moments are blurred in two batches of
-    channels, each two depthwise 1-D convolutions (rows, then columns): the target's mean and second
-    moment without gradient, the prediction's and the cross moment with it.
-    """
-    _check_same_shape("pred", pred, "target", target)
-    if pred.dim() != 3:
-        raise ValueError(f"pred must be an [H, W, C] image, got {tuple(pred.shape)}")
-    C = pred.shape[2]
-    a = pred.permute(2, 0, 1)
-    b = target.to(pred.dtype).permute(2, 0, 1).detach()
-    g = gaussian_window(window, 1.5, pred.dtype, pred.device)
-    with torch.no_grad():
-        mu_b, bb = _blur(torch.cat([b, b * b]), g).split(C)
-    mu_a, aa, ab = _blur(torch.cat([a, a * a, a * b]), g).split(C)
-    c1, c2 = 0.01**2, 0.03**2
-    mu_ab, mu_aa, mu_bb = mu_a * mu_b, mu_a * mu_a, mu_b * mu_b
-    num = (2.0 * mu_ab + c1) * (2.0 * (ab - mu_ab) + c2)
-    den = (mu_aa + mu_bb + c1) * ((aa - mu_aa) + (bb - mu_bb) + c2)
-    return (num / den).mean()
 
 
 def reconstruction_terms(pred_rgb: torch.Tensor, target_rgb: torch.Tensor,
