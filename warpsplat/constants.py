@@ -264,6 +264,11 @@ VIEWER_POLL_SECONDS = 1.0  # s between checks of a live run's snapshot
 # long a stopped one may take to keep what it was writing (stage times, checkpoints) before it is ended
 WORKER_PARENT_POLL_SECONDS = 1.0
 WORKER_STOP_GRACE_SECONDS = 30.0
+# a mapping run's front-end (warpsplat.mapping.prefetch): frames read and perceived (depth, semantics) by a
+# background thread ahead of the one being mapped (0: each when its turn comes), and how often that thread,
+# waiting for room in its queue, looks whether the run has stopped
+PREFETCH_FRAMES = 1
+PREFETCH_POLL_SECONDS = 0.1
 
 # --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------
 # How long a process waits in a collective (a barrier, the training loop's per-step stop decision) for

@@ -13,6 +13,7 @@ import dataclasses
 import warnings
 
 from ..cli import argument_type
+from ..constants import PREFETCH_FRAMES
 from ..perception.depth import depth_source
 from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
 from .config import MapperConfig
@@ -80,6 +81,9 @@ def add_parser(sub) -> None:
     p.add_argument("--max-frames", type=int, default=None, help="map only the first n frames (default: all)")
     p.add_argument("--live-every", type=int, default=0, metavar="N",
                    help="write RUN/live.npz every N frames for 'warpsplat view RUN --live' (default %(default)s: off)")
+    p.add_argument("--prefetch", type=int, default=PREFETCH_FRAMES, metavar="N",
+                   help="frames whose depth and semantics a background thread computes while the mapper works "
+                        "(the map is the same; default %(default)s, 0: one after the other)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_mapper_options(p)
     p.set_defaults(func=run)
@@ -90,13 +94,15 @@ def run(args) -> int:
     from .run import RunOptions, frames, run_mapping
 
     device = check_device(args.device, "--device")
-    for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every)):
+    for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every),
+                          ("--prefetch", args.prefetch)):
         if value < 0:
             raise ValueError(f"{option} must be >= 0 (0: off), got {value}")
     opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics, device=device, resume=args.resume,
                       overwrite=args.overwrite, strict=args.strict, checkpoint_every=args.checkpoint_every,
                       holdout_every=args.holdout_every, max_frames=args.max_frames, progress=not args.no_progress,
-                      config=config_from_args(args), live_every=args.live_every)
+                      config=config_from_args(args), live_every=args.live_every,
+                      prefetch=args.prefetch)
     summary = run_mapping(args.dataset, args.out, opts)
     skipped = summary["skipped_frames"]
     if summary["gaussians"] == 0:

@@ -25,7 +25,7 @@ import numpy as np
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic, setting_differences
 from .._warp import check_device, cpu_threads
-from ..constants import SKY
+from ..constants import PREFETCH_FRAMES, SKY
 from ..dataset import META_FILE, RUN_SETTINGS_FILE, DatasetError, TraverseDataset, read_json
 from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
@@ -36,6 +36,7 @@ from .baseline import PointCloudMapper
 from .config import MapperConfig, for_depth_source
 from .mapper import Mapper
 from .outputs import NOVEL_VIEWS_TEXT, novel_cameras, plot_losses, view_row, write_json, write_loss_csv
+from .prefetch import perceived_frames
 
 CHECKPOINT = "checkpoint.pt"
 RUN_ENTRIES = ("map.ply", "map_points.ply", "baseline_points.ply", CHECKPOINT, "losses.csv", "losses.png",
@@ -63,6 +64,9 @@ class RunOptions:
     progress: bool = True
     stop_after: Optional[int] = None  # stop (as if killed) after mapping this many frames; for tests
     live_every: int = 0  # frames between live snapshots (RUN/live.npz) for 'warpsplat view --live'; 0: none
+    # frames whose depth and semantics a background thread computes while the mapper works on the one
+    # before (warpsplat.mapping.prefetch); 0: each in turn. The map is the same either way
+    prefetch: int = PREFETCH_FRAMES
     config: MapperConfig = field(default_factory=MapperConfig)
 
 
@@ -166,12 +170,17 @@ def _read_frame(ds: TraverseDataset, index: int, strict: bool, skipped: list):
     try:
         return ds[index]
     except DatasetError as exc:
-        if strict:
-            raise
-        if all(k["frame"] != index for k in skipped):  # a resumed run meets the same frames again
-            skipped.append({"frame": index, "file": str(exc.path) if exc.path else None, "error": str(exc)})
-        warnings.warn(f"skipping damaged frame {index}: {exc}", DamagedFrameWarning, stacklevel=3)
+        _skip_damaged(index, exc, strict, skipped)
         return None
+
+
+def _skip_damaged(index: int, exc: DatasetError, strict: bool, skipped: list) -> None:
+    """Record damaged frame ``index`` in ``skipped`` with a warning; ``strict``: raise ``exc`` instead."""
+    if strict:
+        raise exc
+    if all(k["frame"] != index for k in skipped):  # a resumed run meets the same frames again
+        skipped.append({"frame": index, "file": str(exc.path) if exc.path else None, "error": str(exc)})
+    warnings.warn(f"skipping damaged frame {index}: {exc}", DamagedFrameWarning, stacklevel=3)
 
 
 def _render_views(run_dir: Path, tag: str, mapper: Mapper, ds: TraverseDataset, index: int) -> Path:
@@ -271,16 +280,17 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     mapped, stopped = 0, False
     # what the checkpoint on disk holds: (frames mapped, last frame) or None
     saved = (mapper.frames_added, mapper.last_frame_index) if mapper.frames_added else None
+    perceived = perceived_frames(ds, todo, depth_of, semantics_of, opts.prefetch,
+                                 cuda_device=device if device.startswith("cuda") else None)
     try:
         if worker:
             worker.start()
-        for i in todo:
-            frame = _read_frame(ds, i, opts.strict, skipped)
+        for item in perceived:
+            i, frame, depth, sem = item.index, item.frame, item.depth, item.semantics
             if frame is None:
+                _skip_damaged(i, item.error, opts.strict, skipped)
                 write_run_json()
             else:
-                depth = depth_of(frame)
-                sem = semantics_of(frame)
                 mapper.add_frame(frame, depth=depth,
                                  labels=sem.probs if semantics_of.has_probabilities else sem.labels)
                 if i > baseline.last_frame_index:
@@ -306,6 +316,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     except KeyboardInterrupt:
         raise _interrupted(run_dir, *(saved or (None, -1))) from None
     finally:
+        perceived.close()  # the prefetch thread stops after the frame it is on
         if worker:
             worker.stop()
         if bar is not None:
