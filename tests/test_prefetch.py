@@ -15,7 +15,7 @@ from warpsplat.checkpoint import load as load_checkpoint
 from warpsplat.dataset import DatasetError
 from warpsplat.mapping.config import MapperConfig
 from warpsplat.mapping.prefetch import perceived_frames
-from warpsplat.mapping.run import CHECKPOINT, RunOptions, run_mapping
+from warpsplat.mapping.run import CHECKPOINT, RunOptions, default_prefetch, run_mapping
 
 
 class FakeDataset:
@@ -140,7 +140,8 @@ def test_a_run_with_prefetch_maps_what_the_sequential_run_maps(tmp_path, tiny_tr
         assert summary["frames_mapped"] == 4 and summary["gaussians"] > 0
         states.append(load_checkpoint(run / CHECKPOINT))
         assert threads == ["warpsplat-prefetch" if prefetch else "MainThread"] * 4
-    assert RunOptions().prefetch == 1  # the default: it changes nothing
+    assert default_prefetch("cuda:0") == 1 and default_prefetch("cpu") == 0  # on a GPU by default: it changes nothing
+    assert default_prefetch("cpu", 2) == 2
     _assert_same_state(states[0], states[1])
 
 

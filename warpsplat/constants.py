@@ -275,7 +275,9 @@ WORKER_PARENT_POLL_SECONDS = 1.0
 WORKER_STOP_GRACE_SECONDS = 30.0
 # a mapping run's front-end (warpsplat.mapping.prefetch): frames read and perceived (depth, semantics) by a
 # background thread ahead of the one being mapped (0: each when its turn comes), and how often that thread,
-# waiting for room in its queue, looks whether the run has stopped
+# waiting for room in its queue, looks whether the run has stopped. The default is on where a GPU maps
+# (perception on the host overlaps the device's work); on the CPU both compete for the same cores (tiny
+# traverse, SGBM, 2 loaded cores: prefetch 0.90x the sequential speed), so there it is off
 PREFETCH_FRAMES = 1
 PREFETCH_POLL_SECONDS = 0.1
 

@@ -81,9 +81,10 @@ def add_parser(sub) -> None:
     p.add_argument("--max-frames", type=int, default=None, help="map only the first n frames (default: all)")
     p.add_argument("--live-every", type=int, default=0, metavar="N",
                    help="write RUN/live.npz every N frames for 'warpsplat view RUN --live' (default %(default)s: off)")
-    p.add_argument("--prefetch", type=int, default=PREFETCH_FRAMES, metavar="N",
+    p.add_argument("--prefetch", type=int, default=None, metavar="N",
                    help="frames whose depth and semantics a background thread computes while the mapper works "
-                        "(the map is the same; default %(default)s, 0: one after the other)")
+                        f"(the map is the same; default: {PREFETCH_FRAMES} on a GPU, 0 on the CPU, where both "
+                        "share the cores; 0: one after the other)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_mapper_options(p)
     p.set_defaults(func=run)
@@ -96,7 +97,7 @@ def run(args) -> int:
     device = check_device(args.device, "--device")
     for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every),
                           ("--prefetch", args.prefetch)):
-        if value < 0:
+        if value is not None and value < 0:
             raise ValueError(f"{option} must be >= 0 (0: off), got {value}")
     opts = RunOptions(depth_source=args.depth, semantic_source=args.semantics, device=device, resume=args.resume,
                       overwrite=args.overwrite, strict=args.strict, checkpoint_every=args.checkpoint_every,

@@ -66,9 +66,17 @@ class RunOptions:
     live_every: int = 0  # frames between live snapshots (RUN/live.npz) for 'warpsplat view --live'; 0: none
     # frames whose depth and semantics a background thread computes while the mapper works on the one
     # before (warpsplat.mapping.prefetch); 0: each in turn. The map is the same either way
-    prefetch: int = PREFETCH_FRAMES
+    prefetch: Optional[int] = None  # None: PREFETCH_FRAMES on CUDA, 0 on the CPU (default_prefetch)
     config: MapperConfig = field(default_factory=MapperConfig)
 
+
+
+def default_prefetch(device: str, prefetch: Optional[int] = None) -> int:
+    """Frames perceived ahead: ``prefetch`` when given, else ``PREFETCH_FRAMES`` on a GPU and 0 on the CPU
+    (where the host's perception and the mapper share the cores: nothing waits to be overlapped)."""
+    if prefetch is not None:
+        return prefetch
+    return PREFETCH_FRAMES if str(device).startswith("cuda") else 0
 
 # what to use instead when a data set lacks what a source reads (an imported recording: no labels, and no
 # depth or no right camera)
@@ -280,7 +288,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     mapped, stopped = 0, False
     # what the checkpoint on disk holds: (frames mapped, last frame) or None
     saved = (mapper.frames_added, mapper.last_frame_index) if mapper.frames_added else None
-    perceived = perceived_frames(ds, todo, depth_of, semantics_of, opts.prefetch,
+    perceived = perceived_frames(ds, todo, depth_of, semantics_of, default_prefetch(device, opts.prefetch),
                                  cuda_device=device if device.startswith("cuda") else None)
     try:
         if worker:
