@@ -250,3 +250,19 @@ def test_a_checkpoint_saved_before_fusion_resumes_with_unknown_variances_not_the
     again = Mapper.from_state_dict(state)
     assert torch.equal(again.fusion.variance, torch.full((len(m.map),), UNKNOWN_DEPTH_VARIANCE))
     assert float(step_gain(again.fusion.variance, again.config.fusion.anchor_sigma).min()) > 0.999  # moves freely
+
+
+def test_the_frames_own_depth_is_exact_and_a_given_depth_has_the_stereo_noise_unless_told():
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0)
+    assert cfg.fusion.disparity_sigma is None
+    wall = torch.full((48, 64), 5.0)
+    own, given, told = Mapper(cfg), Mapper(cfg), Mapper(cfg)
+    own.add_frame(_wall_frame(0, 0.0, wall))  # its own depth: ground truth, exact
+    given.add_frame(_wall_frame(0, 0.0, wall), depth=wall)  # an estimate: stereo's noise model
+    told.add_frame(_wall_frame(0, 0.0, wall), depth=wall, disparity_sigma=0.0)
+    assert torch.count_nonzero(own.fusion.variance) == 0 and torch.count_nonzero(told.fusion.variance) == 0
+    want = (STEREO_DISPARITY_SIGMA * 25.0 / (100.0 * 0.3)) ** 2  # sigma_d z^2 / (f b) at 5 m
+    assert torch.allclose(given.fusion.variance, torch.full_like(given.fusion.variance, want), rtol=1e-3)
+    with pytest.raises(ValueError, match="disparity_sigma"):
+        told.add_frame(_wall_frame(1, 0.0, wall), disparity_sigma=-1.0)
+    assert told.frames_added == 1  # nothing changed

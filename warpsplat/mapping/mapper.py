@@ -155,11 +155,16 @@ class Mapper:
     # -- frames ---------------------------------------------------------------------------------
 
     def add_frame(self, frame: Frame, depth: Optional[torch.Tensor] = None,
-                  labels: Optional[torch.Tensor] = None, optimise: bool = True) -> dict:
+                  labels: Optional[torch.Tensor] = None, optimise: bool = True,
+                  disparity_sigma: Optional[float] = None) -> dict:
         """Insert one frame: new voxels become Gaussians, the frame becomes a keyframe, and in "sync"
         mode ``iterations_per_frame`` optimiser steps follow. ``depth [H, W]`` and ``labels`` (ids
-        ``[H, W]`` or probabilities ``[H, W, K]``) default to the frame's own. Every input is checked
-        before anything changes. Returns the frame's log row (Gaussians added, totals, seconds)."""
+        ``[H, W]`` or probabilities ``[H, W, K]``) default to the frame's own. ``disparity_sigma``: the
+        noise model of the depth (px, 0: exact; the seed fusion's), default the config's, else exact for
+        the frame's own (ground-truth) depth and ``STEREO_DISPARITY_SIGMA`` for a depth given. Every
+        input is checked before anything changes. Returns the frame's log row (Gaussians added, totals,
+        seconds)."""
+        noise = self._depth_noise(depth is not None, disparity_sigma)
         inputs = prepare_inputs(frame, depth, labels, self.num_classes)
         keyframe = keyframe_of(inputs)
         t0 = time.perf_counter()
@@ -167,13 +172,13 @@ class Mapper:
         samples = frame_samples(inputs, self.device, seed_depth, self.num_classes, self.config.semantic_init_logit,
                                 self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
-            fused = self._fuse(inputs) if self.fusion is not None else {}
+            fused = self._fuse(inputs, noise) if self.fusion is not None else {}
             new = new_voxel_points(samples, self.voxels, self._occupied_voxels())
             self.insertions.current = frame.index
             start = len(self.map)
             added = self._add_gaussians(new)
             if self.fusion is not None and added:
-                self.fusion.set_new(start, self._seed_variance(inputs.frame, new.points))
+                self.fusion.set_new(start, self._seed_variance(inputs.frame, new.points, noise))
             self.frames_added += 1
             self.last_frame_index = frame.index
         self.keyframes.add(keyframe)  # the buffer locks itself
@@ -187,7 +192,17 @@ class Mapper:
         self.frame_log.append(row)
         return row
 
-    def _fuse(self, inputs: FrameInputs) -> dict:
+    def _depth_noise(self, depth_given: bool, disparity_sigma: Optional[float]) -> float:
+        """The disparity noise (px; 0: exact) of a frame's depth: the caller's, the config's, else exact
+        for the frame's own ground truth and the stereo default for a depth given."""
+        for value in (disparity_sigma, self.config.fusion.disparity_sigma):
+            if value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
+                    raise ValueError(f"disparity_sigma must be a finite number >= 0 (0: exact depth), got {value!r}")
+                return float(value)
+        return self.config.fusion.stereo_sigma if depth_given else 0.0
+
+    def _fuse(self, inputs: FrameInputs, noise: float) -> dict:
         """Multi-view depth fusion (``fusion.fuse_depth``) of the map's Gaussians with a new frame's
         depth, before it seeds: agreeing Gaussians move along its rays (their new voxels are marked
         seen), those it sees through often enough are removed. Returns the counts for the frame log."""
@@ -197,7 +212,7 @@ class Mapper:
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
             votes = fuse_depth(self.map.means.detach(), self.fusion.variance, inputs.depth.to(self.device),
-                               f.K.float(), viewmat, f.baseline, fc.stereo_sigma, fc.min_sigma, fc.gate,
+                               f.K.float(), viewmat, f.baseline, noise, fc.min_sigma, fc.gate,
                                self.config.max_depth)
             self.map.means.copy_(votes.means)
             self.fusion.variance = votes.variance
@@ -217,14 +232,14 @@ class Mapper:
         occupied.insert(self.map.means.detach())
         return occupied
 
-    def _seed_variance(self, frame: Frame, points: torch.Tensor) -> torch.Tensor:
+    def _seed_variance(self, frame: Frame, points: torch.Tensor, noise: float) -> torch.Tensor:
         """Depth variance [n] of seeds ``points [n, 3]`` back-projected from ``frame``: 0 for exact depth."""
         fc = self.config.fusion
-        if fc.stereo_sigma == 0:
+        if noise == 0:
             return torch.zeros(points.shape[0], device=points.device)
         viewmat = viewmat_from_c2w(frame.c2w.float()).to(points)
         z = (points @ viewmat[:3, :3].T + viewmat[:3, 3])[:, 2].clamp_min(1e-6)
-        return depth_sigma(z, float(frame.K[0, 0]), frame.baseline, fc.stereo_sigma, fc.min_sigma) ** 2
+        return depth_sigma(z, float(frame.K[0, 0]), frame.baseline, noise, fc.min_sigma) ** 2
 
     def _add_gaussians(self, new) -> int:
         n = len(new)
