@@ -195,3 +195,14 @@ def test_shipped_mono_model(tiny_traverse):
     assert est.num_parameters() == card["weights"]["parameters"] and est.net.inverse
     rel = est.net(TraverseDataset(tiny_traverse)[0].rgb)
     assert rel.shape == (48, 64) and torch.isfinite(rel).all() and rel.std() > 0
+
+
+def test_the_command_line_checks_the_names_the_registries_hold():
+    # the names module lets the command line check --depth and --semantics without torch: it must
+    # name every registered source and no other
+    from warpsplat.perception import semantics, source_names
+    from warpsplat.perception.depth import PARAMETRIC_ESTIMATORS
+
+    assert sorted(DEPTH_ESTIMATORS) == sorted(source_names.DEPTH_SOURCES)
+    assert sorted(PARAMETRIC_ESTIMATORS) == sorted(source_names.PARAMETRIC_DEPTH_SOURCES)
+    assert sorted(semantics.SEMANTIC_SOURCES) == source_names.semantic_source_names()

@@ -24,6 +24,19 @@ def package_modules(packages: dict) -> dict:
     return mods
 
 
+def _absolute(module: str, level: int, package: list) -> str:
+    """The dotted name of ``from <level dots><module> import ...`` in ``package`` (its name's parts)."""
+    if not level:
+        return module
+    return ".".join(package[:len(package) - level + 1] + ([module] if module else []))
+
+
+def _is_lazy_exports(node) -> bool:
+    """Whether ``node`` is a call ``lazy_exports(__name__, {submodule: names})`` (warpsplat.lazy)."""
+    return (isinstance(node, ast.Call) and getattr(node.func, "id", None) == "lazy_exports"
+            and len(node.args) == 2 and isinstance(node.args[1], ast.Dict))
+
+
 def imported_modules(mod: str, file: Path, mods: dict) -> set:
     """The package modules that ``mod`` imports anywhere in its source, its parent packages left out."""
     package = mod.split(".") if file.name == "__init__.py" else mod.split(".")[:-1]
@@ -32,10 +45,11 @@ def imported_modules(mod: str, file: Path, mods: dict) -> set:
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                base = ".".join(package[:len(package) - node.level + 1] + ([base] if base else []))
+            base = _absolute(node.module or "", node.level, package)
             names = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+        elif _is_lazy_exports(node):  # lazy_exports(__name__, {".camera": "Camera", ...}): imports on first use
+            relative = [k.value for k in node.args[1].keys]
+            names = [_absolute(r.lstrip("."), len(r) - len(r.lstrip(".")), package) for r in relative]
         else:
             continue
         found.update(n for n in names if n in mods)
@@ -100,3 +114,16 @@ def test_the_checker_finds_a_lazy_circle_and_an_absolute_one_but_not_parent_impo
     })
     circles = import_circles({"pkg": pkg})
     assert sorted(circles) == [["pkg.a", "pkg.sub.b"], ["pkg.c", "pkg.d"]]
+
+
+def test_the_checker_follows_lazy_exports(tmp_path):
+    pkg = _write_package(tmp_path / "pkg", {
+        "__init__.py": "",
+        "lazy.py": "",
+        "m/__init__.py": "from ..lazy import lazy_exports\nlazy_exports(__name__, {'.n': 'N', '..o': 'O'})\n",
+        "m/n.py": "N = 1\n",
+        "o.py": "import pkg.m\n",  # imports m, whose exports import o back (on first use)
+    })
+    mods = package_modules({"pkg": pkg})
+    assert imported_modules("pkg.m", mods["pkg.m"], mods) == {"pkg.m.n", "pkg.o", "pkg.lazy"}
+    assert import_circles({"pkg": pkg}) == [["pkg.m", "pkg.o"]]

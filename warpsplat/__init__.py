@@ -2,5 +2,7 @@
 
 __version__ = "0.1.0"
 
-from .camera import Camera  # noqa: E402,F401
-from .render import RenderOutput, rasterize_features, render  # noqa: E402,F401
+from .lazy import lazy_exports  # noqa: E402
+
+# imported on first use: the command line (warpsplat.cli) starts without torch and Warp
+lazy_exports(__name__, {".camera": "Camera", ".render": "RenderOutput rasterize_features render"})

@@ -1,9 +1,10 @@
 """The ``warpsplat`` command line: one sub-command per job, each defined next to the code it runs.
 
 Each module in ``SUBCOMMANDS`` exposes ``add_parser(subparsers)``, which adds its sub-commands and sets
-``func(args) -> int`` (the exit code) as each parser's default. A command line that names a command
-imports only that command's module (the others pull in the simulator, SciPy, the segmentation
-models, ...: about a second and a half of imports); the top-level help imports them all.
+``func(args) -> int`` (the exit code) as each parser's default. These modules import no torch, Warp,
+OpenCV or SciPy (tests/test_cli_startup.py): a command imports what it needs when it runs, so the
+help, ``--version`` and a usage error take a fraction of a second (benchmarks/bench_cli_startup.py).
+A command line that names a command imports only that command's module.
 """
 
 from __future__ import annotations

@@ -81,6 +81,21 @@ SGBM_MIN_TEXTURE = 2.0  # grey levels (0-255); std of the left block below this 
 RAFT_LR_MAX_DIFF = 1.0  # px; RAFT-Stereo left-right check: left and right disparities may differ by this
 RAFT_MODEL = "raft-stereo"  # folder of the shipped RAFT-Stereo model (warpsplat/perception/models/)
 SEG_MODEL = "manet"  # folder of the shipped segmentation model (the "manet" semantic source)
+SEG_WEIGHTS_FILE = "model.safetensors"  # a segmentation model folder's weights, beside its card.json
+SEG_ARCHITECTURES = {  # the segmentation zoo's architectures: name -> smp class name
+    "unet": "Unet",
+    "unetplusplus": "UnetPlusPlus",
+    "manet": "MAnet",
+    "linknet": "Linknet",
+    "fpn": "FPN",
+    "pspnet": "PSPNet",
+    "pan": "PAN",
+    "deeplabv3": "DeepLabV3",
+    "deeplabv3plus": "DeepLabV3Plus",
+    "upernet": "UPerNet",
+    "segformer": "Segformer",
+    "dpt": "DPT",
+}
 MONO_MODEL = "mono-small"  # folder of the shipped small monocular model ("mono:small")
 MONO_SHIPPED = {"small": MONO_MODEL}  # "mono:<short name>" of the shipped monocular models -> folder
 MONO_ORB_FEATURES = 2000  # ORB keypoints per frame for the monocular scale fit

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from . import distributed as dist
 from .constants import (DEM_MASK_RADIUS, DEMO_DEPTH_SOURCES, DEMO_FINAL_ITERATIONS, DEMO_HOLDOUT_EVERY,
                         DEMO_ITERATIONS_PER_FRAME, DEMO_MAX_WORKERS, DEMO_PIXEL_STRIDE, DEMO_SCORE_MAPPED_EVERY,
                         DEMO_VOXEL_SIZE, DEMO_WORKER_GIB, PAPER_DEPTH_SOURCES, PAPER_SCORE_MAPPED_EVERY,
@@ -72,6 +71,7 @@ def default_workers(most: int, device: str, worker_gib: float = DEMO_WORKER_GIB)
     under torchrun (whose processes share the cells already), one."""
     import torch
 
+    from . import distributed as dist
     from .workers import usable_cores
 
     if torch.device(device).type != "cpu" or dist.world_size() > 1:
@@ -241,6 +241,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     other settings map afresh. ``out/stages.json`` keeps each stage's wall time and peak memory.
     Under torchrun the processes share the cells (:func:`~warpsplat.eval.ablation.run_ablation`) and
     only rank 0 returns the report's path (the others: None)."""
+    from . import distributed as dist
     from .eval.ablation import ablation_grid, run_ablation
     from .eval.paper_reference import paper_table
     from .eval.report import write_report
@@ -474,6 +475,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from . import distributed as dist
     from ._warp import check_device, cpu_threads
 
     from .stages import terminate_as_exit

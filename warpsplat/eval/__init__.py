@@ -1,8 +1,10 @@
 """Evaluation: depth, segmentation and surface metrics, and the Lunar Autonomy Challenge map score."""
 
-from ..dem import Dem  # noqa: F401  (the height grids the surface metrics take)
-from .depth_metrics import DepthAccumulator, DepthScores, FpsTimer, depth_scores  # noqa: F401
-from .segmentation_metrics import (SegmentationAccumulator, SegmentationScores, confusion_matrix,  # noqa: F401
-                                   scores_from_confusion)
-from .surface_metrics import (LacMapScore, SurfaceReport, SurfaceScores, lac_map_score,  # noqa: F401
-                              nearest_distances, surface_scores)
+from ..lazy import lazy_exports
+
+lazy_exports(__name__, {  # submodule: the names it gives, imported on first use
+    "..dem": "Dem",
+    ".depth_metrics": "DepthAccumulator DepthScores FpsTimer depth_scores",
+    ".segmentation_metrics": "SegmentationAccumulator SegmentationScores confusion_matrix scores_from_confusion",
+    ".surface_metrics": "LacMapScore SurfaceReport SurfaceScores lac_map_score nearest_distances surface_scores",
+})

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from . import FORMATS
+from .options import ADD_OPTIONS, OPTIONS
 
 SHARED_OPTIONS = ("fx", "fy", "cx", "cy")
 
@@ -37,7 +38,7 @@ def add_parser(sub) -> None:
     for name in SHARED_OPTIONS:
         g.add_argument(f"--{name}", type=float, default=None, help=f"{name} in pixels (default: none)")
     for fmt in FORMATS:
-        _module(fmt).add_options(p)
+        ADD_OPTIONS[fmt](p)
     p.set_defaults(func=run, defaults={a.dest: a.default for a in p._actions})
 
 
@@ -46,8 +47,8 @@ def _check_options(args, parser_defaults: dict) -> None:
     for fmt in FORMATS:
         if fmt == args.format:
             continue
-        for name in _module(fmt).OPTIONS:
-            if name in _module(args.format).OPTIONS:
+        for name in OPTIONS[fmt]:
+            if name in OPTIONS[args.format]:
                 continue
             if getattr(args, name) != parser_defaults.get(name):
                 raise ValueError(f"--{name.replace('_', '-')}: an option of --format {fmt}, not {args.format}")
@@ -66,7 +67,7 @@ def run(args) -> int:
     source, start = Path(args.source), time.perf_counter()
     check_out(args.out, args.overwrite)  # before reading a large recording
     rec = _module(args.format).open_recording(source, args)
-    names = ("every", "max_frames") + (() if args.format == "kitti" else SHARED_OPTIONS) + _module(args.format).OPTIONS
+    names = ("every", "max_frames") + (() if args.format == "kitti" else SHARED_OPTIONS) + OPTIONS[args.format]
     options = {k: getattr(args, k) for k in names}
     out = write_recording(rec, args.out, {"path": str(source.resolve()), "format": args.format, "options": options},
                           args.every, args.max_frames, args.overwrite, progress=not args.no_progress)

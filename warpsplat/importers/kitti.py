@@ -23,23 +23,11 @@ import numpy as np
 
 from ..camera import Z_UP_FROM_OPENCV, intrinsics_from_opencv
 from ..constants import KITTI_FRAME_RATE
+from .options import CAMERA_PAIRS
 from .poses import check_rigid_pose, check_sorted
 from .recording import FrameImages, Recording
 
-CAMERA_PAIRS = {"colour": ("image_2", "image_3"), "grey": ("image_0", "image_1")}
 CALIB_FILE, TIMES_FILE, POSES_FILE = "calib.txt", "times.txt", "poses.txt"
-
-
-def add_options(p) -> None:
-    g = p.add_argument_group("kitti (a KITTI-style stereo folder)")
-    g.add_argument("--poses", default=None, metavar="FILE",
-                   help="poses file, 12 numbers a line (default: SOURCE/poses.txt, else SOURCE/../../poses/NAME.txt "
-                        "as in KITTI odometry)")
-    g.add_argument("--cameras", choices=sorted(CAMERA_PAIRS), default=None,
-                   help="colour (image_2, image_3) or grey (image_0, image_1) pair (default: colour if present)")
-
-
-OPTIONS = ("poses", "cameras")
 
 
 def read_calib(path: Path) -> dict[str, np.ndarray]:

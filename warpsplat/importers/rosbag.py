@@ -25,7 +25,6 @@ import cv2
 import numpy as np
 
 from ..camera import intrinsics_from_opencv
-from ..constants import IMPORT_MAX_POSE_GAP, IMPORT_MAX_STEREO_GAP
 from .poses import PoseTrack, associate, check_sorted, pose_matrix
 from .recording import FrameImages, Recording
 from .tf import TfTree
@@ -39,26 +38,6 @@ RAW_CONVERSIONS = {"rgb8": None, "bgr8": cv2.COLOR_BGR2RGB, "rgba8": cv2.COLOR_R
                    "bayer_bggr8": cv2.COLOR_BayerBGGR2RGB, "bayer_gbrg8": cv2.COLOR_BayerGBRG2RGB,
                    "bayer_grbg8": cv2.COLOR_BayerGRBG2RGB}
 CHANNELS = {"rgb8": 3, "bgr8": 3, "8UC3": 3, "rgba8": 4, "bgra8": 4}
-
-
-def add_options(p) -> None:
-    g = p.add_argument_group("rosbag (a ROS 1 .bag file or a ROS 2 bag folder)")
-    g.add_argument("--left", metavar="TOPIC", help="left image topic (Image or CompressedImage); required, no default")
-    g.add_argument("--right", metavar="TOPIC", help="right image topic (default: none, a single camera)")
-    g.add_argument("--left-info", metavar="TOPIC", help="left camera_info topic (default: camera_info beside --left)")
-    g.add_argument("--right-info", metavar="TOPIC", help="right camera_info topic (default: beside --right)")
-    g.add_argument("--odom", metavar="TOPIC", help="poses from this nav_msgs/Odometry topic (default: none; else --world-frame)")
-    g.add_argument("--world-frame", metavar="FRAME", help="poses from /tf: the world frame, e.g. map or odom (default: none; else --odom)")
-    g.add_argument("--camera-frame", metavar="FRAME", help="the left camera's frame (default: its images' frame_id)")
-    g.add_argument("--max-pose-gap", type=float, default=IMPORT_MAX_POSE_GAP,
-                   help="s; poses farther apart around an image stamp are an error")
-    g.add_argument("--max-stereo-gap", type=float, default=IMPORT_MAX_STEREO_GAP,
-                   help="s; left and right stamps further apart are not a pair")
-    g.add_argument("--baseline", type=float, default=None, help="m; with --fx --fy --cx --cy, instead of camera_info (default: none)")
-
-
-OPTIONS = ("left", "right", "left_info", "right_info", "odom", "world_frame", "camera_frame", "max_pose_gap",
-           "max_stereo_gap", "baseline")
 
 
 def info_topic(image_topic: str) -> str:

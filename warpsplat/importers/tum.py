@@ -20,25 +20,11 @@ import cv2
 import numpy as np
 
 from ..camera import intrinsics_from_opencv
-from ..constants import TUM_CAMERAS, TUM_DEPTH_SCALE, TUM_MAX_TIME_DIFF
+from ..constants import TUM_CAMERAS
 from .poses import associate, check_sorted, pose_matrix
 from .recording import FrameImages, Recording
 
 RGB_FILE, DEPTH_FILE, GROUNDTRUTH_FILE = "rgb.txt", "depth.txt", "groundtruth.txt"
-
-
-def add_options(p) -> None:
-    g = p.add_argument_group("tum (a TUM RGB-D folder)")
-    g.add_argument("--tum-camera", choices=sorted(TUM_CAMERAS), default=None,
-                   help="the TUM camera's published intrinsics and distortion (no default: this or --fx --fy --cx --cy)")
-    g.add_argument("--distortion", default=None, metavar="K1,K2,P1,P2,K3",
-                   help="OpenCV distortion of the camera given by --fx..--cy (default: none)")
-    g.add_argument("--max-time-diff", type=float, default=TUM_MAX_TIME_DIFF,
-                   help="s; colour, depth and ground truth further apart are not associated")
-    g.add_argument("--depth-scale", type=float, default=TUM_DEPTH_SCALE, help="depth PNG units per metre")
-
-
-OPTIONS = ("tum_camera", "distortion", "max_time_diff", "depth_scale")
 
 
 def read_list(path: Path, columns: int) -> tuple[np.ndarray, list[list[str]]]:

@@ -13,8 +13,7 @@ import dataclasses
 import warnings
 
 from ..cli import argument_type
-from ..perception.depth import depth_source
-from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
+from ..perception.source_names import check_semantic_source, depth_source, semantic_source_names
 from .config import MapperConfig
 
 
@@ -67,7 +66,7 @@ def add_parser(sub) -> None:
     p.add_argument("--depth", type=argument_type(depth_source), default="gt",
                    help="depth source: gt, sgbm, bm, raft, raft:MODEL_DIR, mono:small or mono:MODEL_DIR")
     p.add_argument("--semantics", type=argument_type(check_semantic_source), default="gt", metavar="SOURCE",
-                   help=f"semantic source: one of {', '.join(sorted(SEMANTIC_SOURCES))}, or model:DIR for a "
+                   help=f"semantic source: one of {', '.join(semantic_source_names())}, or model:DIR for a "
                         "segmentation model directory")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="continue the run in RUN from its checkpoint.pt")

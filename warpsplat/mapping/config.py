@@ -4,8 +4,47 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH
-from .losses import LossConfig
+from ..constants import (DSSIM_LAMBDA, KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH,
+                         SEMANTIC_PROB_EPS)
+
+
+@dataclass
+class LossConfig:
+    """Weights and thresholds of :func:`total_loss`; a term whose weight is 0 is not computed."""
+
+    rgb_weight: float = 1.0  # L1 + D-SSIM reconstruction
+    dssim_lambda: float = DSSIM_LAMBDA  # (1 - lambda) L1 + lambda (1 - SSIM) / 2
+    depth_weight: float = 1.0  # depth L1 / max depth on the dense mask
+    # compare depth / alpha (what the evaluation reads), not the expected sum w_i z_i, which is short
+    # of the surface wherever alpha < 1 and so pulls the means away from the camera: ``tiny``, ground
+    # truth, plane depth, means step 1e-3: precision of the means 81.0% -> 83.8%, held-out depth MAE
+    # 0.157 -> 0.135 m
+    use_normalized_depth: bool = True
+    empty_weight: float = 0.1  # mean(alpha^a) on the empty mask
+    dense_weight: float = 0.1  # mean((1 - alpha)^a) on the dense mask
+    alpha_exponent: float = 2.0  # a
+    semantic_weight: float = 0.1  # NLL of the target class on the dense mask
+    semantic_eps: float = SEMANTIC_PROB_EPS  # probabilities are clamped to [eps, 1]
+    scale_ratio_weight: float = 1.0  # mean(relu(max_scale / min_scale - r))
+    max_scale_ratio: float = 10.0  # r
+    max_depth: float = MAPPING_MAX_DEPTH  # m, the mapping range of the masks
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "use_normalized_depth":
+                if not isinstance(value, bool):
+                    raise TypeError(f"LossConfig.{f.name} must be a bool, got {value!r}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 or value == float("inf"):
+                raise ValueError(f"LossConfig.{f.name} must be a finite number >= 0, got {value!r}")
+        if not 0.0 <= self.dssim_lambda <= 1.0:
+            raise ValueError(f"LossConfig.dssim_lambda must lie in [0, 1], got {self.dssim_lambda}")
+        for name in ("alpha_exponent", "max_depth", "semantic_eps"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"LossConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.semantic_eps >= 1.0:
+            raise ValueError(f"LossConfig.semantic_eps must be < 1, got {self.semantic_eps}")
 
 
 @dataclass

@@ -20,6 +20,7 @@ import torch
 from ..frame import Frame
 from .base import DepthEstimator, check_frame
 from .block_matching import BMDepth, SGBMDepth
+from .source_names import depth_source, depth_source_names  # noqa: F401  (the names' checks, re-exported)
 from .stereo_filters import left_right_consistent, textured  # noqa: F401  (re-exported)
 
 _check_frame = check_frame  # older name
@@ -58,24 +59,6 @@ _raft.name, _mono.name = "raft", "mono"
 DEPTH_ESTIMATORS: dict = {e.name: e for e in (GroundTruthDepth, SGBMDepth, BMDepth, _raft)}
 # sources written "kind:argument": the argument is the model (folder, or a shipped model's short name)
 PARAMETRIC_ESTIMATORS: dict = {"raft": _raft, "mono": _mono}
-
-
-def depth_source(text: str) -> str:
-    """``text`` if it names a depth source (``gt``, ``sgbm``, ``bm``, ``raft``, ``raft:DIR``, ``mono:NAME``);
-    an ``argparse`` type."""
-    kind, sep, arg = str(text).partition(":")
-    if (not sep and kind in DEPTH_ESTIMATORS) or (sep and kind in PARAMETRIC_ESTIMATORS and arg):
-        return text
-    raise ValueError(f"depth source must be one of {', '.join(depth_source_names())}, got {text!r}")
-
-
-def depth_source_names() -> list[str]:
-    """Every depth source a user can name: the plain ones, the shipped models (``mono:small``) and the
-    model-folder forms (``raft:DIR``)."""
-    from ..constants import MONO_SHIPPED
-
-    return (sorted(DEPTH_ESTIMATORS) + [f"mono:{name}" for name in sorted(MONO_SHIPPED)]
-            + [f"{kind}:DIR" for kind in sorted(PARAMETRIC_ESTIMATORS)])
 
 
 def make_depth_estimator(name: str, **options) -> DepthEstimator:

@@ -15,19 +15,17 @@ import time
 import warnings
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..cli import argument_type
 from ..constants import DEPTH_EVAL_MAX_RANGE
-from ..dataset import META_FILE, SPIRALS_FORMAT, SpiralsDataset, TraverseDataset
-from ..eval.depth_metrics import DepthAccumulator, FpsTimer
-from .depth import depth_source, depth_source_names, make_depth_estimator
+from .source_names import depth_source, depth_source_names
 
 LEARNED = ("raft", "mono")  # estimator kinds that take a device
 
 
 def open_frames(data, split: str = "test"):
     """A traverse folder, or the ``split`` of a spirals set, as a sequence of frames."""
+    from ..dataset import META_FILE, SPIRALS_FORMAT, SpiralsDataset, TraverseDataset
+
     root = Path(data)
     meta = root / META_FILE
     if not meta.is_file():
@@ -38,12 +36,18 @@ def open_frames(data, split: str = "test"):
 
 
 def estimator_for(name: str, device: str):
+    from .depth import make_depth_estimator
+
     options = {"device": device} if name.partition(":")[0] in LEARNED else {}
     return make_depth_estimator(name, **options)
 
 
 def bench_method(name: str, frames, device: str, max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = True) -> dict:
     """Scores and speed of one depth source over ``frames``."""
+    from tqdm import tqdm
+
+    from ..eval.depth_metrics import DepthAccumulator, FpsTimer
+
     est = estimator_for(name, device)
     timer, acc = FpsTimer(device), DepthAccumulator(max_range)
     with warnings.catch_warnings(record=True):  # warm-up (kernels, caches), not timed or counted
@@ -78,6 +82,8 @@ def markdown(rows: list, title: str) -> str:
 def bench_depth(data, methods: list, out, device: str = "cpu", split: str = "test", max_frames: int | None = None,
                 max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = True) -> dict:
     """Run every method on the frames of ``data``; write ``OUT.json`` and ``OUT.md``; return the results."""
+    from ..dataset import SpiralsDataset
+
     for m in methods:
         depth_source(m)
     frames = open_frames(data, split)

@@ -8,12 +8,9 @@ import dataclasses
 import re
 from pathlib import Path
 
-import numpy as np
-
 from ..cli import image_size
 from ..constants import DEPTH_DATA_BASELINE_RANGE as BASELINE_RANGE
 from ..constants import DEPTH_DATA_SUN_ELEVATION as SUN_ELEVATION_RANGE
-from ..dataset import META_FILE
 from ..folders import foreign_entries
 
 
@@ -34,6 +31,9 @@ def make_depth_data(out, preset: str = "demo", spirals: int = 2, traverses: int 
                     size: tuple | None = None, device: str | None = None, progress: bool = True) -> list[Path]:
     """Write ``spirals`` spirals sets and ``traverses`` traverses of ``preset`` (image ``size = (w, h)``
     if given) with seeds ``seed, seed + 1, ...`` and random baselines; returns their folders."""
+    import numpy as np
+
+    from ..dataset import META_FILE
     from ..sim.presets import preset as traverse_preset
     from ..sim.presets import spirals_preset
     from ..sim.simulate import simulate

@@ -11,14 +11,9 @@ from pathlib import Path
 import torch
 
 from .model_card import CARD_FILE, check_weights, read_card, write_card
+from .source_names import PACKAGED, packaged_model  # noqa: F401  (re-exported)
 
 WEIGHTS_FILE = "weights.pt"
-PACKAGED = Path(__file__).resolve().parent / "models"  # models shipped with warpsplat
-
-
-def packaged_model(name: str) -> Path:
-    """The folder of the shipped model ``name`` (``warpsplat/perception/models/<name>``)."""
-    return PACKAGED / name
 
 
 def save_model_dir(path, model: torch.nn.Module, card: dict) -> Path:

@@ -13,8 +13,9 @@ from __future__ import annotations
 import torch
 
 from ..frame import Frame
-from .segmentation.source import MODEL_PREFIX, ModelSemantics, ShippedSemantics, shipped_model_available
+from .segmentation.source import ModelSemantics, ShippedSemantics
 from .semantic_base import Semantics, SemanticSource
+from .source_names import MODEL_PREFIX, check_semantic_source, shipped_model_available  # noqa: F401
 
 
 class GroundTruthSemantics(SemanticSource):
@@ -44,15 +45,6 @@ SEMANTIC_SOURCES: dict[str, type[SemanticSource]] = {cls.name: cls for cls in (G
 
 if shipped_model_available():
     SEMANTIC_SOURCES[ShippedSemantics.name] = ShippedSemantics
-
-
-def check_semantic_source(name) -> str:
-    """``name`` if it is a registered source or ``"model:DIR"``; ValueError naming ``name`` otherwise."""
-    if not isinstance(name, str) or not (name in SEMANTIC_SOURCES or (name.startswith(MODEL_PREFIX)
-                                                                       and len(name) > len(MODEL_PREFIX))):
-        raise ValueError(f"semantic source must be one of {', '.join(sorted(SEMANTIC_SOURCES))} or {MODEL_PREFIX}DIR "
-                         f"(a segmentation model directory), got {name!r}")
-    return name
 
 
 def make_semantic_source(name: str, **options) -> SemanticSource:

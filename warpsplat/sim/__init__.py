@@ -4,8 +4,12 @@
 ``simulate_spirals(...)`` the spirals training set; ``warpsplat.dataset`` reads them back.
 """
 
-from .config import (CameraConfig, GroundTruthConfig, ObjectsConfig, RenderConfig, RockConfig,  # noqa: F401
-                     SimConfig, SpiralsConfig, TerrainConfig, TraverseConfig, WorldConfig)
-from .presets import PRESET_NAMES, preset, spirals_preset  # noqa: F401
-from .simulate import simulate  # noqa: F401
-from .spirals import simulate_spirals  # noqa: F401
+from ..lazy import lazy_exports
+
+lazy_exports(__name__, {  # submodule: the names it gives, imported on first use
+    ".config": "CameraConfig GroundTruthConfig ObjectsConfig RenderConfig RockConfig SimConfig SpiralsConfig "
+               "TerrainConfig TraverseConfig WorldConfig",
+    ".presets": "PRESET_NAMES preset spirals_preset",
+    ".simulate": "simulate",
+    ".spirals": "simulate_spirals",
+})

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..raft_stereo.cli import add_training_options, report, settings_from_args
-from ..depth_training import TrainSettings
+from ..train_settings import TrainSettings
 
 DEFAULTS = TrainSettings(lr=2e-4, crop=(252, 336))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from ...cli import format_size, image_size
 from ...constants import STEREO_AUGMENTATIONS
 from ...workers import usable_cores
-from ..depth_training import TrainSettings
+from ..train_settings import TrainSettings
 from .config import PRESETS
 
 

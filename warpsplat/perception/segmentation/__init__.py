@@ -10,5 +10,9 @@ the semantic sources that use them, and the Table 4 benchmark.
 - :mod:`.cli`: ``warpsplat train-seg``, ``train-seg-zoo`` and ``bench-seg``.
 """
 
-from .model import SegmentationModel  # noqa: F401
-from .zoo import ARCHITECTURES, build_network, default_encoder  # noqa: F401
+from ...lazy import lazy_exports
+
+lazy_exports(__name__, {  # submodule: the names it gives, imported on first use
+    ".model": "SegmentationModel",
+    ".zoo": "ARCHITECTURES build_network default_encoder",
+})

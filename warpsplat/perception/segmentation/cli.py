@@ -9,12 +9,11 @@ import shlex
 import sys
 from pathlib import Path
 
-from ..._warp import default_device
 from ...cli import format_size, image_size
 from ...constants import (CLASS_NAMES, SEG_ACCUMULATION, SEG_BATCH_SIZE, SEG_BENCH_SIZE, SEG_CE_WEIGHT, SEG_DICE_WEIGHT,
                           SEG_EPOCHS, SEG_FOCAL_ALPHA, SEG_FOCAL_GAMMA, SEG_FOCAL_WEIGHT, SEG_LR, SEG_MIN_LR,
                           SEG_WARMUP_EPOCHS, SEG_WEIGHT_DECAY)
-from .zoo import ARCHITECTURES
+from ...constants import SEG_ARCHITECTURES as ARCHITECTURES
 
 BENCH_JSON = "bench_seg.json"
 BENCH_MD = "bench_seg.md"
@@ -177,6 +176,7 @@ def _report(r: dict) -> None:
 
 
 def run_train(args) -> int:
+    from ..._warp import default_device
     from ...distributed import is_main, session
     from .train import finish_training, train_segmentation
 
@@ -196,6 +196,7 @@ def run_train(args) -> int:
 
 
 def run_zoo(args) -> int:
+    from ..._warp import default_device
     from ...distributed import is_main, session
     from .zoo_run import train_zoo
 
@@ -217,6 +218,7 @@ def run_zoo(args) -> int:
 def run_bench(args) -> int:
     import torch
 
+    from ..._warp import default_device
     from ...benchmarking import write_results
     from .bench import bench_row, markdown_table, model_candidates
     from .data import load_split

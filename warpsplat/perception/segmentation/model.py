@@ -17,12 +17,12 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from ...constants import CLASS_NAMES, NUM_CLASSES, SEG_MEAN, SEG_STD
+from ...constants import CLASS_NAMES, NUM_CLASSES, SEG_MEAN, SEG_STD, SEG_WEIGHTS_FILE
 from .. import model_card
 from ..model_card import CARD_FILE, check_weights, write_card
 from .zoo import build_network, check_arch, default_encoder
 
-WEIGHTS_FILE = "model.safetensors"
+WEIGHTS_FILE = SEG_WEIGHTS_FILE
 KIND = "segmentation"  # the card's kind (:mod:`..model_card`)
 _DTYPES = {"float16": torch.float16, "float32": torch.float32}
 

@@ -19,18 +19,12 @@ import torch
 from ..._warp import default_device
 from ...constants import NUM_CLASSES, SEG_MODEL
 from ...frame import Frame
-from ..model_dir import packaged_model
 from ..semantic_base import Semantics, SemanticSource
-from .model import CARD_FILE, WEIGHTS_FILE, SegmentationModel
+from ..source_names import MODEL_PREFIX, packaged_model, shipped_model_available  # noqa: F401  (re-exported)
+from .model import SegmentationModel
 
 SHIPPED_MODEL_NAME = SEG_MODEL
 SHIPPED_MODEL_DIR = packaged_model(SEG_MODEL)  # warpsplat/perception/models/manet
-MODEL_PREFIX = "model:"
-
-
-def shipped_model_available() -> bool:
-    """Whether the package holds its default model's card and weights."""
-    return (SHIPPED_MODEL_DIR / CARD_FILE).is_file() and (SHIPPED_MODEL_DIR / WEIGHTS_FILE).is_file()
 
 
 class ModelSemantics(SemanticSource):

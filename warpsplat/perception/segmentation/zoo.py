@@ -15,22 +15,8 @@ import torch
 import torch.nn.functional as F
 
 from ...constants import NUM_CLASSES, SEG_MEAN, SEG_PAD_MULTIPLE, SEG_STD
+from ...constants import SEG_ARCHITECTURES as ARCHITECTURES  # noqa: F401  (the zoo by name)
 
-# name -> smp class name
-ARCHITECTURES = {
-    "unet": "Unet",
-    "unetplusplus": "UnetPlusPlus",
-    "manet": "MAnet",
-    "linknet": "Linknet",
-    "fpn": "FPN",
-    "pspnet": "PSPNet",
-    "pan": "PAN",
-    "deeplabv3": "DeepLabV3",
-    "deeplabv3plus": "DeepLabV3Plus",
-    "upernet": "UPerNet",
-    "segformer": "Segformer",
-    "dpt": "DPT",
-}
 DEFAULT_ENCODER = "resnet34"  # smp's default encoder, for every CNN decoder
 DEFAULT_ENCODERS = {"segformer": "mit_b0", "dpt": "tu-vit_tiny_patch16_224"}  # the paper's pairings
 # Options an architecture always needs (DPT's ViT must take any image size, not only 224 x 224).
