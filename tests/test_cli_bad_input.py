@@ -119,7 +119,7 @@ def test_resume_refuses_another_depth_source(tiny_traverse, tmp_path, capsys):
     assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", "--depth", "sgbm", "--no-progress",
                  "--device", "cpu", "--voxel-size", "0.4"]) == 1
     line = _error(capsys)
-    assert line.startswith("warpsplat map: error: --depth:") and "'gt'" in line and "'sgbm'" in line
+    assert line.startswith("warpsplat map: error: --resume: ") and "--depth gt (now sgbm)" in line
     assert (run / "checkpoint.pt").read_bytes() == before
 
 

@@ -66,6 +66,47 @@ def test_resume_of_a_cut_off_run_with_another_setting_names_it_once(other, named
     assert (run / CHECKPOINT).read_bytes() == before
 
 
+def test_resume_with_other_sources_and_settings_names_every_one(tiny_traverse, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--max-frames", "2", *FAST]) == 0
+    before = (run / CHECKPOINT).read_bytes()
+    capsys.readouterr()
+    other = ["--depth", "sgbm", "--semantics", "model:elsewhere", "--holdout-every", "3"]
+    assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", "--max-frames", "2", *FAST, *other]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    for named in ("--depth gt (now sgbm)", "--semantics gt (now model:elsewhere)", "--holdout-every 0 (now 3)"):
+        assert named in err[0], err[0]
+    assert "disparity_sigma" not in err[0]  # what --depth sets for exact depth is not named beside it
+    assert (run / CHECKPOINT).read_bytes() == before
+
+
+def test_resume_without_the_semantics_a_run_was_mapped_with_names_them(tiny_traverse, tmp_path, capsys):
+    # a recording without labels, mapped with --semantics manet: a resume without it names the run's source,
+    # not the data set's missing labels (the default source, gt, reads labels)
+    import shutil
+
+    import torch
+
+    from warpsplat.mapping.config import MapperConfig
+    from warpsplat.mapping.run import RunOptions, run_mapping
+
+    data, run = tmp_path / "data", tmp_path / "run"
+    shutil.copytree(tiny_traverse, data)
+    meta = json.loads((data / "meta.json").read_text())
+    (data / "meta.json").write_text(json.dumps({**meta, "frame_folders": ["left", "right", "depth"]}))
+    config = MapperConfig(voxel_size=0.5, iterations_per_frame=0, final_iterations=0)
+    with pytest.raises(ValueError, match="no ground-truth labels"):  # what the data set lacks, for a fresh run
+        run_mapping(data, tmp_path / "fresh", RunOptions(progress=False, config=config))
+    # the checkpoint of a run mapped with manet (mapped here with gt labels, then marked: only its record counts)
+    run_mapping(tiny_traverse, run, RunOptions(checkpoint_every=1, stop_after=2, progress=False, config=config))
+    state = torch.load(run / CHECKPOINT, weights_only=False)
+    torch.save({**state, "sources": {**state["sources"], "semantics": "manet"}}, run / CHECKPOINT)
+    assert main(["map", str(data), "--out", str(run), "--resume", *FAST]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--semantics manet (now gt)" in err[0] and "labels" not in err[0], err
+
+
 def test_resume_of_a_finished_run_says_so_and_refuses_more_frames(tiny_traverse, tmp_path, capsys):
     run = tmp_path / "run"
     argv = ["map", str(tiny_traverse), "--out", str(run), *FAST]
@@ -113,7 +154,8 @@ def test_ctrl_c_says_which_checkpoint_is_in_the_run_and_resume_says_where_it_goe
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     assert err[0].startswith("interrupted: ") and str(run / CHECKPOINT) in err[0]
-    assert "up to frame 1 (2 frames mapped)" in err[0] and "--resume" in err[0]
+    assert "up to frame 1 (2 frames mapped); the same command with --resume continues from it" in err[0]
+    assert "demo" not in err[0]  # only what applies to 'warpsplat map'
     assert main(argv + ["--resume"]) == 0
     out = capsys.readouterr().out
     assert "2 frames mapped, up to frame 1; going on from frame 2" in out
@@ -125,7 +167,8 @@ def test_ctrl_c_before_the_first_checkpoint_says_there_is_none(tiny_traverse, tm
     _interrupt_at_frame(monkeypatch, 0)
     assert main(["map", str(tiny_traverse), "--out", str(run), *FAST]) == 130
     err = capsys.readouterr().err
-    assert "no checkpoint" in err and not (run / CHECKPOINT).exists()
+    assert "no checkpoint" in err and "--resume starts the run again" in err and "demo" not in err
+    assert not (run / CHECKPOINT).exists()
 
 
 def test_export_refuses_a_folder_that_is_not_empty_unless_overwrite(tiny_traverse, tmp_path, capsys):

@@ -54,6 +54,19 @@ if __name__ == "__main__":
         print("interrupted")
 """
 
+HOLDING_A_LOCK = CTRL_C.replace("in_workers(task,", "in_workers(task_holding_a_lock,").replace(
+    'if __name__ == "__main__":', """LOCKS = []
+
+
+def task_holding_a_lock(seconds, log):
+    import multiprocessing
+
+    LOCKS.append(multiprocessing.Lock())  # kept for the process's life, as tqdm keeps the lock of its bars
+    return task(seconds, log)
+
+
+if __name__ == "__main__":""", 1)
+
 
 def _alive(pid: int) -> bool:
     try:
@@ -94,6 +107,14 @@ def test_ctrl_c_ends_the_workers_before_the_tasks_queued_for_them(tmp_path):
     assert code == 0 and out.strip() == "interrupted", (tmp_path / "stderr").read_text()[-2000:]
     assert len(started) == 2  # tasks 3 and 4 never started
     assert _gone(started)
+
+
+def test_ctrl_c_leaves_no_semaphore_of_a_worker_behind(tmp_path):
+    # a worker ended by Ctrl-C unlinks the semaphores it made (else the resource tracker warns of them)
+    code, out, started = _run(tmp_path, HOLDING_A_LOCK)
+    err = (tmp_path / "stderr").read_text()
+    assert code == 0 and out.strip() == "interrupted" and len(started) == 2, err[-2000:]
+    assert "leaked semaphore" not in err, err[-2000:]
 
 
 def _die(code):

@@ -61,9 +61,19 @@ def _task(fn: Callable, args: tuple):
     try:
         return fn(*args)
     except KeyboardInterrupt:
-        os._exit(128 + signal.SIGINT)
+        _end_worker(128 + signal.SIGINT)
     except SystemExit as exc:
-        os._exit(exc.code if isinstance(exc.code, int) else 1)
+        _end_worker(exc.code if isinstance(exc.code, int) else 1)
+
+
+def _end_worker(code: int) -> None:
+    """End this worker now with exit code ``code`` (not on to its next task), after multiprocessing's
+    exit handlers, as a worker's normal end runs them: they unlink the semaphores it made (tqdm's lock,
+    say), which the resource tracker would report at the job's end as leaked."""
+    from multiprocessing import util
+
+    util._exit_function()
+    os._exit(code)
 
 
 def in_workers(fn: Callable, calls: Iterable[tuple], workers: int) -> Iterator:

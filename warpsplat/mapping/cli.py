@@ -86,7 +86,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .._warp import check_device
-    from .run import RunOptions, frames, run_mapping
+    from .run import MappingInterrupted, RunOptions, frames, run_mapping
 
     device = check_device(args.device, "--device")
     for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every)):
@@ -96,7 +96,11 @@ def run(args) -> int:
                       overwrite=args.overwrite, strict=args.strict, checkpoint_every=args.checkpoint_every,
                       holdout_every=args.holdout_every, max_frames=args.max_frames, progress=not args.no_progress,
                       config=config_from_args(args), live_every=args.live_every)
-    summary = run_mapping(args.dataset, args.out, opts)
+    try:
+        summary = run_mapping(args.dataset, args.out, opts)
+    except MappingInterrupted as exc:
+        then = "continues from it" if exc.has_checkpoint else "starts the run again"
+        raise KeyboardInterrupt(f"{exc}; the same command with --resume {then}") from None
     skipped = summary["skipped_frames"]
     if summary["gaussians"] == 0:
         warnings.warn(f"{args.out}: the map is empty: no frame gave a depth within --max-depth "

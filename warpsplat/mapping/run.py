@@ -99,32 +99,33 @@ def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, ski
                      "options": {"holdout_every": holdout_every}}, path)
 
 
-def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
-    """A resumed run goes on with the depth and semantic sources it began with (older checkpoints: unchecked)."""
-    for key, option in (("depth", "--depth"), ("semantics", "--semantics")):
-        if saved is not None and saved.get(key) != sources[key]:
-            raise ValueError(f"{option}: {ckpt} was mapped with {key} source {saved.get(key)!r}, got "
-                             f"{sources[key]!r}; resume with the same source (or --overwrite to start again)")
-
-
 # MapperConfig fields that 'warpsplat map' sets from an option of its own (the others keep their defaults)
 CONFIG_OPTIONS = {"mode": "--mode", "voxel_size": "--voxel-size", "iterations_per_frame": "--iterations-per-frame",
                   "final_iterations": "--final-iterations", "max_depth": "--max-depth", "loss.max_depth": "--max-depth",
                   "seed": "--seed"}
+SOURCE_OPTIONS = {"depth": "--depth", "semantics": "--semantics"}  # checkpoint's "sources" -> option
 
 
-def _check_settings(ckpt: Path, saved: MapperConfig, given: MapperConfig, saved_options: Optional[dict],
-                    holdout_every: int) -> None:
-    """A resumed run goes on with the mapper settings and held-out frames it began with: other settings
-    are a ``ValueError`` naming each that differs (as its option, where 'warpsplat map' has one; a
-    checkpoint from before the held-out frames were kept: those unchecked)."""
-    differ = setting_differences(saved.to_dict(), given.to_dict(), CONFIG_OPTIONS)
-    if saved_options is not None:
-        differ += setting_differences({"--holdout-every": saved_options.get("holdout_every")},
-                                      {"--holdout-every": holdout_every})
+def _check_resume(ckpt: Path, state: dict, opts: RunOptions) -> None:
+    """A resumed run goes on with the inputs it began with: its depth and semantic sources, mapper
+    settings and held-out frames. Others are one ``ValueError`` naming every one that differs (as its
+    option, where 'warpsplat map' has one; what an older checkpoint did not keep: unchecked), before
+    any source is built (a source the data set cannot feed would hide the difference)."""
+    saved_sources, now = state.get("sources") or {}, {"depth": opts.depth_source, "semantics": opts.semantic_source}
+    differ = [f"{option} {saved_sources[key]} (now {now[key]})" for key, option in SOURCE_OPTIONS.items()
+              if key in saved_sources and saved_sources[key] != now[key]]
+    depth = saved_sources.get("depth", opts.depth_source)  # what exact depth sets follows --depth: not named again
+    saved = state.get("mapper")
+    if not isinstance(saved, dict) or "config" not in saved:
+        raise ValueError(f"{ckpt}: not a warpsplat map checkpoint (no mapper settings)")
+    differ += setting_differences(MapperConfig.from_dict(saved["config"]).to_dict(),
+                                  for_depth_source(opts.config, depth).to_dict(), CONFIG_OPTIONS)
+    if state.get("options") is not None:
+        differ += setting_differences({"--holdout-every": state["options"].get("holdout_every")},
+                                      {"--holdout-every": opts.holdout_every})
     if differ:
-        raise ValueError(f"--resume: {ckpt} was mapped with other settings: {', '.join(differ)}; resume with the "
-                         "same settings (or --overwrite to start again)")
+        raise ValueError(f"--resume: {ckpt} was mapped with other inputs: {', '.join(differ)}; resume with the "
+                         "same ones (or --overwrite to start again)")
 
 
 def frames_to_map(n: int, holdout_every: int, max_frames: Optional[int]) -> list[int]:
@@ -143,15 +144,19 @@ def frames_to_map(n: int, holdout_every: int, max_frames: Optional[int]) -> list
 
 
 class MappingInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a run; its text says which checkpoint is in the run folder and how to go on."""
+    """Ctrl-C during a run; its text says which checkpoint is in the run folder (``has_checkpoint``),
+    the caller how to go on (map: --resume; the demo: the same command again)."""
+
+    has_checkpoint = False
 
 
 def _interrupted(run_dir: Path, frames_in_checkpoint: Optional[int], last_frame: int) -> MappingInterrupted:
-    again = "'warpsplat map' with --resume (or 'warpsplat demo' run again)"
     if frames_in_checkpoint is None:
-        return MappingInterrupted(f"no checkpoint in {run_dir} yet; {again} starts the run again")
-    return MappingInterrupted(f"{run_dir / CHECKPOINT} holds the map up to frame {last_frame} "
-                              f"({frames(frames_in_checkpoint)} mapped); {again} continues from it")
+        return MappingInterrupted(f"no checkpoint in {run_dir} yet")
+    exc = MappingInterrupted(f"{run_dir / CHECKPOINT} holds the map up to frame {last_frame} "
+                             f"({frames(frames_in_checkpoint)} mapped)")
+    exc.has_checkpoint = True
+    return exc
 
 
 def _write_live(run_dir: Path, mapper: Mapper) -> None:
@@ -227,6 +232,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     ds = TraverseDataset(dataset_dir)  # first: a bad data set or source leaves no run folder behind
     n = len(ds) if opts.max_frames is None else min(len(ds), opts.max_frames)
     to_map = frames_to_map(len(ds), opts.holdout_every, opts.max_frames)
+    ckpt = run_dir / CHECKPOINT
+    state = load_checkpoint(ckpt) if opts.resume and ckpt.is_file() else None
+    if state is not None:
+        _check_resume(ckpt, state, opts)
     depth_of = make_depth_estimator(opts.depth_source)
     semantics_of = make_semantic_source(opts.semantic_source)
     check_source_inputs(ds, {"--depth": (opts.depth_source, depth_of),
@@ -236,15 +245,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     prepare_output(run_dir, RUN_ENTRIES, overwrite=opts.overwrite, reuse=opts.resume,
                    hint="--resume continues the run in it, --overwrite replaces it")
     prior = ds.prior_dem().sample if ds.has_ground_truth else None
-    ckpt = run_dir / CHECKPOINT
     skipped: list[dict] = []
     sources = {"depth": opts.depth_source, "semantics": opts.semantic_source}
-    if opts.resume and ckpt.is_file():
-        state = load_checkpoint(ckpt)
-        _check_sources(ckpt, state.get("sources"), sources)
+    if state is not None:
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
-        _check_settings(ckpt, mapper.config, for_depth_source(opts.config, opts.depth_source), state.get("options"),
-                        opts.holdout_every)
         _say_resumed(run_dir, mapper, [i for i in to_map if i > mapper.last_frame_index])
         baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])
@@ -252,7 +256,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     else:
         mapper = Mapper(for_depth_source(opts.config, opts.depth_source), device=device, prior_height=prior)
         baseline = PointCloudMapper(opts.config, device=device)
-    finished_before = opts.resume and ckpt.is_file() and mapper.finished
+    finished_before = state is not None and mapper.finished
     settings = {"dataset": str(dataset_dir), "depth_source": opts.depth_source,
                 "semantic_source": opts.semantic_source, "device": device, "config": mapper.config.to_dict()}
 
