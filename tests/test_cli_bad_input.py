@@ -123,6 +123,14 @@ def test_resume_refuses_another_depth_source(tiny_traverse, tmp_path, capsys):
     assert (run / "checkpoint.pt").read_bytes() == before
 
 
+@pytest.mark.parametrize("fmt", ["rosbag", "kitti", "tum"])
+def test_import_of_a_missing_recording_says_so_before_asking_for_options(tmp_path, capsys, fmt):
+    missing = tmp_path / "missing.bag"
+    assert main(["import", str(missing), "--out", str(tmp_path / "out"), "--format", fmt, "--no-progress"]) == 1
+    assert _error(capsys) == f"warpsplat import: error: {missing}: no such file or folder"
+    assert not (tmp_path / "out").exists()
+
+
 def test_train_seg_names_the_warm_up_longer_than_the_training_by_its_options(tiny_spirals, tmp_path, capsys):
     out = tmp_path / "model"
     assert main(["train-seg", str(tiny_spirals), "--out", str(out), "--epochs", "2", "--warmup-epochs", "3",

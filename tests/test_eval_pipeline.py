@@ -203,7 +203,7 @@ def test_ctrl_c_in_the_demo_says_that_the_same_command_resumes_it(tmp_path, monk
     assert err.startswith("interrupted: ") and f"kept in {tmp_path / 'demo'}: run the same command again" in err
 
 
-def test_a_finished_demo_run_again_reads_every_cell_back_without_a_worker(demo, tmp_path, monkeypatch):
+def test_a_finished_demo_run_again_reads_every_cell_back_without_a_worker(demo, tmp_path, monkeypatch, capsys):
     from warpsplat.eval import ablation
 
     out, report = demo
@@ -211,8 +211,10 @@ def test_a_finished_demo_run_again_reads_every_cell_back_without_a_worker(demo, 
     shutil.copytree(out, again)
     monkeypatch.setattr(ablation, "_run_cells", lambda *a, **k: pytest.fail("a worker was started"))
     text = run_demo(again, preset="tiny", device="cpu", config=CONFIG, holdout_every=HOLDOUT_EVERY,
-                    mapped_every=MAPPED_EVERY, progress=False).read_text()
+                    mapped_every=MAPPED_EVERY, progress=True).read_text()
     ran = [e for e in _entries(out) if e["available"]]
+    cells = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[ablation]")]
+    assert len(cells) == len(ran) and all(line.endswith(": kept (mapped and scored earlier)") for line in cells), cells
     assert f"0 of {len(ran)} mapped, scored and drawn in this invocation" in text
     first = report.read_text()
     for section in ("## Summary", "## Timing"):  # the same scores, and the times of the invocation that made them

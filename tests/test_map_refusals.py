@@ -114,7 +114,11 @@ def test_resume_of_a_finished_run_says_so_and_refuses_more_frames(tiny_traverse,
     capsys.readouterr()
     timings = json.loads((run / "timings.json").read_text())
     assert main(argv + ["--max-frames", "2", "--resume"]) == 0
-    assert "holds a finished run (2 frames mapped, up to frame 1): nothing left to map" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "holds a finished run (2 frames mapped, up to frame 1): nothing left to map" in out
+    # its last line says the run was kept, with its own time, not that it was mapped now
+    assert out.strip().splitlines()[-1].startswith("kept the finished run of 2 frames: ")
+    assert f"mapped earlier in {timings['total_seconds']:.1f} s -> {run}" in out
     again = json.loads((run / "timings.json").read_text())  # the files written again keep the run's own times
     assert {k: again[k] for k in ("total_seconds", "traverse_seconds", "frames_this_session")} == \
         {k: timings[k] for k in ("total_seconds", "traverse_seconds", "frames_this_session")}

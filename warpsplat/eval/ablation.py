@@ -23,7 +23,7 @@ from typing import Optional
 from .. import distributed as dist
 from ..mapping.config import MapperConfig
 from ..mapping.outputs import write_json
-from ..mapping.run import RunOptions, run_mapping
+from ..mapping.run import CHECKPOINT, RunOptions, run_mapping
 from ..perception.depth import DEPTH_ESTIMATORS
 from ..perception.semantics import SEMANTIC_SOURCES
 from ..dataset import read_json
@@ -166,6 +166,17 @@ def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages)
         _merge_worker_logs([run_dir for _, run_dir in jobs], stages)
 
 
+def _state(run_dir: Path, resume: bool, scored: bool) -> str:
+    """What a cell's line says of the work its folder keeps from an earlier invocation ("" for none)."""
+    if scored:
+        return ": kept (mapped and scored earlier)"
+    if resume and (run_dir / "timings.json").is_file():
+        return ": map kept (mapped earlier), scoring it"
+    if resume and (run_dir / CHECKPOINT).is_file():
+        return ": resuming its map from the checkpoint"
+    return ""
+
+
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
                  holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
                  mapped_every: int = 1, resume: bool = False, stages=None, workers: int = 1,
@@ -193,16 +204,17 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
     rank, world = dist.rank(), dist.world_size()
     mine = [c for c in cells if c.available][rank::world]
     run_dirs = {c.name: out_dir / RUNS_FOLDER / c.name for c in mine}
-    for cell in mine:
-        if progress:
-            print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
-                  f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}", flush=True)
     args = (dataset_dir, config, device, holdout_every, progress, mapped_every, resume, post)
     _merge_worker_logs(run_dirs.values(), stages)  # what a job killed outright left
     # a scored cell is read back here, no worker started for it, when its post's work is kept too
     kept = getattr(post, "kept", lambda run_dir: None)
     scored = {c.name: resume and (run_dirs[c.name] / RESULTS_FILE).is_file()
               and (post is None or kept(run_dirs[c.name]) is not None) for c in mine}
+    for cell in mine:
+        if progress:
+            print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
+                  f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}"
+                  f"{_state(run_dirs[cell.name], resume, scored[cell.name])}", flush=True)
     in_workers = [(c, run_dirs[c.name]) for c in mine if not scored[c.name]] if workers > 1 else []
     from_workers = iter(_run_cells(in_workers, args, workers, stages) if len(in_workers) > 1 else [])
     done = {}

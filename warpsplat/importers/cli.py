@@ -59,6 +59,8 @@ def _check_options(args, parser_defaults: dict) -> None:
 def run(args) -> int:
     from .writer import check_out, write_recording
 
+    if not Path(args.source).exists():  # first: the other options are moot without it
+        raise FileNotFoundError(f"{args.source}: no such file or folder")
     _check_options(args, args.defaults)
     if args.every < 1:
         raise ValueError(f"--every: must be >= 1, got {args.every}")

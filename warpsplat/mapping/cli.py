@@ -105,7 +105,9 @@ def run(args) -> int:
     if summary["gaussians"] == 0:
         warnings.warn(f"{args.out}: the map is empty: no frame gave a depth within --max-depth "
                       f"{args.max_depth:g} m of its camera", stacklevel=1)
-    print(f"mapped {frames(summary['frames_mapped'])}: {summary['gaussians']} Gaussians "
-          f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}"
+    done = "kept the finished run of" if summary["kept"] else "mapped"
+    took = "mapped earlier in" if summary["kept"] else "in"
+    print(f"{done} {frames(summary['frames_mapped'])}: {summary['gaussians']} Gaussians "
+          f"({summary['baseline_points']} baseline points) {took} {summary['total_seconds']:.1f} s -> {args.out}"
           + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))
     return 0

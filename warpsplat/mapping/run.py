@@ -220,8 +220,9 @@ def _say_resumed(run_dir: Path, mapper: Mapper, todo: list[int]) -> None:
 
 
 def run_mapping(dataset_dir, run_dir, options: Optional[RunOptions] = None) -> dict:
-    """Map a traverse; returns the summary also written to ``timings.json``. On the CPU, torch runs
-    on one thread meanwhile (:func:`~warpsplat._warp.cpu_threads`)."""
+    """Map a traverse; returns the summary also written to ``timings.json``, and ``kept``: whether the
+    run was finished before (resumed: nothing mapped, its files written again, its own times kept). On
+    the CPU, torch runs on one thread meanwhile (:func:`~warpsplat._warp.cpu_threads`)."""
     opts = options or RunOptions()
     device = check_device(opts.device, "device")
     with cpu_threads(device):
@@ -329,7 +330,8 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         earlier = read_json(run_dir / "timings.json")
         traverse_s, total_s = earlier.get("traverse_seconds", traverse_s), earlier.get("total_seconds", total_s)
         mapped = earlier.get("frames_this_session", mapped)
-    return _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
+    summary = _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
+    return {**summary, "kept": finished_before}
 
 
 def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped) -> dict:
