@@ -501,6 +501,11 @@ def test_the_timing_table_splits_each_runs_wall_time_into_mapping_and_evaluation
     columns = [c.strip() for c in header.strip("|").split("|")]
     assert columns[-3:-1] == ["Mapping wall time [s]", "Evaluation wall time [s]"]
     assert [[c.strip() for c in r.strip("|").split("|")][-3:-1] for r in rows] == [["30", "12"], ["—", "9"], ["—", "—"]]
+    # the process: a demo's worker by its pid, else the torchrun rank
+    in_worker = {**mapped, "rank": 0, "worker_pid": 4242, "device": "cpu"}
+    in_rank = {**mapped, "rank": 1, "worker_pid": None, "device": "cuda:1"}
+    processes = [r.strip("|").split("|")[-1].strip() for r in timing_table([in_worker, in_rank]).splitlines()[2:]]
+    assert processes == ["worker pid 4242 (cpu)", "rank 1 (cuda:1)"]
 
 
 def test_a_cells_times_are_kept_with_its_scores_and_an_earlier_runs_are_dropped(tiny_traverse, tmp_path):
@@ -521,4 +526,14 @@ def test_a_cells_times_are_kept_with_its_scores_and_an_earlier_runs_are_dropped(
                        cut_off)
     kept = json.loads((run_dir / CELL_FILE).read_text())
     assert (run_dir / RESULTS_FILE).is_file() and kept["rank"] == 0 and not kept["reused"]
+    assert kept["worker_pid"] is None  # mapped in this process, not a worker
     assert 0 < kept["map_seconds"] < kept["wall_seconds"] < 998.0
+
+
+def test_a_cell_mapped_in_a_worker_process_names_that_process():
+    from warpsplat.eval.ablation import worker_pid
+    from warpsplat.workers import in_workers
+
+    assert worker_pid() is None
+    (pid,) = in_workers(worker_pid, [()], 1)
+    assert isinstance(pid, int) and pid != os.getpid()

@@ -308,8 +308,10 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         if preset == "paper":
             f.write(f"\n## The seed paper's figures beside ours\n\n{paper_table(summary['cells'])}\n")
         f.write("\n## Wall time and peak memory of each stage\n\nSummed over the invocations that ran it "
-                f"(a job cut off by a time limit resumes where it stopped); memory: this process's peak"
-                f"{' (rank 0 of the launch: its own cells only)' if len(devices) > 1 else ''}.\n\n"
+                "(a job cut off by a time limit resumes where it stopped). Host memory is a running peak: the "
+                "high-water mark, when the stage ended, of the process that ran it (a worker's for a cell mapped "
+                "in one), so a stage after a larger one in the same process shows that one's; GPU memory is the "
+                f"stage's own peak{' (rank 0 of the launch: its own cells only)' if len(devices) > 1 else ''}.\n\n"
                 f"{stages.table()}\n")
     if progress:
         print(f"[demo] done in {wall:.0f} s", flush=True)

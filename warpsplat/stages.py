@@ -106,8 +106,8 @@ class StageLog:
 
     def table(self) -> str:
         """A markdown table of the stages, with the total."""
-        rows = ["| stage | wall time (s) | CPU time (s) | invocations | peak host memory (GiB) | "
-                "peak GPU memory (GiB) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        rows = ["| stage | wall time (s) | CPU time (s) | invocations | host memory, running peak (GiB) | "
+                "GPU memory, the stage's peak (GiB) |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
         for name, e in self.stages.items():
             rows.append(f"| {name}{'' if e['done'] else ' (not finished)'} | {e['seconds']:.1f} | "
                         f"{e.get('cpu_seconds', float('nan')):.1f} | {e['runs']} | "

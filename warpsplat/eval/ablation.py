@@ -15,6 +15,8 @@ kept in the grid as *not available*, with the reason, and is never run or filled
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -119,8 +121,14 @@ def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device
         write_json(run_dir / RESULTS_FILE, results)
     timing = {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start}
     # with the scores, before the cell's post: a job cut off after them keeps them with their times
-    write_json(run_dir / CELL_FILE, {"rank": dist.rank(), "device": str(device), "reused": False, **timing})
+    write_json(run_dir / CELL_FILE, {"rank": dist.rank(), "worker_pid": worker_pid(), "device": str(device),
+                                     "reused": False, **timing})
     return {**timing, "results": results}
+
+
+def worker_pid() -> Optional[int]:
+    """This process's pid where it is a worker process (a demo mapping cells side by side), else None."""
+    return os.getpid() if multiprocessing.parent_process() is not None else None
 
 
 WORKER_STAGES_FILE = "stages.json"  # a worker's stage log, in its cell's run folder (merged into the job's)

@@ -141,7 +141,7 @@ def error_breakdown(rec_xyz, gt: PointChunks, c2w, K, depths, max_depth: float,
 def breakdown_table(breakdown: dict, key: str, methods: Optional[dict] = None) -> str:
     """One Markdown table of a binning (``key``: "range", "views" or "class") of one or more maps'
     breakdowns (``methods``: {label: breakdown}; default: ``{"": breakdown}``)."""
-    from .report import _table, fmt
+    from .report_format import _table, fmt
 
     methods = methods or {"": breakdown}
     header = ["Bin"] + [f"{m} {c}".strip() for m in methods for c in

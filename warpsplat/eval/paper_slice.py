@@ -12,7 +12,7 @@ from typing import Optional
 
 from .breakdown import breakdown_table
 from .paper_reference import PAPER_CITATION, TABLE5
-from .report import METHOD_NAMES, _cell_label, _ok, _table, fmt
+from .report_format import METHOD_NAMES, _cell_label, _ok, _table, fmt
 
 # (key, column, scale, digits, lower is better)
 TABLE5_METRICS = (("accuracy", "Acc. [cm]", 100, 1, True), ("precision", "Prec. [%]", 100, 1, False),

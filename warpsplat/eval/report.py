@@ -1,6 +1,6 @@
 """The experiment report as Markdown: the seed paper's Table 3 (summary) and Table 6 (per class)
-analogues over the ablation cells, the view metrics, the perception inputs, the memory table (bytes
-per attribute) and the figures.
+analogues over the ablation cells, a written reading of who wins (:mod:`.reading`), the view metrics,
+the perception inputs, the memory table (bytes per attribute) and the figures.
 
 ``write_report(path, entries, ...)`` takes the ablation entries of
 :func:`~warpsplat.eval.ablation.run_ablation` (or :func:`entry_for` around one run's results);
@@ -17,8 +17,9 @@ from typing import Optional
 
 from ..constants import CLASS_NAMES, NATURAL_CLASSES
 from .evaluate import VIEW_SEGMENTATION_RULE
+from .reading import reading
+from .report_format import METHOD_NAMES, _cell_label, _count, _ok, _table, _views, fmt
 
-METHOD_NAMES = {"point_cloud": "Point cloud", "3dgs": "3DGS"}
 HOW_TO_GET_MISSING = "register one there and run `warpsplat demo` again: each registered source is mapped"
 
 
@@ -32,34 +33,6 @@ def entry_for(results: dict, name: Optional[str] = None, wall_seconds: Optional[
 
 def _kind(source: Optional[str]) -> str:
     return "ground truth" if source == "gt" else "estimated"
-
-
-# -- number formatting -----------------------------------------------------------------------------
-
-def _ok(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def fmt(x, scale: float = 1.0, digits: int = 1) -> str:
-    """``x * scale`` with ``digits`` decimals; "—" for None / NaN (a metric with nothing to score)."""
-    return f"{x * scale:.{digits}f}" if _ok(x) else "—"
-
-
-def _count(x) -> str:
-    return f"{int(x):,}" if _ok(x) else "—"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def _cell_label(entry: dict) -> tuple[str, str]:
-    c = entry["cell"]
-    depth = f"{c['depth_kind']} ({c['depth_source']})" if c.get("depth_source") else c["depth_kind"]
-    seg = f"{c['segmentation_kind']} ({c['semantic_source']})" if c.get("semantic_source") else c["segmentation_kind"]
-    return depth, seg
 
 
 # -- tables ----------------------------------------------------------------------------------------
@@ -106,13 +79,6 @@ def skipped_frames_note(entries: list[dict]) -> str:
                          "mapping (not mapped, not scored): "
                          + "; ".join(f"frame {k['frame']} ({k.get('file') or k.get('error')})" for k in skipped))
     return "\n".join(lines)
-
-
-def _views(method: dict, view_set: str) -> dict:
-    """The view scores of ``view_set``, falling back to the mapped frames when none were held out."""
-    views = method["views"]
-    v = views.get(view_set)
-    return v if v and v.get("frames") else views.get("mapped", v)
 
 
 def view_table(entries: list[dict]) -> str:
@@ -215,8 +181,16 @@ def dem_table(entries: list[dict]) -> str:
 TIMING_RULE = ("Wall times of the job that mapped and scored each run (a demo; a run it kept from an earlier "
                "invocation keeps that one's times): the mapping (the run, its renders and files) and the evaluation "
                "after it. A map resumed from its checkpoint counts the resumed part; '—': not timed by that job "
-               "('warpsplat eval' of a run mapped before, or a demo that found the map already done). A demo's "
-               "stage table at the end sums every stage over every invocation.")
+               "('warpsplat eval' of a run mapped before, or a demo that found the map already done). Process: the "
+               "worker process (its pid) of a demo that ran cells side by side, else the torchrun rank (rank 0: "
+               "the one process). A demo's stage table at the end sums every stage over every invocation.")
+
+
+def _process(entry: dict) -> str:
+    """The process that mapped and scored a cell: a worker (its pid) or the torchrun rank, and its device."""
+    if entry.get("worker_pid"):
+        return f"worker pid {entry['worker_pid']} ({entry.get('device')})"
+    return f"rank {entry['rank']} ({entry.get('device')})" if entry.get("rank") is not None else "—"
 
 
 def timing_table(entries: list[dict]) -> str:
@@ -236,7 +210,7 @@ def timing_table(entries: list[dict]) -> str:
                      _count(t.get("gaussians")),
                      _count(t.get("iterations")), fmt(t.get("frames_per_second"), 1, 2),
                      fmt(t.get("iterations_per_second"), 1, 2), fmt(mapping, 1, 0), fmt(scoring, 1, 0),
-                     f"{e['rank']} ({e.get('device')})" if e.get("rank") is not None else "—"])
+                     _process(e)])
     return _table(header, rows)
 
 
@@ -270,6 +244,10 @@ def write_report(path, entries: list[dict], title: str = "warpsplat report", int
              "occluded points show through the gaps between near ones); 3DGS views are dense renders. "
              + VIEW_SEGMENTATION_RULE,
              summary_table(entries), skipped_frames_note(entries),
+             "## Reading: 3DGS against the point cloud",
+             "Written from the scores (as the tables print them; views on the "
+             f"{'held-out' if r0['frames']['held_out'] else 'mapped'} frames, DEM MAE from the elevation models "
+             "below); each pair gives 3DGS's value first.", reading(entries),
              "## Views: depth and segmentation of each map, held-out vs mapped frames",
              "Segmentation (mIoU, pixel accuracy) by the rule stated above the summary table; 'sky as surface': "
              "the fraction of ground-truth sky pixels where the view shows a surface.", view_table(entries),
