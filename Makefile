@@ -33,10 +33,16 @@ $(VENV)/.installed: pyproject.toml
 demo: setup
 	$(BIN)/warpsplat demo --out runs/demo
 
-# The viewer test drives Debian's headless Chromium; install it when missing and we may (root + apt-get).
+# The viewer test drives Debian's headless Chromium; install it when missing and we may (root + apt-get:
+# chromium and the packages it needs), apt's output in $(APT_LOG), one line here.
+APT_LOG ?= .cache/apt-chromium.log
+CHROMIUM ?= /usr/bin/chromium
 browser:
-	@if [ ! -x /usr/bin/chromium ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-		(apt-get update -q && apt-get install -y -q chromium) || echo "chromium did not install: the browser test will be skipped"; \
+	@if [ ! -x $(CHROMIUM) ] && [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		mkdir -p "$$(dirname $(APT_LOG))"; \
+		printf "installing Debian's chromium for the viewer test (apt-get, output in $(APT_LOG)) ... "; \
+		if (apt-get update -q && apt-get install -y -q chromium) >$(APT_LOG) 2>&1; then echo "done"; \
+		else echo "failed: the browser test will be skipped"; fi; \
 	fi
 
 test: setup browser

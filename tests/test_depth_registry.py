@@ -5,6 +5,7 @@ kind of estimator on the tiny traverse."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -124,18 +125,18 @@ def test_bench_depth_table(tiny_traverse, models, tmp_path):
 @pytest.mark.parametrize("kind", ["bm", "raft", "mono"])
 def test_map_runs_with_each_estimator(tiny_traverse, models, tmp_path, kind):
     source = {"bm": "bm", "raft": f"raft:{models[0]}", "mono": f"mono:{models[1]}"}[kind]
-    with pytest.warns(RuntimeWarning) if kind == "mono" else _nothing():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         code = main(["map", str(tiny_traverse), "--out", str(tmp_path / "run"), "--depth", source, *MAP_ARGS])
     assert code == 0
     assert json.loads((tmp_path / "run" / "run.json").read_text())["depth_source"] == source
-
-
-class _nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+    empty = [w for w in caught if "the map is empty" in str(w.message)]
+    gaussians = json.loads((tmp_path / "run" / "timings.json").read_text())["gaussians"]
+    if kind == "mono":  # 64x48 frames are too small for ORB: every scale fit fails (each says so), no depth, no map
+        assert any(issubclass(w.category, RuntimeWarning) for w in caught)
+        assert gaussians == 0 and len(empty) == 1
+    else:
+        assert gaussians > 0 and empty == []
 
 
 def test_make_depth_data_and_train_stereo_cli(tmp_path):

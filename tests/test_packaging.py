@@ -1,5 +1,6 @@
 """The package installs non-editable too, with kernels/ inside it as warpsplat.kernels, and the
-install leaves nothing behind in the checkout (it builds from a copy in a temporary folder)."""
+install leaves nothing behind in the checkout (it builds from a copy in a temporary folder), and
+setuptools leaves no folder of the package out (its "Package would be ignored" warning)."""
 
 import os
 import shutil
@@ -21,8 +22,12 @@ def test_non_editable_install_imports_the_kernels_inside_the_package(tmp_path):
         else:
             shutil.copy2(ROOT / name, source / name)
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(source)], check=True, capture_output=True, timeout=600)
+    built = subprocess.run([sys.executable, "-m", "pip", "install", "-v", "--no-deps", "--no-build-isolation",
+                            "--target", str(target), str(source)], check=True, capture_output=True, text=True,
+                           timeout=600)  # -v: the build's own warnings
+    output = (built.stdout + built.stderr).splitlines()
+    ignored = [line.strip() for line in output if "absent from the `packages`" in line]
+    assert ignored == [], f"folders setuptools would not package (list them in pyproject.toml): {ignored}"
     assert (target / "warpsplat" / "kernels" / "projection.py").is_file()
     assert not (target / "kernels").exists(), "a top-level 'kernels' package must not be installed"
     subpackages = [p.parent.name for p in (ROOT / "warpsplat").glob("*/__init__.py")]
