@@ -28,6 +28,7 @@ from ..mapping.outputs import write_json
 from ..mapping.run import CHECKPOINT, RunOptions, run_mapping
 from ..perception.depth import DEPTH_ESTIMATORS
 from ..perception.semantics import SEMANTIC_SOURCES
+from ..progress import labelled
 from ..dataset import read_json
 from .evaluate import PARTS_FOLDER, RESULTS_FILE, evaluate, load_run, open_dataset
 
@@ -92,10 +93,12 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     checkpoint, a cut-off evaluation skips the parts it scored). ``post(run_dir, dataset_dir,
     device)``: more work on the scored run (its JSON-ready result kept as ``"extras"``)."""
     timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
-    out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume, timed)
-    if post is not None:
-        with timed(f"{getattr(post, 'stage', 'post')} {cell.name}"):
-            out["extras"] = post(run_dir, dataset_dir, device)
+    with labelled(cell.name):  # its bars and lines name it (two workers' bars interleave)
+        out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume,
+                      timed)
+        if post is not None:
+            with timed(f"{getattr(post, 'stage', 'post')} {cell.name}"):
+                out["extras"] = post(run_dir, dataset_dir, device)
     return out
 
 

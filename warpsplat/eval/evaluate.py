@@ -351,7 +351,7 @@ def evaluate_run(run_dir, dataset_dir=None, device="cpu", max_range: float = DEP
 def _bar(items: list, enabled: bool, desc: str):
     if not enabled:
         return items
-    from tqdm.auto import tqdm
+    from ..progress import bar
 
-    return tqdm(items, desc=desc, unit="frame", leave=False)
+    return bar(items, desc=desc, unit="frame", leave=False)
 

@@ -107,7 +107,7 @@ def run(args) -> int:
                       f"{args.max_depth:g} m of its camera", stacklevel=1)
     done = "kept the finished run of" if summary["kept"] else "mapped"
     took = "mapped earlier in" if summary["kept"] else "in"
-    print(f"{done} {frames(summary['frames_mapped'])}: {summary['gaussians']} Gaussians "
-          f"({summary['baseline_points']} baseline points) {took} {summary['total_seconds']:.1f} s -> {args.out}"
+    print(f"{done} {frames(summary['frames_mapped'])}: {summary['gaussians']:,} Gaussians "
+          f"({summary['baseline_points']:,} baseline points) {took} {summary['total_seconds']:.1f} s -> {args.out}"
           + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))
     return 0

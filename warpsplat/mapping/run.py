@@ -30,6 +30,8 @@ from ..dataset import META_FILE, RUN_SETTINGS_FILE, DatasetError, TraverseDatase
 from ..folders import prepare_output
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
+from ..progress import bar as progress_bar
+from ..progress import count
 from ..viz import contact_sheet
 from .background import BackgroundOptimizer
 from .baseline import PointCloudMapper
@@ -300,7 +302,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                 _render_views(run_dir, "partial", mapper, ds, i)
             if bar is not None:
                 last = mapper.loss_log[-1]["total"] if mapper.loss_log else float("nan")
-                bar.set_postfix(fps=f"{mapped / (time.perf_counter() - t_start):.2f}", gaussians=len(mapper.map),
+                bar.set_postfix(fps=f"{mapped / (time.perf_counter() - t_start):.2f}", gaussians=count(len(mapper.map)),
                                 loss=f"{last:.4f}")
                 bar.update(1)
             if opts.stop_after is not None and mapped >= opts.stop_after:
@@ -358,8 +360,7 @@ def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_
 
 
 def _progress(total: int, enabled: bool):
+    """The traverse's bar (None when ``enabled`` is off), named for the cell it maps."""
     if not enabled:
         return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc="mapping", unit="frame")
+    return progress_bar(total=total, desc="mapping", unit="frame")
