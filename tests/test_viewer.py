@@ -135,6 +135,7 @@ def test_bad_files_fail_with_the_file_named_and_no_server(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "warpsplat", "view", str(tmp_path / "points.ply"), "--port", str(port)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "not a 3DGS PLY" in proc.stderr and "http://" not in proc.stdout
+    assert proc.stdout.splitlines() == [f"loading {tmp_path / 'points.ply'}"]  # what it did before it failed
 
 
 def _near(img, colour, tol=40):
@@ -228,6 +229,32 @@ def test_a_screenshot_is_judged_on_the_picture_it_returns(monkeypatch):
         monkeypatch.setattr(chromium, "page", lambda url, later=later: Page([later]), raising=False)
         img, ok = chromium.screenshot("http://x", lambda im: im.mean() > 100)
         assert ok == expected and img is later
+
+
+def test_a_screenshot_says_what_it_waits_for_before_the_browser_opens(tmp_path, monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    from warpsplat.viewer import browser, cli, drawn
+
+    said = []
+
+    class Chromium:  # the real one: headless Chromium, tens of seconds on a CPU before the splats show
+        def __enter__(self):
+            said.append(capsys.readouterr().out)
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def screenshot(self, url, until, timeout):
+            return np.zeros((4, 4, 3), np.uint8), True
+
+    monkeypatch.setattr(browser, "Chromium", Chromium)
+    monkeypatch.setattr(drawn, "drawn_predicate", lambda splats: None)
+    viewer = SimpleNamespace(scene=SimpleNamespace(splats=[0] * 1234), server=SimpleNamespace(get_port=lambda: 1))
+    assert cli._screenshot(viewer, SimpleNamespace(seconds=None, screenshot=str(tmp_path / "s.png"))) == 0
+    assert said == ["opening the page in headless Chromium; waiting until its 1,234 Gaussians are drawn "
+                    "(at most 180 s)\n"]
 
 
 class ReportingCamera:

@@ -1,9 +1,10 @@
-"""Progress bars of the long jobs, each named by the task it belongs to where one is set
+"""Progress bars and phase lines of the long jobs, each named by the task it belongs to where one is set
 (:func:`labelled`: a demo's cell), so that the bars of two worker processes say which is which."""
 
 from __future__ import annotations
 
 import contextlib
+import sys
 from typing import Iterator
 
 _LABELS: list[str] = []
@@ -11,7 +12,7 @@ _LABELS: list[str] = []
 
 @contextlib.contextmanager
 def labelled(label: str) -> Iterator[None]:
-    """Prefix every bar started meanwhile with ``label`` (``"cell: mapping"``)."""
+    """Prefix every bar and phase line started meanwhile with ``label`` (``"cell: mapping"``)."""
     _LABELS.append(str(label))
     try:
         yield
@@ -29,6 +30,12 @@ def bar(iterable=None, desc: str = "", **kwargs):
     from tqdm.auto import tqdm
 
     return tqdm(iterable, desc=named(desc), **kwargs)
+
+
+def phase(text: str, enabled: bool = True) -> None:
+    """One line on stderr for a phase of a job that has no bar of its own (``enabled``: the job's progress)."""
+    if enabled:
+        print(named(text), file=sys.stderr, flush=True)
 
 
 def count(n) -> str:

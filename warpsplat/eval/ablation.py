@@ -28,7 +28,7 @@ from ..mapping.outputs import write_json
 from ..mapping.run import CHECKPOINT, RunOptions, run_mapping
 from ..perception.depth import DEPTH_ESTIMATORS
 from ..perception.semantics import SEMANTIC_SOURCES
-from ..progress import labelled
+from ..progress import labelled, phase
 from ..dataset import read_json
 from .evaluate import PARTS_FOLDER, RESULTS_FILE, evaluate, load_run, open_dataset
 
@@ -97,7 +97,9 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
         out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume,
                       timed)
         if post is not None:
-            with timed(f"{getattr(post, 'stage', 'post')} {cell.name}"):
+            stage = getattr(post, "stage", "post")
+            phase(f"making its {stage}", progress)
+            with timed(f"{stage} {cell.name}"):
                 out["extras"] = post(run_dir, dataset_dir, device)
     return out
 

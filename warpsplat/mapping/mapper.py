@@ -245,10 +245,12 @@ class Mapper:
 
     # -- optimisation ---------------------------------------------------------------------------
 
-    def optimize(self, iterations: int, section: Callable[[str], ContextManager] = contextlib.nullcontext) -> list[dict]:
+    def optimize(self, iterations: int, section: Callable[[str], ContextManager] = contextlib.nullcontext,
+                 on_step: Optional[Callable[[], None]] = None) -> list[dict]:
         """Run ``iterations`` optimiser steps over sampled keyframes; returns their loss rows. Their loss
         terms are read back from the device once, at the end. ``section(name)`` wraps each part of an
-        iteration ("keyframes", "render", "loss", "backward", "adam", "prune"; a profiler's timer)."""
+        iteration ("keyframes", "render", "loss", "backward", "adam", "prune"; a profiler's timer);
+        ``on_step()`` is called after each (a progress bar)."""
         rows = []
         for _ in range(int(iterations)):
             with self.lock:
@@ -263,6 +265,8 @@ class Mapper:
                 self.timings["optimise_s"] += row["seconds"]
                 self.timings["iterations"] += 1
             rows.append(row)
+            if on_step is not None:
+                on_step()
         with self.lock:
             t0 = time.perf_counter()
             self._flush_log()
@@ -325,12 +329,12 @@ class Mapper:
                              self.prior_height)
             return self.map.prune(keep)
 
-    def finish(self) -> None:
-        """The final optimisation pass after the traverse, then a prune (once: a resumed finished
-        mapper does nothing)."""
+    def finish(self, on_step: Optional[Callable[[], None]] = None) -> None:
+        """The final optimisation pass after the traverse (``on_step()`` after each iteration), then a
+        prune (once: a resumed finished mapper does nothing)."""
         if self.finished:
             return
-        self.optimize(self.config.final_iterations)
+        self.optimize(self.config.final_iterations, on_step=on_step)
         self.prune()
         self.finished = True
 

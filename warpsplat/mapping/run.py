@@ -320,10 +320,15 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         if stopped and mapped:  # strict: keep what was mapped, for --resume once the frame is repaired
             _save_checkpoint(ckpt, mapper, baseline, skipped, sources, opts.holdout_every)
     traverse_s = time.perf_counter() - t_start
+    final = _progress(0 if mapper.finished else mapper.config.final_iterations, opts.progress, "final iterations",
+                      "iteration")
     try:
-        mapper.finish()
+        mapper.finish(on_step=final.update if final is not None else None)
     except KeyboardInterrupt:  # the final iterations: the last checkpoint is still the one on disk
         raise _interrupted(run_dir, *(saved or (None, -1))) from None
+    finally:
+        if final is not None:
+            final.close()
     _save_checkpoint(ckpt, mapper, baseline, skipped, sources, opts.holdout_every)
     if opts.live_every:  # a live viewer ends on the finished map, not on the last periodic snapshot
         _write_live(run_dir, mapper)
@@ -332,18 +337,29 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
         earlier = read_json(run_dir / "timings.json")
         traverse_s, total_s = earlier.get("traverse_seconds", traverse_s), earlier.get("total_seconds", total_s)
         mapped = earlier.get("frames_this_session", mapped)
-    summary = _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped)
+    summary = _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped,
+                             opts.progress)
     return {**summary, "kept": finished_before}
 
 
-def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped) -> dict:
-    mapper.export_ply(run_dir / "map.ply")  # 3DGS columns + each Gaussian's insertion frame
-    mapper.map.export_points_ply(run_dir / "map_points.ply")
-    baseline.cloud.export_points_ply(run_dir / "baseline_points.ply")
-    write_loss_csv(run_dir / "losses.csv", mapper.loss_log)
-    plot_losses(run_dir / "losses.png", mapper.loss_log, mapper.frame_log)
-    _render_views(run_dir, "final", mapper, ds, n - 1)
-    _render_holdout(run_dir, mapper, ds, holdout)
+def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_s, mapped, skipped,
+                   progress: bool = False) -> dict:
+    steps = (("map PLY", lambda: mapper.export_ply(run_dir / "map.ply")),  # + each Gaussian's insertion frame
+             ("point clouds", lambda: (mapper.map.export_points_ply(run_dir / "map_points.ply"),
+                                       baseline.cloud.export_points_ply(run_dir / "baseline_points.ply"))),
+             ("losses", lambda: (write_loss_csv(run_dir / "losses.csv", mapper.loss_log),
+                                 plot_losses(run_dir / "losses.png", mapper.loss_log, mapper.frame_log))),
+             ("final renders", lambda: _render_views(run_dir, "final", mapper, ds, n - 1)),
+             ("held-out renders", lambda: _render_holdout(run_dir, mapper, ds, holdout)))
+    bar = _progress(len(steps), progress, "writing the run", "step")
+    for name, write in steps:  # the bar names the step it is at
+        if bar is not None:
+            bar.set_postfix_str(name)
+        write()
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     t = mapper.timings
     summary = {
         "frames_mapped": t["frames"], "frames_this_session": mapped, "gaussians": len(mapper.map),
@@ -359,8 +375,8 @@ def _write_outputs(run_dir, mapper, baseline, ds, holdout, n, traverse_s, total_
     return summary
 
 
-def _progress(total: int, enabled: bool):
-    """The traverse's bar (None when ``enabled`` is off), named for the cell it maps."""
-    if not enabled:
+def _progress(total: int, enabled: bool, desc: str = "mapping", unit: str = "frame"):
+    """A bar (None when ``enabled`` is off or there is nothing to count), named for the cell it maps."""
+    if not enabled or total <= 0:
         return None
-    return progress_bar(total=total, desc="mapping", unit="frame")
+    return progress_bar(total=total, desc=desc, unit=unit)

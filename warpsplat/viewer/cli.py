@@ -44,6 +44,8 @@ def run(args) -> int:
         scene = follower.wait_for_scene(timeout=args.seconds)
     else:
         follower = None
+        print(f"loading {path}" + ("" if args.no_layers or not path.is_dir() else " (the map and its layers)"),
+              flush=True)
         scene = load_run_scene(path, with_layers=not args.no_layers)  # raises before any server starts
     viewer = _start(scene, args, path)
     try:
@@ -75,9 +77,12 @@ def _screenshot(viewer, args) -> int:
     from .browser import Chromium
     from .drawn import drawn_predicate
 
+    timeout = args.seconds or 180.0
+    print(f"opening the page in headless Chromium; waiting until its {len(viewer.scene.splats):,} Gaussians are "
+          f"drawn (at most {timeout:g} s)", flush=True)
     with Chromium() as browser:
         img, ok = browser.screenshot(f"http://127.0.0.1:{viewer.server.get_port()}", drawn_predicate(viewer.scene.splats),
-                                     timeout=args.seconds or 180.0)
+                                     timeout=timeout)
     Path(args.screenshot).parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(img).save(args.screenshot)
     print(f"{'saved' if ok else 'splats not seen in time; saved anyway'}: {args.screenshot}")
