@@ -149,7 +149,7 @@ def _scores(x):
         return {k: os.path.basename(v) for k, v in x.items()}
     if isinstance(x, dict):
         return {k: _scores(v) for k, v in x.items() if not any(w in k for w in ("second", "fps", "timings"))
-                and k not in ("run", "dataset", "run_dir", "rank", "device", "launch")}
+                and k not in ("run", "dataset", "run_dir", "rank", "worker_pid", "device", "launch")}
     if isinstance(x, list):
         return [_scores(v) for v in x]
     return x
