@@ -119,8 +119,16 @@ def test_resume_refuses_another_depth_source(tiny_traverse, tmp_path, capsys):
     assert main(["map", str(tiny_traverse), "--out", str(run), "--resume", "--depth", "sgbm", "--no-progress",
                  "--device", "cpu", "--voxel-size", "0.4"]) == 1
     line = _error(capsys)
-    assert line.startswith("warpsplat map: error: --depth:") and "'gt'" in line and "'sgbm'" in line
+    assert line.startswith("warpsplat map: error: --resume: ") and "--depth gt (now sgbm)" in line
     assert (run / "checkpoint.pt").read_bytes() == before
+
+
+@pytest.mark.parametrize("fmt", ["rosbag", "kitti", "tum"])
+def test_import_of_a_missing_recording_says_so_before_asking_for_options(tmp_path, capsys, fmt):
+    missing = tmp_path / "missing.bag"
+    assert main(["import", str(missing), "--out", str(tmp_path / "out"), "--format", fmt, "--no-progress"]) == 1
+    assert _error(capsys) == f"warpsplat import: error: {missing}: no such file or folder"
+    assert not (tmp_path / "out").exists()
 
 
 def test_train_seg_names_the_warm_up_longer_than_the_training_by_its_options(tiny_spirals, tmp_path, capsys):

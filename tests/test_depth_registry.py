@@ -5,6 +5,7 @@ kind of estimator on the tiny traverse."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -124,18 +125,18 @@ def test_bench_depth_table(tiny_traverse, models, tmp_path):
 @pytest.mark.parametrize("kind", ["bm", "raft", "mono"])
 def test_map_runs_with_each_estimator(tiny_traverse, models, tmp_path, kind):
     source = {"bm": "bm", "raft": f"raft:{models[0]}", "mono": f"mono:{models[1]}"}[kind]
-    with pytest.warns(RuntimeWarning) if kind == "mono" else _nothing():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         code = main(["map", str(tiny_traverse), "--out", str(tmp_path / "run"), "--depth", source, *MAP_ARGS])
     assert code == 0
     assert json.loads((tmp_path / "run" / "run.json").read_text())["depth_source"] == source
-
-
-class _nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+    empty = [w for w in caught if "the map is empty" in str(w.message)]
+    gaussians = json.loads((tmp_path / "run" / "timings.json").read_text())["gaussians"]
+    if kind == "mono":  # 64x48 frames are too small for ORB: every scale fit fails (each says so), no depth, no map
+        assert any(issubclass(w.category, RuntimeWarning) for w in caught)
+        assert gaussians == 0 and len(empty) == 1
+    else:
+        assert gaussians > 0 and empty == []
 
 
 def test_make_depth_data_and_train_stereo_cli(tmp_path):
@@ -195,3 +196,14 @@ def test_shipped_mono_model(tiny_traverse):
     assert est.num_parameters() == card["weights"]["parameters"] and est.net.inverse
     rel = est.net(TraverseDataset(tiny_traverse)[0].rgb)
     assert rel.shape == (48, 64) and torch.isfinite(rel).all() and rel.std() > 0
+
+
+def test_the_command_line_checks_the_names_the_registries_hold():
+    # the names module lets the command line check --depth and --semantics without torch: it must
+    # name every registered source and no other
+    from warpsplat.perception import semantics, source_names
+    from warpsplat.perception.depth import PARAMETRIC_ESTIMATORS
+
+    assert sorted(DEPTH_ESTIMATORS) == sorted(source_names.DEPTH_SOURCES)
+    assert sorted(PARAMETRIC_ESTIMATORS) == sorted(source_names.PARAMETRIC_DEPTH_SOURCES)
+    assert sorted(semantics.SEMANTIC_SOURCES) == source_names.semantic_source_names()

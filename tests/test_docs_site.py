@@ -4,7 +4,6 @@ command of the CLI."""
 
 from __future__ import annotations
 
-import ast
 import os
 import subprocess
 import sys
@@ -16,10 +15,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _public_names() -> set[str]:
-    """What ``warpsplat/__init__.py`` imports for its users, as ``module.name``."""
-    tree = ast.parse((ROOT / "warpsplat" / "__init__.py").read_text())
-    return {f"warpsplat.{node.module}.{a.name}" for node in tree.body if isinstance(node, ast.ImportFrom)
-            for a in node.names if not a.name.startswith("_")}
+    """What ``warpsplat/__init__.py`` exports for its users (lazily, on first use), as ``module.name``."""
+    import warpsplat
+
+    names = {f"warpsplat{where}.{name}" for name, where in warpsplat._lazy_exports.items() if not name.startswith("_")}
+    assert names, "warpsplat/__init__.py exports nothing"
+    return names
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,8 @@ kept in the grid as *not available*, with the reason, and is never run or filled
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,9 +25,10 @@ from typing import Optional
 from .. import distributed as dist
 from ..mapping.config import MapperConfig
 from ..mapping.outputs import write_json
-from ..mapping.run import RunOptions, run_mapping
+from ..mapping.run import CHECKPOINT, RunOptions, run_mapping
 from ..perception.depth import DEPTH_ESTIMATORS
 from ..perception.semantics import SEMANTIC_SOURCES
+from ..progress import labelled, phase
 from ..dataset import read_json
 from .evaluate import PARTS_FOLDER, RESULTS_FILE, evaluate, load_run, open_dataset
 
@@ -90,10 +93,14 @@ def _map_and_score(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig,
     checkpoint, a cut-off evaluation skips the parts it scored). ``post(run_dir, dataset_dir,
     device)``: more work on the scored run (its JSON-ready result kept as ``"extras"``)."""
     timed = stages.stage if stages is not None else (lambda name: contextlib.nullcontext())
-    out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume, timed)
-    if post is not None:
-        with timed(f"{getattr(post, 'stage', 'post')} {cell.name}"):
-            out["extras"] = post(run_dir, dataset_dir, device)
+    with labelled(cell.name):  # its bars and lines name it (two workers' bars interleave)
+        out = _scored(cell, dataset_dir, run_dir, config, device, holdout_every, progress, mapped_every, resume,
+                      timed)
+        if post is not None:
+            stage = getattr(post, "stage", "post")
+            phase(f"making its {stage}", progress)
+            with timed(f"{stage} {cell.name}"):
+                out["extras"] = post(run_dir, dataset_dir, device)
     return out
 
 
@@ -119,8 +126,14 @@ def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device
         write_json(run_dir / RESULTS_FILE, results)
     timing = {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start}
     # with the scores, before the cell's post: a job cut off after them keeps them with their times
-    write_json(run_dir / CELL_FILE, {"rank": dist.rank(), "device": str(device), "reused": False, **timing})
+    write_json(run_dir / CELL_FILE, {"rank": dist.rank(), "worker_pid": worker_pid(), "device": str(device),
+                                     "reused": False, **timing})
     return {**timing, "results": results}
+
+
+def worker_pid() -> Optional[int]:
+    """This process's pid where it is a worker process (a demo mapping cells side by side), else None."""
+    return os.getpid() if multiprocessing.parent_process() is not None else None
 
 
 WORKER_STAGES_FILE = "stages.json"  # a worker's stage log, in its cell's run folder (merged into the job's)
@@ -166,6 +179,17 @@ def _run_cells(jobs: list[tuple[Cell, Path]], args: tuple, workers: int, stages)
         _merge_worker_logs([run_dir for _, run_dir in jobs], stages)
 
 
+def _state(run_dir: Path, resume: bool, scored: bool) -> str:
+    """What a cell's line says of the work its folder keeps from an earlier invocation ("" for none)."""
+    if scored:
+        return ": kept (mapped and scored earlier)"
+    if resume and (run_dir / "timings.json").is_file():
+        return ": map kept (mapped earlier), scoring it"
+    if resume and (run_dir / CHECKPOINT).is_file():
+        return ": resuming its map from the checkpoint"
+    return ""
+
+
 def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, device: str = "cpu",
                  holdout_every: int = 0, progress: bool = True, cells: Optional[list[Cell]] = None,
                  mapped_every: int = 1, resume: bool = False, stages=None, workers: int = 1,
@@ -193,16 +217,17 @@ def run_ablation(dataset_dir, out_dir, config: Optional[MapperConfig] = None, de
     rank, world = dist.rank(), dist.world_size()
     mine = [c for c in cells if c.available][rank::world]
     run_dirs = {c.name: out_dir / RUNS_FOLDER / c.name for c in mine}
-    for cell in mine:
-        if progress:
-            print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
-                  f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}", flush=True)
     args = (dataset_dir, config, device, holdout_every, progress, mapped_every, resume, post)
     _merge_worker_logs(run_dirs.values(), stages)  # what a job killed outright left
     # a scored cell is read back here, no worker started for it, when its post's work is kept too
     kept = getattr(post, "kept", lambda run_dir: None)
     scored = {c.name: resume and (run_dirs[c.name] / RESULTS_FILE).is_file()
               and (post is None or kept(run_dirs[c.name]) is not None) for c in mine}
+    for cell in mine:
+        if progress:
+            print(f"[ablation{f' rank {rank}' if world > 1 else ''}] {cell.depth_kind} depth ({cell.depth_source}) x "
+                  f"{cell.segmentation_kind} segmentation ({cell.semantic_source}) -> {run_dirs[cell.name]}"
+                  f"{_state(run_dirs[cell.name], resume, scored[cell.name])}", flush=True)
     in_workers = [(c, run_dirs[c.name]) for c in mine if not scored[c.name]] if workers > 1 else []
     from_workers = iter(_run_cells(in_workers, args, workers, stages) if len(in_workers) > 1 else [])
     done = {}

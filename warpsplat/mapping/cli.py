@@ -14,8 +14,7 @@ import warnings
 
 from ..cli import argument_type
 from ..constants import PREFETCH_FRAMES
-from ..perception.depth import depth_source
-from ..perception.semantics import SEMANTIC_SOURCES, check_semantic_source
+from ..perception.source_names import check_semantic_source, depth_source, semantic_source_names
 from .config import MapperConfig
 
 
@@ -68,7 +67,7 @@ def add_parser(sub) -> None:
     p.add_argument("--depth", type=argument_type(depth_source), default="gt",
                    help="depth source: gt, sgbm, bm, raft, raft:MODEL_DIR, mono:small or mono:MODEL_DIR")
     p.add_argument("--semantics", type=argument_type(check_semantic_source), default="gt", metavar="SOURCE",
-                   help=f"semantic source: one of {', '.join(sorted(SEMANTIC_SOURCES))}, or model:DIR for a "
+                   help=f"semantic source: one of {', '.join(semantic_source_names())}, or model:DIR for a "
                         "segmentation model directory")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true", help="continue the run in RUN from its checkpoint.pt")
@@ -92,7 +91,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .._warp import check_device
-    from .run import RunOptions, frames, run_mapping
+    from .run import MappingInterrupted, RunOptions, frames, run_mapping
 
     device = check_device(args.device, "--device")
     for option, value in (("--checkpoint-every", args.checkpoint_every), ("--live-every", args.live_every),
@@ -104,12 +103,18 @@ def run(args) -> int:
                       holdout_every=args.holdout_every, max_frames=args.max_frames, progress=not args.no_progress,
                       config=config_from_args(args), live_every=args.live_every,
                       prefetch=args.prefetch)
-    summary = run_mapping(args.dataset, args.out, opts)
+    try:
+        summary = run_mapping(args.dataset, args.out, opts)
+    except MappingInterrupted as exc:
+        then = "continues from it" if exc.has_checkpoint else "starts the run again"
+        raise KeyboardInterrupt(f"{exc}; the same command with --resume {then}") from None
     skipped = summary["skipped_frames"]
     if summary["gaussians"] == 0:
         warnings.warn(f"{args.out}: the map is empty: no frame gave a depth within --max-depth "
                       f"{args.max_depth:g} m of its camera", stacklevel=1)
-    print(f"mapped {frames(summary['frames_mapped'])}: {summary['gaussians']} Gaussians "
-          f"({summary['baseline_points']} baseline points) in {summary['total_seconds']:.1f} s -> {args.out}"
+    done = "kept the finished run of" if summary["kept"] else "mapped"
+    took = "mapped earlier in" if summary["kept"] else "in"
+    print(f"{done} {frames(summary['frames_mapped'])}: {summary['gaussians']:,} Gaussians "
+          f"({summary['baseline_points']:,} baseline points) {took} {summary['total_seconds']:.1f} s -> {args.out}"
           + (f"; skipped {len(skipped)} damaged frame(s), listed in run.json" if skipped else ""))
     return 0
