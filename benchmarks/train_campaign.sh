@@ -15,7 +15,7 @@
 # Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv.
 # Usage (repository root, on the GPU machine):
 #   bash .device/warp2/job.sh start campaign bash benchmarks/train_campaign.sh
-#   ...  bash .device/warp2/job.sh collect $J/out runs/seg runs/raft   (weights come back as files)
+#   ...  bash .device/warp2/job.sh collect $J/out && cp $J/seg_model.tar.gz $J/raft_model.tar.gz $OUT/
 # Knobs (environment): MINUTES (the whole job, default 23), J, R, PY, SEG_INIT, RAFT_INIT, SCENES,
 # DEMO_SCENES, FRAMES, WORKERS, DATA_SEED, DD_ARGS, TRAVERSE_PRESET, SEG_BATCH, SEG_CROP, SEG_SCALES,
 # SEG_LR, SEG_ARGS, RAFT_BATCH, RAFT_CROP, RAFT_ARGS, SHARE (the part of the card's throughput each
@@ -97,4 +97,7 @@ $W bench-seg "$R/spirals_demo" --models "$SEG_INIT" "$R/seg" --fps-runs "$FPS_RU
 $W bench-depth "$R/paper_traverse" --methods sgbm "raft:$RAFT_INIT" "raft:$R/raft" --max-frames "$BENCH_FRAMES" \
   --out "$J/out/bench_depth_paper" --no-progress > "$J/bench_depth.log" 2>&1
 for f in bench_seg_paper bench_seg_demo bench_depth; do tail -n 12 "$J/$f.log"; done
+# the trained models as files that come back through $OUT (each under 16 MiB: fp16 weights and card,
+# curves, no training state)
+for m in seg raft; do tar czf "$J/${m}_model.tar.gz" --exclude=train_state.pt -C "$R" "$m" 2>/dev/null; done
 say "campaign finished"
