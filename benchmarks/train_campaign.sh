@@ -8,8 +8,8 @@
 #   3. MANet and RAFT-Stereo trained side by side from the weights they start with (--init: the shipped
 #      ones, or those a previous machine brought back), each sized to the minutes left by the measured
 #      throughput (epochs for MANet, steps for RAFT-Stereo) so its schedule ends before the machine does;
-#      MANet at three image scales (1024x768 crops, 512x384 and 320x240 frames: one model for the paper
-#      and the demo camera);
+#      MANet at three image scales (512x384 crops of the 1024x768 frames, and the whole frames at 512x384
+#      and 320x240: one model for the paper and the demo camera);
 #   4. the start weights against the new on the unseen sets: bench-seg (paper and demo test scenes),
 #      bench-depth (SGBM, RAFT-Stereo before and after) on the unseen traverse.
 # Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv.
@@ -80,8 +80,8 @@ EOF
 )
 say "3. training for $left minutes: MANet $EPOCHS epochs of $train_frames frames, RAFT-Stereo $STEPS steps"
 $W train-seg "$R/spirals_paper" --init "$SEG_INIT" $SEG_ARGS --crop "$SEG_CROP" --scales "$SEG_SCALES" \
-  --batch-size "$SEG_BATCH" --accumulation 1 --lr "$SEG_LR" --warmup-epochs "$(python3 -c "print(min(0.5, $EPOCHS))")" \
-  --epochs "$EPOCHS" --max-minutes "$left" --out "$R/seg" --no-progress > "$J/train_seg.log" 2>&1 & seg=$!
+  --batch-size "$SEG_BATCH" --accumulation 1 --lr "$SEG_LR" --warmup-epochs "$($PY -c "print(min(0.5, $EPOCHS))")" \
+  --epochs "$EPOCHS" --max-minutes "$left" --out "$R/seg" --no-test --no-progress > "$J/train_seg.log" 2>&1 & seg=$!
 $W train-stereo "$R/depth_data" "$R/spirals_paper" --init "$RAFT_INIT" --out "$R/raft" --steps "$STEPS" \
   --batch-size "$RAFT_BATCH" --crop "$RAFT_CROP" --max-minutes "$left" $RAFT_ARGS --no-progress > "$J/train_stereo.log" 2>&1 & raft=$!
 wait $seg; say "MANet: $(tail -n 2 "$J/train_seg.log" | tr '\n' ' ')"
@@ -89,12 +89,16 @@ wait $raft; say "RAFT-Stereo: $(tail -n 2 "$J/train_stereo.log" | tr '\n' ' ')"
 cp "$R/seg/history.json" "$R/seg/curves.png" "$R/raft/losses.png" "$J/out/" 2>/dev/null
 
 say "4. before against after on the unseen sets"
-wait $demo $traverse
+wait $demo
 $W bench-seg "$R/spirals_paper" --models "$SEG_INIT" "$R/seg" --fps-runs "$FPS_RUNS" --out "$J/out/bench_seg_paper" \
   --no-progress > "$J/bench_seg_paper.log" 2>&1
 $W bench-seg "$R/spirals_demo" --models "$SEG_INIT" "$R/seg" --fps-runs "$FPS_RUNS" --fps-size 320x240 \
   --out "$J/out/bench_seg_demo" --no-progress > "$J/bench_seg_demo.log" 2>&1
-$W bench-depth "$R/paper_traverse" --methods sgbm "raft:$RAFT_INIT" "raft:$R/raft" --max-frames "$BENCH_FRAMES" \
+traverse_ok=1
+if ! timeout $(( END - $(date +%s) > 60 ? END - $(date +%s) - 60 : 1 )) tail --pid=$traverse -f /dev/null; then
+  say "the unseen traverse is not simulated in time: bench-depth skipped"; kill $traverse 2>/dev/null; traverse_ok=0
+fi
+[ $traverse_ok = 1 ] && $W bench-depth "$R/paper_traverse" --methods sgbm "raft:$RAFT_INIT" "raft:$R/raft" --max-frames "$BENCH_FRAMES" \
   --out "$J/out/bench_depth_paper" --no-progress > "$J/bench_depth.log" 2>&1
 for f in bench_seg_paper bench_seg_demo bench_depth; do tail -n 12 "$J/$f.log"; done
 # the trained models as files that come back through $OUT (each under 16 MiB: fp16 weights and card,

@@ -266,3 +266,35 @@ def test_the_frames_own_depth_is_exact_and_a_given_depth_has_the_stereo_noise_un
     with pytest.raises(ValueError, match="disparity_sigma"):
         told.add_frame(_wall_frame(1, 0.0, wall), disparity_sigma=-1.0)
     assert told.frames_added == 1  # nothing changed
+
+
+def test_an_unknown_variance_fused_with_an_exact_measurement_keeps_the_measurements_variance():
+    # float32: gain = 1e4 / (1e4 + 1e-4) rounds to 1, and (1 - gain) var to 0: the Gaussian would become exact
+    from warpsplat.constants import UNKNOWN_DEPTH_VARIANCE
+
+    depth = torch.full((48, 64), 4.0)
+    means = torch.tensor([[0.0, 0.0, 3.5]])
+    votes = fuse_depth(means, torch.tensor([UNKNOWN_DEPTH_VARIANCE]), depth, K.clone(), torch.eye(4), 0.3, 0.0,
+                       0.01, 3.0, 20.0)
+    assert bool(votes.agreed[0])
+    assert float(votes.variance[0]) == pytest.approx(1e-4, rel=1e-4)  # the measurement's (1 cm)^2, not 0
+
+
+def test_reseeding_claims_one_sample_per_new_voxel_and_one_per_emptied_voxel():
+    from warpsplat.mapping.frontend import PointSamples, new_voxel_points
+    from warpsplat.mapping.voxel_hash import VoxelHashSet
+
+    def samples(points):
+        n = len(points)
+        return PointSamples(torch.tensor(points), torch.zeros(n, 3), torch.zeros(n, 6), n, None)
+
+    voxels, occupied = VoxelHashSet(1.0), VoxelHashSet(1.0)
+    # four samples in two voxels never seen: one seed each, with or without an occupancy
+    first = new_voxel_points(samples([[0.1, 0.1, 0.1], [0.2, 0.2, 0.2], [1.1, 0.1, 0.1], [1.2, 0.3, 0.1]]), voxels,
+                             occupied)
+    assert len(first.points) == 2
+    occupied.insert(first.points[:1])  # the voxel at x 1 lost its Gaussian
+    again = new_voxel_points(samples([[0.3, 0.3, 0.3], [1.4, 0.4, 0.4], [1.5, 0.5, 0.5], [2.5, 0.5, 0.5],
+                                      [2.6, 0.6, 0.6]]), voxels, occupied)
+    # the occupied voxel: none; the emptied one: one; the new one at x 2: one
+    assert sorted(p[0] // 1 for p in again.points.tolist()) == [1.0, 2.0]

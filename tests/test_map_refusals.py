@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import torch
 import pytest
 
 from warpsplat.cli import main
@@ -220,3 +221,34 @@ def test_a_run_whose_frames_give_no_depth_in_range_says_its_map_is_empty_and_so_
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "the map holds no Gaussians (its frames gave no depth within the mapping range" in err[0]
     assert not (tmp_path / "dem").exists()
+
+
+@pytest.mark.parametrize("depth", ["gt", "sgbm"])
+def test_a_checkpoint_saved_before_seed_fusion_resumes_with_the_sources_noise_and_unknown_variances(
+        depth, tiny_traverse, tmp_path):
+    from warpsplat.checkpoint import load, save_atomic
+    from warpsplat.constants import STEREO_DISPARITY_SIGMA, UNKNOWN_DEPTH_VARIANCE
+    from warpsplat.mapping.config import MapperConfig
+    from warpsplat.mapping.run import RunOptions, run_mapping
+
+    run = tmp_path / "run"
+    opts = RunOptions(depth_source=depth, checkpoint_every=1, stop_after=2, progress=False,
+                      config=MapperConfig(voxel_size=0.5, iterations_per_frame=0, final_iterations=0))
+    assert run_mapping(tiny_traverse, run, opts) == {"stopped_after": 2}
+    state = load(run / CHECKPOINT)
+    del state["mapper"]["config"]["fusion"], state["mapper"]["fusion"]  # as such a checkpoint was written
+    save_atomic(state, run / CHECKPOINT)
+    seen = {}
+    real_add = __import__("warpsplat.mapping.mapper", fromlist=["Mapper"]).Mapper.add_frame
+
+    def spy(self, frame, *args, **kwargs):  # the resumed mapper, as it maps its next frame
+        seen.setdefault("noise", self.config.fusion.disparity_sigma)
+        seen.setdefault("variance", self.fusion.variance.clone())
+        return real_add(self, frame, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("warpsplat.mapping.mapper.Mapper.add_frame", spy)
+        summary = run_mapping(tiny_traverse, run, RunOptions(**{**opts.__dict__, "stop_after": None, "resume": True}))
+    assert summary["frames_mapped"] > 0
+    assert seen["noise"] == (0.0 if depth == "gt" else STEREO_DISPARITY_SIGMA)
+    assert torch.equal(seen["variance"], torch.full_like(seen["variance"], UNKNOWN_DEPTH_VARIANCE))

@@ -238,8 +238,10 @@ def test_background_worker_surfaces_errors():
 
 
 def test_point_cloud_baseline_uses_the_same_voxel_filter(device):
-    # the mapper's never-seen filter; reseed_empty (3DGS only) also refills the voxels fusion emptied
-    cfg = dataclasses.replace(FAST, iterations_per_frame=0, reseed_empty=False)
+    # exact depth (the frames' own) and no optimiser step: nothing is moved or pruned, so re-seeding
+    # (on) refills nothing and the 3DGS seeds are the point cloud's points
+    cfg = dataclasses.replace(FAST, iterations_per_frame=0)
+    assert cfg.reseed_empty
     m, b = Mapper(cfg, device=device), PointCloudMapper(cfg, device=device)
     for f in ground_traverse(3):
         m.add_frame(f)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import CLASS_NAMES, DEM_SURFACE, HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER, SKY
+from warpsplat.constants import CLASS_NAMES, DEM_SURFACE, DEM_SURFACES, HUMAN, KEEP_OUT_RADIUS, LANDER, REGOLITH, ROCK, ROVER, SKY
 from warpsplat.mapping.gaussian_map import GaussianMap
 from warpsplat.products import Grid, HazardConfig, map_products, rasterize_gaussians, rasterize_points
 from warpsplat.products.terrain import (HAZARD_KEEP_OUT, HAZARD_ROCK, HAZARD_STEEP, HAZARD_UNKNOWN, keep_out,
                                         supported_objects)
-from warpsplat.products.writers import read_geotiff, write_geotiff, write_products
+from warpsplat.products.writers import SURFACE_RULES, read_geotiff, write_geotiff, write_products
 from warpsplat.reference import quat_to_rotmat
 
 SPACING = 0.04  # m between the synthetic Gaussians
@@ -424,11 +424,13 @@ def test_means_then_density_takes_the_means_where_a_cell_holds_one_and_the_densi
     np.testing.assert_array_equal(both.elevation[has_mean], means.elevation[has_mean])
     np.testing.assert_array_equal(both.elevation[~has_mean], density.elevation[~has_mean])
     np.testing.assert_array_equal(both.classes[has_mean], means.classes[has_mean])
+    np.testing.assert_array_equal(both.coverage, density.coverage)  # the composited opacity, everywhere
     bump = grid.cell_of(np.array([[0.025, 0.025]]))[0][0]
     assert both.elevation.reshape(-1)[bump] == pytest.approx((0.1 + 0.15) / 2)  # the mean of the two means there
     assert np.isfinite(both.elevation).sum() >= np.isfinite(density.elevation).sum()
     side = write_products(tmp_path / "dem", both)["dem.json"]
     card = json.loads(side.read_text())
+    assert set(SURFACE_RULES) == set(DEM_SURFACES)
     assert card["surface"] == "means+density" and "means" in card["surface_rule"] and "density" in card["surface_rule"]
     with pytest.raises(ValueError, match="surface must be one of means\\+density, means, density"):
         map_products(gmap, grid=grid, surface="mesh")

@@ -14,7 +14,7 @@ from ..constants import DEM_CELL_SIZE, DEM_SURFACE, DEM_SURFACES, NUM_CLASSES
 from ..dem import Dem
 from ..products.grid import Grid
 from ..products.products import products_from_raster
-from ..products.surface import map_extent, rasterize_map, rasterize_points
+from ..products.surface import map_extent, means_filled_by_density, rasterize_map, rasterize_points
 from .ground_truth import natural_dems
 from .surface_metrics import dem_error, lac_grid, lac_score_of_raster
 
@@ -55,9 +55,12 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
     out = {"point_cloud": _dem_scores(rasterize_points(xyz, labels, grid, NUM_CLASSES), grid,
                                       rasterize_points(xyz, labels, lac_cells, NUM_CLASSES), lac_cells,
                                       height_dem, lac_dem)}
-    surfaces = {s: _dem_scores(rasterize_map(run.mapper.map, grid, surface=s), grid,
-                               rasterize_map(run.mapper.map, lac_cells, surface=s), lac_cells, height_dem, lac_dem)
-                for s in DEM_SURFACES}
+    def rasters(on: Grid) -> dict:  # each surface once: means+density is made of the other two
+        means, density = (rasterize_map(run.mapper.map, on, surface=s) for s in ("means", "density"))
+        return {"means": means, "density": density, "means+density": means_filled_by_density(means, density)}
+
+    on_grid, on_lac = rasters(grid), rasters(lac_cells)
+    surfaces = {s: _dem_scores(on_grid[s], grid, on_lac[s], lac_cells, height_dem, lac_dem) for s in DEM_SURFACES}
     out["3dgs"] = {**surfaces[DEM_SURFACE], "dem_surface": DEM_SURFACE, "dem_surfaces": surfaces}
     return out
 

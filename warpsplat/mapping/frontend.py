@@ -1,11 +1,13 @@
-"""The mapping front-end: one frame -> the points that fall in voxels never seen before.
+"""The mapping front-end: one frame -> the points that fall in voxels never seen before (and, for the
+3DGS mapper's ``reseed_empty``, in voxels seen before that no Gaussian holds any more).
 
 Two steps, so that a mapper can do the first without holding its lock:
 
 1. :func:`frame_samples` (no shared state): dense pixels (not sky, finite depth in ``(0, max_depth]``)
    are back-projected with the pose, with their colour and semantic logits.
 2. :func:`new_voxel_points` (mutates the voxel set): the voxel hash set keeps the first point of every
-   voxel it has not seen, so each new voxel yields one point.
+   voxel it has not seen, so each new voxel yields one point; given the voxels the map's means occupy,
+   each emptied voxel yields one too.
 
 Both the 3DGS mapper and the point-cloud baseline use this, after :func:`prepare_inputs`.
 """
@@ -130,9 +132,10 @@ def new_voxel_points(samples: PointSamples, voxels: VoxelHashSet,
     """The samples that claimed a voxel never seen before (one per voxel); inserts them into ``voxels``.
     With ``occupied`` (the voxels the map's means lie in now), also one sample per voxel seen before
     that no Gaussian holds any more (fusion moved its Gaussian out, or pruning removed it)."""
+    seen = voxels.contains(samples.points) if occupied is not None else None  # before this frame
     is_new = voxels.insert(samples.points)
     if occupied is not None:
-        empty = ~is_new & ~occupied.contains(samples.points)
+        empty = seen & ~occupied.contains(samples.points)
         if bool(empty.any()):
             claims = VoxelHashSet(voxels.voxel_size, device=voxels.device)  # one sample per emptied voxel
             refill = torch.zeros_like(is_new)

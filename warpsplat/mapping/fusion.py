@@ -2,9 +2,10 @@
 
 A Gaussian is seeded from one pixel of one frame, at that frame's depth, whose stereo error grows as
 ``sigma_z = sigma_d z^2 / (f b)`` (``sigma_d`` the disparity noise in px, ``f`` the focal length in px,
-``b`` the stereo baseline in m). The optimiser moves a mean by about one Adam step (``lr.means``, 0.3 mm)
-per iteration, so a seed 30 cm off at 10 m is never brought back to the surface. Here each Gaussian
-keeps the variance of its depth estimate, and each new frame in which it projects onto a pixel with
+``b`` the stereo baseline in m). The optimiser moves a mean by at most about one Adam step (``lr.means``,
+0.3 mm) per iteration (times :func:`step_gain` of its variance: an exact seed not at all), so a seed 30 cm
+off at 10 m is never brought back to the surface. Here each Gaussian keeps the variance of its depth
+estimate, and each new frame in which it projects onto a pixel with
 depth (and no depth edge) votes:
 
 - **agrees** (``|z_m - z| <= gate * sqrt(var + sigma_m^2)``): the mean moves along the new camera's ray
@@ -104,7 +105,8 @@ def fuse_depth(means: torch.Tensor, variance: torch.Tensor, depth: torch.Tensor,
     scale = torch.where(agreed, z_fused / zs, torch.ones_like(z))
     pc_new = pc * scale[:, None]
     new_means = (pc_new - t) @ R  # back to world (R orthonormal)
-    new_var = torch.where(agreed, (1.0 - gain) * variance, variance)
+    new_var = torch.where(agreed, variance * var_m / (variance + var_m), variance)  # (1 - gain) var, without the
+    # cancellation of 1 - gain in float32 (an unknown variance of 1e4 m^2 and a 1 cm measurement: gain 1.0)
     return FusionVotes(torch.where(agreed[:, None], new_means, means), new_var, agreed, violated)
 
 

@@ -68,7 +68,7 @@ def perceived_frames(dataset, indices: Sequence[int], depth_of: Callable, semant
         raise ValueError(f"prefetch must be an int >= 0 (frames computed ahead; 0: none), got {ahead!r}")
     if ahead == 0:
         return (perceive(dataset, i, depth_of, semantics_of) for i in indices)
-    return _prefetched(_Prefetcher(dataset, list(indices), depth_of, semantics_of, ahead, cuda_device))
+    return _prefetched(dataset, list(indices), depth_of, semantics_of, ahead, cuda_device)
 
 
 class _Failed:
@@ -103,9 +103,13 @@ class _Prefetcher:
         return False
 
     def _work(self) -> None:
-        stream = None
-        if self.cuda_device is not None and self.cuda_device.type == "cuda":
-            stream = torch.cuda.Stream(self.cuda_device)
+        try:
+            stream = None
+            if self.cuda_device is not None and self.cuda_device.type == "cuda":
+                stream = torch.cuda.Stream(self.cuda_device)
+        except BaseException as exc:  # noqa: BLE001 (raised again in the caller's thread, at the first frame)
+            self._put(_Failed(self.indices[0] if self.indices else -1, exc))
+            return
         for i in self.indices:
             if self.stopping.is_set():
                 return
@@ -147,7 +151,10 @@ def _in_use_here(item: Perceived) -> Perceived:
     return item
 
 
-def _prefetched(worker: _Prefetcher) -> Iterator[Perceived]:
+def _prefetched(dataset, indices: list, depth_of, semantics_of, ahead: int, cuda_device) -> Iterator[Perceived]:
+    """The generator of :func:`perceived_frames`: its thread starts at the first ``next`` (a generator
+    never advanced starts none, so none is left behind) and stops when the generator closes."""
+    worker = _Prefetcher(dataset, indices, depth_of, semantics_of, ahead, cuda_device)
     try:
         while True:
             item = worker.get()

@@ -132,7 +132,8 @@ def _check_resume(ckpt: Path, state: dict, opts: RunOptions) -> None:
     saved = state.get("mapper")
     if not isinstance(saved, dict) or "config" not in saved:
         raise ValueError(f"{ckpt}: not a warpsplat map checkpoint (no mapper settings)")
-    differ += setting_differences(MapperConfig.from_dict(saved["config"]).to_dict(),
+    # a checkpoint from before the sources' noise models says None (the source's): the same as today's
+    differ += setting_differences(for_depth_source(MapperConfig.from_dict(saved["config"]), depth).to_dict(),
                                   for_depth_source(opts.config, depth).to_dict(), CONFIG_OPTIONS)
     if state.get("options") is not None:
         differ += setting_differences({"--holdout-every": state["options"].get("holdout_every")},
@@ -269,6 +270,7 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
     sources = {"depth": opts.depth_source, "semantics": opts.semantic_source}
     if state is not None:
         mapper = Mapper.from_state_dict(state["mapper"], device=device, prior_height=prior)
+        mapper.config = for_depth_source(mapper.config, opts.depth_source)  # an older checkpoint's None: the source's
         _say_resumed(run_dir, mapper, [i for i in to_map if i > mapper.last_frame_index])
         baseline = PointCloudMapper(mapper.config, device=device)
         baseline.load_state_dict(state["baseline"])

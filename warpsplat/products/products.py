@@ -19,7 +19,8 @@ from .terrain import HazardConfig, hazard_flags, height_above_ground, keep_out, 
 # name -> (units, description) of each float layer, in file order
 FLOAT_LAYERS = {
     "elevation": ("m", "surface height z (NaN: unknown)"),
-    "coverage": ("1", "top-down composited opacity of the map in the cell"),
+    "coverage": ("1", "top-down composited opacity of the map's density in the cell (surface 'means': 1 where "
+                      "a Gaussian's mean lies in it)"),
     "slope": ("deg", "slope angle atan|grad z|"),
     "roughness": ("m", "RMS residual of the local plane fit"),
     "obstacle": ("m", "height above the local ground (z minus its morphological opening)"),

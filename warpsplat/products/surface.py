@@ -1,5 +1,7 @@
 """Height rasters: the surface a Gaussian map's density describes, seen from above, and the mean height
-of a point set per cell (the point-cloud baseline). Both feed the DEM products and the evaluation.
+of a point set per cell (the point-cloud baseline, and a map's means). :func:`rasterize_map` reads a map
+from one of ``DEM_SURFACES`` (by default its means per cell, filled by its density where a cell holds no
+mean). They feed the DEM products and the evaluation.
 
 Density surface (:func:`rasterize_gaussians`): at each cell centre ``p = (x, y)`` every Gaussian ``g``
 (mean ``mu``, covariance ``S = R diag(s^2) R^T``, opacity ``o``) contributes its footprint opacity
@@ -194,17 +196,18 @@ def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE, surf
             return means
     density = rasterize_gaussians(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.labels(), grid,
                                   gmap.num_classes, min_coverage)
-    return density if means is None else fill_unknown(means, density)
+    return density if means is None else means_filled_by_density(means, density)
 
 
-def fill_unknown(first: HeightRaster, then: HeightRaster) -> HeightRaster:
-    """``first`` where it knows a cell's height, ``then`` elsewhere (every layer alike; one grid)."""
-    if first.grid != then.grid:
+def means_filled_by_density(means: HeightRaster, density: HeightRaster) -> HeightRaster:
+    """Height, class and support of ``means`` where it knows a cell's height, of ``density`` elsewhere;
+    the coverage is the density's everywhere (the composited opacity; one grid)."""
+    if means.grid != density.grid:
         raise ValueError("the two rasters must lie on one grid")
-    known = np.isfinite(first.height)
+    known = np.isfinite(means.height)
     pick = lambda a, b: np.where(known, a, b)  # noqa: E731
-    return HeightRaster(first.grid, pick(first.height, then.height), pick(first.coverage, then.coverage),
-                        pick(first.classes, then.classes).astype(np.uint8), pick(first.support, then.support))
+    return HeightRaster(means.grid, pick(means.height, density.height), density.coverage,
+                        pick(means.classes, density.classes).astype(np.uint8), pick(means.support, density.support))
 
 
 def map_extent(means: torch.Tensor, pad: float = 0.0) -> tuple[float, float, float, float]:

@@ -277,8 +277,6 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if not isinstance(train, SplitImages) or not isinstance(val, SplitImages):
         raise TypeError("data must map 'train' and 'val' to SplitImages")
     torch.manual_seed(cfg.seed)
-    if device.type == "cuda":
-        torch.backends.cudnn.benchmark = True  # a few fixed training shapes (crop, scales): let cuDNN pick its kernels
     recipe = SegmentationRecipe(cfg, device, train, val, out, _dataset_meta(dataset_dir), command)
     loop = TrainingLoop(out, recipe, device, Budget(max_minutes=max_minutes, min_steps=1,
                                                     checkpoint_minutes=SEG_CHECKPOINT_MINUTES, started=start),
@@ -286,7 +284,12 @@ def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = Non
     if cfg.init is not None and not state_path.exists():
         init_weights(recipe.model, cfg.init)  # a saved state (loaded by the loop) wins
     recipe.prepare()
-    complete = loop.run()
+    autotune = torch.backends.cudnn.benchmark
+    try:  # a few fixed training shapes (crop, scales): let cuDNN pick its kernels, for this training only
+        torch.backends.cudnn.benchmark = autotune or device.type == "cuda"
+        complete = loop.run()
+    finally:
+        torch.backends.cudnn.benchmark = autotune
     return _summary(recipe, loop, out, complete)
 
 
@@ -300,7 +303,7 @@ def _end_epoch(run: SegmentationRecipe, loop: TrainingLoop, val: SplitImages, ou
            "train_loss": run.loss_sum / max(run.frames_seen, 1), "val_loss": scores["loss"],
            "val_mean_iou": scores["mean_iou"], "val_pixel_accuracy": scores["pixel_accuracy"],
            "val_iou": scores["iou"], "seconds": loop.seconds,
-           # training images per second of this epoch's wall time (validation of the epoch before included)
+           # training images per second of this epoch's training steps (the loop's step time; validation not counted)
            "images_per_s": run.frames_seen / max(loop.seconds - (run.history[-1]["seconds"] if run.history else 0.0),
                                                  1e-9)}
     run.history.append(row)
