@@ -5,6 +5,7 @@ import dataclasses
 import math
 import time
 
+import numpy as np
 import pytest
 import torch
 
@@ -175,8 +176,8 @@ def test_keyframes_logging_different_terms_share_the_loss_log(device):
             assert all(has != unlabelled for has, unlabelled in logged)
 
 
-def _run(device, frames, stop_at=None, resume_from=None):
-    m = Mapper.from_state_dict(resume_from, device=device) if resume_from else _mapper(device)
+def _run(device, frames, stop_at=None, resume_from=None, **kw):
+    m = Mapper.from_state_dict(resume_from, device=device) if resume_from else _mapper(device, **kw)
     for f in frames:
         if f.index <= m.last_frame_index:
             continue
@@ -187,10 +188,14 @@ def _run(device, frames, stop_at=None, resume_from=None):
     return m
 
 
-def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("active_region", [False, True])
+def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(tmp_path, active_region):
+    """Also with the active region (issue 31): its index and the per-row Adam step counts come back."""
     frames = ground_traverse(5)
-    full = _run("cpu", frames)
-    state = _run("cpu", frames, stop_at=2)
+    full = _run("cpu", frames, active_region=active_region, active_cell_size=0.5,
+                 active_range=1.0 if active_region else None)
+    state = _run("cpu", frames, stop_at=2, active_region=active_region, active_cell_size=0.5,
+                 active_range=1.0 if active_region else None)
     path = tmp_path / "ckpt.pt"
     from warpsplat.checkpoint import load, save_atomic
 
@@ -200,6 +205,11 @@ def test_resume_from_a_checkpoint_equals_the_uninterrupted_run(tmp_path):
     for name in PARAM_NAMES:
         assert torch.equal(getattr(resumed.map, name), getattr(full.map, name)), name
     assert [r["total"] for r in resumed.loss_log] == [r["total"] for r in full.loss_log]
+    if active_region:
+        assert len(resumed.region) == len(full.region) > 1
+        assert np.array_equal(resumed.region.starts, full.region.starts)
+        steps = [m.optimizer.state[m.map.means]["row_step"] for m in (resumed, full)]
+        assert torch.equal(*steps) and len(set(steps[0].tolist())) > 1  # rows took different numbers of steps
 
 
 def test_background_worker_runs_while_frames_arrive(device):

@@ -128,6 +128,17 @@ SEMANTIC_PROB_EPS = 1.0e-6  # rendered class probabilities are clamped to [eps, 
 # are prepared again (uploaded) whenever drawn. 1024x768 with 6-class probabilities: ~33 MB a keyframe
 KEYFRAME_DEVICE_BYTES = 2 * 2**30
 
+# The active region (issue 31, warpsplat.mapping.active_region): an optimiser iteration renders and steps
+# only the Gaussians whose ground cell's box lies within ACTIVE_RANGE_FACTOR * max_depth of a drawn
+# keyframe's camera (x, y). Cells are ACTIVE_CELL_SIZE m squares; a cell's box is refreshed at each prune,
+# and widened by ACTIVE_BOX_PAD m for the means' drift in between (Adam moves a mean ~lr.means a step)
+ACTIVE_CELL_SIZE = 4.0  # m
+ACTIVE_RANGE_FACTOR = 2.0  # of max_depth: the losses see surfaces to max_depth, renders draw beyond it
+ACTIVE_BOX_PAD = 0.5  # m
+# a pose whose camera lies farther than this from the world origin on any axis is refused (frame named):
+# inside the voxel hash's coordinate range (2^20 voxels = 52 km at 5 cm), beyond any traverse
+WORLD_MAX_EXTENT = 20_000.0  # m
+
 # --- Mapping front-end: voxel hash set and neighbour scales (warpsplat.mapping) ---------------------
 VOXEL_HASH_INITIAL_CAPACITY = 1 << 16  # slots a new VoxelHashSet starts with (a power of two)
 VOXEL_HASH_MAX_LOAD_FACTOR = 0.5  # occupied fraction of the slots beyond which the table doubles

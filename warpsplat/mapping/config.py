@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Optional
 
-from ..constants import KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS, MAPPING_MAX_DEPTH, STEREO_DISPARITY_SIGMA
+from ..constants import (ACTIVE_CELL_SIZE, ACTIVE_RANGE_FACTOR, KEYFRAME_DEVICE_BYTES, KNN_NEIGHBOURS,
+                         MAPPING_MAX_DEPTH, STEREO_DISPARITY_SIGMA)
 from .losses import LossConfig
 
 
@@ -155,6 +156,14 @@ class MapperConfig:
     keyframe_recent_prob: float = 0.5
     keyframe_device_bytes: int = KEYFRAME_DEVICE_BYTES  # prepared keyframes kept on the map's device (0: none)
     seed: int = 0
+    # the active region (issue 31, ``mapping.active_region``): an iteration renders and Adam steps only the
+    # Gaussians whose ground cell (active_cell_size m squares) lies within active_range m (x, y; None:
+    # ACTIVE_RANGE_FACTOR * max_depth) of a drawn keyframe's camera, the rest untouched (masked Adam,
+    # ``mapping.masked_adam``); fusion and pruning look at that region too. Off: every iteration projects
+    # and steps the whole map (its cost grows with the map)
+    active_region: bool = False
+    active_range: Optional[float] = None
+    active_cell_size: float = ACTIVE_CELL_SIZE
     lr: LearningRates = field(default_factory=LearningRates)
     loss: LossConfig = field(default_factory=LossConfig)
     prune: PruneConfig = field(default_factory=PruneConfig)
@@ -177,6 +186,14 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
+        if not isinstance(self.active_region, bool):
+            raise ValueError(f"MapperConfig.active_region must be True or False, got {self.active_region!r}")
+        for name in ("active_range", "active_cell_size"):
+            v = getattr(self, name)
+            if name == "active_range" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < float("inf"):
+                raise ValueError(f"MapperConfig.{name} must be a positive finite number, got {v!r}")
         if not isinstance(self.reseed_empty, bool):
             raise ValueError(f"MapperConfig.reseed_empty must be True or False, got {self.reseed_empty!r}")
         if self.depth_mode not in ("plane", "center"):
@@ -201,6 +218,11 @@ class MapperConfig:
             raise ValueError(f"MapperConfig.fusion.cull_violations must be an int >= 1, got {fu.cull_violations!r}")
         if self.loss.max_depth != self.max_depth:
             self.loss = LossConfig(**{**asdict(self.loss), "max_depth": self.max_depth})
+
+    @property
+    def reach(self) -> float:
+        """m (x, y) from a drawn keyframe's camera within which the active region takes a cell."""
+        return ACTIVE_RANGE_FACTOR * self.max_depth if self.active_range is None else float(self.active_range)
 
     def to_dict(self) -> dict:
         return asdict(self)

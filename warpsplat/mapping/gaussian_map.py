@@ -236,8 +236,9 @@ def remap_optimizer_state(optimizer: torch.optim.Optimizer, old: torch.Tensor, n
 
     Per-row state is every state tensor shaped like ``old`` (Adam/AdamW ``exp_avg``, ``exp_avg_sq``,
     ``max_exp_avg_sq``; SGD ``momentum_buffer``): its rows become ``state[keep]`` followed by zeros for
-    appended rows (they start with no history, as in 3DGS densification); other state (``step``) is
-    kept. Appending reuses the state's spare capacity, so it is amortised O(1) per row. ``reset``
+    appended rows (they start with no history, as in 3DGS densification); masked Adam's per-row step
+    counts ``row_step [N]`` move alike, appended rows taking ``step`` (``masked_adam``); other state
+    (``step``) is kept. Appending reuses the state's spare capacity, so it is amortised O(1) per row. ``reset``
     drops the state (re-initialised lazily by the optimiser). Returns False when ``old`` is not one
     of the optimiser's parameters (nothing changes).
     """
@@ -255,10 +256,14 @@ def remap_optimizer_state(optimizer: torch.optim.Optimizer, old: torch.Tensor, n
         return True
     moved = {}
     for key, value in state.items():
-        if torch.is_tensor(value) and value.shape == old.shape:
+        row_step = key == "row_step"  # masked Adam's per-row step counts [N]: new rows take the tensor's count
+        if torch.is_tensor(value) and (value.shape == old.shape or row_step):
             kept = value if keep is None else compact_rows(value, keep)
             value = resize_rows(kept, new.shape[0])
-            value[kept.shape[0]:].zero_()
+            if row_step:
+                value[kept.shape[0]:] = state["step"].to(value)
+            else:
+                value[kept.shape[0]:].zero_()
         moved[key] = value
     optimizer.state[new] = moved
     return True

@@ -21,6 +21,7 @@ iterations and no Gaussian, gradient or Adam moment is lost or misaligned.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import threading
 import time
@@ -33,20 +34,22 @@ import torch
 from ..camera import Camera, check_rigid, viewmat_from_c2w
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import save_atomic
-from ..constants import NUM_CLASSES
+from ..constants import NUM_CLASSES, WORLD_MAX_EXTENT
 from ..frame import Frame
 from ..render import RenderOutput, render
+from .active_region import RegionIndex, cell_order
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .fusion import SeedFusionState, depth_sigma, fuse_depth, step_gain
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
+from .masked_adam import masked_adam_step
 from .insertions import InsertionLog
 from .keyframes import KeyframeBuffer, dequantize_probs, moved, quantize_probs
 from .losses import LossTarget, loss_terms, prepare_target, scale_ratio_loss
 from .neighbours import knn_mean_distance
 from .normals import flat_rotations
 from .pruning import keep_mask
-from .voxel_hash import VoxelHashSet
+from .voxel_hash import VOXEL_COORD_MAX, VoxelHashSet
 
 _CHECKPOINT_FORMAT = "warpsplat.Mapper"
 _CHECKPOINT_VERSION = 1
@@ -73,6 +76,20 @@ def keyframe_of(inputs: FrameInputs) -> Frame:
                  labels=labels, probs=probs).validate()
 
 
+def _permuted(samples, order: torch.Tensor):
+    """``samples`` (``frontend.PointSamples``) with its rows in ``order [M]``."""
+    normals = None if samples.normals is None else samples.normals[order]
+    return dataclasses.replace(samples, points=samples.points[order], colors=samples.colors[order],
+                               semantic_logits=samples.semantic_logits[order], normals=normals)
+
+
+def render_rows(params: dict, camera: Camera, depth_mode: str, tile_size: Optional[int]) -> RenderOutput:
+    """Render Gaussians given as ``{name: tensor [M, ...]}`` (``PARAM_NAMES``) from ``camera`` (their device)."""
+    return render(params["means"], params["quats"], params["log_scales"], params["opacity_logits"], params["colors"],
+                  camera.viewmat, camera.K, camera.width, camera.height, semantic_logits=params["semantic_logits"],
+                  validate=False, depth_mode=depth_mode, tile_size=tile_size)
+
+
 def semantic_target(view: Frame) -> Optional[torch.Tensor]:
     """What a keyframe's semantic loss fits: its probabilities (soft targets) if kept, else its labels."""
     return view.labels if view.probs is None else dequantize_probs(view.probs)
@@ -85,6 +102,7 @@ class View:
     index: int  # Frame.index
     camera: Camera
     target: LossTarget
+    centre: tuple = (0.0, 0.0)  # the camera's world (x, y), m, on the host (the active region's query)
 
     @property
     def nbytes(self) -> int:
@@ -113,6 +131,8 @@ class Mapper:
         self.voxels = VoxelHashSet(self.config.voxel_size, device=self.device)
         c = self.config
         self.fusion = SeedFusionState(self.map) if c.fusion.enabled else None
+        # the active region's spatial index (None: every iteration works on the whole map)
+        self.region = RegionIndex(self.map, c.active_cell_size) if c.active_region else None
         self.keyframes = KeyframeBuffer(c.keyframe_capacity, min(c.keyframe_recent_window, c.keyframe_capacity),
                                         c.keyframe_recent_prob, prepare=self._prepare_view,
                                         prepared_bytes=c.keyframe_device_bytes)
@@ -148,9 +168,11 @@ class Mapper:
         """A stored keyframe's :class:`View` on the map's device; its class ids were checked when the
         frame was added (``prepare_inputs``), so none are checked here: a keyframe past the device budget
         is prepared at every draw, and the check is a host sync."""
+        centre = tuple(float(x) for x in keyframe.c2w[:2, 3].tolist())  # host-side (stored) keyframe
         f = moved(keyframe, self.device, non_blocking=True)
         target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth)
-        return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target)
+        return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target,
+                    centre)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -161,6 +183,7 @@ class Mapper:
         ``[H, W]`` or probabilities ``[H, W, K]``) default to the frame's own. Every input is checked
         before anything changes. Returns the frame's log row (Gaussians added, totals, seconds)."""
         inputs = prepare_inputs(frame, depth, labels, self.num_classes)
+        self._check_in_world(frame)
         keyframe = keyframe_of(inputs)
         t0 = time.perf_counter()
         seed_depth = min(self.config.max_depth, self.config.seed_max_depth)
@@ -168,7 +191,10 @@ class Mapper:
                                 self.config.pixel_stride, self.config.normal_offset)
         with self.lock:
             fused = self._fuse(inputs) if self.fusion is not None else {}
+            slots = self.voxels.capacity
             new = new_voxel_points(samples, self.voxels, self._occupied_voxels())
+            if self.region is not None and len(new):  # a frame's new rows by ground cell: one chunk a cell
+                new = _permuted(new, cell_order(new.points, self.config.active_cell_size))
             self.insertions.current = frame.index
             start = len(self.map)
             added = self._add_gaussians(new)
@@ -183,9 +209,24 @@ class Mapper:
         if optimise and self.config.mode == "sync" and self.config.iterations_per_frame:
             self.optimize(self.config.iterations_per_frame)
         row = {"frame": frame.index, "dense_pixels": new.num_dense, "added": added, "gaussians": len(self.map),
-               "frontend_s": t1 - t0, "iteration": self.iteration, **fused}
+               "frontend_s": t1 - t0, "iteration": self.iteration, **fused,
+               "voxel_slots": self.voxels.capacity, "voxel_load": self.voxels.load_factor}
+        if self.voxels.capacity != slots:  # said, not silent: the run prints it (mapping.run)
+            row["note"] = (f"frame {frame.index}: the voxel hash grew from {slots:,} to {self.voxels.capacity:,} "
+                           f"slots ({len(self.voxels):,} voxels, load factor {self.voxels.load_factor:.2f})")
         self.frame_log.append(row)
         return row
+
+    def _check_in_world(self, frame: Frame) -> None:
+        """ValueError naming the frame when its camera lies outside the world the map can hold (the
+        voxel hash's coordinate range less the mapping range, at most WORLD_MAX_EXTENT on each axis)."""
+        limit = min(WORLD_MAX_EXTENT, VOXEL_COORD_MAX * self.config.voxel_size - self.config.max_depth)
+        centre = frame.c2w[:3, 3].double()
+        if not bool(torch.isfinite(centre).all()) or float(centre.abs().max()) > limit:
+            x, y, z = centre.tolist()
+            raise ValueError(f"frame {frame.index}: camera at ({x:.6g}, {y:.6g}, {z:.6g}) m lies outside the world's "
+                             f"bounds (|x|, |y|, |z| <= {limit:g} m at voxel_size {self.config.voxel_size:g}); "
+                             "is its pose in metres and in the traverse's frame?")
 
     def _fuse(self, inputs: FrameInputs) -> dict:
         """Multi-view depth fusion (``fusion.fuse_depth``) of the map's Gaussians with a new frame's
@@ -196,18 +237,33 @@ class Mapper:
             return {"fused": 0, "culled": 0}
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
-            votes = fuse_depth(self.map.means.detach(), self.fusion.variance, inputs.depth.to(self.device),
+            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()])
+            pick = (lambda t: t) if rows is None else (lambda t: t.index_select(0, rows))
+            votes = fuse_depth(pick(self.map.means.detach()), pick(self.fusion.variance), inputs.depth.to(self.device),
                                f.K.float(), viewmat, f.baseline, fc.stereo_sigma, fc.min_sigma, fc.gate,
                                self.config.max_depth)
-            self.map.means.copy_(votes.means)
-            self.fusion.variance = votes.variance
-            self.fusion.support += votes.agreed.int()
-            self.fusion.violations += votes.violated.int()
-            self.voxels.insert(votes.means[votes.agreed])
-            v, s = self.fusion.violations, self.fusion.support
+            v, s = pick(self.fusion.violations) + votes.violated.int(), pick(self.fusion.support) + votes.agreed.int()
             cull = (v >= fc.cull_violations) & (v > s)
-            culled = self.map.prune(~cull)
+            if rows is None:
+                self.map.means.copy_(votes.means)
+                self.fusion.variance = votes.variance
+                self.fusion.support += votes.agreed.int()
+                self.fusion.violations += votes.violated.int()
+                keep = ~cull
+            else:  # outside the frame's reach nothing votes: only the region's rows change
+                self.map.means.detach().index_copy_(0, rows, votes.means)
+                self.fusion.variance.index_copy_(0, rows, votes.variance)
+                self.fusion.support.index_copy_(0, rows, s)
+                self.fusion.violations.index_copy_(0, rows, v)
+                keep = torch.ones(len(self.map), dtype=torch.bool, device=self.device).index_copy_(0, rows, ~cull)
+            self.voxels.insert(votes.means[votes.agreed])
+            culled = self.map.prune(keep)
         return {"fused": int(votes.agreed.sum()), "culled": culled}
+
+    def _region_rows(self, centres: list, mark: bool = True) -> torch.Tensor:
+        """The active region's rows [M] int64 on the map's device within reach of ``centres`` ([x, y] each)."""
+        rows = self.region.rows(centres, self.config.reach, mark=mark)
+        return torch.from_numpy(rows).to(self.device, non_blocking=True)
 
     def _occupied_voxels(self) -> Optional[VoxelHashSet]:
         """The voxels the map's means lie in now, when emptied voxels are seeded again (``reseed_empty``)."""
@@ -235,6 +291,11 @@ class Mapper:
         if len(means):  # neighbours among existing Gaussians near the new points
             lo = new.points.min(0).values - 4 * self.config.voxel_size
             hi = new.points.max(0).values + 4 * self.config.voxel_size
+            if self.region is not None:  # those of the cells about the new points' box
+                box = torch.stack([lo, hi]).cpu()
+                reach = float((box[1, :2] - box[0, :2]).norm()) / 2
+                rows = self.region.rows([box[:, :2].mean(0).tolist()], reach, mark=False)
+                means = means.index_select(0, torch.from_numpy(rows).to(self.device))
             near = ((means >= lo) & (means <= hi)).all(dim=1)
             reference = means[near]
         dist = knn_mean_distance(new.points, self.config.knn, reference=reference, radius=2 * self.config.voxel_size,
@@ -297,11 +358,19 @@ class Mapper:
         c = self.config
         with section("keyframes"):
             views = self.keyframes.sample_prepared(c.views_per_iteration, self.generator)
+            rows, leaves = None, None
+            if self.region is not None:  # the active region: gathered leaf copies of its rows
+                rows = self._region_rows([v.centre for v in views])
+                leaves = {name: p.detach().index_select(0, rows).requires_grad_(True)
+                          for name, p in self.map.named_parameters().items()}
         total, logged = None, []
         for view in views:
             with section("render"):
-                out = render_map(self.map, view.camera, validate=False, depth_mode=c.depth_mode,
-                                 tile_size=self.tile_size)
+                if leaves is None:
+                    out = render_map(self.map, view.camera, validate=False, depth_mode=c.depth_mode,
+                                     tile_size=self.tile_size)
+                else:
+                    out = render_rows(leaves, view.camera, c.depth_mode, self.tile_size)
             with section("loss"):
                 terms = loss_terms(out, view.target, c.loss)
                 total = terms["total"] if total is None else total + terms["total"]
@@ -311,7 +380,10 @@ class Mapper:
             per_name = [[t[k] for t in logged if k in t] for k in names]
             values = torch.stack([v[0] if len(v) == 1 else torch.stack(v).mean() for v in per_name])
             if c.loss.scale_ratio_weight > 0:  # a map-wide term: once per step, not per view
-                ratio = scale_ratio_loss(self.map.log_scales, c.loss.max_scale_ratio)
+                if leaves is None:
+                    ratio = scale_ratio_loss(self.map.log_scales, c.loss.max_scale_ratio)
+                else:  # the region's part of the map's mean: each row's gradient is the dense one's
+                    ratio = scale_ratio_loss(leaves["log_scales"], c.loss.max_scale_ratio) * (len(rows) / len(self.map))
                 total = total + len(views) * c.loss.scale_ratio_weight * ratio
                 r = ratio.detach().float()[None]
                 values = torch.cat([values[:-1], values[-1:] + c.loss.scale_ratio_weight * r, r])
@@ -319,26 +391,61 @@ class Mapper:
         with section("backward"):
             total.backward()
         with section("adam"):
-            before = self.map.means.detach().clone() if self.fusion is not None else None
-            self.optimizer.step()
-            self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
-            if before is not None:  # each mean takes the part of its step its depth's uncertainty allows
-                gain = step_gain(self.fusion.variance, c.fusion.anchor_sigma)[:, None]
-                with torch.no_grad():
-                    self.map.means.lerp_(before, 1.0 - gain)
-            self.map.clamp_colors_()
+            if leaves is None:
+                self._dense_step()
+            else:
+                masked_adam_step(self.optimizer, rows, {name: t.grad for name, t in leaves.items()},
+                                 after=self._after_step(rows))
         self.iteration += 1
         row = {"iteration": self.iteration, "frames_added": self.frames_added, "gaussians": len(self.map),
                "views": [v.index for v in views], **dict.fromkeys(names)}
+        if rows is not None:
+            row["active"] = len(rows)
         self._pending.append((row, names, values))
         return row
 
+    def _dense_step(self) -> None:
+        """torch's Adam over every row, each mean's step scaled by its depth variance, colours clamped."""
+        before = self.map.means.detach().clone() if self.fusion is not None else None
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)  # no stale gradients to carry through add/prune
+        if before is not None:  # each mean takes the part of its step its depth's uncertainty allows
+            gain = step_gain(self.fusion.variance, self.config.fusion.anchor_sigma)[:, None]
+            with torch.no_grad():
+                self.map.means.lerp_(before, 1.0 - gain)
+        self.map.clamp_colors_()
+
+    def _after_step(self, rows: torch.Tensor) -> Callable:
+        """What the masked step's ``rows`` become: :meth:`_dense_step`'s mean gain and colour clamp, on them."""
+        gain = None
+        if self.fusion is not None:
+            gain = step_gain(self.fusion.variance.index_select(0, rows), self.config.fusion.anchor_sigma)[:, None]
+
+        def after(name: str, before: torch.Tensor, stepped: torch.Tensor) -> torch.Tensor:
+            if name == "means" and gain is not None:
+                return stepped.lerp_(before, 1.0 - gain)
+            if name == "colors":
+                return stepped.clamp_(0.0, 1.0)
+            return stepped
+
+        return after
+
     def prune(self) -> int:
-        """Remove faint, huge and DEM-inconsistent Gaussians; returns how many went."""
+        """Remove faint, huge and DEM-inconsistent Gaussians; returns how many went. With the active
+        region, only the rows of the cells worked on since the last prune are looked at (the others
+        have not changed since they were), and those cells' boxes are refreshed."""
         with self.lock:
-            keep = keep_mask(self.map.means, self.map.log_scales, self.map.opacity_logits, self.config.prune,
-                             self.prior_height)
-            return self.map.prune(keep)
+            m = self.map
+            if self.region is None:
+                keep = keep_mask(m.means, m.log_scales, m.opacity_logits, self.config.prune, self.prior_height)
+                return m.prune(keep)
+            rows = torch.from_numpy(self.region.dirty_rows()).to(self.device)
+            sub = keep_mask(m.means.detach().index_select(0, rows), m.log_scales.detach().index_select(0, rows),
+                            m.opacity_logits.detach().index_select(0, rows), self.config.prune, self.prior_height)
+            keep = torch.ones(len(m), dtype=torch.bool, device=self.device).index_copy_(0, rows, sub)
+            removed = m.prune(keep)
+            self.region.refresh()
+            return removed
 
     def finish(self) -> None:
         """The final optimisation pass after the traverse, then a prune (once: a resumed finished
@@ -370,8 +477,14 @@ class Mapper:
         write_ply(path, columns)
 
     def memory_report(self) -> dict:
+        """The map's (:meth:`GaussianMap.memory_report`) plus the voxel hash (bytes, slots, load factor),
+        the prepared keyframes on the device and the active region's index (host bytes)."""
         report = self.map.memory_report()
         report["voxel_hash_bytes"] = self.voxels.nbytes()
+        report["voxel_hash_slots"] = self.voxels.capacity
+        report["voxel_hash_load_factor"] = self.voxels.load_factor
+        report["keyframe_view_bytes"] = self.keyframes.views_nbytes
+        report["region_index_bytes"] = None if self.region is None else self.region.nbytes()
         return report
 
     # -- checkpoints ----------------------------------------------------------------------------
@@ -390,6 +503,7 @@ class Mapper:
                 "frame_log": [dict(r) for r in self.frame_log], "timings": dict(self.timings),
                 "insertion_frames": self.insertions.frames.clone(),
                 "fusion": None if self.fusion is None else self.fusion.state_dict(),
+                "region": None if self.region is None else self.region.state_dict(),
             }
 
     def load_state_dict(self, state: dict) -> None:
@@ -407,6 +521,8 @@ class Mapper:
             fresh.insertions.load(state["insertion_frames"])
         if fresh.fusion is not None and state.get("fusion") is not None:  # absent: default variances
             fresh.fusion.load_state_dict(state["fusion"])
+        if fresh.region is not None:  # absent (None) before issue 31: the index rebuilt from the map
+            fresh.region.load_state_dict(state.get("region"))
         fresh.keyframes.load_state_dict(state["keyframes"])
         flags = fresh._optimizer_flags()  # this device's Adam, whichever device saved the state
         fresh.optimizer.load_state_dict({**state["optimizer"],

@@ -281,8 +281,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
             else:
                 depth = depth_of(frame)
                 sem = semantics_of(frame)
-                mapper.add_frame(frame, depth=depth,
-                                 labels=sem.probs if semantics_of.has_probabilities else sem.labels)
+                row = mapper.add_frame(frame, depth=depth,
+                                       labels=sem.probs if semantics_of.has_probabilities else sem.labels)
+                if "note" in row:  # e.g. the voxel hash grew: said, not silent
+                    (bar.write if bar is not None else print)(row["note"])
                 if i > baseline.last_frame_index:
                     baseline.add_frame(frame, depth=depth, labels=sem.labels)
                 mapped += 1

@@ -1,0 +1,169 @@
+"""The active region (issue 31): the spatial index of the map's rows, Adam over selected rows, and the
+mapper that projects and steps only what the drawn keyframes can see."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from planar_world import ground_frame, ground_traverse
+from warpsplat.mapping import mapper as mapper_module
+from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges
+from warpsplat.mapping.config import MapperConfig, PruneConfig
+from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
+from warpsplat.mapping.mapper import Mapper
+from warpsplat.mapping.masked_adam import masked_adam_step
+
+FAST = MapperConfig(voxel_size=0.1, iterations_per_frame=3, final_iterations=4, keyframe_capacity=8,
+                    keyframe_recent_window=4)
+
+
+def _gaussians(gmap: GaussianMap, xy, generator) -> range:
+    n = len(xy)
+    means = torch.cat([torch.as_tensor(xy, dtype=torch.float32), torch.zeros(n, 1)], 1)
+    return gmap.add(means, torch.rand(n, 3, generator=generator), torch.randn(n, 3, generator=generator) - 3,
+                    torch.randn(n, gmap.num_classes, generator=generator))
+
+
+def test_concat_ranges_is_the_loop():
+    starts, ends = np.array([0, 5, 9, 9]), np.array([3, 5, 12, 10])
+    want = np.concatenate([np.arange(s, e) for s, e in zip(starts, ends)])
+    assert np.array_equal(concat_ranges(starts, ends), want)
+
+
+def test_the_index_keeps_every_row_in_a_chunk_of_its_cell_through_adds_and_prunes():
+    g = torch.Generator().manual_seed(0)
+    gmap = GaussianMap()
+    index = RegionIndex(gmap, cell_size=2.0, pad=0.0)
+    _gaussians(gmap, torch.rand(50, 2, generator=g) * 10, g)
+    _gaussians(gmap, torch.rand(30, 2, generator=g) * 10 - 20, g)
+    keep = torch.rand(len(gmap), generator=g) > 0.4
+    gmap.prune(keep)
+    _gaussians(gmap, torch.rand(20, 2, generator=g) * 4, g)
+
+    assert index.starts[0] == 0 and index.ends[-1] == len(gmap) and np.array_equal(index.starts[1:], index.ends[:-1])
+    keys = cell_keys(gmap.means.detach()[:, :2], 2.0).numpy()
+    xy = gmap.means.detach()[:, :2].double().numpy()
+    for s, e, lo, hi in zip(index.starts, index.ends, index.lo, index.hi):
+        assert len(set(keys[s:e])) == 1  # one cell a chunk
+        assert (xy[s:e] >= lo - 1e-9).all() and (xy[s:e] <= hi + 1e-9).all()
+    # a query returns exactly the rows of the chunks whose box is within reach
+    rows = index.rows([[5.0, 5.0]], reach=3.0)
+    d = np.maximum(np.maximum(index.lo - 5.0, 5.0 - index.hi), 0)
+    near = (d * d).sum(1) <= 9.0
+    assert 0 < near.sum() < len(index)
+    assert np.array_equal(rows, concat_ranges(index.starts[near], index.ends[near]))
+
+
+def _adam(params, lr=0.01):
+    return torch.optim.Adam([{"params": [p], "lr": lr, "name": name} for name, p in params.items()], eps=1e-15)
+
+
+def test_masked_adam_with_every_row_is_torchs_adam_bit_for_bit_and_leaves_other_rows_alone():
+    """Every row selected, rows appended between steps (they take the tensor's step count, as in torch):
+    the same parameters and moments as torch's Adam; then a step of some rows changes those alone."""
+    g = torch.Generator().manual_seed(1)
+    maps = [GaussianMap(num_classes=3) for _ in range(2)]
+    opts = []
+    for gmap in maps:
+        opts.append(_adam(gmap.named_parameters()))
+        attach_optimizer(gmap, opts[-1])
+    for step in range(6):
+        if step in (0, 3):  # rows appended: zero moments, and (masked) row_step = the tensor's count
+            state = g.get_state()
+            for gmap in maps:
+                g.set_state(state)
+                _gaussians(gmap, torch.rand(7, 2, generator=g), g)
+        grads = {name: torch.randn(p.shape, generator=g) for name, p in maps[0].named_parameters().items()}
+        for name, p in maps[0].named_parameters().items():
+            p.grad = grads[name].clone()
+        opts[0].step()
+        masked_adam_step(opts[1], torch.arange(len(maps[1])), grads)
+    for name in PARAM_NAMES:
+        dense, masked = getattr(maps[0], name), getattr(maps[1], name)
+        assert torch.equal(dense, masked), name
+        for key in ("exp_avg", "exp_avg_sq"):
+            assert torch.equal(opts[0].state[dense][key], opts[1].state[masked][key]), (name, key)
+        assert torch.equal(opts[1].state[masked]["row_step"], torch.full((len(maps[1]),), 6.0))
+
+    gmap, opt = maps[1], opts[1]
+    before = {name: p.detach().clone() for name, p in gmap.named_parameters().items()}
+    moments = {name: opt.state[p]["exp_avg"].clone() for name, p in gmap.named_parameters().items()}
+    rows = torch.tensor([1, 4, 9])
+    masked_adam_step(opt, rows, {name: torch.randn((3, *p.shape[1:]), generator=g)
+                                 for name, p in gmap.named_parameters().items()})
+    other = torch.ones(len(gmap), dtype=torch.bool)
+    other[rows] = False
+    for name, p in gmap.named_parameters().items():
+        assert torch.equal(p.detach()[other], before[name][other]), name
+        assert torch.equal(opt.state[p]["exp_avg"][other], moments[name][other]), name
+        assert not torch.equal(p.detach()[rows], before[name][rows]), name
+        assert opt.state[p]["row_step"][rows].tolist() == [7.0] * 3 and (opt.state[p]["row_step"][other] == 6).all()
+
+
+def test_every_row_selected_the_mapper_is_todays_bit_for_bit(monkeypatch):
+    """Active region with a reach over the whole map (and new rows left in frame order): the same
+    losses and the same map as the dense mapper (fusion, masked Adam, prunes)."""
+    monkeypatch.setattr(mapper_module, "cell_order", lambda points, cell: torch.arange(points.shape[0]))
+
+    def run(**kw):
+        m = Mapper(dataclasses.replace(FAST, prune=PruneConfig(every=4), **kw))
+        for f in ground_traverse(3):
+            m.add_frame(f)
+        m.finish()
+        return m
+
+    dense, active = run(), run(active_region=True, active_range=1e3)
+    assert [r["active"] for r in active.loss_log] == [r["gaussians"] for r in active.loss_log]
+    assert [r["total"] for r in active.loss_log] == [r["total"] for r in dense.loss_log]
+    for name in PARAM_NAMES:
+        assert torch.equal(getattr(active.map, name), getattr(dense.map, name)), name
+
+
+def test_a_gaussian_outside_every_drawn_keyframes_reach_is_neither_projected_nor_stepped(monkeypatch):
+    m = Mapper(dataclasses.replace(FAST, active_region=True, iterations_per_frame=0, prune=PruneConfig(every=0)))
+    for f in ground_traverse(3):
+        m.add_frame(f)
+    g = torch.Generator().manual_seed(2)
+    far = _gaussians(m.map, [[m.config.reach + 50.0, 0.0]], g)[0]  # beyond reach of every keyframe (x <= 0.6)
+    near = 0
+    m.optimize(2)  # the far row gets its Adam state
+    far_mean = m.map.means.detach()[far].clone()
+    projected = []
+    render = mapper_module.render
+
+    def recording(means, *args, **kwargs):
+        projected.append(means.detach().clone())
+        return render(means, *args, **kwargs)
+
+    monkeypatch.setattr(mapper_module, "render", recording)
+    before = {name: p.detach().clone() for name, p in m.map.named_parameters().items()}
+    m.optimize(5)
+    assert len(projected) == 5
+    assert all(len(p) == len(m.map) - 1 for p in projected)
+    assert not any((p == far_mean).all(1).any() for p in projected)
+    for name, p in m.map.named_parameters().items():
+        assert torch.equal(p.detach()[far], before[name][far]), name
+        assert m.optimizer.state[p]["row_step"][far] == 0
+    for name in ("means", "colors", "opacity_logits"):  # a row in reach does move
+        assert not torch.equal(getattr(m.map, name).detach()[near], before[name][near]), name
+    assert m.optimizer.state[m.map.means]["row_step"][near] == 7
+
+
+def test_a_pose_outside_the_world_is_refused_with_the_frame_named():
+    m = Mapper(FAST)
+    f = ground_frame(7, 0.0)
+    f.c2w[0, 3] = 1e6
+    with pytest.raises(ValueError, match=r"frame 7: camera at \(1e\+06, .*outside the world's bounds"):
+        m.add_frame(f)
+    assert len(m.map) == 0 and len(m.keyframes) == 0
+
+
+def test_the_frame_log_reports_the_voxel_hash_and_says_when_it_grew():
+    m = Mapper(dataclasses.replace(FAST, voxel_size=0.02, iterations_per_frame=0))
+    m.voxels = type(m.voxels)(0.02, capacity=16)
+    rows = [m.add_frame(f) for f in ground_traverse(2)]
+    assert all(0 < r["voxel_load"] <= m.voxels.max_load_factor for r in rows)
+    assert rows[-1]["voxel_slots"] == m.voxels.capacity > 16
+    assert "voxel hash grew from 16 to" in rows[0]["note"] and rows[0]["note"].startswith("frame 0:")

@@ -1,0 +1,193 @@
+"""The active region of the map (issue 31): which Gaussians an optimiser iteration works on.
+
+An iteration renders a few keyframes; a Gaussian far from all of their cameras cannot change their
+renders, so it need not be projected nor stepped. :class:`RegionIndex` is the mapper's spatial index
+for that: the map's rows grouped into *chunks*, each a contiguous row range of one insertion batch
+(one frame's new Gaussians) that lie in one ground cell (``ACTIVE_CELL_SIZE`` m squares in x, y),
+with the (x, y) box of its means. The mapper adds a frame's new Gaussians sorted by cell
+(:func:`cell_order`), so a frame makes one chunk per cell it seeds. A query (:meth:`RegionIndex.rows`)
+tests the chunks' boxes against discs around the cameras on the host (no device sync) and returns
+their rows; its cost is the number of chunks (about cells per frame times frames), not of rows.
+
+The index follows every add, prune and load of the map through its change hook (a prune keeps row
+order, so a chunk's range maps to its kept rows by a binary search). Means move (fusion, Adam), so
+boxes drift: the rows a query returns are marked dirty, and :meth:`RegionIndex.refresh` recomputes
+the boxes of the dirty chunks (the mapper calls it at each prune); between refreshes every box is
+widened by ``pad`` m.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+import torch
+
+from ..constants import ACTIVE_BOX_PAD, ACTIVE_CELL_SIZE
+from .gaussian_map import GaussianMap, MapChange
+
+_FORMAT = "warpsplat.RegionIndex"
+
+
+def cell_keys(xy: torch.Tensor, cell_size: float) -> torch.Tensor:
+    """One int64 key per point of ``xy [N, 2]`` for its ground cell (equal keys: the same cell).  # -> [N]"""
+    c = torch.floor(xy.detach().double() / cell_size).long()
+    return (c[:, 0] << 32) + c[:, 1]  # |cell| < 2^31: any world the voxel hash holds
+
+
+def cell_order(points: torch.Tensor, cell_size: float = ACTIVE_CELL_SIZE) -> torch.Tensor:
+    """The permutation [N] int64 that sorts ``points [N, 3]`` by ground cell, stable within a cell."""
+    return torch.sort(cell_keys(points[:, :2], cell_size), stable=True).indices
+
+
+def _runs(keys: np.ndarray) -> np.ndarray:
+    """Start offsets of the runs of equal consecutive values of ``keys [n]``, then ``n``.  # -> [R + 1]"""
+    if keys.size == 0:
+        return np.zeros(1, np.int64)
+    change = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    return np.concatenate([[0], change, [keys.size]]).astype(np.int64)
+
+
+def concat_ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(s, e) for s, e in zip(starts, ends)])`` without a Python loop.  # -> [sum]"""
+    lengths = ends - starts
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return offsets + np.arange(total, dtype=np.int64)
+
+
+class RegionIndex:
+    """Chunks of ``gmap``'s rows by insertion batch and ground cell, with their (x, y) boxes.
+
+    Host arrays, ``C`` chunks in row order: ``starts [C]``, ``ends [C]`` int64 (row range),
+    ``lo [C, 2]``, ``hi [C, 2]`` float64 (box of the means' x, y, m), ``dirty [C]`` bool (selected or
+    moved since the last :meth:`refresh`; new chunks are dirty).
+    """
+
+    def __init__(self, gmap: GaussianMap, cell_size: float = ACTIVE_CELL_SIZE, pad: float = ACTIVE_BOX_PAD):
+        if not (isinstance(cell_size, (int, float)) and 0 < cell_size < math.inf):
+            raise ValueError(f"cell_size must be a positive finite number, got {cell_size!r}")
+        self.gmap = gmap
+        self.cell_size = float(cell_size)
+        self.pad = float(pad)
+        self._clear()
+        self._handle = gmap.add_change_hook(self._follow)
+        if len(gmap):
+            self._append(0, len(gmap))
+
+    def _clear(self) -> None:
+        self.starts = np.zeros(0, np.int64)
+        self.ends = np.zeros(0, np.int64)
+        self.lo = np.zeros((0, 2))
+        self.hi = np.zeros((0, 2))
+        self.dirty = np.zeros(0, bool)
+
+    def __len__(self) -> int:
+        """Number of chunks."""
+        return int(self.starts.shape[0])
+
+    @property
+    def rows_indexed(self) -> int:
+        return int((self.ends - self.starts).sum())
+
+    def nbytes(self) -> int:
+        """Host bytes of the index (8 + 8 + 16 + 16 + 1 a chunk)."""
+        return sum(a.nbytes for a in (self.starts, self.ends, self.lo, self.hi, self.dirty))
+
+    # -- following the map ----------------------------------------------------------------------
+
+    def _append(self, start: int, end: int) -> None:
+        """Index rows ``[start, end)`` as chunks of consecutive rows in one cell (one host read)."""
+        xy = self.gmap.means.detach()[start:end, :2].double().cpu()
+        keys = cell_keys(xy, self.cell_size).numpy()
+        bounds = _runs(keys)
+        xy = xy.numpy()
+        lo = np.minimum.reduceat(xy, bounds[:-1], axis=0) if keys.size else np.zeros((0, 2))
+        hi = np.maximum.reduceat(xy, bounds[:-1], axis=0) if keys.size else np.zeros((0, 2))
+        self.starts = np.concatenate([self.starts, start + bounds[:-1]])
+        self.ends = np.concatenate([self.ends, start + bounds[1:]])
+        self.lo = np.concatenate([self.lo, lo])
+        self.hi = np.concatenate([self.hi, hi])
+        self.dirty = np.concatenate([self.dirty, np.ones(bounds.size - 1, bool)])
+
+    def _follow(self, change: MapChange) -> None:
+        n_new = int(change.new["means"].shape[0])
+        if change.reset:
+            self._clear()
+            self._append(0, n_new)
+            return
+        if change.keep is not None:  # rows old[keep] (ascending), then any appended rows
+            keep = change.keep.detach().cpu().numpy()
+            if keep.dtype == bool:
+                keep = np.flatnonzero(keep)
+            self.starts = np.searchsorted(keep, self.starts).astype(np.int64)
+            self.ends = np.searchsorted(keep, self.ends).astype(np.int64)
+            alive = self.ends > self.starts
+            self.starts, self.ends = self.starts[alive], self.ends[alive]
+            self.lo, self.hi, self.dirty = self.lo[alive], self.hi[alive], self.dirty[alive]
+        indexed = self.rows_indexed
+        if n_new > indexed:
+            self._append(indexed, n_new)
+
+    # -- queries --------------------------------------------------------------------------------
+
+    def chunks_within(self, centres: np.ndarray, reach: float) -> np.ndarray:
+        """Chunks [S] (ascending) whose padded box comes within ``reach`` m (x, y) of any of
+        ``centres [V, 2]``."""
+        centres = np.asarray(centres, np.float64).reshape(-1, 2)
+        lo, hi = self.lo - self.pad, self.hi + self.pad
+        near = np.zeros(len(self), bool)
+        for c in centres:
+            d = np.maximum(np.maximum(lo - c, c - hi), 0.0)
+            near |= (d * d).sum(1) <= reach * reach
+        return np.flatnonzero(near)
+
+    def rows(self, centres: np.ndarray, reach: float, mark: bool = True) -> np.ndarray:
+        """Rows [M] int64 (ascending) of the chunks within ``reach`` of ``centres [V, 2]`` (see
+        :meth:`chunks_within`); ``mark``: their chunks become dirty (their means may move)."""
+        chunks = self.chunks_within(centres, reach)
+        if mark:
+            self.dirty[chunks] = True
+        return concat_ranges(self.starts[chunks], self.ends[chunks])
+
+    def dirty_rows(self) -> np.ndarray:
+        """Rows [M] int64 (ascending) of the dirty chunks."""
+        return concat_ranges(self.starts[self.dirty], self.ends[self.dirty])
+
+    def refresh(self) -> None:
+        """Recompute the boxes of the dirty chunks from the means now (one host read), and clean them."""
+        chunks = np.flatnonzero(self.dirty)
+        if chunks.size == 0:
+            return
+        starts, ends = self.starts[chunks], self.ends[chunks]
+        rows = torch.from_numpy(concat_ranges(starts, ends))
+        xy = self.gmap.means.detach().index_select(0, rows.to(self.gmap.device))[:, :2].double().cpu().numpy()
+        offsets = np.concatenate([[0], np.cumsum(ends - starts)[:-1]])
+        self.lo[chunks] = np.minimum.reduceat(xy, offsets, axis=0)
+        self.hi[chunks] = np.maximum.reduceat(xy, offsets, axis=0)
+        self.dirty[:] = False
+
+    # -- checkpoints ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        return {"format": _FORMAT, "cell_size": self.cell_size, "pad": self.pad, "starts": self.starts.copy(),
+                "ends": self.ends.copy(), "lo": self.lo.copy(), "hi": self.hi.copy(), "dirty": self.dirty.copy()}
+
+    def load_state_dict(self, state: Optional[dict]) -> None:
+        """The saved chunks (the map already loaded: they must cover its rows); None keeps the index
+        rebuilt from the loaded map (a checkpoint from before issue 31)."""
+        if state is None:
+            return
+        if not isinstance(state, dict) or state.get("format") != _FORMAT:
+            raise ValueError(f"state must be a {_FORMAT} state dict")
+        starts, ends = np.asarray(state["starts"], np.int64), np.asarray(state["ends"], np.int64)
+        if int((ends - starts).sum()) != len(self.gmap) or (starts.size and (starts[0] != 0 or ends[-1] != len(self.gmap))):
+            raise ValueError(f"region index state covers {int((ends - starts).sum())} rows, the map holds {len(self.gmap)}")
+        self.cell_size, self.pad = float(state["cell_size"]), float(state["pad"])
+        self.starts, self.ends = starts.copy(), ends.copy()
+        self.lo = np.asarray(state["lo"], np.float64).copy()
+        self.hi = np.asarray(state["hi"], np.float64).copy()
+        self.dirty = np.asarray(state["dirty"], bool).copy()
