@@ -167,3 +167,13 @@ def test_the_frame_log_reports_the_voxel_hash_and_says_when_it_grew():
     assert all(0 < r["voxel_load"] <= m.voxels.max_load_factor for r in rows)
     assert rows[-1]["voxel_slots"] == m.voxels.capacity > 16
     assert "voxel hash grew from 16 to" in rows[0]["note"] and rows[0]["note"].startswith("frame 0:")
+
+
+def test_the_long_preset_is_ten_paper_traverses_at_a_cpu_camera():
+    from warpsplat.sim.presets import preset, spirals_preset
+
+    long, paper = preset("long"), preset("paper")
+    assert long.traverse.length == 10 * paper.traverse.length and long.camera.width * long.camera.height <= 64 * 48
+    assert long.traverse.num_frames == 601
+    with pytest.raises(ValueError, match="traverse only"):
+        spirals_preset("long")

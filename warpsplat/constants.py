@@ -139,6 +139,8 @@ ACTIVE_BOX_PAD = 0.5  # m
 # inside the voxel hash's coordinate range (2^20 voxels = 52 km at 5 cm), beyond any traverse
 WORLD_MAX_EXTENT = 20_000.0  # m
 
+LONG_TRAVERSE_LENGTH = 1200.0  # m; the 'long' preset: ten times the paper's traverse (TraverseConfig.length)
+
 # --- Mapping front-end: voxel hash set and neighbour scales (warpsplat.mapping) ---------------------
 VOXEL_HASH_INITIAL_CAPACITY = 1 << 16  # slots a new VoxelHashSet starts with (a power of two)
 VOXEL_HASH_MAX_LOAD_FACTOR = 0.5  # occupied fraction of the slots beyond which the table doubles

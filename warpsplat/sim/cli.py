@@ -15,8 +15,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Render a synthetic lunar data set with ground truth (layout: docs/dataset.md).\n"
                     "Presets: tiny (64x48, 5 frames), demo (320x240, 31 frames), paper (1024x768, 241 frames,\n"
                     "for a GPU), paper-slice (the paper traverse's first 21 frames in its world, cropped to what\n"
-                    "they see: a CPU job), tiny-slice (the same cut of tiny); how long each takes: docs/quickstart.md,\n"
-                    "'How long things take'.",
+                    "they see: a CPU job), tiny-slice (the same cut of tiny), long (64x48, 601 frames over 1200 m, ten\n"
+                    "times the paper's traverse, for benchmarks/bench_long_traverse.py); how long each takes:\n"
+                    "docs/quickstart.md, 'How long things take'.",
     )
     p.add_argument("--preset", choices=PRESET_NAMES, default="tiny", help="size of the data set")
     p.add_argument("--dataset", choices=("traverse", "spirals"), default="traverse",

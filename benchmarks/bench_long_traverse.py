@@ -1,0 +1,213 @@
+"""A long traverse (issue 31): the cost of a frame and the memory beside the map as the map grows.
+
+Maps the ``long`` preset (1200 m, ten times the paper's traverse, out and back on a track 20 m beside
+the way out; ``warpsplat simulate --preset long DIR`` makes it, this script does when ``--data`` has no
+data set) frame by frame with ground-truth depth and labels, and records per frame: the distance
+travelled, the frame's mapping seconds (front end + its optimiser iterations), iterations/s, the
+Gaussians and the active rows an iteration worked on, and memory: the map's own (parameters, Adam
+state, fusion state, insertion log), the voxel hash (bytes, slots, load factor), the region index
+(host), the prepared keyframes, and the process's resident memory (host) and, on CUDA, the peak
+allocated memory of the frame (device). "Beside the map" = the peak less the map's own and the voxel
+hash's bytes (both grow with the map, by design).
+
+Printed table: first and last tenth of the traverse, their ratio (targets: frame time and iterations/s
+within 1.2x; memory beside the map within 10 %). ``--dense`` maps with the active region off (today's
+mapper; on the CPU only a prefix of the traverse is affordable: ``--max-frames``). JSON: every frame
+row and the summary; figure: four panels against distance.
+
+    python benchmarks/bench_long_traverse.py --data runs/long/dataset --out benchmarks/long_traverse.json \\
+        --figure docs/figures/long_traverse.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from warpsplat.benchmarking import sync, write_results
+from warpsplat.mapping.config import MapperConfig
+
+# the mapper's settings for the long run on a CPU: the demo's coarse voxels, few iterations a frame
+LONG_CONFIG = dict(voxel_size=0.1, pixel_stride=1, iterations_per_frame=5, final_iterations=0)
+TENTH = 0.1
+
+
+def rss_bytes() -> int:
+    """The process's resident memory now (Linux /proc; else the peak from getrusage)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * resource.getpagesize()
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def map_bytes(mapper) -> int:
+    """Bytes of everything kept per Gaussian: parameters, Adam state, fusion state, insertion log."""
+    total = sum(p.numel() * p.element_size() for p in mapper.map.parameters())
+    for state in mapper.optimizer.state.values():
+        total += sum(v.numel() * v.element_size() for v in state.values() if torch.is_tensor(v) and v.dim())
+    if mapper.fusion is not None:
+        total += sum(t.numel() * t.element_size() for t in (mapper.fusion.variance, mapper.fusion.support,
+                                                             mapper.fusion.violations))
+    return total + mapper.insertions.frames.numel() * 4
+
+
+def ensure_dataset(folder: Path, device: str) -> Path:
+    from warpsplat.dataset import META_FILE
+
+    if (folder / META_FILE).is_file():
+        return folder
+    from warpsplat.sim.simulate import simulate
+
+    print(f"simulating the long preset into {folder} ...", flush=True)
+    simulate("long", folder, device=device)
+    return folder
+
+
+def map_traverse(data: Path, config: MapperConfig, device: str, max_frames=None) -> list[dict]:
+    """Map the data set frame by frame; one row per frame (see the module docstring)."""
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.mapping.mapper import Mapper
+
+    ds = TraverseDataset(data)
+    mapper = Mapper(config, device=device)
+    n = len(ds) if max_frames is None else min(len(ds), max_frames)
+    rows, travelled, last = [], 0.0, None
+    cuda = torch.device(device).type == "cuda"
+    for i in range(n):
+        frame = ds[i]
+        centre = frame.c2w[:3, 3].double()
+        travelled += 0.0 if last is None else float((centre - last).norm())
+        last = centre
+        if cuda:
+            torch.cuda.reset_peak_memory_stats()
+        before_it, before_opt = mapper.timings["iterations"], mapper.timings["optimise_s"]
+        sync(device)
+        t = time.perf_counter()
+        log = mapper.add_frame(frame)
+        sync(device)
+        seconds = time.perf_counter() - t
+        its = mapper.timings["iterations"] - before_it
+        opt_s = mapper.timings["optimise_s"] - before_opt
+        active = [r["active"] for r in mapper.loss_log[-its:]] if its and "active" in mapper.loss_log[-1] else []
+        own, voxel = map_bytes(mapper), mapper.voxels.nbytes()
+        peak = torch.cuda.max_memory_allocated() if cuda else rss_bytes()
+        rows.append({"frame": frame.index, "distance_m": travelled, "frame_s": seconds,
+                     "iterations": its, "iterations_per_s": its / opt_s if opt_s > 0 else math.nan,
+                     "gaussians": len(mapper.map), "active_rows": float(np.mean(active)) if active else len(mapper.map),
+                     "map_bytes": own, "voxel_hash_bytes": voxel, "voxel_slots": mapper.voxels.capacity,
+                     "voxel_load": mapper.voxels.load_factor, "keyframe_view_bytes": mapper.keyframes.views_nbytes,
+                     "region_index_bytes": mapper.region.nbytes() if mapper.region is not None else 0,
+                     "region_chunks": len(mapper.region) if mapper.region is not None else 0,
+                     "host_rss_bytes": rss_bytes(), "peak_bytes": peak,
+                     "beside_map_bytes": peak - own - voxel if cuda else rss_bytes() - own - voxel,
+                     "note": log.get("note")})
+        if log.get("note"):
+            print(log["note"], flush=True)
+        if i % 50 == 0 or i == n - 1:
+            r = rows[-1]
+            print(f"frame {i}/{n}: {r['distance_m']:.0f} m, {r['gaussians']:,} Gaussians, {r['active_rows']:,.0f} active, "
+                  f"{r['frame_s']:.2f} s, {r['iterations_per_s']:.1f} it/s", flush=True)
+    return rows
+
+
+def tenths(rows: list[dict]) -> dict:
+    """Means over the first and the last tenth of the frames (skipping the first frames while the
+    keyframe buffer fills is not done: the first tenth is what the issue compares against)."""
+    k = max(1, int(len(rows) * TENTH))
+    first, last = rows[1:k + 1], rows[-k:]  # frame 0 has an empty map and no iterations
+    out = {}
+    for key in ("frame_s", "iterations_per_s", "gaussians", "active_rows", "beside_map_bytes", "map_bytes",
+                "voxel_hash_bytes", "host_rss_bytes"):
+        a = float(np.nanmean([r[key] for r in first]))
+        b = float(np.nanmean([r[key] for r in last]))
+        out[key] = {"first_tenth": a, "last_tenth": b, "ratio": b / a if a else math.nan}
+    out["beside_map_peak"] = {"first_tenth": max(r["beside_map_bytes"] for r in first),
+                              "last_tenth": max(r["beside_map_bytes"] for r in last)}
+    out["beside_map_peak"]["ratio"] = out["beside_map_peak"]["last_tenth"] / out["beside_map_peak"]["first_tenth"]
+    return out
+
+
+def print_table(summary: dict) -> None:
+    print(f"{'quantity':<24}{'first tenth':>16}{'last tenth':>16}{'last / first':>14}")
+    for key, v in summary.items():
+        scale = 2 ** 20 if "bytes" in key or key.startswith("beside") else 1
+        unit = " MiB" if scale > 1 else ""
+        print(f"{key + unit:<24}{v['first_tenth'] / scale:>16.3f}{v['last_tenth'] / scale:>16.3f}{v['ratio']:>14.3f}")
+
+
+def plot(rows: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = np.array([r["distance_m"] for r in rows])
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    ax = axes[0, 0]
+    ax.plot(d, [r["frame_s"] for r in rows], lw=0.6)
+    ax.set_ylabel("mapping time per frame (s)")
+    ax = axes[0, 1]
+    ax.plot(d, [r["iterations_per_s"] for r in rows], lw=0.6)
+    ax.set_ylabel("optimiser iterations / s")
+    ax = axes[1, 0]
+    ax.plot(d, [r["gaussians"] for r in rows], label="Gaussians in the map")
+    ax.plot(d, [r["active_rows"] for r in rows], label="rows an iteration works on")
+    ax.set_ylabel("rows")
+    ax.legend()
+    ax = axes[1, 1]
+    mib = 2.0 ** 20
+    ax.plot(d, [r["map_bytes"] / mib for r in rows], label="map (parameters, Adam, fusion)")
+    ax.plot(d, [r["voxel_hash_bytes"] / mib for r in rows], label="voxel hash")
+    ax.plot(d, [r["beside_map_bytes"] / mib for r in rows], label="peak beside map and hash")
+    ax.plot(d, [r["host_rss_bytes"] / mib for r in rows], label="host resident", ls="--")
+    ax.set_ylabel("MiB")
+    ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("distance travelled (m)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", type=Path, default=Path("runs/long/dataset"), help="the long traverse (made if absent)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--dense", action="store_true", help="the active region off (today's mapper)")
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--iterations-per-frame", type=int, default=LONG_CONFIG["iterations_per_frame"])
+    p.add_argument("--out", type=Path, default=Path("long_traverse.json"))
+    p.add_argument("--figure", type=Path, default=None)
+    args = p.parse_args(argv)
+    from warpsplat._warp import cpu_threads
+
+    config = dataclasses.replace(MapperConfig(**LONG_CONFIG), active_region=not args.dense,
+                                 iterations_per_frame=args.iterations_per_frame)
+    data = ensure_dataset(args.data, args.device)
+    t = time.perf_counter()
+    with cpu_threads(args.device):
+        rows = map_traverse(data, config, args.device, args.max_frames)
+    wall = time.perf_counter() - t
+    summary = tenths(rows)
+    print_table(summary)
+    mode = "dense (active region off)" if args.dense else "active region"
+    if args.figure:
+        plot(rows, args.figure, f"long traverse ({rows[-1]['distance_m']:.0f} m, {len(rows)} frames, "
+                                f"{args.device}): {mode}")
+    write_results(args.out, device=args.device, mode=mode, config=config.to_dict(), data=str(data),
+                  wall_seconds=wall, summary=summary, frames=rows)
+    return summary
+
+
+if __name__ == "__main__":
+    main()

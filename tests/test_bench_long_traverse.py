@@ -1,0 +1,27 @@
+"""benchmarks/bench_long_traverse.py on the tiny traverse: a row a frame, the tenths' summary, JSON and figure."""
+
+import json
+
+import pytest
+
+from benchmark_scripts import load_script
+
+
+def test_the_long_traverse_benchmark_writes_its_rows_summary_and_figure(tiny_traverse, tmp_path, capsys):
+    bench = load_script("bench_long_traverse")
+    out, figure = tmp_path / "long.json", tmp_path / "long.png"
+    summary = bench.main(["--data", str(tiny_traverse), "--iterations-per-frame", "2", "--out", str(out),
+                          "--figure", str(figure)])
+    result = json.loads(out.read_text())
+    rows = result["frames"]
+    assert len(rows) == 5 and figure.stat().st_size > 0
+    assert [r["iterations"] for r in rows] == [2] * 5
+    assert all(b["distance_m"] > a["distance_m"] for a, b in zip(rows, rows[1:]))  # the camera moves
+    assert all(0 < r["active_rows"] <= r["gaussians"] for r in rows) and rows[-1]["region_chunks"] > 0
+    assert all(r["map_bytes"] > 0 and 0 < r["voxel_load"] <= 0.5 for r in rows)
+    # the tenths: one frame each on 5 frames (frame 1 and frame 4)
+    assert summary["gaussians"]["first_tenth"] == rows[1]["gaussians"]
+    assert summary["gaussians"]["last_tenth"] == rows[-1]["gaussians"]
+    assert summary["frame_s"]["ratio"] == pytest.approx(rows[-1]["frame_s"] / rows[1]["frame_s"])
+    assert result["summary"] == summary and result["mode"] == "active region"
+    assert "last / first" in capsys.readouterr().out
