@@ -7,8 +7,9 @@ travelled, the frame's mapping seconds (front end + its optimiser iterations), i
 Gaussians and the active rows an iteration worked on, and memory: the map's own (parameters, Adam
 state, fusion state, insertion log), the voxel hash (bytes, slots, load factor), the region index
 (host), the prepared keyframes, and the process's resident memory (host) and, on CUDA, the peak
-allocated memory of the frame (device). "Beside the map" = the peak less the map's own and the voxel
-hash's bytes (both grow with the map, by design).
+allocated memory of the frame (device). "Beside the map" = that less the map's buffers (with their
+growth headroom, up to 2x its rows) and the voxel hash (both grow with the map, by design). Frame
+time is given as wall and process CPU seconds (on a shared CPU the wall time follows the load).
 
 Printed table: first and last tenth of the traverse, their ratio (targets: frame time and iterations/s
 within 1.2x; memory beside the map within 10 %). ``--dense`` maps with the active region off (today's
@@ -33,6 +34,7 @@ import torch
 
 from warpsplat.benchmarking import sync, write_results
 from warpsplat.mapping.config import MapperConfig
+from warpsplat.mapping.gaussian_map import row_capacity
 
 # the mapper's settings for the long run on a CPU: the demo's coarse voxels, few iterations a frame
 LONG_CONFIG = dict(voxel_size=0.1, pixel_stride=1, iterations_per_frame=5, final_iterations=0)
@@ -48,15 +50,22 @@ def rss_bytes() -> int:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def map_bytes(mapper) -> int:
-    """Bytes of everything kept per Gaussian: parameters, Adam state, fusion state, insertion log."""
-    total = sum(p.numel() * p.element_size() for p in mapper.map.parameters())
+def map_tensors(mapper) -> list:
+    """Every tensor kept per Gaussian: parameters, Adam state, fusion state, insertion log."""
+    out = [p.detach() for p in mapper.map.parameters()]
     for state in mapper.optimizer.state.values():
-        total += sum(v.numel() * v.element_size() for v in state.values() if torch.is_tensor(v) and v.dim())
+        out += [v for v in state.values() if torch.is_tensor(v) and v.dim()]
     if mapper.fusion is not None:
-        total += sum(t.numel() * t.element_size() for t in (mapper.fusion.variance, mapper.fusion.support,
-                                                             mapper.fusion.violations))
-    return total + mapper.insertions.frames.numel() * 4
+        out += [mapper.fusion.variance, mapper.fusion.support, mapper.fusion.violations]
+    return out + [mapper.insertions.frames]
+
+
+def map_bytes(mapper) -> tuple:
+    """(bytes of the map's rows, bytes its buffers hold with their growth headroom)."""
+    tensors = map_tensors(mapper)
+    used = sum(t.numel() * t.element_size() for t in tensors)
+    held = sum(row_capacity(t) * math.prod(t.shape[1:]) * t.element_size() for t in tensors)
+    return used, held
 
 
 def ensure_dataset(folder: Path, device: str) -> Path:
@@ -90,24 +99,24 @@ def map_traverse(data: Path, config: MapperConfig, device: str, max_frames=None)
             torch.cuda.reset_peak_memory_stats()
         before_it, before_opt = mapper.timings["iterations"], mapper.timings["optimise_s"]
         sync(device)
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         log = mapper.add_frame(frame)
         sync(device)
-        seconds = time.perf_counter() - t
+        seconds, cpu = time.perf_counter() - t, time.process_time() - cpu
         its = mapper.timings["iterations"] - before_it
         opt_s = mapper.timings["optimise_s"] - before_opt
         active = [r["active"] for r in mapper.loss_log[-its:]] if its and "active" in mapper.loss_log[-1] else []
-        own, voxel = map_bytes(mapper), mapper.voxels.nbytes()
+        (own, held), voxel = map_bytes(mapper), mapper.voxels.nbytes()
         peak = torch.cuda.max_memory_allocated() if cuda else rss_bytes()
-        rows.append({"frame": frame.index, "distance_m": travelled, "frame_s": seconds,
+        rows.append({"frame": frame.index, "distance_m": travelled, "frame_s": seconds, "frame_cpu_s": cpu,
                      "iterations": its, "iterations_per_s": its / opt_s if opt_s > 0 else math.nan,
                      "gaussians": len(mapper.map), "active_rows": float(np.mean(active)) if active else len(mapper.map),
-                     "map_bytes": own, "voxel_hash_bytes": voxel, "voxel_slots": mapper.voxels.capacity,
+                     "map_bytes": own, "map_held_bytes": held, "voxel_hash_bytes": voxel, "voxel_slots": mapper.voxels.capacity,
                      "voxel_load": mapper.voxels.load_factor, "keyframe_view_bytes": mapper.keyframes.views_nbytes,
                      "region_index_bytes": mapper.region.nbytes() if mapper.region is not None else 0,
                      "region_chunks": len(mapper.region) if mapper.region is not None else 0,
                      "host_rss_bytes": rss_bytes(), "peak_bytes": peak,
-                     "beside_map_bytes": peak - own - voxel if cuda else rss_bytes() - own - voxel,
+                     "beside_map_bytes": peak - held - voxel,
                      "note": log.get("note")})
         if log.get("note"):
             print(log["note"], flush=True)
@@ -124,8 +133,8 @@ def tenths(rows: list[dict]) -> dict:
     k = max(1, int(len(rows) * TENTH))
     first, last = rows[1:k + 1], rows[-k:]  # frame 0 has an empty map and no iterations
     out = {}
-    for key in ("frame_s", "iterations_per_s", "gaussians", "active_rows", "beside_map_bytes", "map_bytes",
-                "voxel_hash_bytes", "host_rss_bytes"):
+    for key in ("frame_s", "frame_cpu_s", "iterations_per_s", "gaussians", "active_rows", "beside_map_bytes",
+                "map_bytes", "map_held_bytes", "voxel_hash_bytes", "host_rss_bytes"):
         a = float(np.nanmean([r[key] for r in first]))
         b = float(np.nanmean([r[key] for r in last]))
         out[key] = {"first_tenth": a, "last_tenth": b, "ratio": b / a if a else math.nan}
@@ -152,8 +161,10 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     d = np.array([r["distance_m"] for r in rows])
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     ax = axes[0, 0]
-    ax.plot(d, [r["frame_s"] for r in rows], lw=0.6)
+    ax.plot(d, [r["frame_s"] for r in rows], lw=0.6, label="wall")
+    ax.plot(d, [r["frame_cpu_s"] for r in rows], lw=0.6, label="process CPU")
     ax.set_ylabel("mapping time per frame (s)")
+    ax.legend()
     ax = axes[0, 1]
     ax.plot(d, [r["iterations_per_s"] for r in rows], lw=0.6)
     ax.set_ylabel("optimiser iterations / s")
@@ -165,6 +176,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     ax = axes[1, 1]
     mib = 2.0 ** 20
     ax.plot(d, [r["map_bytes"] / mib for r in rows], label="map (parameters, Adam, fusion)")
+    ax.plot(d, [r["map_held_bytes"] / mib for r in rows], label="map buffers with headroom", ls=":")
     ax.plot(d, [r["voxel_hash_bytes"] / mib for r in rows], label="voxel hash")
     ax.plot(d, [r["beside_map_bytes"] / mib for r in rows], label="peak beside map and hash")
     ax.plot(d, [r["host_rss_bytes"] / mib for r in rows], label="host resident", ls="--")

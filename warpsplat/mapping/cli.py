@@ -38,6 +38,9 @@ def add_mapper_options(p: argparse.ArgumentParser) -> None:
                    help="optimiser iterations after the last frame")
     p.add_argument("--max-depth", type=float, default=d.max_depth, help="mapping range, m")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the keyframe sampling")
+    p.add_argument("--active-region", action="store_true", default=d.active_region,
+                   help="each optimiser iteration works on the Gaussians within reach of its keyframes only "
+                        "(long traverses: its cost stays flat as the map grows)")
     add_device_option(p)
 
 
@@ -52,7 +55,8 @@ def config_from_args(args) -> MapperConfig:
     try:
         return dataclasses.replace(MapperConfig(), mode=args.mode, voxel_size=args.voxel_size,
                                    iterations_per_frame=args.iterations_per_frame,
-                                   final_iterations=args.final_iterations, max_depth=args.max_depth, seed=args.seed)
+                                   final_iterations=args.final_iterations, max_depth=args.max_depth, seed=args.seed,
+                                   active_region=args.active_region)
     except ValueError as exc:  # "MapperConfig.voxel_size must be ..." -> "--voxel-size must be ..."
         text = str(exc)
         for name, option in CONFIG_OPTIONS.items():

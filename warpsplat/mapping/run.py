@@ -110,7 +110,7 @@ def _check_sources(ckpt: Path, saved: Optional[dict], sources: dict) -> None:
 # MapperConfig fields that 'warpsplat map' sets from an option of its own (the others keep their defaults)
 CONFIG_OPTIONS = {"mode": "--mode", "voxel_size": "--voxel-size", "iterations_per_frame": "--iterations-per-frame",
                   "final_iterations": "--final-iterations", "max_depth": "--max-depth", "loss.max_depth": "--max-depth",
-                  "seed": "--seed"}
+                  "seed": "--seed", "active_region": "--active-region"}
 
 
 def _check_settings(ckpt: Path, saved: MapperConfig, given: MapperConfig, saved_options: Optional[dict],
