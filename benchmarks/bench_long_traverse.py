@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import resource
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import torch
@@ -39,6 +41,24 @@ from warpsplat.mapping.gaussian_map import row_capacity
 # the mapper's settings for the long run on a CPU: the demo's coarse voxels, few iterations a frame
 LONG_CONFIG = dict(voxel_size=0.1, pixel_stride=1, iterations_per_frame=5, final_iterations=0)
 TENTH = 0.1
+M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter
+
+
+def set_mmap_threshold(nbytes: int) -> bool:
+    """glibc: serve allocations of ``nbytes`` and more by mmap, returned to the system when freed (0: glibc's
+    default, whose threshold rises to the largest block freed, so each prune's compaction leaves the
+    heap holding the map's old buffers: the resident memory beside the map grew 11 % over 300 frames
+    with it, fell 4 % with 1 MiB). False where there is no glibc."""
+    if not nbytes:
+        return False
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, int(nbytes)))
+    except (OSError, AttributeError):
+        return False
 
 
 def rss_bytes() -> int:
@@ -152,27 +172,39 @@ def print_table(summary: dict) -> None:
         print(f"{key + unit:<24}{v['first_tenth'] / scale:>16.3f}{v['last_tenth'] / scale:>16.3f}{v['ratio']:>14.3f}")
 
 
-def plot(rows: list[dict], path: Path, title: str) -> None:
+def plot(rows: list[dict], path: Path, title: str, compare: Optional[tuple] = None) -> None:
+    """The four panels against distance; ``compare``: ``(label, rows)`` of another run (e.g. ``--dense``
+    on a prefix), drawn dashed in the time, iterations and rows panels."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     d = np.array([r["distance_m"] for r in rows])
+
+    def dashed(ax, key: str, label: str) -> None:  # the compared run's ``key`` against its distance
+        if compare:
+            ax.plot([r["distance_m"] for r in compare[1]], [r[key] for r in compare[1]], lw=0.8, ls="--",
+                    color="k", label=label.format(compare[0]))
+            ax.legend()
+
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     ax = axes[0, 0]
     ax.plot(d, [r["frame_s"] for r in rows], lw=0.6, label="wall")
     ax.plot(d, [r["frame_cpu_s"] for r in rows], lw=0.6, label="process CPU")
-    ax.set_ylabel("mapping time per frame (s)")
     ax.legend()
+    dashed(ax, "frame_cpu_s", "process CPU, {}")
+    ax.set_ylabel("mapping time per frame (s)")
     ax = axes[0, 1]
     ax.plot(d, [r["iterations_per_s"] for r in rows], lw=0.6)
-    ax.set_ylabel("optimiser iterations / s")
+    dashed(ax, "iterations_per_s", "{}")
+    ax.set_ylabel("optimiser iterations / s (wall)")
     ax = axes[1, 0]
     ax.plot(d, [r["gaussians"] for r in rows], label="Gaussians in the map")
     ax.plot(d, [r["active_rows"] for r in rows], label="rows an iteration works on")
-    ax.set_ylabel("rows")
     ax.legend()
+    dashed(ax, "active_rows", "rows an iteration works on, {}")
+    ax.set_ylabel("rows")
     ax = axes[1, 1]
     mib = 2.0 ** 20
     ax.plot(d, [r["map_bytes"] / mib for r in rows], label="map (parameters, Adam, fusion)")
@@ -191,6 +223,14 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     print(f"wrote {path}")
 
 
+def compared(path: Optional[Path]) -> Optional[tuple]:
+    """``(label, rows)`` of an earlier run's JSON, or None."""
+    if path is None:
+        return None
+    result = json.loads(Path(path).read_text())
+    return result["mode"], result["frames"]
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--data", type=Path, default=Path("runs/long/dataset"), help="the long traverse (made if absent)")
@@ -200,11 +240,15 @@ def main(argv=None) -> dict:
     p.add_argument("--iterations-per-frame", type=int, default=LONG_CONFIG["iterations_per_frame"])
     p.add_argument("--out", type=Path, default=Path("long_traverse.json"))
     p.add_argument("--figure", type=Path, default=None)
+    p.add_argument("--compare", type=Path, default=None, help="JSON of another run of this script, drawn dashed")
+    p.add_argument("--mmap-threshold", type=int, default=2 ** 20,
+                   help="bytes from which glibc allocates by mmap (0: glibc's default; see set_mmap_threshold)")
     args = p.parse_args(argv)
     from warpsplat._warp import cpu_threads
 
     config = dataclasses.replace(MapperConfig(**LONG_CONFIG), active_region=not args.dense,
                                  iterations_per_frame=args.iterations_per_frame)
+    mmap_set = set_mmap_threshold(args.mmap_threshold)
     data = ensure_dataset(args.data, args.device)
     t = time.perf_counter()
     with cpu_threads(args.device):
@@ -215,8 +259,9 @@ def main(argv=None) -> dict:
     mode = "dense (active region off)" if args.dense else "active region"
     if args.figure:
         plot(rows, args.figure, f"long traverse ({rows[-1]['distance_m']:.0f} m, {len(rows)} frames, "
-                                f"{args.device}): {mode}")
+                                f"{args.device}): {mode}", compared(args.compare))
     write_results(args.out, device=args.device, mode=mode, config=config.to_dict(), data=str(data),
+                  mmap_threshold=args.mmap_threshold if mmap_set else None,
                   wall_seconds=wall, summary=summary, frames=rows)
     return summary
 

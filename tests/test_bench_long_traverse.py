@@ -11,6 +11,7 @@ def test_the_long_traverse_benchmark_writes_its_rows_summary_and_figure(tiny_tra
     bench = load_script("bench_long_traverse")
     out, figure = tmp_path / "long.json", tmp_path / "long.png"
     summary = bench.main(["--data", str(tiny_traverse), "--iterations-per-frame", "2", "--out", str(out),
+                          "--mmap-threshold", "0",  # glibc is process-wide: the test process keeps its own
                           "--figure", str(figure)])
     result = json.loads(out.read_text())
     rows = result["frames"]
@@ -23,5 +24,10 @@ def test_the_long_traverse_benchmark_writes_its_rows_summary_and_figure(tiny_tra
     assert summary["gaussians"]["first_tenth"] == rows[1]["gaussians"]
     assert summary["gaussians"]["last_tenth"] == rows[-1]["gaussians"]
     assert summary["frame_s"]["ratio"] == pytest.approx(rows[-1]["frame_s"] / rows[1]["frame_s"])
-    assert result["summary"] == summary and result["mode"] == "active region"
+    assert result["summary"] == summary and result["mode"] == "active region" and result["mmap_threshold"] is None
     assert "last / first" in capsys.readouterr().out
+    # another run's JSON drawn beside it (the README figure: the dense mapper on a prefix)
+    label, other = bench.compared(out)
+    assert label == "active region" and other == rows
+    bench.plot(rows, tmp_path / "both.png", "t", (label, other))
+    assert (tmp_path / "both.png").stat().st_size > figure.stat().st_size * 0.5
