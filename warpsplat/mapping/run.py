@@ -116,7 +116,7 @@ def _save_checkpoint(path: Path, mapper: Mapper, baseline: PointCloudMapper, ski
 # MapperConfig fields that 'warpsplat map' sets from an option of its own (the others keep their defaults)
 CONFIG_OPTIONS = {"mode": "--mode", "voxel_size": "--voxel-size", "iterations_per_frame": "--iterations-per-frame",
                   "final_iterations": "--final-iterations", "max_depth": "--max-depth", "loss.max_depth": "--max-depth",
-                  "seed": "--seed"}
+                  "seed": "--seed", "active_region": "--active-region"}
 SOURCE_OPTIONS = {"depth": "--depth", "semantics": "--semantics"}  # checkpoint's "sources" -> option
 
 
@@ -308,8 +308,10 @@ def _run_mapping(dataset_dir, run_dir: Path, opts: RunOptions, device: str) -> d
                 _skip_damaged(i, item.error, opts.strict, skipped)
                 write_run_json()
             else:
-                mapper.add_frame(frame, depth=depth,
-                                 labels=sem.probs if semantics_of.has_probabilities else sem.labels)
+                row = mapper.add_frame(frame, depth=depth,
+                                       labels=sem.probs if semantics_of.has_probabilities else sem.labels)
+                if "note" in row:  # e.g. the voxel hash grew: said, not silent
+                    (bar.write if bar is not None else print)(row["note"])
                 if i > baseline.last_frame_index:
                     baseline.add_frame(frame, depth=depth, labels=sem.labels)
                 mapped += 1
