@@ -10,7 +10,7 @@ import torch
 from planar_world import ground_frame, ground_traverse
 from warpsplat.mapping import mapper as mapper_module
 from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges
-from warpsplat.mapping.config import MapperConfig, PruneConfig
+from warpsplat.mapping.config import FusionConfig, MapperConfig, PruneConfig
 from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from warpsplat.mapping.mapper import Mapper
 from warpsplat.mapping.masked_adam import masked_adam_step
@@ -122,9 +122,12 @@ def test_every_row_selected_the_mapper_is_todays_bit_for_bit(monkeypatch):
 
 
 def test_a_gaussian_outside_every_drawn_keyframes_reach_is_neither_projected_nor_stepped(monkeypatch):
-    m = Mapper(dataclasses.replace(FAST, active_region=True, iterations_per_frame=0, prune=PruneConfig(every=0)))
+    # stereo noise (the frames' own depth would be exact, and an exact seed's mean does not move at all)
+    m = Mapper(dataclasses.replace(FAST, active_region=True, iterations_per_frame=0, prune=PruneConfig(every=0),
+                                   fusion=FusionConfig(disparity_sigma=0.5)))
     for f in ground_traverse(3):
         m.add_frame(f)
+    assert bool((m.fusion.variance > 0).all())
     g = torch.Generator().manual_seed(2)
     far = _gaussians(m.map, [[m.config.reach + 50.0, 0.0]], g)[0]  # beyond reach of every keyframe (x <= 0.6)
     near = 0
