@@ -180,9 +180,9 @@ class MapperConfig:
     seed_max_depth: float = MAPPING_MAX_DEPTH
     # a voxel seen before but holding no Gaussian now (fusion moved its Gaussian into a neighbour, or a
     # prune removed it) is seeded again from the next frame that sees a surface in it. Demo (demo
-    # settings), SGBM depth: recall 16.7 -> 21.7 % (point cloud 16.4), F 26.5 -> 33.0 % (23.9), accuracy
-    # 7.23 -> 6.32 cm (10.73), precision 63.6 -> 68.6 %, height error 7.55 -> 6.29 cm, 36k -> 60k
-    # Gaussians; ground-truth depth: recall 31.1 -> 32.8 %, F 47.4 -> 49.4 % (47.4), accuracy 1.66 cm
+    # settings), SGBM depth, gt labels: recall 16.7 -> 21.3 % (point cloud 16.4), F 26.5 -> 32.5 % (23.9),
+    # accuracy 7.23 -> 6.38 cm (10.73), precision 63.6 -> 68.4 %, height error 7.55 -> 6.25 cm, 36k -> 56k
+    # Gaussians; ground-truth depth: the same map (exact seeds do not move; recall 31.1 %, F 47.4 %)
     reseed_empty: bool = True
     initial_opacity: float = 0.5
     semantic_init_logit: float = 3.0  # a label l becomes logits (L at l, 0 elsewhere)
