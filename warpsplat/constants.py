@@ -263,7 +263,8 @@ DEM_MIN_COVERAGE = 0.5  # a cell is known where the top-down composited opacity 
 # like); "density": the density seen from above (every Gaussian's footprint, floaters included);
 # "means+density": the means where a cell holds one, the density elsewhere. Demo traverse, exact depth,
 # 2.5 cm cells: LAC 48.0 / 63.4 / 65.5 %, height MAE 0.18 / 0.64 / 0.59 cm (the means are accurate but
-# cover 7 % of the cells, the density 39 %); whole paper traverse, exact depth: means 91.9, density 77.0 %
+# cover 7 % of the cells, the density 39 %); SGBM 29.2 / 23.2 / 38.1 %; paper slice, SGBM: 89.8 / 42.0 /
+# 91.9 % (point cloud 88.1); whole paper traverse, exact depth: means 91.9, density 77.0 %
 DEM_SURFACES = ("means+density", "means", "density")
 DEM_SURFACE = "means+density"  # what an export and the evaluation read, unless told otherwise
 DEM_CHUNK_PAIRS = 4_000_000  # Gaussian-cell pairs per pass of the DEM rasteriser (bounds its memory)
