@@ -92,6 +92,19 @@ class PruneConfig:
     dem_below_margin: float = 0.5  # m; removed when z < prior(x, y) - margin
     dem_above_margin: float = 8.0  # m; removed when z > prior(x, y) + margin
     every: int = 50  # optimiser iterations between prunes (0: only when asked and at the end)
+    # px; at the end (``Mapper.finish``) the Gaussians that no held keyframe draws with at least this
+    # blend weight summed over its pixels are removed, of those seeded by a keyframe still held
+    # (``mapping.visibility``): seeds hidden behind the surface in every view (stereo smeared past a
+    # rock's edge, seeds left under the drawn surface), which no loss can move or fade. 0: off.
+    # Finished maps before / after (``benchmarks/bench_unseen_prune.py``): paper slice, SGBM + MANet,
+    # 2.6 % removed: accuracy 2.51 -> 2.38 cm (point cloud 3.98), precision 88.8 -> 90.0 %, recall 85.27
+    # -> 85.20 %, F 87.00 -> 87.54 %, height 1.82 -> 1.71 cm, DEM LAC 91.9 -> 92.4 %; ground-truth depth:
+    # nothing removed. Demo, SGBM + gt labels: accuracy 6.38 -> 6.32 cm, precision 68.4 -> 69.1 %, but
+    # recall 21.33 -> 21.08 %, F 32.51 -> 32.31 %, LAC 38.1 -> 37.7 % (hidden seeds near the surface the
+    # demo's coarse stereo draws too near). Sparing the seeds a second view confirmed: slice accuracy
+    # 2.44 cm, F 87.27 %, LAC 92.3 %; demo recall 21.27 %, F 32.48 %, LAC 37.9 %. 0.1 px: slice accuracy
+    # 2.27 cm, recall 84.7 %, F 87.7 %; demo recall 20.5 %, F 31.8 %
+    min_visibility: float = 0.03
 
 
 @dataclass
@@ -257,6 +270,9 @@ class MapperConfig:
                 raise ValueError(f"MapperConfig.fusion.{name} must be {kind}, got {v!r}")
         if isinstance(fu.cull_violations, bool) or not isinstance(fu.cull_violations, int) or fu.cull_violations < 1:
             raise ValueError(f"MapperConfig.fusion.cull_violations must be an int >= 1, got {fu.cull_violations!r}")
+        mv = self.prune.min_visibility
+        if isinstance(mv, bool) or not isinstance(mv, (int, float)) or not 0 <= mv < float("inf"):
+            raise ValueError(f"MapperConfig.prune.min_visibility must be a finite number >= 0 (px), got {mv!r}")
         if self.loss.max_depth != self.max_depth:
             self.loss = LossConfig(**{**asdict(self.loss), "max_depth": self.max_depth})
 

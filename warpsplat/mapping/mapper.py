@@ -49,6 +49,7 @@ from .losses import LossTarget, loss_terms, prepare_target, scale_ratio_loss
 from .neighbours import knn_mean_distance
 from .normals import flat_rotations
 from .pruning import keep_mask
+from .visibility import max_blend_weights, unseen_mask
 from .voxel_hash import VOXEL_COORD_MAX, VoxelHashSet
 
 _CHECKPOINT_FORMAT = "warpsplat.Mapper"
@@ -473,7 +474,20 @@ class Mapper:
             return
         self.optimize(self.config.final_iterations, on_step=on_step)
         self.prune()
+        self.prune_unseen()
         self.finished = True
+
+    def prune_unseen(self) -> int:
+        """Remove the Gaussians no held keyframe draws (``PruneConfig.min_visibility``, of those seeded by
+        a keyframe still held: ``visibility.unseen_mask``); returns how many went."""
+        threshold = self.config.prune.min_visibility
+        with self.lock:
+            if threshold <= 0 or len(self.map) == 0 or len(self.keyframes) == 0:
+                return 0
+            cameras = (self.camera_for(f.c2w, f.K, f.width, f.height) for f in self.keyframes)
+            best, _ = max_blend_weights(self.map.named_parameters(), cameras, self.config.depth_mode, self.tile_size)
+            unseen = unseen_mask(best, self.insertions.frames, self.keyframes.frame_indices, threshold)
+            return self.map.prune(~unseen)
 
     # -- views ----------------------------------------------------------------------------------
 
@@ -487,12 +501,16 @@ class Mapper:
         return Camera(viewmat_from_c2w(c2w.float()), K.float(), int(width), int(height))
 
     def export_ply(self, path) -> None:
-        """The map's 3DGS PLY (:meth:`GaussianMap.export_ply`) plus each Gaussian's insertion ``frame``."""
+        """The map's 3DGS PLY (:meth:`GaussianMap.export_ply`) plus each Gaussian's insertion ``frame`` and
+        its depth variance (``mapfile.VARIANCE_COLUMN``, with fusion on)."""
+        from ..mapfile import VARIANCE_COLUMN
         from ..ply import write_ply
 
         with self.lock:
             columns = self.map.ply_columns()
             columns["frame"] = self.insertions.frames.numpy().astype("int32")
+            if self.fusion is not None:
+                columns[VARIANCE_COLUMN] = self.fusion.variance.cpu().numpy().astype("float32")
         write_ply(path, columns)
 
     def memory_report(self) -> dict:
