@@ -254,6 +254,43 @@ def test_point_raster_is_the_mean_height_per_cell():
             assert r.support[i, j] == np.bincount(labels[inside], minlength=6).max()
 
 
+def test_point_raster_weighs_each_height():
+    # two points in one cell at 1.0 m and 2.0 m, weights 3 and 1: (3 * 1 + 1 * 2) / 4 = 1.25 m
+    xyz = np.array([[0.1, 0.1, 1.0], [0.2, 0.2, 2.0], [0.6, 0.1, 5.0]])
+    grid = Grid(0.0, 0.0, 0.5, 2, 1)
+    r = rasterize_points(xyz, np.zeros(3, int), grid, 1, weights=np.array([3.0, 1.0, 7.0]))
+    assert r.height[0, 0] == pytest.approx(1.25, rel=1e-12) and r.height[0, 1] == pytest.approx(5.0)
+    assert np.array_equal(rasterize_points(xyz, np.zeros(3, int), grid, 1).height,
+                          rasterize_points(xyz, np.zeros(3, int), grid, 1, weights=np.ones(3)).height)
+    with pytest.raises(ValueError, match="weights"):
+        rasterize_points(xyz, np.zeros(3, int), grid, 1, weights=np.array([1.0, 0.0, 1.0]))
+
+
+def test_depth_weights_favour_the_confident_and_treat_exact_seeds_alike():
+    from warpsplat.constants import DEM_VARIANCE_FLOOR
+    from warpsplat.products.surface import depth_weights
+
+    w = depth_weights(np.array([0.0, 0.0, DEM_VARIANCE_FLOOR, 99 * DEM_VARIANCE_FLOOR]))
+    assert w[0] == w[1] == pytest.approx(1 / DEM_VARIANCE_FLOOR)
+    assert w[0] / w[2] == pytest.approx(2.0) and w[0] / w[3] == pytest.approx(100.0)
+    with pytest.raises(ValueError, match="variance"):
+        depth_weights(np.array([-1.0]))
+
+
+def test_map_products_weigh_the_means_by_their_depth_variance():
+    # one cell, a fused Gaussian at 0.10 m (1 cm sigma) and a single-view one at 0.40 m (20 cm sigma)
+    g = surface_gaussians(np.array([[0.02, 0.02], [0.03, 0.03]]), np.array([0.10, 0.40]))
+    gmap = GaussianMap(num_classes=6)
+    gmap.add(g["means"], torch.full((2, 3), 0.5), g["log_scales"], torch.zeros(2, 6), g["opacity_logits"], g["quats"])
+    grid = Grid(0.0, 0.0, 0.05, 1, 1)
+    variance = np.array([0.01**2, 0.2**2])
+    plain = map_products(gmap, grid=grid, surface="means").elevation[0, 0]
+    weighted = map_products(gmap, grid=grid, surface="means", variance=variance).elevation[0, 0]
+    w = 1 / (variance + 1e-4)
+    assert plain == pytest.approx(0.25, abs=1e-6)
+    assert weighted == pytest.approx((w * [0.10, 0.40]).sum() / w.sum(), abs=1e-6)
+
+
 # -- files -----------------------------------------------------------------------------------------
 
 def test_geotiff_round_trip_and_georeference(tmp_path):

@@ -76,6 +76,11 @@ def test_live_snapshot_and_run_scene(run):
     assert set(scene.layers) == {"point-cloud baseline", "ground truth"}
 
 
+def state_variance(run):
+    """The depth variance of the run's Gaussians in its checkpoint (float32, as the PLY stores it)."""
+    return load_checkpoint(run / "checkpoint.pt")["mapper"]["fusion"]["variance"].numpy().astype(np.float32)
+
+
 def test_export_writes_the_products_and_rejects_a_zero_cell(run, tmp_path, capsys):
     assert main(["export", str(run), "--dem", str(tmp_path / "dem"), "--cell-size", "0.1"]) == 0
     meta = json.loads((tmp_path / "dem" / "dem.json").read_text())
@@ -93,6 +98,18 @@ def test_export_writes_the_products_and_rejects_a_zero_cell(run, tmp_path, capsy
     assert np.median(err) < 0.05  # 20 cm voxels, rocks included (the ground-truth DEM is the natural surface)
     for name in ("classes", "hazard", "slope", "roughness"):
         assert (tmp_path / "dem" / f"{name}.tif").is_file() and (tmp_path / "dem" / f"{name}.png").is_file()
+    # the run's map carries each Gaussian's depth variance, which the export weighs the means by
+    from warpsplat.mapfile import VARIANCE_COLUMN
+
+    variance = read_ply(run / "map.ply")[VARIANCE_COLUMN]
+    assert np.array_equal(variance, state_variance(run)) and np.all(variance >= 0)
+    from warpsplat.mapfile import load_map
+    from warpsplat.products import map_products
+
+    grid = Grid.from_dict(meta["grid"])
+    weighted = map_products(load_map(run), grid=grid, variance=variance).elevation.astype(np.float32)
+    assert np.array_equal(np.isfinite(weighted), known)
+    assert np.allclose(weighted[known], elevation[known], atol=1e-6)
     assert main(["export", str(run), "--dem", str(tmp_path / "bad"), "--cell-size", "0"]) == 1
     assert "cell_size" in capsys.readouterr().err
 

@@ -260,13 +260,17 @@ DEM_BLUR = 0.3  # cells^2 added to each Gaussian's footprint variance (3DGS's 0.
 DEM_MIN_COVERAGE = 0.5  # a cell is known where the top-down composited opacity reaches this
 # the surfaces a Gaussian map's elevation model can be read from (products.surface.rasterize_map):
 # "means": the mean height of the Gaussians' means in each cell (the point cloud's DEM code, like with
-# like); "density": the density seen from above (every Gaussian's footprint, floaters included);
+# like; each mean weighted by its depth variance, DEM_VARIANCE_FLOOR); "density": the density seen from above (every Gaussian's footprint, floaters included);
 # "means+density": the means where a cell holds one, the density elsewhere. Demo traverse, exact depth,
 # 2.5 cm cells: LAC 48.0 / 63.4 / 65.5 %, height MAE 0.18 / 0.64 / 0.59 cm (the means are accurate but
 # cover 7 % of the cells, the density 39 %); SGBM 29.2 / 23.2 / 38.1 %; paper slice, SGBM: 89.8 / 42.0 /
 # 91.9 % (point cloud 88.1); whole paper traverse, exact depth: means 91.9, density 77.0 %
 DEM_SURFACES = ("means+density", "means", "density")
 DEM_SURFACE = "means+density"  # what an export and the evaluation read, unless told otherwise
+# m^2; the means surface weighs each Gaussian's height by 1 / (its depth variance + this): fused, nearby
+# seeds count more than far single-view ones, exact seeds alike (the optimiser's anchor, 1 cm squared).
+# Paper slice, SGBM, after the unseen prune: LAC 92.4 -> 92.8 % (point cloud 88.1); demo 37.7 -> 38.2 %
+DEM_VARIANCE_FLOOR = 1.0e-4
 DEM_CHUNK_PAIRS = 4_000_000  # Gaussian-cell pairs per pass of the DEM rasteriser (bounds its memory)
 DEM_PAD = 0.25  # m; the default DEM extent is the means' xy box grown by this
 ROUGHNESS_WINDOW = 0.25  # m; side of the window of the local plane fit whose RMS residual is roughness

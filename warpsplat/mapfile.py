@@ -6,6 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 MAP_FILE = "map.ply"
+# the per-Gaussian depth variance (m^2, the mapper's fusion state) that warpsplat's map PLYs carry: the
+# elevation model's means are weighted by it (products.surface.depth_weights)
+VARIANCE_COLUMN = "depth_variance"
 # what eval, export and view say of a map without Gaussians (a run whose frames gave no depth in range)
 EMPTY_MAP = "the map holds no Gaussians (its frames gave no depth within the mapping range, --max-depth)"
 
@@ -38,3 +41,13 @@ def load_map(path, device="cpu"):
     from .mapping.gaussian_map import GaussianMap
 
     return GaussianMap.load_ply(resolve_map(path), device=device)
+
+
+def load_map_and_variance(path, device="cpu"):
+    """:func:`load_map` and the map's per-Gaussian depth variance ``[N]`` float64 (m^2; None in a PLY
+    without ``VARIANCE_COLUMN``: another tool's, or one written before it), from one read of the file."""
+    from .mapping.gaussian_map import GaussianMap, read_map_ply
+
+    rows = read_map_ply(resolve_map(path))
+    variance = rows["columns"].get(VARIANCE_COLUMN)
+    return GaussianMap.from_map_rows(rows, device=device), None if variance is None else variance.astype("float64")

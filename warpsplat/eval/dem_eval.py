@@ -1,7 +1,9 @@
 """Elevation-model scores of a run, on the rasters of the map products (one DEM code path): each
 method's DEM (3DGS: :func:`warpsplat.products.rasterize_map` of the export's surface, its means per
-cell filled by its density, and of each surface apart; point cloud: the mean height per cell) against the ground-truth DEM of the natural surface, and the LAC score of the
-same rasters on the LAC cells. The report shows the 3DGS DEM error map and its hazard map."""
+cell, each weighted by its depth variance as the export weighs them, filled by its density, and of
+each surface apart; point cloud: the mean height per cell) against the ground-truth DEM of the natural
+surface, and the LAC score of the same rasters on the LAC cells. The report shows the 3DGS DEM error
+map and its hazard map."""
 
 from __future__ import annotations
 
@@ -30,11 +32,17 @@ def eval_grid(run, dem: Dem, cell_size: float = DEM_CELL_SIZE) -> Grid:
     return Grid.covering((x0, y0, x1, y1), cell_size)
 
 
+def map_variance(run):
+    """The depth variance [N] (m^2) of the run's Gaussians, as its ``map.ply`` carries it (None without fusion)."""
+    fusion = run.mapper.fusion
+    return None if fusion is None else fusion.variance.detach().cpu().numpy()
+
+
 def method_rasters(run, grid: Grid, surface: str = DEM_SURFACE) -> dict:
     """``{"3dgs": HeightRaster, "point_cloud": HeightRaster}`` on ``grid``, the 3DGS one read from
     ``surface`` (the export's, ``DEM_SURFACES``)."""
     cloud = run.baseline.cloud
-    return {"3dgs": rasterize_map(run.mapper.map, grid, surface=surface),
+    return {"3dgs": rasterize_map(run.mapper.map, grid, surface=surface, variance=map_variance(run)),
             "point_cloud": rasterize_points(cloud.points.cpu().numpy(), cloud.labels.cpu().numpy(), grid, NUM_CLASSES)}
 
 
@@ -56,7 +64,8 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
                                       rasterize_points(xyz, labels, lac_cells, NUM_CLASSES), lac_cells,
                                       height_dem, lac_dem)}
     def rasters(on: Grid) -> dict:  # each surface once: means+density is made of the other two
-        means, density = (rasterize_map(run.mapper.map, on, surface=s) for s in ("means", "density"))
+        means, density = (rasterize_map(run.mapper.map, on, surface=s, variance=map_variance(run))
+                          for s in ("means", "density"))
         return {"means": means, "density": density, "means+density": means_filled_by_density(means, density)}
 
     on_grid, on_lac = rasters(grid), rasters(lac_cells)

@@ -510,7 +510,11 @@ class GaussianMap:
     def load_ply(cls, path, device="cpu", dtype: torch.dtype = torch.float32) -> "GaussianMap":
         """The map of a 3DGS PLY, read by :func:`read_map_ply`; a file without ``sem_*`` gets
         ``NUM_CLASSES`` zero logits (uniform)."""
-        rows = read_map_ply(path)
+        return cls.from_map_rows(read_map_ply(path), device, dtype)
+
+    @classmethod
+    def from_map_rows(cls, rows: dict, device="cpu", dtype: torch.dtype = torch.float32) -> "GaussianMap":
+        """The map of :func:`read_map_ply`'s rows; without ``semantic_logits``, ``NUM_CLASSES`` zero logits."""
         if rows["semantic_logits"] is None:
             rows["semantic_logits"] = torch.zeros((len(rows["means"]), NUM_CLASSES), dtype=torch.float64)
         gmap = cls(num_classes=rows["semantic_logits"].shape[1], device=device, dtype=dtype)

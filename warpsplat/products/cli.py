@@ -46,7 +46,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..folders import check_output, written_in_place
-    from ..mapfile import EMPTY_MAP, load_map, resolve_map
+    from ..mapfile import EMPTY_MAP, load_map_and_variance, resolve_map
     from .products import map_products
     from .terrain import HazardConfig
     from .writers import write_products
@@ -59,12 +59,13 @@ def run(args) -> int:
     source = resolve_map(args.run)  # before any work: a missing map is one line
     with tqdm(total=len(EXPORT_STAGES), desc="export", unit="stage", disable=args.no_progress) as stages:
         stages.set_postfix_str(EXPORT_STAGES[0])
-        gmap = load_map(source, args.device)
+        gmap, variance = load_map_and_variance(source, args.device)
         if len(gmap) == 0:
             raise ValueError(f"{source}: {EMPTY_MAP}: nothing to export")
         stages.update(1)
         stages.set_postfix_str(EXPORT_STAGES[1])
-        products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage, surface=args.surface)
+        products = map_products(gmap, args.cell_size, args.extent, config, args.min_coverage, surface=args.surface,
+                                variance=variance)
         stages.update(1)
         stages.set_postfix_str(EXPORT_STAGES[2])
         with written_in_place(args.dem) as staging:

@@ -79,8 +79,9 @@ def map_grid(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, pad: float = D
 
 def map_products(gmap, cell_size: float = DEM_CELL_SIZE, extent=None, config: Optional[HazardConfig] = None,
                  min_coverage: float = DEM_MIN_COVERAGE, grid: Optional[Grid] = None,
-                 surface: str = DEM_SURFACE) -> MapProducts:
+                 surface: str = DEM_SURFACE, variance=None) -> MapProducts:
     """All products of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap` on ``grid`` (default:
-    :func:`map_grid` of ``cell_size`` and ``extent``), the elevation read from ``surface`` (``DEM_SURFACES``)."""
+    :func:`map_grid` of ``cell_size`` and ``extent``), the elevation read from ``surface`` (``DEM_SURFACES``),
+    its means weighted by their depth ``variance [N]`` (m^2) when given (:func:`.surface.rasterize_map`)."""
     grid = grid if grid is not None else map_grid(gmap, cell_size, extent)
-    return products_from_raster(rasterize_map(gmap, grid, min_coverage, surface), config, surface)
+    return products_from_raster(rasterize_map(gmap, grid, min_coverage, surface, variance), config, surface)

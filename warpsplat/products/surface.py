@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..constants import ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE, DEM_SURFACE, DEM_SURFACES
+from ..constants import (ALPHA_MAX, ALPHA_MIN, DEM_BLUR, DEM_CHUNK_PAIRS, DEM_MIN_COVERAGE, DEM_SURFACE, DEM_SURFACES,
+                         DEM_VARIANCE_FLOOR)
 from ..mapfile import EMPTY_MAP
 from ..reference import quat_to_rotmat
 from .grid import Grid
@@ -146,23 +147,38 @@ def _composite_top_down(z, alpha, cell, g):
     return torch.exp(csum - log_t - before) * alpha, cell, g, z
 
 
-def rasterize_points(xyz: np.ndarray, labels: np.ndarray, grid: Grid, num_classes: int) -> HeightRaster:
-    """Mean height and majority class of the points ``xyz [N, 3]`` (classes ``labels [N]``) in each cell;
-    NaN height / ``UNKNOWN_CLASS`` where a cell holds none, coverage 1 where it holds one or more."""
+def depth_weights(variance) -> np.ndarray:
+    """Each Gaussian's weight in its cell's mean height: the inverse of its depth variance (``variance [N]``
+    m^2, the mapper's fusion state) plus ``DEM_VARIANCE_FLOOR``, so that exact seeds weigh alike.  # [N]"""
+    v = np.asarray(variance, dtype=np.float64)
+    if v.ndim != 1 or not np.all(v >= 0):
+        raise ValueError(f"variance must be a [N] array of numbers >= 0 (m^2), got shape {v.shape}")
+    return 1.0 / (v + DEM_VARIANCE_FLOOR)
+
+
+def rasterize_points(xyz: np.ndarray, labels: np.ndarray, grid: Grid, num_classes: int,
+                     weights=None) -> HeightRaster:
+    """Mean height and majority class of the points ``xyz [N, 3]`` (classes ``labels [N]``) in each cell,
+    each point's height weighted by ``weights [N]`` (> 0; None: alike); NaN height / ``UNKNOWN_CLASS``
+    where a cell holds none, coverage 1 where it holds one or more."""
     xyz = np.asarray(xyz, dtype=np.float64)
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ValueError(f"xyz must have shape [N, 3], got {xyz.shape}")
     labels = np.asarray(labels).astype(np.int64)
     if labels.shape != (len(xyz),):
         raise ValueError(f"labels must have shape [{len(xyz)}], got {labels.shape}")
+    w = np.ones(len(xyz)) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(xyz),) or not np.all(w > 0):
+        raise ValueError(f"weights must be a [{len(xyz)}] array of positive numbers, got shape {w.shape}")
     flat, inside = grid.cell_of(xyz[:, :2])
-    flat, z, lab = flat[inside], xyz[inside, 2], labels[inside]
+    flat, z, lab, w = flat[inside], xyz[inside, 2], labels[inside], w[inside]
     n_cells = grid.nx * grid.ny
     count = np.bincount(flat, minlength=n_cells)
-    zsum = np.bincount(flat, weights=z, minlength=n_cells)
+    wsum = np.bincount(flat, weights=w, minlength=n_cells)
+    zsum = np.bincount(flat, weights=w * z, minlength=n_cells)
     votes = np.bincount(flat * num_classes + lab, minlength=n_cells * num_classes).reshape(n_cells, num_classes)
     has = count > 0
-    height = np.where(has, zsum / np.maximum(count, 1), np.nan)
+    height = np.where(has, zsum / np.where(has, wsum, 1.0), np.nan)
     classes = np.where(has, votes.argmax(1), UNKNOWN_CLASS).astype(np.uint8)
     support = np.where(has, votes.max(1), 0)  # the points of the majority class
     return HeightRaster(grid, height.reshape(grid.shape), has.astype(np.float64).reshape(grid.shape),
@@ -181,9 +197,11 @@ def class_support(xy: np.ndarray, labels: np.ndarray, grid: Grid, classes: np.nd
     return support.reshape(grid.shape)
 
 
-def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE, surface: str = DEM_SURFACE) -> HeightRaster:
+def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE, surface: str = DEM_SURFACE,
+                  variance=None) -> HeightRaster:
     """The height raster of a :class:`~warpsplat.mapping.gaussian_map.GaussianMap` read from ``surface``
-    (``DEM_SURFACES``): its means per cell (:func:`rasterize_points`), its density seen from above
+    (``DEM_SURFACES``): its means per cell (:func:`rasterize_points`, each weighted by
+    :func:`depth_weights` of its depth ``variance [N]`` m^2 when given), its density seen from above
     (:func:`rasterize_gaussians`), or the means where a cell holds one and the density elsewhere."""
     if surface not in DEM_SURFACES:
         raise ValueError(f"surface must be one of {', '.join(DEM_SURFACES)}, got {surface!r}")
@@ -191,7 +209,9 @@ def rasterize_map(gmap, grid: Grid, min_coverage: float = DEM_MIN_COVERAGE, surf
         raise ValueError(f"{EMPTY_MAP}: it has no surface")
     means = None
     if surface != "density":
-        means = rasterize_points(gmap.means.detach().cpu().numpy(), gmap.labels().cpu().numpy(), grid, gmap.num_classes)
+        weights = None if variance is None else depth_weights(variance)
+        means = rasterize_points(gmap.means.detach().cpu().numpy(), gmap.labels().cpu().numpy(), grid, gmap.num_classes,
+                                 weights)
         if surface == "means":
             return means
     density = rasterize_gaussians(gmap.means, gmap.quats, gmap.log_scales, gmap.opacity_logits, gmap.labels(), grid,

@@ -65,9 +65,11 @@ def read_geotiff(path) -> tuple[np.ndarray, Grid]:
 
 # what each DEM surface is, as the sidecar says it
 SURFACE_RULES = {
-    "means+density": "each cell's height is the mean height of the Gaussians' means in it; a cell with none "
-                     "takes the map's density seen from above (top-down composited footprints)",
-    "means": "each cell's height is the mean height of the Gaussians' means in it (unknown where none lies)",
+    "means+density": "each cell's height is the mean height of the Gaussians' means in it, each weighted by "
+                     "1 / (its depth variance + DEM_VARIANCE_FLOOR) where the map carries the variance; a cell "
+                     "with none takes the map's density seen from above (top-down composited footprints)",
+    "means": "each cell's height is the mean height of the Gaussians' means in it, each weighted by 1 / (its "
+             "depth variance + DEM_VARIANCE_FLOOR) where the map carries the variance (unknown where none lies)",
     "density": "the map's density seen from above: the top-down composited footprints of every Gaussian",
 }
 
