@@ -171,3 +171,11 @@ def test_train_seg_cli_refuses_bad_scales(tiny_spirals, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["train-seg", str(tiny_spirals), "--out", str(tmp_path / "m"), "--scales", "1,2"])
     assert "--scales" in capsys.readouterr().err
+
+
+def test_training_uses_the_fast_layout_of_its_device():
+    from warpsplat.perception.segmentation.train import training_memory_format
+
+    assert training_memory_format("cuda") == torch.channels_last
+    assert training_memory_format(torch.device("cuda:1")) == torch.channels_last
+    assert training_memory_format("cpu") == torch.contiguous_format

@@ -145,8 +145,9 @@ class SegmentationRecipe(Recipe):
         self.steps_per_epoch = math.ceil(math.ceil(self.num_train / cfg.batch_size) / cfg.accumulation)
         self.total_steps = cfg.epochs * self.steps_per_epoch
         self.warmup_steps = min(round(cfg.warmup_epochs * self.steps_per_epoch), self.total_steps)
+        self.memory_format = training_memory_format(device)
         self.model = SegmentationModel(cfg.arch, cfg.encoder, NUM_CLASSES, cfg.encoder_weights, cfg.arch_options,
-                                       cfg.size).to(device)
+                                       cfg.size).to(device, memory_format=self.memory_format)
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.scheduler = make_scheduler(self.optimizer, cfg.lr, cfg.min_lr, self.warmup_steps, self.total_steps)
         self.loss_sum, self.frames_seen = 0.0, 0  # of the current epoch
@@ -194,6 +195,7 @@ class SegmentationRecipe(Recipe):
             x, y = random_crop(x, y, cfg.crop)
         if cfg.augment:
             x, y = self._augment(x, y)
+        x = x.contiguous(memory_format=self.memory_format)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp and self.device.type == "cuda"):
             logits = model(x)
         return segmentation_loss(logits.float(), y, cfg.loss)[0]
@@ -245,6 +247,13 @@ def init_weights(model: SegmentationModel, model_dir) -> None:
         raise ValueError(f"--init: {model_dir} holds {said(theirs)}, not {said(ours)} as this training's --arch, "
                          "--encoder and options ask")
     model.net.network.load_state_dict(source.net.network.state_dict())
+
+
+def training_memory_format(device) -> torch.memory_format:
+    """channels_last on CUDA (the convolutions' fast layout: MANet, batch 32 at 512x384, bf16, on an H100
+    trained at 669 images/s against 262 contiguous, ``benchmarks/bench_train_throughput.py``), contiguous
+    on the CPU."""
+    return torch.channels_last if torch.device(device).type == "cuda" else torch.contiguous_format
 
 
 def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = None, device="cpu",
