@@ -9,7 +9,7 @@ import torch
 
 from planar_world import ground_frame, ground_traverse
 from warpsplat.mapping import mapper as mapper_module
-from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges
+from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges, view_wedge
 from warpsplat.mapping.config import FusionConfig, MapperConfig, PruneConfig
 from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from warpsplat.mapping.mapper import Mapper
@@ -114,7 +114,7 @@ def test_every_row_selected_the_mapper_is_todays_bit_for_bit(monkeypatch):
         m.finish()
         return m
 
-    dense, active = run(), run(active_region=True, active_range=1e3)
+    dense, active = run(), run(active_region=True, active_range=1e3, active_frustum=False)
     assert [r["active"] for r in active.loss_log] == [r["gaussians"] for r in active.loss_log]
     assert [r["total"] for r in active.loss_log] == [r["total"] for r in dense.loss_log]
     for name in PARAM_NAMES:
@@ -152,6 +152,68 @@ def test_a_gaussian_outside_every_drawn_keyframes_reach_is_neither_projected_nor
     for name in ("means", "colors", "opacity_logits"):  # a row in reach does move
         assert not torch.equal(getattr(m.map, name).detach()[near], before[name][near]), name
     assert m.optimizer.state[m.map.means]["row_step"][near] == 7
+
+
+def test_a_views_wedge_is_its_frustum_on_the_ground():
+    # at the origin, 1.5 m up, looking along +x at the ground 4 m ahead (pitched p down); fx = 25.6 px, and
+    # the widest corner rays are the image's lower ones, 16 px aside and 12 px below the centre: their
+    # ground bearing is atan(16 / (25.6 cos p - 12 sin p)), 39 degrees either side
+    f = ground_frame(0, 0.0)
+    wedge = view_wedge(f.c2w, f.K, f.width, f.height)
+    p = np.arctan(1.5 / 4.0)
+    half = np.arctan(16 / (25.6 * np.cos(p) - 12 * np.sin(p)))
+    right, left = np.array([np.cos(half), -np.sin(half)]), np.array([np.cos(half), np.sin(half)])
+    assert np.allclose(wedge, [[right[1], -right[0]], [-left[1], left[0]]], atol=1e-9)
+    inside = lambda p: bool(((wedge @ np.asarray(p, float)) <= 0).all())  # noqa: E731
+    assert inside([10.0, 0.0]) and inside([10.0, 7.5]) and not inside([10.0, 9.0]) and not inside([-1.0, 0.0])
+    down = ground_frame(0, 0.0)
+    down.c2w[:3, :3] = torch.tensor([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # straight down
+    assert view_wedge(down.c2w, down.K, down.width, down.height) is None
+
+
+def test_the_region_takes_the_cells_in_a_views_wedge():
+    gmap = GaussianMap()
+    g = torch.Generator().manual_seed(4)
+    # one chunk a cell (4 m): ahead, behind, beside (outside the 39-degree wedge), about the camera
+    _gaussians(gmap, [[10.0, 0.0], [-10.0, 0.0], [6.0, 13.0], [0.5, 0.5]], g)
+    index = RegionIndex(gmap)
+    f = ground_frame(0, 0.0)
+    wedge = view_wedge(f.c2w, f.K, f.width, f.height)
+    assert index.chunks_within([[0.0, 0.0]], 40.0).tolist() == [0, 1, 2, 3]  # the disc alone
+    assert index.chunks_within([[0.0, 0.0]], 40.0, [wedge]).tolist() == [0, 3]
+    assert index.chunks_within([[0.0, 0.0], [0.0, 0.0]], 40.0, [wedge, None]).tolist() == [0, 1, 2, 3]
+    with pytest.raises(ValueError, match="wedges"):
+        index.chunks_within([[0.0, 0.0]], 40.0, [wedge, wedge])
+
+
+def test_a_gaussian_behind_every_drawn_keyframe_is_neither_projected_nor_stepped(monkeypatch):
+    m = Mapper(dataclasses.replace(FAST, active_region=True, iterations_per_frame=0, prune=PruneConfig(every=0),
+                                   fusion=FusionConfig(disparity_sigma=0.5)))
+    for f in ground_traverse(3):
+        m.add_frame(f)
+    g = torch.Generator().manual_seed(3)
+    behind = _gaussians(m.map, [[-10.0, 0.0]], g)[0]  # within reach (40 m), behind every camera (x 0-0.6, looking +x)
+    assert -10.0 + m.config.reach > 0.6
+    m.optimize(2)
+    before = {name: p.detach().clone() for name, p in m.map.named_parameters().items()}
+    projected = []
+    render = mapper_module.render
+
+    def recording(means, *args, **kwargs):
+        projected.append(len(means))
+        return render(means, *args, **kwargs)
+
+    monkeypatch.setattr(mapper_module, "render", recording)
+    m.optimize(3)
+    assert projected == [len(m.map) - 1] * 3
+    for name, p in m.map.named_parameters().items():
+        assert torch.equal(p.detach()[behind], before[name][behind]), name
+    # with the frustum test off the disc takes it
+    m.config = dataclasses.replace(m.config, active_frustum=False)
+    m.keyframes._views = [None] * len(m.keyframes._views)  # views made again, without wedges
+    projected.clear()
+    m.optimize(1)
+    assert projected == [len(m.map)]
 
 
 def test_a_pose_outside_the_world_is_refused_with_the_frame_named():

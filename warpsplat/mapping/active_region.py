@@ -59,6 +59,37 @@ def concat_ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     return offsets + np.arange(total, dtype=np.int64)
 
 
+def view_wedge(c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> Optional[np.ndarray]:
+    """The ground-plane (x, y) wedge a camera's frustum projects to, as the outward normals [2, 2] of its
+    two edges through the camera's (x, y); None where the projection is no wedge (a camera looking
+    within 90 degrees of straight up or down: its frustum's shadow on the ground spans 180 degrees or more).
+
+    The frustum is the cone of the rays through the image's corners; its projection on the ground plane
+    is the cone of their projections, bounded by the two whose directions lie furthest apart.
+    """
+    R = c2w[:3, :3].double().cpu()
+    Kd = K.double().cpu()
+    corners = torch.tensor([[0.0, 0.0, 1.0], [width, 0.0, 1.0], [0.0, height, 1.0], [width, height, 1.0]],
+                           dtype=torch.float64)
+    rays = (R @ torch.linalg.solve(Kd, corners.T)).T  # [4, 3] world directions of the corner rays
+    forward = (R @ torch.linalg.solve(Kd, torch.tensor([width / 2, height / 2, 1.0], dtype=torch.float64)))[:2]
+    if float(forward.norm()) < 1e-9:
+        return None
+    f = (forward / forward.norm()).numpy()
+    xy = rays[:, :2].numpy()
+    side = np.array([-f[1], f[0]])  # left of forward
+    angles = np.arctan2(xy @ side, xy @ f)  # each corner ray's bearing from forward, (-pi, pi]
+    if np.any(np.linalg.norm(xy, axis=1) < 1e-9) or np.any(np.abs(angles) >= math.pi / 2 - 1e-6):
+        return None  # a corner ray points straight down/up or sideways-back: no wedge to cut
+    lo, hi = float(angles.min()), float(angles.max())
+    if hi - lo >= math.pi - 1e-6:
+        return None
+    right_edge = np.array([math.cos(lo) * f[0] - math.sin(lo) * f[1], math.cos(lo) * f[1] + math.sin(lo) * f[0]])
+    left_edge = np.array([math.cos(hi) * f[0] - math.sin(hi) * f[1], math.cos(hi) * f[1] + math.sin(hi) * f[0]])
+    # outward normals: the right edge's points to its right, the left edge's to its left
+    return np.stack([np.array([right_edge[1], -right_edge[0]]), np.array([-left_edge[1], left_edge[0]])])
+
+
 class RegionIndex:
     """Chunks of ``gmap``'s rows by insertion batch and ground cell, with their (x, y) boxes.
 
@@ -134,21 +165,31 @@ class RegionIndex:
 
     # -- queries --------------------------------------------------------------------------------
 
-    def chunks_within(self, centres: np.ndarray, reach: float) -> np.ndarray:
+    def chunks_within(self, centres: np.ndarray, reach: float, wedges=None) -> np.ndarray:
         """Chunks [S] (ascending) whose padded box comes within ``reach`` m (x, y) of any of
-        ``centres [V, 2]``."""
+        ``centres [V, 2]`` and, where ``wedges`` (one :func:`view_wedge` or None per centre) gives the
+        view's, is not wholly outside one of its two edges (conservative: a box is kept unless an edge
+        separates it from the wedge)."""
         centres = np.asarray(centres, np.float64).reshape(-1, 2)
+        wedges = [None] * len(centres) if wedges is None else list(wedges)
+        if len(wedges) != len(centres):
+            raise ValueError(f"wedges must give one wedge (or None) per centre: {len(wedges)} for {len(centres)}")
         lo, hi = self.lo - self.pad, self.hi + self.pad
         near = np.zeros(len(self), bool)
-        for c in centres:
+        for c, wedge in zip(centres, wedges):
             d = np.maximum(np.maximum(lo - c, c - hi), 0.0)
-            near |= (d * d).sum(1) <= reach * reach
+            hit = (d * d).sum(1) <= reach * reach
+            if wedge is not None:
+                for n in np.asarray(wedge, np.float64):  # the box corner furthest inside the edge's half-plane
+                    inner = np.where(n < 0, hi, lo)
+                    hit &= (inner - c) @ n <= 0.0
+            near |= hit
         return np.flatnonzero(near)
 
-    def rows(self, centres: np.ndarray, reach: float, mark: bool = True) -> np.ndarray:
-        """Rows [M] int64 (ascending) of the chunks within ``reach`` of ``centres [V, 2]`` (see
-        :meth:`chunks_within`); ``mark``: their chunks become dirty (their means may move)."""
-        chunks = self.chunks_within(centres, reach)
+    def rows(self, centres: np.ndarray, reach: float, mark: bool = True, wedges=None) -> np.ndarray:
+        """Rows [M] int64 (ascending) of the chunks within ``reach`` of ``centres [V, 2]`` (and their
+        ``wedges``: :meth:`chunks_within`); ``mark``: their chunks become dirty (their means may move)."""
+        chunks = self.chunks_within(centres, reach, wedges)
         if mark:
             self.dirty[chunks] = True
         return concat_ranges(self.starts[chunks], self.ends[chunks])

@@ -216,6 +216,10 @@ class MapperConfig:
     # ``mapping.masked_adam``); fusion and pruning look at that region too. Off: every iteration projects
     # and steps the whole map (its cost grows with the map)
     active_region: bool = False
+    # ... and of those, only the cells not wholly outside the drawn keyframe's frustum as it falls on the
+    # ground (its view wedge, ``active_region.view_wedge``): a view culls what lies behind or beside it,
+    # so leaving those rows out changes none of its renders
+    active_frustum: bool = True
     active_range: Optional[float] = None
     active_cell_size: float = ACTIVE_CELL_SIZE
     lr: LearningRates = field(default_factory=LearningRates)
@@ -240,8 +244,9 @@ class MapperConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"MapperConfig.{name} must be an int >= 0, got {v!r}")
-        if not isinstance(self.active_region, bool):
-            raise ValueError(f"MapperConfig.active_region must be True or False, got {self.active_region!r}")
+        for name in ("active_region", "active_frustum"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"MapperConfig.{name} must be True or False, got {getattr(self, name)!r}")
         for name in ("active_range", "active_cell_size"):
             v = getattr(self, name)
             if name == "active_range" and v is None:

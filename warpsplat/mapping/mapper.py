@@ -37,7 +37,7 @@ from ..checkpoint import save_atomic
 from ..constants import NUM_CLASSES, WORLD_MAX_EXTENT
 from ..frame import Frame
 from ..render import RenderOutput, render
-from .active_region import RegionIndex, cell_order
+from .active_region import RegionIndex, cell_order, view_wedge
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
 from .fusion import SeedFusionState, depth_sigma, fuse_depth, step_gain
@@ -104,6 +104,7 @@ class View:
     camera: Camera
     target: LossTarget
     centre: tuple = (0.0, 0.0)  # the camera's world (x, y), m, on the host (the active region's query)
+    wedge: Optional[object] = None  # [2, 2] numpy: its frustum's ground wedge (active_region.view_wedge), or None
 
     @property
     def nbytes(self) -> int:
@@ -170,10 +171,18 @@ class Mapper:
         frame was added (``prepare_inputs``), so none are checked here: a keyframe past the device budget
         is prepared at every draw, and the check is a host sync."""
         centre = tuple(float(x) for x in keyframe.c2w[:2, 3].tolist())  # host-side (stored) keyframe
+        wedge = self._wedge(keyframe)
         f = moved(keyframe, self.device, non_blocking=True)
         target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth)
         return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target,
-                    centre)
+                    centre, wedge)
+
+    def _wedge(self, frame: Frame):
+        """The frame's frustum wedge on the ground for the active region's query (host tensors), or None
+        (no active region, ``active_frustum`` off, or a camera whose frustum makes no wedge)."""
+        if self.region is None or not self.config.active_frustum:
+            return None
+        return view_wedge(frame.c2w.cpu(), frame.K.cpu(), frame.width, frame.height)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -253,7 +262,7 @@ class Mapper:
             return {"fused": 0, "culled": 0}
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
-            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()])
+            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()], wedges=[self._wedge(f)])
             pick = (lambda t: t) if rows is None else (lambda t: t.index_select(0, rows))
             votes = fuse_depth(pick(self.map.means.detach()), pick(self.fusion.variance), inputs.depth.to(self.device),
                                f.K.float(), viewmat, f.baseline, noise, fc.min_sigma, fc.gate,
@@ -276,9 +285,10 @@ class Mapper:
             culled = self.map.prune(keep)
         return {"fused": int(votes.agreed.sum()), "culled": culled}
 
-    def _region_rows(self, centres: list, mark: bool = True) -> torch.Tensor:
-        """The active region's rows [M] int64 on the map's device within reach of ``centres`` ([x, y] each)."""
-        rows = self.region.rows(centres, self.config.reach, mark=mark)
+    def _region_rows(self, centres: list, mark: bool = True, wedges=None) -> torch.Tensor:
+        """The active region's rows [M] int64 on the map's device within reach of ``centres`` ([x, y] each)
+        and of their views' ``wedges`` (one ``View.wedge`` or None each; None: discs alone)."""
+        rows = self.region.rows(centres, self.config.reach, mark=mark, wedges=wedges)
         return torch.from_numpy(rows).to(self.device, non_blocking=True)
 
     def _occupied_voxels(self) -> Optional[VoxelHashSet]:
@@ -380,7 +390,7 @@ class Mapper:
             views = self.keyframes.sample_prepared(c.views_per_iteration, self.generator)
             rows, leaves = None, None
             if self.region is not None:  # the active region: gathered leaf copies of its rows
-                rows = self._region_rows([v.centre for v in views])
+                rows = self._region_rows([v.centre for v in views], wedges=[v.wedge for v in views])
                 leaves = {name: p.detach().index_select(0, rows).requires_grad_(True)
                           for name, p in self.map.named_parameters().items()}
         total, logged = None, []
