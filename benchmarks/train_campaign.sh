@@ -15,6 +15,10 @@
 # Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv.
 # Usage (repository root, on the GPU machine):
 #   bash .device/warp2/job.sh start campaign bash benchmarks/train_campaign.sh
+# On the lent machines (2026-12-22, H100) 'pip install -e .' left warpsplat.kernels unmapped and each call
+# re-syncs the tree (an untracked link in it goes): run from a copy, with the kernels linked in:
+#   cp -r warpsplat kernels benchmarks pyproject.toml .device /tmp/wsrc && cd /tmp/wsrc && \
+#   ln -sfn ../kernels warpsplat/kernels && export PYTHONPATH=/tmp/wsrc:/tmp/site:/tmp/peers
 #   ...  bash .device/warp2/job.sh collect $J/out && cp $J/seg_model.tar.gz $J/raft_model.tar.gz $OUT/
 # Knobs (environment): MINUTES (the whole job, default 23), J, R, PY, SEG_INIT, RAFT_INIT, SCENES,
 # DEMO_SCENES, FRAMES, WORKERS, DATA_SEED, DD_ARGS, TRAVERSE_PRESET, SEG_BATCH, SEG_CROP, SEG_SCALES,
