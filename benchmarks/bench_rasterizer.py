@@ -233,7 +233,8 @@ def gsplat_raster_runner(scene, backward: bool, channels: int):
         opac = torch.sigmoid(scene["opacity_logits"])
         radii, means2d, depths, conics, _ = fully_fused_projection(
             scene["means"], None, torch.nn.functional.normalize(scene["quats"], dim=-1),
-            torch.exp(scene["log_scales"]), scene["viewmat"][None], scene["K"][None], W, H, opacities=opac[None])
+            torch.exp(scene["log_scales"]), scene["viewmat"][None], scene["K"][None], W, H,
+            opacities=opac)  # [N]: gsplat 1.5 asserts opacities.shape == means' batch dims + (N,), here (N,)
         tw, th = tile_grid(W, H)
         _, isect_ids, flatten_ids = isect_tiles(means2d, radii, depths, TILE_SIZE, tw, th)
         offsets = isect_offset_encode(isect_ids, 1, tw, th)
