@@ -156,15 +156,20 @@ def test_ctrl_c_while_waiting_for_a_frame_stops_the_thread_after_its_frame():
 
     frames = perceived_frames(FakeDataset(5), range(5), slow, semantics_of, ahead=1)
     main = threading.main_thread().ident
+    # Ctrl-C as in a terminal: a job started in the background by a shell inherits SIGINT ignored
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.2, signal.pthread_kill, (main, signal.SIGINT))  # Ctrl-C to this thread
-    timer.start()
-    t = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
-        next(frames)  # frame 0 is 1 s away: the wait is interrupted, the thread stopped after that frame
-    assert "warpsplat-prefetch" not in thread_names()
-    assert time.perf_counter() - t < 1.9  # not the 5 s of every frame
-    timer.join()
-    frames.close()
+    try:
+        timer.start()
+        t = time.perf_counter()
+        with pytest.raises(KeyboardInterrupt):
+            next(frames)  # frame 0 is 1 s away: the wait is interrupted, the thread stopped after that frame
+        assert "warpsplat-prefetch" not in thread_names()
+        assert time.perf_counter() - t < 1.9  # not the 5 s of every frame
+    finally:
+        timer.join()
+        signal.signal(signal.SIGINT, previous)
+        frames.close()
 
 
 def test_the_prefetch_benchmark_runs_and_writes_its_ratio(tmp_path, tiny_traverse, capsys):
