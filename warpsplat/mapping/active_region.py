@@ -67,27 +67,20 @@ def view_wedge(c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> O
     The frustum is the cone of the rays through the image's corners; its projection on the ground plane
     is the cone of their projections, bounded by the two whose directions lie furthest apart.
     """
-    R = c2w[:3, :3].double().cpu()
-    Kd = K.double().cpu()
-    corners = torch.tensor([[0.0, 0.0, 1.0], [width, 0.0, 1.0], [0.0, height, 1.0], [width, height, 1.0]],
-                           dtype=torch.float64)
-    rays = (R @ torch.linalg.solve(Kd, corners.T)).T  # [4, 3] world directions of the corner rays
-    forward = (R @ torch.linalg.solve(Kd, torch.tensor([width / 2, height / 2, 1.0], dtype=torch.float64)))[:2]
-    if float(forward.norm()) < 1e-9:
-        return None
-    f = (forward / forward.norm()).numpy()
-    xy = rays[:, :2].numpy()
-    side = np.array([-f[1], f[0]])  # left of forward
-    angles = np.arctan2(xy @ side, xy @ f)  # each corner ray's bearing from forward, (-pi, pi]
-    if np.any(np.linalg.norm(xy, axis=1) < 1e-9) or np.any(np.abs(angles) >= math.pi / 2 - 1e-6):
-        return None  # a corner ray points straight down/up or sideways-back: no wedge to cut
-    lo, hi = float(angles.min()), float(angles.max())
-    if hi - lo >= math.pi - 1e-6:
-        return None
-    right_edge = np.array([math.cos(lo) * f[0] - math.sin(lo) * f[1], math.cos(lo) * f[1] + math.sin(lo) * f[0]])
-    left_edge = np.array([math.cos(hi) * f[0] - math.sin(hi) * f[1], math.cos(hi) * f[1] + math.sin(hi) * f[0]])
+    pixels = torch.tensor([[0.0, 0.0, 1.0], [width, 0.0, 1.0], [0.0, height, 1.0], [width, height, 1.0],
+                           [width / 2, height / 2, 1.0]], dtype=torch.float64)  # the corners, then the centre
+    rays = (c2w[:3, :3].double().cpu() @ torch.linalg.solve(K.double().cpu(), pixels.T)).T[:, :2].numpy()
+    xy, forward = rays[:4], rays[4]  # [4, 2] the corner rays' ground directions, the optical axis's
+    if np.linalg.norm(forward) < 1e-9 or np.any(np.linalg.norm(xy, axis=1) < 1e-9):
+        return None  # the axis or a corner ray points straight down or up
+    f = forward / np.linalg.norm(forward)
+    angles = np.arctan2(xy @ np.array([-f[1], f[0]]), xy @ f)  # each corner ray's bearing from forward, left > 0
+    if np.any(np.abs(angles) >= math.pi / 2 - 1e-6):
+        return None  # a corner ray points sideways or back: the wedge would span 180 degrees or more
+    right = xy[angles.argmin()] / np.linalg.norm(xy[angles.argmin()])
+    left = xy[angles.argmax()] / np.linalg.norm(xy[angles.argmax()])
     # outward normals: the right edge's points to its right, the left edge's to its left
-    return np.stack([np.array([right_edge[1], -right_edge[0]]), np.array([-left_edge[1], left_edge[0]])])
+    return np.array([[right[1], -right[0]], [-left[1], left[0]]])
 
 
 class RegionIndex:

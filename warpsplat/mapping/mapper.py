@@ -182,7 +182,7 @@ class Mapper:
         (no active region, ``active_frustum`` off, or a camera whose frustum makes no wedge)."""
         if self.region is None or not self.config.active_frustum:
             return None
-        return view_wedge(frame.c2w.cpu(), frame.K.cpu(), frame.width, frame.height)
+        return view_wedge(frame.c2w, frame.K, frame.width, frame.height)
 
     # -- frames ---------------------------------------------------------------------------------
 
