@@ -63,9 +63,11 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
     out = {"point_cloud": _dem_scores(rasterize_points(xyz, labels, grid, NUM_CLASSES), grid,
                                       rasterize_points(xyz, labels, lac_cells, NUM_CLASSES), lac_cells,
                                       height_dem, lac_dem)}
+    variance = map_variance(run)
+
     def rasters(on: Grid) -> dict:  # each surface once: means+density is made of the other two
-        means, density = (rasterize_map(run.mapper.map, on, surface=s, variance=map_variance(run))
-                          for s in ("means", "density"))
+        means = rasterize_map(run.mapper.map, on, surface="means", variance=variance)
+        density = rasterize_map(run.mapper.map, on, surface="density")
         return {"means": means, "density": density, "means+density": means_filled_by_density(means, density)}
 
     on_grid, on_lac = rasters(grid), rasters(lac_cells)

@@ -173,11 +173,10 @@ def rasterize_points(xyz: np.ndarray, labels: np.ndarray, grid: Grid, num_classe
     flat, inside = grid.cell_of(xyz[:, :2])
     flat, z, lab, w = flat[inside], xyz[inside, 2], labels[inside], w[inside]
     n_cells = grid.nx * grid.ny
-    count = np.bincount(flat, minlength=n_cells)
     wsum = np.bincount(flat, weights=w, minlength=n_cells)
     zsum = np.bincount(flat, weights=w * z, minlength=n_cells)
     votes = np.bincount(flat * num_classes + lab, minlength=n_cells * num_classes).reshape(n_cells, num_classes)
-    has = count > 0
+    has = wsum > 0  # weights are positive: a cell holds a point exactly where its weight sum is
     height = np.where(has, zsum / np.where(has, wsum, 1.0), np.nan)
     classes = np.where(has, votes.argmax(1), UNKNOWN_CLASS).astype(np.uint8)
     support = np.where(has, votes.max(1), 0)  # the points of the majority class
