@@ -494,8 +494,7 @@ class Mapper:
         with self.lock:
             if threshold <= 0 or len(self.map) == 0 or len(self.keyframes) == 0:
                 return 0
-            cameras = (self.camera_for(f.c2w.to(self.device), f.K.to(self.device), f.width, f.height)
-                       for f in self.keyframes)  # keyframes are stored on the host
+            cameras = (self.camera_for(f.c2w, f.K, f.width, f.height) for f in self.keyframes)
             best, _ = max_blend_weights(self.map.named_parameters(), cameras, self.config.depth_mode, self.tile_size)
             unseen = unseen_mask(best, self.insertions.frames, self.keyframes.frame_indices, threshold)
             return self.map.prune(~unseen)

@@ -24,9 +24,10 @@ def blend_weights(params: dict, camera: Camera, depth_mode: str = "plane", tile_
 
     ``params``: ``{name: tensor [N, ...]}`` (``gaussian_map.PARAM_NAMES``; detached here). Returns
     ``(weights [N] float32 px, touched [N] bool)``; ``touched`` is False for the Gaussians the view
-    culls (behind it, off its image, beyond its far plane).
+    culls (behind it, off its image, beyond its far plane). The camera may live on another device.
     """
     means = params["means"].detach()
+    camera = camera.to(means.device)  # as render_map: a camera of host tensors renders on the map's device
     ones = torch.ones(means.shape[0], 1, device=means.device, requires_grad=True)
     with torch.enable_grad():
         out = render(means, params["quats"].detach(), params["log_scales"].detach(),
