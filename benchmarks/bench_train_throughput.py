@@ -40,7 +40,7 @@ def seg_throughput(model_dir, batch: int, crop: tuple, device, channels_last: bo
     """Images/s of the segmentation model of ``model_dir`` (its architecture, fresh weights) training on
     ``batch`` random ``crop`` (W, H) images."""
     from warpsplat.constants import NUM_CLASSES
-    from warpsplat.perception.segmentation.model import SegmentationModel
+    from warpsplat.perception.segmentation.model import SegmentationModel, autocast
 
     card = SegmentationModel.load(model_dir, "cpu").config
     model = SegmentationModel(card["arch"], card["encoder"], NUM_CLASSES, None, card["arch_options"]).to(device)
@@ -52,7 +52,7 @@ def seg_throughput(model_dir, batch: int, crop: tuple, device, channels_last: bo
     y = torch.randint(0, NUM_CLASSES, (batch, H, W), device=device)
 
     def step():
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp and device.type == "cuda"):
+        with autocast(device, amp):
             logits = model(x)
         loss = torch.nn.functional.cross_entropy(logits.float(), y)
         opt.zero_grad(set_to_none=True)

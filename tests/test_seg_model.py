@@ -123,5 +123,56 @@ def test_probabilities_agree_on_every_device(model, device):
 
     x = _images(2, 33, 47, seed=4)
     on_device = copy.deepcopy(model).to(device).probabilities(x.to(device)).cpu()
-    tol = 0.0 if device.type == "cpu" else 2e-2  # CUDA runs in fp16 autocast
+    tol = 0.0 if device.type == "cpu" else 5e-2  # CUDA runs in bf16 autocast (8 significant bits)
     torch.testing.assert_close(on_device, model.probabilities(x), atol=tol, rtol=0)
+
+
+def _with_attention_energies_beyond_fp16(model):
+    """A copy of the MANet whose attention block (PABBlock: energies = center . top, over positions)
+    has energies past fp16's 65504, as the MANet trained 14 minutes on an H100 had (88k)."""
+    import copy
+
+    from segmentation_models_pytorch.decoders.manet.decoder import PABBlock
+
+    big = copy.deepcopy(model)
+    pab = next(m for m in big.modules() if isinstance(m, PABBlock))
+    for conv in (pab.top_conv, pab.center_conv):
+        conv.weight.data.mul_(2000.0)
+    x = _images(1, 64, 64, seed=5).permute(0, 3, 1, 2).float() / 255
+    energies = {}
+    hook = pab.register_forward_hook(lambda m, inp, out: energies.update(
+        max=float(torch.matmul(m.center_conv(inp[0]).flatten(2).transpose(1, 2), m.top_conv(inp[0]).flatten(2))
+                  .abs().max())))
+    with torch.no_grad():
+        big(x)
+    hook.remove()
+    assert energies["max"] > 2 * torch.finfo(torch.float16).max
+    return big, x
+
+
+def test_the_autocast_dtype_holds_attention_energies_that_overflow_fp16(model):
+    from warpsplat.perception.segmentation.model import AUTOCAST_DTYPE
+
+    big, x = _with_attention_energies_beyond_fp16(model)
+    with torch.no_grad():
+        with torch.autocast("cpu", dtype=torch.float16):
+            fp16 = big(x).float()
+        with torch.autocast("cpu", dtype=AUTOCAST_DTYPE):
+            ours = big(x).float()
+    assert not torch.isfinite(fp16).all()  # what fp16 inference gave on the GPU: NaN, then any label
+    assert torch.isfinite(ours).all() and AUTOCAST_DTYPE == torch.bfloat16
+
+
+def test_non_finite_logits_under_autocast_are_recomputed_in_float32(model, monkeypatch):
+    """Whatever the autocast dtype, a batch whose logits overflow is recomputed in float32, with a
+    warning (run on the CPU by making fp16 autocast the rule there, as it was on CUDA)."""
+    from warpsplat.perception.segmentation import model as model_module
+
+    big, _ = _with_attention_energies_beyond_fp16(model)
+    images = _images(1, 64, 64, seed=5)
+    want = big.probabilities(images)  # the CPU: float32, no autocast
+    monkeypatch.setattr(model_module, "AUTOCAST_DTYPE", torch.float16)
+    monkeypatch.setattr(model_module, "autocast_enabled", lambda device, enabled=True: enabled)
+    with pytest.warns(RuntimeWarning, match="non-finite logits under torch.float16 autocast"):
+        got = big.probabilities(images)
+    assert torch.equal(got, want)

@@ -5,7 +5,7 @@ the test split's rocks, rock recall by size and range (:mod:`.rock_recall`) and 
 A model is a model directory (trained: scored on the test split) or an architecture name with no
 directory (untrained: size, parameters and FPS only, the scores "—"). FPS times
 :meth:`~.model.SegmentationModel.probabilities` end to end on a uint8 image already on the device
-(resize to the model's input size, network, softmax, resize back), fp16 autocast on CUDA, after
+(resize to the model's input size, network, softmax, resize back), bf16 autocast on CUDA, after
 warm-up runs, synchronised.
 """
 

@@ -11,6 +11,7 @@ does not match.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -25,6 +26,19 @@ from .zoo import build_network, check_arch, default_encoder
 WEIGHTS_FILE = SEG_WEIGHTS_FILE
 KIND = "segmentation"  # the card's kind (:mod:`..model_card`)
 _DTYPES = {"float16": torch.float16, "float32": torch.float32}
+# Training, validation and inference compute in bf16 on CUDA: fp16's range (65504) is too small for
+# MANet's attention energies (88k on a 1024x768 frame after 14 GPU minutes of training: inf, then NaN).
+AUTOCAST_DTYPE = torch.bfloat16
+
+
+def autocast_enabled(device: torch.device, enabled: bool = True) -> bool:
+    """Whether the segmentation networks compute in mixed precision on ``device`` (CUDA only)."""
+    return enabled and device.type == "cuda"
+
+
+def autocast(device: torch.device, enabled: bool = True):
+    """The segmentation networks' mixed precision: bf16 autocast on CUDA, nothing on the CPU."""
+    return torch.autocast(device.type, dtype=AUTOCAST_DTYPE, enabled=autocast_enabled(device, enabled))
 
 
 def _check_size(input_size) -> Optional[tuple[int, int]]:
@@ -99,8 +113,12 @@ class SegmentationModel(torch.nn.Module):
         size = self.input_size
         if size is not None and (W, H) != size:
             x = F.interpolate(x, size=(size[1], size[0]), mode="bilinear", align_corners=False, antialias=True)
-        with torch.autocast(device.type, dtype=torch.float16, enabled=device.type == "cuda"):
+        with autocast(device):
             logits = self(x).float()
+        if autocast_enabled(device) and not bool(torch.isfinite(logits).all()):
+            warnings.warn(f"segmentation: non-finite logits under {AUTOCAST_DTYPE} autocast; "
+                          "this batch recomputed in float32", RuntimeWarning, stacklevel=2)
+            logits = self(x.float()).float()
         if logits.shape[-2:] != (H, W):
             logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
         return logits.softmax(dim=1).permute(0, 2, 3, 1).contiguous()

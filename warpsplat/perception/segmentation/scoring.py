@@ -12,6 +12,7 @@ from ...constants import CLASS_NAMES
 from ...eval.segmentation_metrics import SegmentationAccumulator
 from .data import SplitImages
 from .losses import SegLossConfig, segmentation_loss
+from .model import autocast
 from .rock_recall import RockRecall
 from .rocks import SplitRocks
 
@@ -42,7 +43,7 @@ def score_split(model, split: SplitImages, batch_size: int = 16, loss_config: Op
             pred = model.probabilities(images).argmax(-1)
         else:
             x = images.to(device).permute(0, 3, 1, 2).float() / 255.0
-            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=device.type == "cuda"):
+            with autocast(device):
                 logits = model(x)
             loss, _ = segmentation_loss(logits.float(), labels, loss_config or SegLossConfig())
             loss_sum += float(loss) * len(images)

@@ -38,7 +38,7 @@ from .augment import RoverAugment, random_crop, resize_batch, scaled_window
 from .curves import plot_curves
 from .data import SplitImages, load_split
 from .losses import SegLossConfig, segmentation_loss
-from .model import CARD_FILE, KIND, SegmentationModel, read_card
+from .model import CARD_FILE, KIND, SegmentationModel, autocast, read_card
 from .schedule import make_scheduler
 from .scoring import score_split
 from .zoo import check_arch, default_encoder
@@ -196,7 +196,7 @@ class SegmentationRecipe(Recipe):
         if cfg.augment:
             x, y = self._augment(x, y)
         x = x.contiguous(memory_format=self.memory_format)
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=cfg.amp and self.device.type == "cuda"):
+        with autocast(self.device, cfg.amp):
             logits = model(x)
         return segmentation_loss(logits.float(), y, cfg.loss)[0]
 
