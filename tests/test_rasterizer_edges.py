@@ -13,6 +13,10 @@ from warpsplat.ops.rasterize import rasterizer_path, resolve_tiling
 from warpsplat.reference import render_reference
 from scenes import ARG_ORDER, random_scene
 
+# CUDA gradients of one scene agree to this share of each tensor's largest value (8 float32 ulps: the
+# order of the backward's atomic sums changes from run to run)
+ATOMIC_ORDER_TOL = 1e-6
+
 
 def _on(scene, device, dtype=torch.float32):
     return {k: (v.to(device=device, dtype=dtype) if isinstance(v, torch.Tensor) else v) for k, v in scene.items()}
@@ -135,8 +139,13 @@ def test_the_tile_size_changes_the_lists_not_the_image_or_its_gradients(device):
         for got, want in zip((r.features, r.depth, r.alpha), (first_r.features, first_r.depth, first_r.alpha)):
             assert torch.equal(got, want), f"tile {tile}"
         for got, want in zip(grads, first_g):
-            same = torch.equal(got, want) if got.is_cpu else torch.allclose(got, want, rtol=1e-5, atol=1e-7)
-            assert same, f"tile {tile}"
+            if got.is_cpu:
+                assert torch.equal(got, want), f"tile {tile}"
+            else:  # float atomics in any order: measured on an H100 (2026-12-22), six runs of the same
+                # tile side differ by up to 2.9e-7 of the tensor's largest value, as much as two sides do
+                # (elementwise rtol fails where large terms cancel); a real difference is far above this
+                torch.testing.assert_close(got, want, rtol=0, atol=ATOMIC_ORDER_TOL * float(want.abs().max()),
+                                           msg=lambda m: f"tile {tile}: {m}")
     counts = [results[t][0].num_intersections for t in sorted(results)]
     assert counts == sorted(counts, reverse=True) and counts[0] > counts[-1]  # smaller tiles: more pairs
     b = _on(s, "cpu", torch.float64)
