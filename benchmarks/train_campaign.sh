@@ -12,7 +12,9 @@
 #      and 320x240: one model for the paper and the demo camera);
 #   4. the start weights against the new on the unseen sets: bench-seg (paper and demo test scenes),
 #      bench-depth (SGBM, RAFT-Stereo before and after) on the unseen traverse.
-# Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv.
+# Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv. Back home, a model
+# ships only where it beats the shipped one on the unseen sets: benchmarks/ship_model.py with the bench JSONs.
+# (Stage 4 took 1 minute on an H100 on 2026-12-22: BENCH_MINUTES=2 is what stage 3 leaves for it.)
 # Usage (repository root, on the GPU machine):
 #   bash .device/warp2/job.sh start campaign bash benchmarks/train_campaign.sh
 # On the lent machines (2026-12-22, H100) 'pip install -e .' left warpsplat.kernels unmapped and each call
@@ -41,7 +43,7 @@ SEG_BATCH=${SEG_BATCH:-32}; SEG_CROP=${SEG_CROP:-512x384}; SEG_SCALES=${SEG_SCAL
 # the shipped MANet's architecture and rock weight (an --init must match the architecture)
 SEG_ARGS=${SEG_ARGS:---arch manet --encoder mobilenet_v2 --encoder-depth 4 --decoder-channels 128,64,32,16 --class-weights 1,3,1,1,1,1}
 RAFT_BATCH=${RAFT_BATCH:-8}; RAFT_CROP=${RAFT_CROP:-512x256}; RAFT_ARGS=${RAFT_ARGS:---workers 6}
-SHARE=${SHARE:-0.35}; BENCH_MINUTES=${BENCH_MINUTES:-4}; BENCH_FRAMES=${BENCH_FRAMES:-30}; FPS_RUNS=${FPS_RUNS:-20}
+SHARE=${SHARE:-0.35}; BENCH_MINUTES=${BENCH_MINUTES:-2}; BENCH_FRAMES=${BENCH_FRAMES:-30}; FPS_RUNS=${FPS_RUNS:-20}
 mkdir -p "$J/out"
 say() { echo "[campaign $(date +%H:%M:%S)] $*"; }
 minutes_left() { echo $(( (END - $(date +%s)) / 60 )); }
