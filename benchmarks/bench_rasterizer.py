@@ -102,7 +102,7 @@ def _features(p, channels):
 
 
 def warpsplat_runner(path, depth_mode="plane"):
-    """A full warpsplat render on ``path`` ("tile" | "pixel") with ``depth_mode`` ("plane" | "center")."""
+    """A full warpsplat render on ``path`` ("tile" | "warp" | "pixel") with ``depth_mode`` ("plane" | "center")."""
     def make(scene, backward: bool, channels: int):
         p = _leaves(scene)
         semantic = p["semantic_logits"] if channels > 3 else None
@@ -313,19 +313,24 @@ def main(argv=None) -> int:
         ref_fits = lambda pixels, n, channels: pixels * n <= REFERENCE_MAX_ENTRIES  # noqa: E731
         methods = {"warpsplat_pixel": ("full", warpsplat_runner("pixel"), everywhere),
                    "warpsplat_tile": ("full", warpsplat_runner("tile"), everywhere),
+                   "warpsplat_warp": ("full", warpsplat_runner("warp"), everywhere),
                    "reference": ("full", reference_runner, ref_fits),
                    "warpsplat_pixel_raster": ("raster", warpsplat_raster_runner("pixel"), everywhere),
-                   "warpsplat_tile_raster": ("raster", warpsplat_raster_runner("tile"), everywhere)}
+                   "warpsplat_tile_raster": ("raster", warpsplat_raster_runner("tile"), everywhere),
+                   "warpsplat_warp_raster": ("raster", warpsplat_raster_runner("warp"), everywhere)}
         rows += run_suite("cpu", tuple(args.cpu_size), args.cpu_counts, args.repeats, methods,
                           {"full": "warpsplat_pixel", "raster": "warpsplat_pixel_raster"})
     if torch.cuda.is_available():
         methods = {"gsplat": ("full", gsplat_runner, everywhere),
                    "warpsplat_tile": ("full", warpsplat_runner("tile"), everywhere),
                    "warpsplat_tile_center": ("full", warpsplat_runner("tile", "center"), everywhere),
+                   "warpsplat_warp": ("full", warpsplat_runner("warp"), everywhere),
+                   "warpsplat_warp_center": ("full", warpsplat_runner("warp", "center"), everywhere),
                    "warpsplat_pixel": ("full", warpsplat_runner("pixel"), everywhere),
                    "gswarp": ("full", gswarp_runner, lambda pixels, n, channels: channels == 3),
                    "gsplat_raster": ("raster", gsplat_raster_runner, everywhere),
                    "warpsplat_tile_raster": ("raster", warpsplat_raster_runner("tile"), everywhere),
+                   "warpsplat_warp_raster": ("raster", warpsplat_raster_runner("warp"), everywhere),
                    "warpsplat_pixel_raster": ("raster", warpsplat_raster_runner("pixel"), everywhere)}
         rows += run_suite("cuda", (1024, 768), args.cuda_counts, args.repeats, methods,
                           {"full": "gsplat", "raster": "gsplat_raster"})

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 13 on one GPU, in one call: the rasterizer paths' CUDA tests, then warpsplat (tiled and per-pixel)
+# Issue 13 on one GPU, in one call: the rasterizer paths' CUDA tests, then warpsplat (tiled: "tile", "warp"; per-pixel)
 # against gsplat and gswarp, the mapper's iteration by section, and mapping throughput on the paper
 # camera. Logs and JSON go to $OUT (default out/). gsplat JIT-compiles its CUDA code on first use
 # (nvcc + ninja; allow a minute); a benchmark row whose renderer is missing is skipped, not fatal.
@@ -16,5 +16,6 @@ fi
 run bench_rasterizer $PY benchmarks/bench_rasterizer.py --skip-cpu ${BENCH_ARGS:-} --out "$OUT/bench_rasterizer.json"
 run profile_mapper $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper.json"
 run profile_mapper_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper_tile.json"
+run profile_mapper_warp env WARPSPLAT_RASTERIZER=warp $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper_warp.json"
 run bench_mapping $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping.json"
 run bench_mapping_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping_tile.json"

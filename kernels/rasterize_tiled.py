@@ -1,24 +1,30 @@
-"""Tiled blending: one block of TILE_SIZE^2 threads per 16x16 image tile, the GPU path.
+"""Tiled blending: blocks of threads that share a 16x16 image tile's depth-sorted list, the GPU paths.
 
 The same model, skip rules and outputs as ``rasterize_forward`` / ``rasterize_backward`` (the
-per-pixel kernels), organised as gsplat's rasterizer is, with Warp's tile primitives:
+per-pixel kernels), organised as gsplat's rasterizer is, with Warp's tile primitives. A block covers
+a ``block`` = (width, height) part of a tile, one thread per pixel: the whole 16x16 tile (256 threads,
+the "tile" path), or an 8x4 part of it (32 threads, one warp: the "warp" path, where every block-wide
+step below is a warp's shuffle, with no shared memory or barrier, and each warp starts its walk at its
+own deepest contributor and skips a Gaussian none of its pixels uses, as gsplat's backward does):
 
-* forward: the block walks its tile's depth-sorted list in batches of BLOCK entries; each thread
-  loads one entry of the batch (2D mean, conic, opacity, depth, slope and id) into shared memory,
-  then every thread blends the whole batch at its pixel from there. A block reduction of the
-  "done" flags before each batch (``__syncthreads_count``) ends the walk once every pixel of the
-  tile is saturated (T would fall below TRANSMITTANCE_MIN) or outside the image. Features are
-  summed in registers (a vector of the channel count) and written once.
+* forward: the block walks its tile's depth-sorted list in batches of as many entries as it has
+  threads; each thread loads one entry of the batch (2D mean, conic, opacity, depth, slope and id)
+  into shared memory, then every thread blends the whole batch at its pixel from there. A block
+  reduction of the "done" flags before each batch (``__syncthreads_count``) ends the walk once every
+  pixel of the block is saturated (T would fall below TRANSMITTANCE_MIN) or outside the image.
+  Features are summed in registers (a vector of the channel count) and written once.
 * backward: the block walks back to front, from the last entry any of its pixels used, each pixel
   from its own last contributor (``n_walked``), recovering T_i = T_{i+1} / (1 - alpha_i) from the
   final transmittance and carrying R_i = sum_{j>i} w_j (v . f_j) + T_final (v . bg), so that
-  dL/dalpha_i = T_i (v . f_i) - R_i / (1 - alpha_i). Each Gaussian's gradients (2D mean, conic,
-  opacity, depth, slope, features, plus a count of the pixels that used it) are reduced across the
-  block, and one thread adds them to global memory, only where some pixel used the Gaussian.
+  dL/dalpha_i = T_i (v . f_i) - R_i / (1 - alpha_i). A Gaussian no pixel of the block used costs one
+  reduction of a flag; the others' gradients (2D mean, conic, opacity, depth, slope, features, plus a
+  count of the pixels that used it) are reduced across the block, and one thread adds them to global
+  memory.
 
-The channel count C is compile-time here (register vectors), so the kernels are built per C by
-``forward_kernel(C)`` / ``backward_kernel(C)``. Launch with ``wp.launch_tiled(dim=num_tiles,
-block_dim=BLOCK)``; on the CPU that needs ``wp.config.enable_cpu_blocks`` (cooperative fibers).
+The channel count C and the block shape are compile-time here (register vectors), so the kernels are
+built per (C, block) by ``forward_kernel(C, block)`` / ``backward_kernel(C, block)``. Launch with
+``wp.launch_tiled(dim=num_tiles * blocks_per_tile(block), block_dim=block_threads(block))``; on the CPU
+that needs ``wp.config.enable_cpu_blocks`` (cooperative fibers).
 """
 
 import functools
@@ -29,21 +35,53 @@ from .constants import TILE_SIZE, TRANSMITTANCE_MIN
 from .rasterize_common import (SplatGrads, SplatList, splat_alpha_at, splat_alpha_vjp, splat_depth,
                                splat_depth_vjp)
 
-BLOCK_SIZE = TILE_SIZE * TILE_SIZE  # threads per block = pixels per tile = list entries per batch
-_BLOCK = wp.constant(BLOCK_SIZE)
+TILE_BLOCK = (TILE_SIZE, TILE_SIZE)  # the "tile" path: one block of 256 threads a tile
+WARP_BLOCK = (8, 4)  # the "warp" path: one warp of 32 threads an 8x4 part of a tile (8 a tile)
+BLOCK_SIZE = TILE_SIZE * TILE_SIZE  # threads of a TILE_BLOCK
 _TILE = wp.constant(TILE_SIZE)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
 # one list entry as the block keeps it in shared memory:
 # mean x, y | conic a, b, c | opacity | centre depth z_c | inverse-depth slope x, y
 splat_record = wp.types.vector(length=9, dtype=wp.float32)
-NUM_PARAM_GRADS = 10  # the backward's reduced vector: 9 parameter gradients and a pixel count, then C features
+NUM_PARAM_GRADS = 9  # the backward's reduced vector: 9 parameter gradients, then C features
 
 
-@wp.func
-def block_pixel(tile: int, lane: int, tiles_x: int):
-    """(px, py) of thread ``lane`` in the block of image tile ``tile`` (row-major 16x16)."""
-    ty = tile / tiles_x
-    return (tile - ty * tiles_x) * _TILE + lane % _TILE, ty * _TILE + lane / _TILE
+def check_block(block) -> tuple[int, int]:
+    """``block`` as (width, height) if it tiles a TILE_SIZE tile; ``ValueError`` naming it otherwise."""
+    bw, bh = block
+    if bw < 1 or bh < 1 or TILE_SIZE % bw or TILE_SIZE % bh:
+        raise ValueError(f"block must divide the {TILE_SIZE}x{TILE_SIZE} tile, got {block!r}")
+    return int(bw), int(bh)
+
+
+def block_threads(block) -> int:
+    """Threads of a block of shape ``block`` (one a pixel)."""
+    bw, bh = check_block(block)
+    return bw * bh
+
+
+def blocks_per_tile(block) -> int:
+    """Blocks of shape ``block`` that cover one tile."""
+    bw, bh = check_block(block)
+    return (TILE_SIZE // bw) * (TILE_SIZE // bh)
+
+
+@functools.lru_cache(maxsize=None)
+def block_pixel_func(block):
+    """``block_pixel(b, lane, tiles_x) -> (px, py, tile)``: the pixel of thread ``lane`` of block ``b``
+    and the tile whose list it walks (blocks row-major within a tile, threads row-major in a block)."""
+    bw, bh = check_block(block)
+    per_row, per_tile = TILE_SIZE // bw, blocks_per_tile(block)
+
+    def block_pixel(b: int, lane: int, tiles_x: int):
+        tile = b / per_tile
+        part = b - tile * per_tile
+        ty = tile / tiles_x
+        px = (tile - ty * tiles_x) * _TILE + (part % per_row) * bw + lane % bw
+        py = ty * _TILE + (part / per_row) * bh + lane / bw
+        return px, py, tile
+
+    return wp.func(block_pixel, module="unique")
 
 
 @wp.func
@@ -69,9 +107,11 @@ def record_slope(r: splat_record):
 
 
 @functools.lru_cache(maxsize=None)
-def forward_kernel(C: int):
-    """The tiled forward for C channels (built and cached per C)."""
+def forward_kernel(C: int, block=TILE_BLOCK):
+    """The tiled forward for C channels and blocks of shape ``block`` (built and cached per both)."""
     vecC = wp.types.vector(length=C, dtype=wp.float32)
+    NT = block_threads(block)  # threads per block = list entries per batch
+    block_pixel = block_pixel_func(block)
 
     def rasterize_fwd_tiled(
         s: SplatList,
@@ -85,8 +125,8 @@ def forward_kernel(C: int):
         final_T: wp.array(dtype=float),  # [H*W]
         n_walked: wp.array(dtype=int),  # [H*W]
     ):
-        tile, lane = wp.tid()
-        px, py = block_pixel(tile, lane, s.tiles_x)
+        b, lane = wp.tid()
+        px, py, tile = block_pixel(b, lane, s.tiles_x)
         inside = px < s.width and py < height
         start = s.tile_ranges[tile, 0]
         count = s.tile_ranges[tile, 1] - start
@@ -100,18 +140,18 @@ def forward_kernel(C: int):
         done = int(0)
         if not inside:
             done = 1
-        batch = wp.tile_zeros(shape=_BLOCK, dtype=splat_record, storage="shared")
-        batch_ids = wp.tile_zeros(shape=_BLOCK, dtype=int, storage="shared")
+        batch = wp.tile_zeros(shape=NT, dtype=splat_record, storage="shared")
+        batch_ids = wp.tile_zeros(shape=NT, dtype=int, storage="shared")
         b0 = int(0)
         while b0 < count:
             # every pixel saturated: stop (also the barrier before the batch is overwritten)
-            if wp.tile_sum(wp.tile(done))[0] == _BLOCK:
+            if wp.tile_sum(wp.tile(done))[0] == NT:
                 break
             rec, gid = load_record(s, start + b0 + lane, start + count)
             batch[lane] = rec
             batch_ids[lane] = gid  # (each assignment ends with a block barrier)
             if done == 0:
-                for j in range(wp.min(_BLOCK, count - b0)):
+                for j in range(wp.min(NT, count - b0)):
                     r = batch[j]
                     dx = fx - r[0]
                     dy = fy - r[1]
@@ -127,7 +167,7 @@ def forward_kernel(C: int):
                     depth += w * splat_depth(r[6], record_slope(r), dx, dy)
                     T = next_T
                     walked = b0 + j + 1
-            b0 += _BLOCK
+            b0 += NT
 
         if inside:
             pix = py * s.width + px
@@ -141,9 +181,11 @@ def forward_kernel(C: int):
 
 
 @functools.lru_cache(maxsize=None)
-def backward_kernel(C: int):
-    """The tiled backward for C channels (built and cached per C)."""
+def backward_kernel(C: int, block=TILE_BLOCK):
+    """The tiled backward for C channels and blocks of shape ``block`` (built and cached per both)."""
     vecC = wp.types.vector(length=C, dtype=wp.float32)
+    NT = block_threads(block)
+    block_pixel = block_pixel_func(block)
     vecG = wp.types.vector(length=NUM_PARAM_GRADS + C, dtype=wp.float32)
 
     def rasterize_bwd_tiled(
@@ -158,8 +200,8 @@ def backward_kernel(C: int):
         v_out_alpha: wp.array(dtype=float),
         v: SplatGrads,  # output
     ):
-        tile, lane = wp.tid()
-        px, py = block_pixel(tile, lane, s.tiles_x)
+        b, lane = wp.tid()
+        px, py, tile = block_pixel(b, lane, s.tiles_x)
         start = s.tile_ranges[tile, 0]
         fx = float(px) + 0.5
         fy = float(py) + 0.5
@@ -177,20 +219,21 @@ def backward_kernel(C: int):
             vd = v_out_depth[pix]
             va = v_out_alpha[pix]
         R = T * wp.dot(vF, background[0])
-        last = wp.tile_max(wp.tile(walked))[0]  # list entries any pixel of the tile used
+        last = wp.tile_max(wp.tile(walked))[0]  # list entries any pixel of the block used
 
-        batch = wp.tile_zeros(shape=_BLOCK, dtype=splat_record, storage="shared")
-        batch_ids = wp.tile_zeros(shape=_BLOCK, dtype=int, storage="shared")
-        b0 = ((last + _BLOCK - 1) / _BLOCK - 1) * _BLOCK  # first entry of the last batch (< 0: none)
+        batch = wp.tile_zeros(shape=NT, dtype=splat_record, storage="shared")
+        batch_ids = wp.tile_zeros(shape=NT, dtype=int, storage="shared")
+        b0 = ((last + NT - 1) / NT - 1) * NT  # first entry of the last batch (< 0: none)
         while b0 >= 0:
             rec, gid = load_record(s, start + b0 + lane, start + last)
             batch[lane] = rec
             batch_ids[lane] = gid
-            n = wp.min(_BLOCK, last - b0)
+            n = wp.min(NT, last - b0)
             for jj in range(n):
                 j = n - 1 - jj
                 g = batch_ids[j]  # read by every thread before the barrier below
                 grad = vecG()
+                used = int(0)
                 if b0 + j < walked:
                     r = batch[j]
                     dx = fx - r[0]
@@ -215,19 +258,21 @@ def backward_kernel(C: int):
                         grad[6] = vz[0]
                         grad[7] = vz[1]
                         grad[8] = vz[2]
-                        grad[9] = 1.0
                         for c in range(C):
                             grad[NUM_PARAM_GRADS + c] = w * vF[c]
-                # one reduction over the block (also the barrier before the batch is overwritten)
-                total = wp.tile_sum(wp.tile(grad, preserve_type=True))[0]
-                if lane == 0 and total[9] > 0.0:  # some pixel of the tile used this Gaussian
-                    wp.atomic_add(v.means2d, g, wp.vec2(total[0], total[1]))
-                    wp.atomic_add(v.conics, g, wp.vec3(total[2], total[3], total[4]))
-                    wp.atomic_add(v.opacities, g, total[5])
-                    wp.atomic_add(v.depths, g, total[6])
-                    wp.atomic_add(v.depth_slopes, g, wp.vec2(total[7], total[8]))
-                    for c in range(C):
-                        wp.atomic_add(v.features, g, c, total[NUM_PARAM_GRADS + c])
-            b0 -= _BLOCK
+                        used = 1
+                # whether some pixel of the block used it (also the barrier before the batch is
+                # overwritten); only then the gradients' reduction, and one thread's atomics
+                if wp.tile_max(wp.tile(used))[0] > 0:
+                    total = wp.tile_sum(wp.tile(grad, preserve_type=True))[0]
+                    if lane == 0:
+                        wp.atomic_add(v.means2d, g, wp.vec2(total[0], total[1]))
+                        wp.atomic_add(v.conics, g, wp.vec3(total[2], total[3], total[4]))
+                        wp.atomic_add(v.opacities, g, total[5])
+                        wp.atomic_add(v.depths, g, total[6])
+                        wp.atomic_add(v.depth_slopes, g, wp.vec2(total[7], total[8]))
+                        for c in range(C):
+                            wp.atomic_add(v.features, g, c, total[NUM_PARAM_GRADS + c])
+            b0 -= NT
 
     return wp.kernel(rasterize_bwd_tiled, enable_backward=False, module="unique")

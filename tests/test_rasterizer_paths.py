@@ -1,5 +1,6 @@
-"""The two rasterizer paths ("tile": shared-memory batches per 16x16 tile, "pixel": one thread per pixel)
-against each other and against the dense float64 reference: forward values and gradients of every
+"""The rasterizer paths ("tile": shared-memory batches per 16x16 tile, "warp": the same kernels with a
+32-thread block per 8x4 part of a tile, "pixel": one thread per pixel) against each other and against
+the dense float64 reference: forward values and gradients of every
 differentiable input, on random scenes and on the tiled path's edge cases (empty tiles, lists longer
 than one batch, blocks that stop early because every pixel is saturated, sizes not divisible by 16).
 
@@ -15,8 +16,8 @@ import warp as wp
 import warpsplat as ws
 from warpsplat.constants import DEFAULT_RASTERIZER_PATHS, ALPHA_MAX, CPU_TILE_SIZE, TILE_SIZE, TRANSMITTANCE_MIN
 from warpsplat.kernels.rasterize_tiled import BLOCK_SIZE
-from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, default_path, rasterizer_path, resolve_path, resolve_tiling,
-                                    tile_path_available)
+from warpsplat.ops.rasterize import (RASTERIZER_PATH_ENV, TILED_BLOCKS, default_path, rasterizer_path, resolve_path,
+                                    resolve_tiling, tile_path_available)
 from warpsplat.reference import render_reference
 from scenes import ARG_ORDER, DIFF_INPUTS, random_scene
 
@@ -57,30 +58,34 @@ def _weights(scene, seed):
     return [torch.randn(H, W, C, generator=g), torch.randn(H, W, generator=g), torch.randn(H, W, generator=g)]
 
 
-def _compare_all(scene, device, depth_mode="plane", reference=True):
-    """tile vs pixel (values 1e-6, gradients 1e-4) and both vs the float64 reference."""
+TILED = pytest.mark.parametrize("path", sorted(TILED_BLOCKS))  # every tiled path against "pixel"
+
+
+def _compare_all(scene, device, path, depth_mode="plane", reference=True):
+    """A tiled ``path`` vs pixel (values 1e-6, gradients 1e-4) and both vs the float64 reference."""
     w = _weights(scene, 123)
-    tile = _render(scene, "tile", device, depth_mode=depth_mode, weights=w)
+    tile = _render(scene, path, device, depth_mode=depth_mode, weights=w)
     pixel = _render(scene, "pixel", device, depth_mode=depth_mode, weights=w)
     want = _render(scene, "reference", "cpu", torch.float64, depth_mode, w) if reference else None
     for i, name in enumerate(("features", "depth", "alpha")):
-        _close(tile[0][i], pixel[0][i], 1e-6, f"tile vs pixel {name}")
+        _close(tile[0][i], pixel[0][i], 1e-6, f"{path} vs pixel {name}")
         if want:
-            _close(tile[0][i], want[0][i], 1e-5, f"tile vs reference {name}")
+            _close(tile[0][i], want[0][i], 1e-5, f"{path} vs reference {name}")
     for k in DIFF_INPUTS:
-        _close(tile[1][k], pixel[1][k], 1e-4, f"tile vs pixel d/d{k}")
+        _close(tile[1][k], pixel[1][k], 1e-4, f"{path} vs pixel d/d{k}")
         if want:
             assert want[1][k].abs().max() > 0, f"degenerate scene: zero reference gradient for {k}"
-            _close(tile[1][k], want[1][k], 1e-4, f"tile vs reference d/d{k}")
+            _close(tile[1][k], want[1][k], 1e-4, f"{path} vs reference d/d{k}")
     return tile
 
 
+@TILED
 @pytest.mark.parametrize("channels,size,depth_mode", [(3, (37, 29), "plane"), (10, (16, 32), "plane"),
                                                       (10, (50, 20), "center")])
-def test_random_scenes_agree(device, channels, size, depth_mode):
+def test_random_scenes_agree(device, path, channels, size, depth_mode):
     _needs_tile(device)
     scene = random_scene(channels + size[0], n=120, width=size[0], height=size[1], channels=channels)
-    outs = _compare_all(scene, device, depth_mode)
+    outs = _compare_all(scene, device, path, depth_mode)
     assert outs[0][2].max() > 0.5, "scene should cover the image"
 
 
@@ -103,44 +108,48 @@ def _intersections(scene, device) -> int:
     return ws.rasterize_features(*[a[k] for k in ARG_ORDER]).num_intersections
 
 
-def test_translucent_crowd_walks_several_batches(device):
+@TILED
+def test_translucent_crowd_walks_several_batches(device, path):
     # ~0.018 opacity each: a pixel saturates only after hundreds of splats, in the list's 2nd or 3rd batch
     _needs_tile(device)
     scene = _crowd(700, -4.0, 5.0)
     assert _intersections(scene, device) > 2 * BLOCK_SIZE
-    outs = _compare_all(scene, device, reference=False)  # (the dense reference: test_rasterizer_edges)
+    outs = _compare_all(scene, device, path, reference=False)  # (the dense reference: test_rasterizer_edges)
     alpha = outs[0][2][:TILE_SIZE, :TILE_SIZE]
     assert alpha.max() > 1 - 10 * TRANSMITTANCE_MIN, "some pixels should reach the transmittance stop"
     assert alpha.min() < 0.99, "and some should not (they walk the whole list)"
     assert (outs[0][2][:, 2 * TILE_SIZE:] == 0).all(), "the tiles right of the crowd are empty"
 
 
-def test_opaque_crowd_stops_the_block_early(device):
+@TILED
+def test_opaque_crowd_stops_the_block_early(device, path):
     # opaque splats covering the whole tile: every pixel saturates in the first batch of a 3-batch list
     _needs_tile(device)
     scene = _crowd(600, 4.0, 12.0, width=16, height=16)
     assert _intersections(scene, device) > 2 * BLOCK_SIZE
-    alpha = _compare_all(scene, device)[0][2]
+    alpha = _compare_all(scene, device, path)[0][2]
     # every pixel took the transmittance stop (without it 600 opaque splats would leave T ~ 0, alpha = 1);
     # the stop leaves T in [T_MIN, T_MIN / (1 - ALPHA_MAX))
     assert alpha.min() > 1 - TRANSMITTANCE_MIN / (1 - ALPHA_MAX) and alpha.max() <= 1 - TRANSMITTANCE_MIN + 1e-6
 
 
-def test_tiny_image_and_sparse_scene(device):
+@TILED
+def test_tiny_image_and_sparse_scene(device, path):
     # 5x3 px (one partial tile) and a 70x45 view where most tiles are empty
     _needs_tile(device)
-    _compare_all(random_scene(9, n=6, width=5, height=3, channels=3), device)
+    _compare_all(random_scene(9, n=6, width=5, height=3, channels=3), device, path)
     sparse = random_scene(10, n=40, width=70, height=45, channels=3, spread=0.3, log_scale=-3.5)
-    outs = _compare_all(sparse, device)
+    outs = _compare_all(sparse, device, path)
     assert (outs[0][2] == 0).float().mean() > 0.5, "most of the view should be empty"
 
 
-def test_zero_gaussians_render_the_background_on_the_tile_path(device):
+@TILED
+def test_zero_gaussians_render_the_background_on_the_tiled_paths(device, path):
     _needs_tile(device)
     bg = torch.tensor([0.2, 0.4, 0.6], device=device, requires_grad=True)
     e = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
     K = torch.tensor([[20.0, 0, 10], [0, 20.0, 8], [0, 0, 1]], device=device)
-    with rasterizer_path("tile"):
+    with rasterizer_path(path):
         r = ws.rasterize_features(e(0, 3), e(0, 4), e(0, 3), e(0), e(0, 3), torch.eye(4, device=device), K, 21, 17,
                                   background=bg)
     assert torch.equal(r.features, bg.detach().expand(17, 21, 3)) and (r.alpha == 0).all()
@@ -167,8 +176,9 @@ def test_path_selection(monkeypatch):
             assert resolve_path(None, cuda) == "tile"
             assert resolve_path("pixel", cuda) == "pixel", "an explicit path wins over the context"
         assert resolve_path(None, cuda) == "pixel"
+    assert resolve_path("warp", cuda) == "warp"
     with pytest.raises(ValueError, match="path"):
-        resolve_path("warp", cpu)
+        resolve_path("shared", cpu)
     with pytest.raises(ValueError, match="path"):
         with rasterizer_path("gpu"):
             pass
@@ -182,6 +192,9 @@ def test_tile_side_follows_the_path():
     assert resolve_tiling("pixel", None, cuda) == ("pixel", TILE_SIZE)
     assert resolve_tiling("pixel", 5, cuda) == ("pixel", 5)
     assert resolve_tiling("tile", None, cuda) == ("tile", TILE_SIZE) == resolve_tiling("tile", TILE_SIZE, cuda)
+    assert resolve_tiling("warp", None, cuda) == ("warp", TILE_SIZE)
+    with pytest.raises(ValueError, match="tile_size must be 16 on the 'warp'"):
+        resolve_tiling("warp", CPU_TILE_SIZE, cuda)
     with rasterizer_path("tile"):
         assert resolve_tiling(None, None, cuda) == ("tile", TILE_SIZE)
         with pytest.raises(ValueError, match="tile_size"):
@@ -219,6 +232,8 @@ def test_environment_variable_overrides_the_default_path(monkeypatch):
     monkeypatch.setenv(RASTERIZER_PATH_ENV, "tile")
     assert default_path(cuda) == "tile"
     assert default_path(cpu) == ("tile" if tile_path_available(cpu) else "pixel")
+    monkeypatch.setenv(RASTERIZER_PATH_ENV, "warp")
+    assert default_path(cuda) == "warp"
     monkeypatch.setenv(RASTERIZER_PATH_ENV, "fast")
     with pytest.raises(ValueError, match=RASTERIZER_PATH_ENV):
         default_path(cuda)

@@ -72,7 +72,7 @@ def rasterize_features(means, quats, log_scales, opacity_logits, features, viewm
     (default zeros). Runs on the inputs' device (CPU or CUDA); computes in float32 and returns
     gradients in the inputs' dtypes. Differentiable in every floating input but K. ``tile_size``: the
     binning's tile side in px (None: the rasterizer path's, ``ops.rasterize.resolve_tiling``: 16 on
-    the "tile" path, which takes no other, ``CPU_TILE_SIZE`` on the CPU's "pixel" path); it changes
+    the tiled paths ("tile", "warp"), which take no other, ``CPU_TILE_SIZE`` on the CPU's "pixel" path); it changes
     the speed only, not the result.
     """
     width, height = check_image_size(width, height)

@@ -1,8 +1,10 @@
-"""``RasterizeGaussians``: the blending kernels as a torch autograd op, on one of two paths.
+"""``RasterizeGaussians``: the blending kernels as a torch autograd op, on one of three paths.
 
 "tile" (``kernels.rasterize_tiled``): one block per 16x16 tile, batches of the tile's list in shared
-memory, block-wide early exit and gradient reduction, for CUDA; it needs a binning on TILE_SIZE tiles,
-and is opt-in until it has run on a GPU (``DEFAULT_RASTERIZER_PATHS``). "pixel"
+memory, block-wide early exit and gradient reduction, for CUDA; "warp": the same kernels with one
+32-thread block (a warp) per 8x4 part of a tile, so every reduction is a warp's and each warp skips
+what none of its pixels uses. Both need a binning on TILE_SIZE tiles and are opt-in until they have
+run on a GPU (``DEFAULT_RASTERIZER_PATHS``). "pixel"
 (``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per pixel, on a binning of any
 tile side (the CPU's default: CPU_TILE_SIZE); the default everywhere for now. Both give the same
 images and gradients (to float32 rounding). The path is chosen here and only here: the op's ``path``
@@ -27,7 +29,8 @@ from ..kernels import rasterize_tiled as krt
 from ..kernels.rasterize_common import SplatGrads, SplatList
 from .binning import check_tile_size, default_tile_size, tile_grid
 
-PATHS = ("tile", "pixel")
+PATHS = ("tile", "warp", "pixel")
+TILED_BLOCKS = {"tile": krt.TILE_BLOCK, "warp": krt.WARP_BLOCK}  # the tiled paths' block shapes
 RASTERIZER_PATH_ENV = "WARPSPLAT_RASTERIZER"  # overrides the device's default path (whole runs, benchmarks)
 _path_choice = contextvars.ContextVar("rasterizer_path", default=None)
 
@@ -40,7 +43,7 @@ def check_path(path) -> str:
 
 
 def default_path(device: torch.device) -> str:
-    """The ``WARPSPLAT_RASTERIZER`` environment variable ("tile" | "pixel") where set, else the
+    """The ``WARPSPLAT_RASTERIZER`` environment variable (one of ``PATHS``) where set, else the
     device type's entry of ``DEFAULT_RASTERIZER_PATHS``."""
     chosen = os.environ.get(RASTERIZER_PATH_ENV)
     if chosen:
@@ -57,7 +60,7 @@ def tile_path_available(device: torch.device) -> bool:
 
 @contextlib.contextmanager
 def rasterizer_path(path: str):
-    """Render with ``path`` ("tile" or "pixel") meanwhile, on every device (tests, benchmarks)."""
+    """Render with ``path`` (one of ``PATHS``) meanwhile, on every device (tests, benchmarks)."""
     token = _path_choice.set(check_path(path))
     try:
         yield
@@ -67,26 +70,26 @@ def rasterizer_path(path: str):
 
 def resolve_path(path, device: torch.device) -> str:
     """The path a launch on ``device`` takes: ``path``, else the current :func:`rasterizer_path`, else
-    :func:`default_path`. ``ValueError`` for an unknown name or "tile" where it cannot run."""
+    :func:`default_path`. ``ValueError`` for an unknown name or a tiled path where it cannot run."""
     path = path if path is not None else _path_choice.get()
     if path is None:
         return default_path(device)
-    if check_path(path) == "tile" and not tile_path_available(device):
-        raise ValueError(f"path 'tile' needs warp >= 1.20 on the CPU (this is {wp.__version__}); use 'pixel'")
+    if check_path(path) in TILED_BLOCKS and not tile_path_available(device):
+        raise ValueError(f"path {path!r} needs warp >= 1.20 on the CPU (this is {wp.__version__}); use 'pixel'")
     return path
 
 
 def resolve_tiling(path, tile_size, device: torch.device) -> tuple[str, int]:
     """(path, tile side in px) of a launch on ``device``: the path as :func:`resolve_path` picks it;
-    ``tile_size`` None: ``TILE_SIZE`` on "tile" (one block of TILE_SIZE^2 threads per tile, compile-time),
+    ``tile_size`` None: ``TILE_SIZE`` on the tiled paths (their blocks cover TILE_SIZE tiles, compile-time),
     the device's (``binning.default_tile_size``) on "pixel", which honours any side. ``ValueError``
-    naming ``tile_size`` for a bad one, or for any side but ``TILE_SIZE`` on "tile"."""
+    naming ``tile_size`` for a bad one, or for any side but ``TILE_SIZE`` on a tiled path."""
     path = resolve_path(path, device)
     if tile_size is None:
-        return path, TILE_SIZE if path == "tile" else default_tile_size(device)
-    if check_tile_size(tile_size) != TILE_SIZE and path == "tile":
-        raise ValueError(f"tile_size must be {TILE_SIZE} on the 'tile' rasterizer path (its blocks are "
-                         f"{TILE_SIZE}x{TILE_SIZE} px), got {tile_size}; other sides need the 'pixel' path")
+        return path, TILE_SIZE if path in TILED_BLOCKS else default_tile_size(device)
+    if check_tile_size(tile_size) != TILE_SIZE and path in TILED_BLOCKS:
+        raise ValueError(f"tile_size must be {TILE_SIZE} on the {path!r} rasterizer path (its blocks cover "
+                         f"{TILE_SIZE}x{TILE_SIZE} px tiles), got {tile_size}; other sides need the 'pixel' path")
     return path, tile_size
 
 
@@ -114,7 +117,7 @@ class RasterizeGaussians(torch.autograd.Function):
     Inputs: means2d [N, 2], conics [N, 3], opacities [N] in [0, 1], features [N, C], depths [N], inverse-depth
     slopes [N, 2] (zeros: every splat at its centre depth), background [C] (differentiable), then
     the binning (tile_ranges [T, 2], gaussian_ids [M]), the image size, the binning's tile side (px)
-    and optionally the path ("tile" | "pixel"; None: see :func:`resolve_path`; "tile" needs a
+    and optionally the path ("tile" | "warp" | "pixel"; None: see :func:`resolve_path`; a tiled path needs a
     TILE_SIZE side, :func:`resolve_tiling`). Outputs: features [H, W, C], expected depth [H, W],
     alpha [H, W].
     """
@@ -137,8 +140,10 @@ class RasterizeGaussians(torch.autograd.Function):
         outputs = [to_wp(out_depth), to_wp(out_alpha), to_wp(final_T), to_wp(n_walked)]
         wdev = device_of(means2d)
         with on_torch_stream(dev):
-            if path == "tile":
-                launch_tiled(krt.forward_kernel(C), tile_ranges.shape[0], krt.BLOCK_SIZE,
+            if path in TILED_BLOCKS:
+                block = TILED_BLOCKS[path]
+                launch_tiled(krt.forward_kernel(C, block), tile_ranges.shape[0] * krt.blocks_per_tile(block),
+                             krt.block_threads(block),
                              inputs=[s, _vectors(features), _vectors(background), height],
                              outputs=[_vectors(out_features), *outputs], device=wdev)
             else:
@@ -172,8 +177,10 @@ class RasterizeGaussians(torch.autograd.Function):
         v.features, v.depths, v.depth_slopes = to_wp(v_features), to_wp(v_depths), to_wp(v_slopes, wp.vec2)
         wdev = device_of(means2d)
         with on_torch_stream(means2d.device):
-            if ctx.path == "tile":
-                launch_tiled(krt.backward_kernel(C), tile_ranges.shape[0], krt.BLOCK_SIZE,
+            if ctx.path in TILED_BLOCKS:
+                block = TILED_BLOCKS[ctx.path]
+                launch_tiled(krt.backward_kernel(C, block), tile_ranges.shape[0] * krt.blocks_per_tile(block),
+                             krt.block_threads(block),
                              inputs=[s, _vectors(features), _vectors(background), height, to_wp(final_T),
                                      to_wp(n_walked), _vectors(v_features_out), to_wp(v_depth_out),
                                      to_wp(v_alpha_out)],
