@@ -147,6 +147,34 @@ def map_traverse(data: Path, config: MapperConfig, device: str, max_frames=None)
     return rows
 
 
+def _value(row: dict, key: str) -> float:
+    """A frame row's ``key``, or the derived frame CPU microseconds per active row (what an iteration's
+    cost follows: the Gaussians the drawn views can see, not the map)."""
+    if key == "frame_cpu_us_per_active_row":
+        return 1e6 * row["frame_cpu_s"] / row["active_rows"] if row["active_rows"] else math.nan
+    return row[key]
+
+
+def by_tenth(rows: list[dict]) -> list[dict]:
+    """Means of the frame cost and of the rows an iteration works on, tenth by tenth of the frames
+    (frame 0 left out: an empty map): where along the traverse the cost changes, and with what."""
+    body, out = rows[1:], []
+    for t in range(10):
+        part = body[t * len(body) // 10:(t + 1) * len(body) // 10]
+        if part:
+            out.append({"tenth": t + 1, "from_m": part[0]["distance_m"], "to_m": part[-1]["distance_m"],
+                        **{k: float(np.nanmean([_value(r, k) for r in part]))
+                           for k in ("frame_cpu_s", "active_rows", "gaussians", "frame_cpu_us_per_active_row")}})
+    return out
+
+
+def print_tenths(parts: list[dict]) -> None:
+    print(f"{'tenth':>6}{'from m':>9}{'to m':>9}{'frame CPU s':>13}{'active rows':>13}{'Gaussians':>12}{'us / row':>10}")
+    for r in parts:
+        print(f"{r['tenth']:>6}{r['from_m']:>9.0f}{r['to_m']:>9.0f}{r['frame_cpu_s']:>13.3f}{r['active_rows']:>13.0f}"
+              f"{r['gaussians']:>12.0f}{r['frame_cpu_us_per_active_row']:>10.1f}")
+
+
 def tenths(rows: list[dict]) -> dict:
     """Means over the first and the last tenth of the frames (skipping the first frames while the
     keyframe buffer fills is not done: the first tenth is what the issue compares against)."""
@@ -154,9 +182,9 @@ def tenths(rows: list[dict]) -> dict:
     first, last = rows[1:k + 1], rows[-k:]  # frame 0 has an empty map and no iterations
     out = {}
     for key in ("frame_s", "frame_cpu_s", "iterations_per_s", "gaussians", "active_rows", "beside_map_bytes",
-                "map_bytes", "map_held_bytes", "voxel_hash_bytes", "host_rss_bytes"):
-        a = float(np.nanmean([r[key] for r in first]))
-        b = float(np.nanmean([r[key] for r in last]))
+                "map_bytes", "map_held_bytes", "voxel_hash_bytes", "host_rss_bytes", "frame_cpu_us_per_active_row"):
+        a = float(np.nanmean([_value(r, key) for r in first]))
+        b = float(np.nanmean([_value(r, key) for r in last]))
         out[key] = {"first_tenth": a, "last_tenth": b, "ratio": b / a if a else math.nan}
     out["beside_map_peak"] = {"first_tenth": max(r["beside_map_bytes"] for r in first),
                               "last_tenth": max(r["beside_map_bytes"] for r in last)}
@@ -241,9 +269,13 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=Path("long_traverse.json"))
     p.add_argument("--figure", type=Path, default=None)
     p.add_argument("--compare", type=Path, default=None, help="JSON of another run of this script, drawn dashed")
+    p.add_argument("--summarize", type=Path, default=None,
+                   help="only recompute and print the summary of this JSON of an earlier run (rewritten in place)")
     p.add_argument("--mmap-threshold", type=int, default=2 ** 20,
                    help="bytes from which glibc allocates by mmap (0: glibc's default; see set_mmap_threshold)")
     args = p.parse_args(argv)
+    if args.summarize:
+        return resummarize(args.summarize)
     from warpsplat._warp import cpu_threads
 
     config = dataclasses.replace(MapperConfig(**LONG_CONFIG), active_region=not args.dense,
@@ -254,16 +286,28 @@ def main(argv=None) -> dict:
     with cpu_threads(args.device):
         rows = map_traverse(data, config, args.device, args.max_frames)
     wall = time.perf_counter() - t
-    summary = tenths(rows)
+    summary, parts = tenths(rows), by_tenth(rows)
     print_table(summary)
+    print_tenths(parts)
     mode = "dense (active region off)" if args.dense else "active region"
     if args.figure:
         plot(rows, args.figure, f"long traverse ({rows[-1]['distance_m']:.0f} m, {len(rows)} frames, "
                                 f"{args.device}): {mode}", compared(args.compare))
     write_results(args.out, device=args.device, mode=mode, config=config.to_dict(), data=str(data),
                   mmap_threshold=args.mmap_threshold if mmap_set else None,
-                  wall_seconds=wall, summary=summary, frames=rows)
+                  wall_seconds=wall, summary=summary, by_tenth=parts, frames=rows)
     return summary
+
+
+def resummarize(path: Path) -> dict:
+    """The summary and the tenths of an earlier run's JSON, recomputed from its frame rows and written
+    back (the rows, settings and metadata as they were)."""
+    doc = json.loads(Path(path).read_text())
+    doc["summary"], doc["by_tenth"] = tenths(doc["frames"]), by_tenth(doc["frames"])
+    Path(path).write_text(json.dumps(doc, indent=2))
+    print_table(doc["summary"])
+    print_tenths(doc["by_tenth"])
+    return doc["summary"]
 
 
 if __name__ == "__main__":

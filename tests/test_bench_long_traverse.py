@@ -31,3 +31,22 @@ def test_the_long_traverse_benchmark_writes_its_rows_summary_and_figure(tiny_tra
     assert label == "active region" and other == rows
     bench.plot(rows, tmp_path / "both.png", "t", (label, other))
     assert (tmp_path / "both.png").stat().st_size > figure.stat().st_size * 0.5
+
+
+def test_the_summary_is_recomputed_from_an_earlier_run(tiny_traverse, tmp_path):
+    bench = load_script("bench_long_traverse")
+    out = tmp_path / "long.json"
+    bench.main(["--data", str(tiny_traverse), "--iterations-per-frame", "1", "--out", str(out),
+                "--mmap-threshold", "0"])
+    doc = json.loads(out.read_text())
+    rows = doc["frames"]
+    # 4 frames after frame 0: each falls in its own tenth of the frames, the others are empty and left out
+    assert [t["tenth"] for t in doc["by_tenth"]] == [3, 5, 8, 10]
+    assert doc["by_tenth"][0]["active_rows"] == rows[1]["active_rows"]
+    per_row = 1e6 * rows[-1]["frame_cpu_s"] / rows[-1]["active_rows"]
+    assert doc["summary"]["frame_cpu_us_per_active_row"]["last_tenth"] == pytest.approx(per_row)
+    del doc["summary"], doc["by_tenth"]
+    out.write_text(json.dumps(doc))
+    summary = bench.main(["--summarize", str(out)])
+    again = json.loads(out.read_text())
+    assert again["summary"] == summary and again["frames"] == rows and len(again["by_tenth"]) == 4
