@@ -71,3 +71,29 @@ def test_a_depth_state_of_the_earlier_loop_resumes(tmp_path):
     assert torch.equal(recipe.generator.get_state(), legacy["generator"])
     assert all(torch.equal(model.state_dict()[k], v) for k, v in saved.items())
     assert loop.run() and loop.step == 10  # and it trains on to the end
+
+
+def test_the_step_losses_are_read_back_in_batches_and_logged_in_step_order(tmp_path):
+    """No host read a step: the loop reads its losses back every LOSS_READ_STEPS steps and at the end
+    (one ``tolist`` for them all), and the recipe logs every step, in order, with its own loss."""
+    from warpsplat.benchmarking import counting_host_reads
+    from warpsplat.constants import LOSS_READ_STEPS
+
+    steps = 2 * LOSS_READ_STEPS + 5
+    settings = TrainSettings(steps=steps, batch_size=2, crop=None, num_workers=0)
+    torch.manual_seed(0)
+    model = torch.nn.Linear(3, 1)
+    seen = []
+
+    def loss_fn(m, batch, generator, amp):
+        loss = (m(batch["x"]) - 1.0).square().mean()
+        seen.append(loss.detach().clone())  # this step's loss, read after the run
+        return loss
+
+    recipe = DepthRecipe(model, _Frames(), loss_fn, settings, "cpu")
+    loop = TrainingLoop(tmp_path, recipe, "cpu", progress=False)
+    with counting_host_reads() as reads:
+        assert loop.run()
+    assert reads["read_losses"] == 3 and reads["run"] == 0  # after steps 20 and 40, and the last (45); none a step
+    assert [s for s, _ in recipe.losses] == list(range(1, steps + 1))
+    assert [loss for _, loss in recipe.losses] == pytest.approx([float(v) for v in seen], rel=1e-6)

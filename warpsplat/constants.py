@@ -242,6 +242,9 @@ SEG_AUG_CROP_SCALE = (0.5, 1.0)  # random resized crop: area fraction kept
 SEG_AUG_FLIP_PROB = 0.5  # horizontal flip (no vertical flip: the sky stays up)
 SEG_BENCH_SIZE = (1024, 768)  # (W, H) px; the seed paper's image size, where bench-seg times inference
 SEG_CHECKPOINT_MINUTES = 2.0  # train-seg writes its state at least this often (a kill loses less)
+# the training loop reads its step losses back from the device every this many steps (and at each epoch end
+# and save): one host sync for them all, not one a step
+LOSS_READ_STEPS = 20
 SEG_FPS_WARMUP_RUNS = 5  # bench-seg: untimed runs before the timed ones
 SEG_PROB_LEVELS = 255  # keyframes keep class probabilities quantised to uint8 q = round(p * 255)
 # bench-seg's rock recall by size and range: a rock is an 8-connected component of a test frame's

@@ -84,8 +84,8 @@ class DepthRecipe(Recipe):
     def identity(self) -> dict:
         return {k: v for k, v in self.settings.as_dict().items() if k not in RESUMABLE_ONLY}
 
-    def after_step(self, loop, loss: float, frames: int) -> None:
-        self.losses.append((loop.step, loss))
+    def after_step(self, loop, step: int, loss: float, frames: int) -> None:
+        self.losses.append((step, loss))
 
     def postfix(self) -> dict:
         return {"loss": f"{self.losses[-1][1]:.3f}"} if self.losses else {}

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from .. import distributed as dist
+from ..constants import LOSS_READ_STEPS
 from ..checkpoint import load as load_checkpoint
 from ..checkpoint import flat_settings, save_atomic, setting_differences
 from ..folders import check_output
@@ -78,8 +79,10 @@ class Recipe:
         """The settings a resumed run must share (JSON-like); a saved state with others is refused."""
         raise NotImplementedError
 
-    def after_step(self, loop: "TrainingLoop", loss: float, frames: int) -> None:
-        """Log one optimiser step (mean loss over its ``frames``); rank 0 only."""
+    def after_step(self, loop: "TrainingLoop", step: int, loss: float, frames: int) -> None:
+        """Log optimiser step ``step`` (1-based; its mean loss over its ``frames``); rank 0 only. The loop
+        reads the losses back from the device every ``LOSS_READ_STEPS`` steps, epoch end and save (one
+        host sync for them all), so this comes a few steps late, in step order."""
 
     def ends_epoch(self, steps_done: int) -> bool:
         """Whether the step that brings the count to ``steps_done`` closes an epoch."""
@@ -201,6 +204,7 @@ class TrainingLoop:
         self.scaler = torch.amp.GradScaler("cuda", enabled=recipe.fp16_scaling and self.device.type == "cuda")
         self.step, self.seconds = 0, 0.0  # optimiser steps and training seconds over every call
         self.step_seconds: list[float] = []  # each step's wall time in this call (benchmarks)
+        self.seconds_now = 0.0  # training seconds in this call
         self.state_path = check_model_out(self.out, recipe.card_kind) / STATE_FILE
 
     # -- state -------------------------------------------------------------------------------
@@ -277,17 +281,31 @@ class TrainingLoop:
         batches = None
         bar = tqdm(total=r.total_steps, initial=self.step, desc=r.name, unit="step", disable=not self.progress,
                    dynamic_ncols=True)
-        steps_now, last_step, last_save, saved_step = 0, 0.0, time.perf_counter(), self.step
+        steps_now, last_save, saved_step = 0, time.perf_counter(), self.step
+        pending: list = []  # (step, its summed loss on the device, frames) not yet read back
+
+        def read_losses() -> None:  # one host sync for every pending step's loss
+            if pending:
+                sums = dist.sum_over_processes(torch.stack([p[1] for p in pending]).tolist())
+                if self.main:
+                    for (step, _, frames), loss in zip(pending, sums):
+                        r.after_step(self, step, loss / frames, frames)
+                    bar.update(len(pending))
+                    bar.set_postfix(r.postfix())
+                pending.clear()
+
         complete = True
         while self.step < r.total_steps:
-            if dist.broadcast_flag(self._stop_now(steps_now, last_step)):
+            # the next step's time: the mean of this call's (a step's wall time alone is its launch
+            # time when no loss is read back, and the whole wait when one is)
+            if dist.broadcast_flag(self._stop_now(steps_now, self.seconds_now / max(steps_now, 1))):
                 complete = False
                 break
             t0 = time.perf_counter()
             batches = batches or iter(loader)
             frames = r.step_frames(self.step)
             parts = process_share(frames, r.batch_size, self.rank, self.world)
-            loss_sum = 0.0
+            loss_sum = torch.zeros((), device=device, dtype=torch.float64)
             for j, (part, weight) in enumerate(parts):
                 batch = next(batches)
                 if isinstance(batch, dict):
@@ -297,7 +315,8 @@ class TrainingLoop:
                 with sync:
                     loss = r.loss(net, batch)
                     self.scaler.scale(loss * weight).backward()
-                loss_sum += float(loss.detach()) * len(part) if weight else 0.0
+                if weight:
+                    loss_sum += loss.detach().double() * len(part)
             if r.clip_grad_norm is not None:
                 self.scaler.unscale_(r.optimizer)
                 torch.nn.utils.clip_grad_norm_(r.model.parameters(), r.clip_grad_norm)
@@ -305,17 +324,17 @@ class TrainingLoop:
             self.scaler.update()
             r.optimizer.zero_grad(set_to_none=True)
             r.scheduler.step()
-            mean_loss = dist.sum_over_processes([loss_sum])[0] / len(frames)
             self.step += 1
             steps_now += 1
+            pending.append((self.step, loss_sum, len(frames)))
+            ends_epoch = r.ends_epoch(self.step)
+            if ends_epoch or len(pending) >= LOSS_READ_STEPS or self.step == r.total_steps:
+                read_losses()
             last_step = time.perf_counter() - t0
             self.seconds += last_step
+            self.seconds_now += last_step
             self.step_seconds.append(last_step)
-            if self.main:
-                r.after_step(self, mean_loss, len(frames))
-                bar.update()
-                bar.set_postfix(r.postfix())
-            if r.ends_epoch(self.step):
+            if ends_epoch:
                 if self.main:
                     r.end_epoch(self)
                     r.model.train()
@@ -324,8 +343,10 @@ class TrainingLoop:
             elif (self.budget.checkpoint_every and self.step % self.budget.checkpoint_every == 0) or (
                     self.budget.checkpoint_minutes is not None
                     and time.perf_counter() - last_save > 60.0 * self.budget.checkpoint_minutes):
+                read_losses()  # the saved state holds every step's log
                 self.save()
                 last_save, saved_step = time.perf_counter(), self.step
+        read_losses()
         bar.close()
         if saved_step != self.step or not self.state_path.is_file():
             self.save()

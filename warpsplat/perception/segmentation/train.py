@@ -203,7 +203,7 @@ class SegmentationRecipe(Recipe):
     def identity(self) -> dict:
         return self.cfg.to_dict()
 
-    def after_step(self, loop, loss: float, frames: int) -> None:
+    def after_step(self, loop, step: int, loss: float, frames: int) -> None:
         self.loss_sum += loss * frames
         self.frames_seen += frames
 
