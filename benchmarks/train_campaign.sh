@@ -14,7 +14,11 @@
 #      bench-depth (SGBM, RAFT-Stereo before and after) on the unseen traverse.
 # Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv. Back home, a model
 # ships only where it beats the shipped one on the unseen sets: benchmarks/ship_model.py with the bench JSONs.
-# (Stage 4 took 1 minute on an H100 on 2026-12-22: BENCH_MINUTES=2 is what stage 3 leaves for it.)
+# (Stage 4 took 1 minute on an H100 on 2026-12-22: BENCH_MINUTES=2 is what stage 3 leaves for it. The
+# paper set is 144 training scenes since: 72 x 20 frames took 47 s to simulate there, and 14 minutes of
+# training ran 136 epochs over them; more scenes are more rock sizes, suns and horizons than more epochs.
+# Its test scenes are the ones after the training and validation scenes: unseen by every model trained on
+# fewer scenes of the same seed, the shipped one included.)
 # Usage (repository root, on the GPU machine):
 #   bash .device/warp2/job.sh start campaign bash benchmarks/train_campaign.sh
 # On the lent machines (2026-12-22, H100) 'pip install -e .' left warpsplat.kernels unmapped and each call
@@ -36,7 +40,7 @@ MINUTES=${MINUTES:-23}
 END=$(( $(date +%s) + ${MINUTES%.*} * 60 ))
 SEG_INIT=${SEG_INIT:-warpsplat/perception/models/manet}
 RAFT_INIT=${RAFT_INIT:-warpsplat/perception/models/raft-stereo}
-SCENES=${SCENES:-72,6,12}; DEMO_SCENES=${DEMO_SCENES:-0,1,8}; FRAMES=${FRAMES:-20}; WORKERS=${WORKERS:-12}
+SCENES=${SCENES:-144,6,12}; DEMO_SCENES=${DEMO_SCENES:-0,1,8}; FRAMES=${FRAMES:-20}; WORKERS=${WORKERS:-12}
 DATA_SEED=${DATA_SEED:-21}; TRAVERSE_PRESET=${TRAVERSE_PRESET:-paper}
 DD_ARGS=${DD_ARGS:---preset demo --spirals 1 --size 1024x768}
 SEG_BATCH=${SEG_BATCH:-32}; SEG_CROP=${SEG_CROP:-512x384}; SEG_SCALES=${SEG_SCALES:-1,0.5,0.3125}; SEG_LR=${SEG_LR:-8e-4}
