@@ -176,3 +176,20 @@ def test_non_finite_logits_under_autocast_are_recomputed_in_float32(model, monke
     with pytest.warns(RuntimeWarning, match="non-finite logits under torch.float16 autocast"):
         got = big.probabilities(images)
     assert torch.equal(got, want)
+
+
+def test_probabilities_in_the_channels_last_layout_agree(model, monkeypatch):
+    """On CUDA the network runs channels_last (its weights moved there at the first call); run so on
+    the CPU, the probabilities are the contiguous layout's to float32 rounding."""
+    import copy
+
+    from warpsplat.perception.segmentation import model as model_module
+
+    x = _images(2, 40, 56, seed=6)
+    want = model.probabilities(x)
+    m = copy.deepcopy(model)
+    monkeypatch.setattr(model_module, "conv_memory_format", lambda device: torch.channels_last)
+    got = m.probabilities(x)
+    conv = next(p for p in m.parameters() if p.dim() == 4)
+    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=0)

@@ -174,8 +174,8 @@ def test_train_seg_cli_refuses_bad_scales(tiny_spirals, tmp_path, capsys):
 
 
 def test_training_uses_the_fast_layout_of_its_device():
-    from warpsplat.perception.segmentation.train import training_memory_format
+    from warpsplat.perception.segmentation.model import conv_memory_format
 
-    assert training_memory_format("cuda") == torch.channels_last
-    assert training_memory_format(torch.device("cuda:1")) == torch.channels_last
-    assert training_memory_format("cpu") == torch.contiguous_format
+    assert conv_memory_format("cuda") == torch.channels_last
+    assert conv_memory_format(torch.device("cuda:1")) == torch.channels_last
+    assert conv_memory_format("cpu") == torch.contiguous_format

@@ -31,6 +31,13 @@ _DTYPES = {"float16": torch.float16, "float32": torch.float32}
 AUTOCAST_DTYPE = torch.bfloat16
 
 
+def conv_memory_format(device) -> torch.memory_format:
+    """The layout the segmentation networks run in on ``device``: channels_last on CUDA (the convolutions'
+    fast layout: MANet, batch 32 at 512x384, bf16, on an H100 trained at 669 images/s against 262
+    contiguous, ``benchmarks/bench_train_throughput.py``), contiguous on the CPU."""
+    return torch.channels_last if torch.device(device).type == "cuda" else torch.contiguous_format
+
+
 def autocast_enabled(device: torch.device, enabled: bool = True) -> bool:
     """Whether the segmentation networks compute in mixed precision on ``device`` (CUDA only)."""
     return enabled and device.type == "cuda"
@@ -106,13 +113,17 @@ class SegmentationModel(torch.nn.Module):
     @torch.no_grad()
     def probabilities(self, images) -> torch.Tensor:
         """Softmax class probabilities of RGB images (uint8 or float in [0, 1], channels last), on the
-        model's device, at ``input_size`` when set.  # [B, H, W, 3] or [H, W, 3] -> [B, H, W, K] float32"""
+        model's device, at ``input_size`` when set, in the device's layout (:func:`conv_memory_format`:
+        the first call on CUDA moves the weights to channels_last) and precision (:func:`autocast`).
+        # [B, H, W, 3] or [H, W, 3] -> [B, H, W, K] float32"""
         device = next(self.parameters()).device
         x = as_image_batch(images).to(device)
         H, W = x.shape[-2:]
         size = self.input_size
         if size is not None and (W, H) != size:
             x = F.interpolate(x, size=(size[1], size[0]), mode="bilinear", align_corners=False, antialias=True)
+        self.use_memory_format(conv_memory_format(device))
+        x = x.contiguous(memory_format=conv_memory_format(device))
         with autocast(device):
             logits = self(x).float()
         if autocast_enabled(device) and not bool(torch.isfinite(logits).all()):
@@ -122,6 +133,13 @@ class SegmentationModel(torch.nn.Module):
         if logits.shape[-2:] != (H, W):
             logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
         return logits.softmax(dim=1).permute(0, 2, 3, 1).contiguous()
+
+    def use_memory_format(self, memory_format: torch.memory_format) -> "SegmentationModel":
+        """Keep the convolution weights in ``memory_format`` (a no-op when they are already)."""
+        weight = next((p for p in self.parameters() if p.dim() == 4), None)
+        if weight is not None and not weight.is_contiguous(memory_format=memory_format):
+            self.to(memory_format=memory_format)
+        return self
 
     # -- model directory ---------------------------------------------------------------------
 

@@ -38,7 +38,7 @@ from .augment import RoverAugment, random_crop, resize_batch, scaled_window
 from .curves import plot_curves
 from .data import SplitImages, load_split
 from .losses import SegLossConfig, segmentation_loss
-from .model import CARD_FILE, KIND, SegmentationModel, autocast, read_card
+from .model import CARD_FILE, KIND, SegmentationModel, autocast, conv_memory_format, read_card
 from .schedule import make_scheduler
 from .scoring import score_split
 from .zoo import check_arch, default_encoder
@@ -145,7 +145,7 @@ class SegmentationRecipe(Recipe):
         self.steps_per_epoch = math.ceil(math.ceil(self.num_train / cfg.batch_size) / cfg.accumulation)
         self.total_steps = cfg.epochs * self.steps_per_epoch
         self.warmup_steps = min(round(cfg.warmup_epochs * self.steps_per_epoch), self.total_steps)
-        self.memory_format = training_memory_format(device)
+        self.memory_format = conv_memory_format(device)
         self.model = SegmentationModel(cfg.arch, cfg.encoder, NUM_CLASSES, cfg.encoder_weights, cfg.arch_options,
                                        cfg.size).to(device, memory_format=self.memory_format)
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -247,13 +247,6 @@ def init_weights(model: SegmentationModel, model_dir) -> None:
         raise ValueError(f"--init: {model_dir} holds {said(theirs)}, not {said(ours)} as this training's --arch, "
                          "--encoder and options ask")
     model.net.network.load_state_dict(source.net.network.state_dict())
-
-
-def training_memory_format(device) -> torch.memory_format:
-    """channels_last on CUDA (the convolutions' fast layout: MANet, batch 32 at 512x384, bf16, on an H100
-    trained at 669 images/s against 262 contiguous, ``benchmarks/bench_train_throughput.py``), contiguous
-    on the CPU."""
-    return torch.channels_last if torch.device(device).type == "cuda" else torch.contiguous_format
 
 
 def train_segmentation(dataset_dir, out_dir, config: Optional[TrainConfig] = None, device="cpu",
