@@ -4,7 +4,8 @@ Random frames at ``--size`` (throughput does not depend on their content), the m
 (MANet: the seed paper's 8 x 4 accumulation = 32 frames a step; RAFT-Stereo: batch 8, fp16 on CUDA),
 ``--global-batch`` frames per optimiser step over all processes (the recipe's, so N GPUs split
 the same step: strong scaling). ``--warmup`` steps, then ``--steps`` timed steps; the loop's own
-step times (each ends with the loss read back, so the device has finished) give the rate. Rank 0
+step times give the rate (``read_every=1``: each step ends with its loss read back, so the device has
+finished; training reads them back every ``LOSS_READ_STEPS`` steps). Rank 0
 prints a table and writes ``--out`` JSON. Driven by ``benchmarks/ddp_scaling.sh``.
 
     torchrun --standalone --nproc-per-node 2 benchmarks/bench_ddp_throughput.py --model manet --out m2.json
@@ -96,7 +97,8 @@ def main() -> int:
     with dist.session(args.device) as device, tempfile.TemporaryDirectory() as tmp:
         out = dist.broadcast_object(tmp)  # rank 0's folder: the loop's state goes there, unread
         recipe = (manet_recipe if args.model == "manet" else raft_recipe)(args, device, out)
-        loop = TrainingLoop(out, recipe, device, Budget(stop_after=args.warmup + args.steps), progress=False)
+        loop = TrainingLoop(out, recipe, device, Budget(stop_after=args.warmup + args.steps), progress=False,
+                            read_every=1)
         loop.run()
         seconds = sum(loop.step_seconds[args.warmup:])
         devices = dist.all_devices(device)

@@ -11,7 +11,7 @@ from warpsplat.checkpoint import save_atomic
 from warpsplat.perception.depth_training import DepthRecipe, TrainSettings
 from warpsplat.perception.segmentation.data import SplitImages
 from warpsplat.perception.segmentation.train import SegmentationRecipe, TrainConfig
-from warpsplat.perception.training import STATE_FILE, TrainingLoop
+from warpsplat.perception.training import STATE_FILE, Budget, TrainingLoop
 
 
 def _changed(model: torch.nn.Module) -> dict:
@@ -97,3 +97,27 @@ def test_the_step_losses_are_read_back_in_batches_and_logged_in_step_order(tmp_p
     assert reads["read_losses"] == 3 and reads["run"] == 0  # after steps 20 and 40, and the last (45); none a step
     assert [s for s, _ in recipe.losses] == list(range(1, steps + 1))
     assert [loss for _, loss in recipe.losses] == pytest.approx([float(v) for v in seen], rel=1e-6)
+
+
+def test_timed_saves_and_a_budget_stop_keep_every_step_logged(tmp_path):
+    """A save read back the losses first (the state holds every step's log); the time budget stops
+    the loop before a step that would end past it, and the steps made are all logged."""
+    settings = TrainSettings(steps=50, batch_size=2, crop=None, num_workers=0)
+    torch.manual_seed(0)
+    model = torch.nn.Linear(3, 1)
+    recipe = DepthRecipe(model, _Frames(), lambda m, b, g, amp: m(b["x"]).square().mean(), settings, "cpu")
+    saved_logs = []
+    loop = TrainingLoop(tmp_path, recipe, "cpu", Budget(checkpoint_minutes=0.0), progress=False)
+    original_save = loop.save
+    loop.save = lambda: (saved_logs.append(list(recipe.losses)), original_save())  # what each save holds
+    loop.budget = Budget(checkpoint_minutes=0.0, stop_after=7)
+    assert not loop.run() and loop.step == 7
+    # a timed save before each step after the first, and the last one: each holds the steps made so far
+    assert [len(logs) for logs in saved_logs] == [1, 2, 3, 4, 5, 6, 7]
+    assert [s for s, _ in recipe.losses] == list(range(1, 8))
+    # a budget already spent after min_steps: three steps, all logged, then the stop
+    loop2 = TrainingLoop(tmp_path / "b", DepthRecipe(torch.nn.Linear(3, 1), _Frames(),
+                                                     lambda m, b, g, amp: m(b["x"]).mean(), settings, "cpu"),
+                         "cpu", Budget(max_minutes=1e-9, min_steps=3), progress=False)
+    assert not loop2.run() and loop2.step == 3
+    assert [s for s, _ in loop2.recipe.losses] == [1, 2, 3]

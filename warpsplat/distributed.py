@@ -95,11 +95,16 @@ def _collective_device() -> torch.device:
 
 def broadcast_flag(flag: bool) -> bool:
     """Rank 0's ``flag`` on every process (a decision all must take together, e.g. stop now)."""
+    return broadcast_flags([flag])[0]
+
+
+def broadcast_flags(flags: list) -> list[bool]:
+    """Rank 0's ``flags`` on every process, in one broadcast (one host sync; none with one process)."""
     if not active():
-        return bool(flag)
-    t = torch.tensor([1 if flag else 0], device=_collective_device())
+        return [bool(f) for f in flags]
+    t = torch.tensor([1 if f else 0 for f in flags], device=_collective_device())
     dist.broadcast(t, 0)
-    return bool(t.item())
+    return [bool(v) for v in t.tolist()]
 
 
 def sum_over_processes(values: list[float]) -> list[float]:

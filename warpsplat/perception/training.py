@@ -81,8 +81,8 @@ class Recipe:
 
     def after_step(self, loop: "TrainingLoop", step: int, loss: float, frames: int) -> None:
         """Log optimiser step ``step`` (1-based; its mean loss over its ``frames``); rank 0 only. The loop
-        reads the losses back from the device every ``LOSS_READ_STEPS`` steps, epoch end and save (one
-        host sync for them all), so this comes a few steps late, in step order."""
+        reads the losses back from the device every ``LOSS_READ_STEPS`` steps (``read_every``), at each
+        epoch end and save (one host sync for them all), so this comes a few steps late, in step order."""
 
     def ends_epoch(self, steps_done: int) -> bool:
         """Whether the step that brings the count to ``steps_done`` closes an epoch."""
@@ -194,9 +194,13 @@ def _card_kind(path: Path) -> str:
 class TrainingLoop:
     """One call of the loop on ``recipe``, saving into ``out_dir``; :meth:`run` trains."""
 
-    def __init__(self, out_dir, recipe: Recipe, device, budget: Budget = Budget(), progress: bool = True):
+    def __init__(self, out_dir, recipe: Recipe, device, budget: Budget = Budget(), progress: bool = True,
+                 read_every: int = LOSS_READ_STEPS):
         self.out = Path(out_dir)
         self.recipe, self.budget = recipe, budget
+        # steps between loss read-backs (host syncs); 1: every step ends with its loss on the host, so
+        # ``step_seconds`` are device times (benchmarks)
+        self.read_every = int(read_every)
         self.device = torch.device(device)
         self.rank, self.world = dist.rank(), dist.world_size()
         self.main = self.rank == 0
@@ -249,14 +253,19 @@ class TrainingLoop:
             save_atomic(self.state_dict(), self.state_path)
 
     # -- training ------------------------------------------------------------------------------
-    def _stop_now(self, steps_now: int, last_step_seconds: float) -> bool:
+    def _out_of_time(self, steps_now: int, unread_steps: int, horizon: int) -> bool:
+        """Whether the next ``horizon`` steps would end past the time budget: the wall time so far, plus
+        the steps queued on the device and not yet waited for, plus those, at this call's mean step time."""
         b = self.budget
-        if b.stop_after is not None and steps_now >= b.stop_after:
-            return True
         if b.max_minutes is None or steps_now < b.min_steps:
             return False
         started = b.started if b.started is not None else self._started
-        return time.perf_counter() - started + last_step_seconds > 60.0 * b.max_minutes
+        mean_step = self.seconds_now / max(steps_now, 1)
+        return time.perf_counter() - started + (unread_steps + horizon) * mean_step > 60.0 * b.max_minutes
+
+    def _save_due(self, last_save: float) -> bool:
+        b = self.budget
+        return b.checkpoint_minutes is not None and time.perf_counter() - last_save > 60.0 * b.checkpoint_minutes
 
     def run(self) -> bool:
         """Train from the saved state (if any) to the recipe's last step or the budget; True when complete."""
@@ -296,11 +305,25 @@ class TrainingLoop:
 
         complete = True
         while self.step < r.total_steps:
-            # the next step's time: the mean of this call's (a step's wall time alone is its launch
-            # time when no loss is read back, and the whole wait when one is)
-            if dist.broadcast_flag(self._stop_now(steps_now, self.seconds_now / max(steps_now, 1))):
+            if self.budget.stop_after is not None and steps_now >= self.budget.stop_after:
                 complete = False
                 break
+            # the clock's decisions: one process takes them before every step, with no host sync;
+            # several take rank 0's every read_every steps, in one broadcast (so no sync a step), for
+            # the steps up to the next decision: stop before those that would end past the budget; a
+            # timed save (its read-back of the losses is a collective: all take it at the same step)
+            stop = save_due = False
+            if self.world == 1 or steps_now % self.read_every == 0:
+                horizon = 1 if self.world == 1 else self.read_every
+                stop, save_due = dist.broadcast_flags([self._out_of_time(steps_now, len(pending), horizon),
+                                                       steps_now > 0 and self._save_due(last_save)])
+            if stop:
+                complete = False
+                break
+            if save_due and saved_step != self.step:
+                read_losses()  # the saved state holds every step's log
+                self.save()
+                last_save, saved_step = time.perf_counter(), self.step
             t0 = time.perf_counter()
             batches = batches or iter(loader)
             frames = r.step_frames(self.step)
@@ -328,7 +351,7 @@ class TrainingLoop:
             steps_now += 1
             pending.append((self.step, loss_sum, len(frames)))
             ends_epoch = r.ends_epoch(self.step)
-            if ends_epoch or len(pending) >= LOSS_READ_STEPS or self.step == r.total_steps:
+            if ends_epoch or len(pending) >= self.read_every or self.step == r.total_steps:
                 read_losses()
             last_step = time.perf_counter() - t0
             self.seconds += last_step
@@ -340,9 +363,7 @@ class TrainingLoop:
                     r.model.train()
                 self.save()
                 last_save, saved_step = time.perf_counter(), self.step
-            elif (self.budget.checkpoint_every and self.step % self.budget.checkpoint_every == 0) or (
-                    self.budget.checkpoint_minutes is not None
-                    and time.perf_counter() - last_save > 60.0 * self.budget.checkpoint_minutes):
+            elif self.budget.checkpoint_every and self.step % self.budget.checkpoint_every == 0:
                 read_losses()  # the saved state holds every step's log
                 self.save()
                 last_save, saved_step = time.perf_counter(), self.step
