@@ -6,7 +6,8 @@
         --retrain "MINUTES=21 bash benchmarks/train_campaign.sh" [--history /tmp/job/seg/history.json]
 
 Each ``--bench NAME=PATH`` is a bench-seg / bench-depth JSON holding one row of the shipped folder and
-one of the new model (warpsplat.perception.shipping); ``--history`` adds the learning curve (one point a
+one of the new model (warpsplat.perception.shipping), which ``--bench-row NAME=FOLDER`` names where the
+bench ran it from another folder (e.g. ``runs/seg`` on the GPU machine); ``--history`` adds the learning curve (one point a
 tenth of the run) to the card. ``--dry-run`` prints the card and writes nothing.
 """
 
@@ -45,6 +46,8 @@ def main(argv=None) -> int:
     p.add_argument("--kind", required=True, choices=KINDS)
     p.add_argument("--into", type=Path, required=True, help="the shipped model folder it replaces")
     p.add_argument("--bench", action="append", default=[], metavar="NAME=PATH", help="an unseen set's bench JSON")
+    p.add_argument("--bench-row", action="append", default=[], metavar="NAME=FOLDER",
+                   help="the new model's folder as set NAME's bench named it (default: NEW itself)")
     p.add_argument("--device", required=True, help="the card of the GPU (or CPU) that trained it")
     p.add_argument("--minutes", type=float, required=True, help="training minutes")
     p.add_argument("--what", required=True, help="one sentence: what was trained from what")
@@ -54,17 +57,18 @@ def main(argv=None) -> int:
     p.add_argument("--force", action="store_true", help="ship even where it does not beat the shipped model")
     p.add_argument("--dry-run", action="store_true", help="print the card, write nothing")
     args = p.parse_args(argv)
-    benches = {}
-    for item in args.bench:
-        name, sep, path = item.rpartition("=")
-        if not sep or not name:
-            p.error(f"--bench {item!r}: expected NAME=PATH")
-        benches[name] = Path(path)
+    benches, rows = {}, {}
+    for flag, items, into in (("--bench", args.bench, benches), ("--bench-row", args.bench_row, rows)):
+        for item in items:
+            name, sep, path = item.rpartition("=")
+            if not sep or not name:
+                p.error(f"{flag} {item!r}: expected NAME=PATH")
+            into[name] = Path(path)
     info = {"device": args.device, "minutes": args.minutes, "what": args.what,
             **({"data": args.data} if args.data else {}), "how_to_retrain": args.retrain,
             **({"curve": learning_curve(args.history)} if args.history else {})}
     try:
-        card = ship(args.new, args.into, args.kind, benches, info, force=args.force, dry_run=args.dry_run)
+        card = ship(args.new, args.into, args.kind, benches, info, force=args.force, dry_run=args.dry_run, rows=rows)
     except (ValueError, FileNotFoundError) as exc:
         print(f"ship_model: {exc}", file=sys.stderr)
         return 1

@@ -77,7 +77,7 @@ def test_depth_rows_are_matched_by_their_method_and_the_references_kept(tmp_path
                                                       "delta1_all": 0.835}, {"method": "raft:runs/raft", "delta1_all": 0.918}]
     path = tmp_path / "d.json"
     path.write_text(json.dumps({"meta": {}, "rows": rows}))
-    c = compare(path, Path("warpsplat/perception/models/raft-stereo"), "raft-stereo")
+    c = compare(path, Path("warpsplat/perception/models/raft-stereo"), "raft-stereo", Path("runs/raft"))
     assert c["previous"]["delta1_all"] == 0.835
     assert c["this"]["delta1_all"] == 0.918 and c["reference"]["sgbm"]["delta1_all"] == 0.84
 
@@ -107,3 +107,29 @@ def test_the_script_adds_the_learning_curve_and_a_dry_run_writes_nothing(folders
     assert script.main([str(new), "--kind", "segmentation", "--into", str(shipped), "--device", "d", "--minutes",
                         "1", "--what", "w", "--bench", f"x={_bench(tmp_path / 'b.json', {shipped: 0.9, new: 0.8})}"]) == 1
     assert "does not beat" in capsys.readouterr().err
+
+
+def test_the_new_row_must_be_the_new_model_and_a_nan_score_loses(folders, tmp_path):
+    shipped, new = folders
+    other = tmp_path / "runs" / "other"
+    with pytest.raises(ValueError, match="one of the new model"):  # a bench of another model ships nothing
+        ship(new, shipped, "segmentation", {"x": _bench(tmp_path / "a.json", {shipped: 0.7, other: 0.9})}, INFO)
+    # the bench ran the new model from another folder (the GPU machine's runs/seg): named per set
+    card = ship(new, shipped, "segmentation", {"x": _bench(tmp_path / "b.json", {shipped: 0.7, other: 0.9})},
+                INFO, dry_run=True, rows={"x": other})
+    assert card["unseen"]["x"]["this"]["model_dir"] == str(other)
+    with pytest.raises(ValueError, match="rows names sets no bench gives: y"):
+        ship(new, shipped, "segmentation", {"x": tmp_path / "b.json"}, INFO, rows={"y": other})
+    with pytest.raises(ValueError, match="does not beat"):
+        ship(new, shipped, "segmentation", {"x": _bench(tmp_path / "c.json", {shipped: 0.7, new: float("nan")})}, INFO)
+
+
+def test_a_swap_cut_off_between_its_renames_is_undone_at_the_next_call(folders, tmp_path):
+    shipped, new = folders
+    before = {p.name: p.read_bytes() for p in shipped.iterdir()}
+    shipped.rename(shipped.with_name("manet.previous"))  # killed after the first rename
+    (shipped.parent / "manet.shipping").mkdir()
+    with pytest.raises(ValueError, match="does not beat"):  # the call restores, then refuses as usual
+        ship(new, shipped, "segmentation", {"x": _bench(tmp_path / "a.json", {shipped: 0.9, new: 0.8})}, INFO)
+    assert {p.name: p.read_bytes() for p in shipped.iterdir()} == before
+    assert sorted(p.name for p in shipped.parent.iterdir()) == ["manet"]
