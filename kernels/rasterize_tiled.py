@@ -4,8 +4,9 @@ The same model, skip rules and outputs as ``rasterize_forward`` / ``rasterize_ba
 per-pixel kernels), organised as gsplat's rasterizer is, with Warp's tile primitives. A block covers
 a ``block`` = (width, height) part of a tile, one thread per pixel: the whole 16x16 tile (256 threads,
 the "tile" path), or an 8x4 part of it (32 threads, one warp: the "warp" path, where every block-wide
-step below is a warp's shuffle, with no shared memory or barrier, and each warp starts its walk at its
-own deepest contributor and skips a Gaussian none of its pixels uses, as gsplat's backward does):
+reduction below is a warp's shuffle reduction, and each warp starts its walk at its own deepest
+contributor and skips a Gaussian none of its pixels uses, as gsplat's backward does; the batch still
+goes through shared memory):
 
 * forward: the block walks its tile's depth-sorted list in batches of as many entries as it has
   threads; each thread loads one entry of the batch (2D mean, conic, opacity, depth, slope and id)
@@ -16,10 +17,10 @@ own deepest contributor and skips a Gaussian none of its pixels uses, as gsplat'
 * backward: the block walks back to front, from the last entry any of its pixels used, each pixel
   from its own last contributor (``n_walked``), recovering T_i = T_{i+1} / (1 - alpha_i) from the
   final transmittance and carrying R_i = sum_{j>i} w_j (v . f_j) + T_final (v . bg), so that
-  dL/dalpha_i = T_i (v . f_i) - R_i / (1 - alpha_i). A Gaussian no pixel of the block used costs one
-  reduction of a flag; the others' gradients (2D mean, conic, opacity, depth, slope, features, plus a
-  count of the pixels that used it) are reduced across the block, and one thread adds them to global
-  memory.
+  dL/dalpha_i = T_i (v . f_i) - R_i / (1 - alpha_i). Each Gaussian's gradients (2D mean, conic,
+  opacity, depth, slope, features, plus a count of the pixels that used it) are reduced across the
+  block, and one thread adds them to global memory where some pixel used it; a warp-sized block first
+  reduces a flag and skips the Gaussians none of its pixels used.
 
 The channel count C and the block shape are compile-time here (register vectors), so the kernels are
 built per (C, block) by ``forward_kernel(C, block)`` / ``backward_kernel(C, block)``. Launch with
@@ -37,13 +38,15 @@ from .rasterize_common import (SplatGrads, SplatList, splat_alpha_at, splat_alph
 
 TILE_BLOCK = (TILE_SIZE, TILE_SIZE)  # the "tile" path: one block of 256 threads a tile
 WARP_BLOCK = (8, 4)  # the "warp" path: one warp of 32 threads an 8x4 part of a tile (8 a tile)
+WARP_THREADS = 32
 BLOCK_SIZE = TILE_SIZE * TILE_SIZE  # threads of a TILE_BLOCK
 _TILE = wp.constant(TILE_SIZE)
 _T_MIN = wp.constant(TRANSMITTANCE_MIN)
 # one list entry as the block keeps it in shared memory:
 # mean x, y | conic a, b, c | opacity | centre depth z_c | inverse-depth slope x, y
 splat_record = wp.types.vector(length=9, dtype=wp.float32)
-NUM_PARAM_GRADS = 9  # the backward's reduced vector: 9 parameter gradients, then C features
+NUM_PARAM_GRADS = 10  # the backward's reduced vector: 9 parameter gradients and a pixel count, then C features
+_USED = wp.constant(9)  # the count's entry
 
 
 def check_block(block) -> tuple[int, int]:
@@ -186,6 +189,9 @@ def backward_kernel(C: int, block=TILE_BLOCK):
     vecC = wp.types.vector(length=C, dtype=wp.float32)
     NT = block_threads(block)
     block_pixel = block_pixel_func(block)
+    # a warp-sized block first asks (one shuffle reduction) whether any of its pixels used a Gaussian and
+    # skips it if none did; a tile-sized block, where nearly every entry is used by some pixel, sums at once
+    skip_unused = NT <= WARP_THREADS
     vecG = wp.types.vector(length=NUM_PARAM_GRADS + C, dtype=wp.float32)
 
     def rasterize_bwd_tiled(
@@ -258,14 +264,19 @@ def backward_kernel(C: int, block=TILE_BLOCK):
                         grad[6] = vz[0]
                         grad[7] = vz[1]
                         grad[8] = vz[2]
+                        grad[_USED] = 1.0
                         for c in range(C):
                             grad[NUM_PARAM_GRADS + c] = w * vF[c]
                         used = 1
-                # whether some pixel of the block used it (also the barrier before the batch is
-                # overwritten); only then the gradients' reduction, and one thread's atomics
-                if wp.tile_max(wp.tile(used))[0] > 0:
+                # the block's reduction (also the barrier before the batch is overwritten), skipped
+                # after a reduction of the flag where none of a warp-sized block's pixels used it;
+                # one thread's atomics where some pixel did
+                any_used = int(1)
+                if wp.static(skip_unused):
+                    any_used = wp.tile_max(wp.tile(used))[0]
+                if any_used > 0:
                     total = wp.tile_sum(wp.tile(grad, preserve_type=True))[0]
-                    if lane == 0:
+                    if lane == 0 and total[_USED] > 0.0:
                         wp.atomic_add(v.means2d, g, wp.vec2(total[0], total[1]))
                         wp.atomic_add(v.conics, g, wp.vec3(total[2], total[3], total[4]))
                         wp.atomic_add(v.opacities, g, total[5])
