@@ -5,7 +5,9 @@ set -u
 J=${J:-/tmp/job}; R=${R:-runs}; OUT=${OUT:-out}; mkdir -p "$OUT"
 tar czf "$OUT/results.tar.gz" --ignore-failed-read -C / $(cd / && ls -d tmp/jobs/*.log "${J#/}"/*.log "${J#/}"/*.done \
   "${J#/}"/speed "${J#/}"/out 2>/dev/null) 2>/dev/null
-for m in seg_model raft_small mono_small; do
+# the training campaign's models (train_campaign.sh packs them as $J/seg_model.tar.gz, $J/raft_model.tar.gz)
+cp "$J"/*_model.tar.gz "$OUT/" 2>/dev/null
+for m in seg_model raft_small mono_small; do  # perception_gpu.sh's folders
   [ -d "$R/$m" ] && tar czf "$OUT/$m.tar.gz" --exclude='train_state.pt' -C "$R" "$m"
 done
 ls -la "$OUT"
