@@ -239,7 +239,6 @@ def backward_kernel(C: int, block=TILE_BLOCK):
                 j = n - 1 - jj
                 g = batch_ids[j]  # read by every thread before the barrier below
                 grad = vecG()
-                used = int(0)
                 if b0 + j < walked:
                     r = batch[j]
                     dx = fx - r[0]
@@ -267,14 +266,13 @@ def backward_kernel(C: int, block=TILE_BLOCK):
                         grad[_USED] = 1.0
                         for c in range(C):
                             grad[NUM_PARAM_GRADS + c] = w * vF[c]
-                        used = 1
                 # the block's reduction (also the barrier before the batch is overwritten), skipped
                 # after a reduction of the flag where none of a warp-sized block's pixels used it;
                 # one thread's atomics where some pixel did
-                any_used = int(1)
+                any_used = float(1.0)
                 if wp.static(skip_unused):
-                    any_used = wp.tile_max(wp.tile(used))[0]
-                if any_used > 0:
+                    any_used = wp.tile_max(wp.tile(grad[_USED]))[0]
+                if any_used > 0.0:
                     total = wp.tile_sum(wp.tile(grad, preserve_type=True))[0]
                     if lane == 0 and total[_USED] > 0.0:
                         wp.atomic_add(v.means2d, g, wp.vec2(total[0], total[1]))
