@@ -93,13 +93,9 @@ def _collective_device() -> torch.device:
     return torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else torch.device("cpu")
 
 
-def broadcast_flag(flag: bool) -> bool:
-    """Rank 0's ``flag`` on every process (a decision all must take together, e.g. stop now)."""
-    return broadcast_flags([flag])[0]
-
-
 def broadcast_flags(flags: list) -> list[bool]:
-    """Rank 0's ``flags`` on every process, in one broadcast (one host sync; none with one process)."""
+    """Rank 0's ``flags`` on every process, in one broadcast (decisions all must take together, e.g. stop
+    now; one host sync, none with one process)."""
     if not active():
         return [bool(f) for f in flags]
     t = torch.tensor([1 if f else 0 for f in flags], device=_collective_device())
