@@ -28,16 +28,16 @@ def learning_curve(path: Path) -> dict:
     """A few points of a training history: segmentation's history.json (validation mIoU and rock IoU
     by epoch) or RAFT-Stereo's losses.json ([step, loss] pairs: the mean of the last 100 at each)."""
     doc = json.loads(Path(path).read_text())
+    picks = lambda n: sorted({round(i * (n - 1) / (CURVE_POINTS - 1)) for i in range(CURVE_POINTS)})  # noqa: E731
     if isinstance(doc, dict) and "history" in doc:
         h = doc["history"]
-        picks = sorted({round(i * (len(h) - 1) / (CURVE_POINTS - 1)) for i in range(CURVE_POINTS)})
         return {"columns": ["epoch", "val_mean_iou", "val_rock_iou", "images_per_s"],
                 "points": [[h[i]["epoch"], round(h[i]["val_mean_iou"], 4), round(h[i]["val_iou"]["rock"], 4),
-                            round(h[i]["images_per_s"], 1)] for i in picks]}
-    steps = [(int(s), float(v)) for s, v in doc]
-    picks = sorted({round(i * (len(steps) - 1) / (CURVE_POINTS - 1)) for i in range(CURVE_POINTS)})
-    mean = lambda i: sum(v for _, v in steps[max(0, i - 99):i + 1]) / len(steps[max(0, i - 99):i + 1])
-    return {"columns": ["step", "train_loss_mean100"], "points": [[steps[i][0], round(mean(i), 3)] for i in picks]}
+                            round(h[i]["images_per_s"], 1)] for i in picks(len(h))]}
+    steps, losses = [int(s) for s, _ in doc], [float(v) for _, v in doc]
+    mean = lambda i: sum(losses[max(0, i - 99):i + 1]) / (i + 1 - max(0, i - 99))  # noqa: E731
+    return {"columns": ["step", "train_loss_mean100"],
+            "points": [[steps[i], round(mean(i), 3)] for i in picks(len(steps))]}
 
 
 def main(argv=None) -> int:

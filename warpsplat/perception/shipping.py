@@ -35,7 +35,7 @@ def row_model(row: dict) -> Optional[str]:
 
 
 def _same(a: str, b: Path) -> bool:
-    return Path(a).resolve() == b.resolve() or Path(a).as_posix().rstrip("/") == b.as_posix().rstrip("/")
+    return Path(a).resolve() == b.resolve()  # relative paths: from the working directory
 
 
 def compare(bench_path: Path, shipped: Path, kind: str, new: Path) -> dict:
@@ -44,8 +44,9 @@ def compare(bench_path: Path, shipped: Path, kind: str, new: Path) -> dict:
     GPU machine)."""
     rows = json.loads(Path(bench_path).read_text())["rows"]
     key = HEADLINE[kind]
-    old = [r for r in rows if row_model(r) is not None and _same(row_model(r), shipped)]
-    this = [r for r in rows if row_model(r) is not None and _same(row_model(r), new)]
+    models = [(row_model(r), r) for r in rows]
+    old = [r for m, r in models if m is not None and _same(m, shipped)]
+    this = [r for m, r in models if m is not None and _same(m, new)]
     if len(old) != 1 or len(this) != 1:
         raise ValueError(f"{bench_path}: needs one row of the shipped model ({shipped}) and one of the new "
                          f"model ({new}), found {len(old)} and {len(this)}")

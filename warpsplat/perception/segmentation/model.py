@@ -122,8 +122,9 @@ class SegmentationModel(torch.nn.Module):
         size = self.input_size
         if size is not None and (W, H) != size:
             x = F.interpolate(x, size=(size[1], size[0]), mode="bilinear", align_corners=False, antialias=True)
-        self.use_memory_format(conv_memory_format(device))
-        x = x.contiguous(memory_format=conv_memory_format(device))
+        layout = conv_memory_format(device)
+        self.use_memory_format(layout)
+        x = x.contiguous(memory_format=layout)
         with autocast(device):
             logits = self(x).float()
         if autocast_enabled(device) and not bool(torch.isfinite(logits).all()):
