@@ -32,17 +32,11 @@ def eval_grid(run, dem: Dem, cell_size: float = DEM_CELL_SIZE) -> Grid:
     return Grid.covering((x0, y0, x1, y1), cell_size)
 
 
-def map_variance(run):
-    """The depth variance [N] (m^2) of the run's Gaussians, as its ``map.ply`` carries it (None without fusion)."""
-    fusion = run.mapper.fusion
-    return None if fusion is None else fusion.variance.detach().cpu().numpy()
-
-
 def method_rasters(run, grid: Grid, surface: str = DEM_SURFACE) -> dict:
     """``{"3dgs": HeightRaster, "point_cloud": HeightRaster}`` on ``grid``, the 3DGS one read from
     ``surface`` (the export's, ``DEM_SURFACES``)."""
     cloud = run.baseline.cloud
-    return {"3dgs": rasterize_map(run.mapper.map, grid, surface=surface, variance=map_variance(run)),
+    return {"3dgs": rasterize_map(run.mapper.map, grid, surface=surface, variance=run.mapper.depth_variance()),
             "point_cloud": rasterize_points(cloud.points.cpu().numpy(), cloud.labels.cpu().numpy(), grid, NUM_CLASSES)}
 
 
@@ -63,7 +57,7 @@ def score_dems(run, height_dem: Dem, lac_dem: Dem) -> dict:
     out = {"point_cloud": _dem_scores(rasterize_points(xyz, labels, grid, NUM_CLASSES), grid,
                                       rasterize_points(xyz, labels, lac_cells, NUM_CLASSES), lac_cells,
                                       height_dem, lac_dem)}
-    variance = map_variance(run)
+    variance = run.mapper.depth_variance()
 
     def rasters(on: Grid) -> dict:  # each surface once: means+density is made of the other two
         means = rasterize_map(run.mapper.map, on, surface="means", variance=variance)

@@ -510,6 +510,11 @@ class Mapper:
         check_rigid(c2w, "c2w")
         return Camera(viewmat_from_c2w(c2w.float()), K.float(), int(width), int(height))
 
+    def depth_variance(self):
+        """Each Gaussian's depth variance ``[N]`` float32 numpy (m^2, the fusion state) as ``map.ply``
+        carries it; None with fusion off."""
+        return None if self.fusion is None else self.fusion.variance.detach().cpu().numpy().astype("float32")
+
     def export_ply(self, path) -> None:
         """The map's 3DGS PLY (:meth:`GaussianMap.export_ply`) plus each Gaussian's insertion ``frame`` and
         its depth variance (``mapfile.VARIANCE_COLUMN``, with fusion on)."""
@@ -519,8 +524,9 @@ class Mapper:
         with self.lock:
             columns = self.map.ply_columns()
             columns["frame"] = self.insertions.frames.numpy().astype("int32")
-            if self.fusion is not None:
-                columns[VARIANCE_COLUMN] = self.fusion.variance.cpu().numpy().astype("float32")
+            variance = self.depth_variance()
+            if variance is not None:
+                columns[VARIANCE_COLUMN] = variance
         write_ply(path, columns)
 
     def memory_report(self) -> dict:
