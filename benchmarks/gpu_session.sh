@@ -9,7 +9,10 @@
 #   MINUTES=25 bash .device/warp2/job.sh start gpu bash benchmarks/gpu_session.sh
 # and bring back $J/speed, $J/out and the trained models (job.sh collect $J/speed $J/out; cp $J/*_model.tar.gz $OUT).
 # Knobs: MINUTES (the whole job, default 25), J (default /tmp/job), PY, COUNTS (default "1e5 1e6"),
-# SKIP_SPEED=1 (the campaign alone); the campaign's own knobs pass through.
+# SKIP_SPEED=1 (the campaign alone), PAPER=1 (the paper demo, benchmarks/paper_demo.sh, beside the campaign
+# into $J/paper with PAPER_ARGS, e.g. "--depth gt sgbm raft --semantics manet gt", the shipped models; its
+# report, scores and stage times in $J/paper_out; it shares the GPU with the training, so its stage times
+# are not an idle card's); the campaign's own knobs pass through.
 set -u
 export J=${J:-/tmp/job}; PY=${PY:-python3}; mkdir -p "$J/speed"
 MINUTES=${MINUTES:-25}
@@ -32,6 +35,13 @@ if [ "${SKIP_SPEED:-0}" != 1 ]; then
   done
 fi
 left=$(( (END - $(date +%s)) / 60 ))
+if [ "${PAPER:-0}" = 1 ]; then
+  say "the paper demo beside the campaign (at most $(( left - 2 )) minutes)"
+  # shellcheck disable=SC2086
+  PYTHON=$PY RUN_DIR=$J/paper OUT=$J/paper_out LIMIT_S=$(( (left - 2) * 60 )) bash benchmarks/paper_demo.sh ${PAPER_ARGS:-} \
+    > "$J/paper_demo.log" 2>&1 & paper=$!
+fi
 say "3. the training campaign for $left minutes"
 MINUTES=$left bash benchmarks/train_campaign.sh
+[ "${PAPER:-0}" = 1 ] && { wait $paper; say "paper demo: $(tail -n 1 "$J/paper_demo.log")"; }
 say "session finished"
