@@ -9,10 +9,11 @@ import pytest
 import torch
 
 from warpsplat.camera import intrinsics
-from warpsplat.constants import REGOLITH, STEREO_DISPARITY_SIGMA
+from warpsplat.constants import REGOLITH, ROCK, SKY, STEREO_DISPARITY_SIGMA
 from warpsplat.frame import Frame
 from warpsplat.mapping.config import FusionConfig, MapperConfig
-from warpsplat.mapping.fusion import depth_sigma, fuse_depth, sample_depth, step_gain
+from warpsplat.mapping.fusion import (depth_sigma, fuse_depth, fuse_semantics, pixel_values, sample_depth, step_gain,
+                                      uniform_cell)
 from warpsplat.mapping.mapper import Mapper
 
 K = intrinsics(100.0, 100.0, 32.0, 24.0)  # 64 x 48
@@ -131,9 +132,12 @@ def test_the_fusion_state_survives_a_checkpoint_round_trip():
     m.add_frame(_wall_frame(0, 0.0, torch.full((48, 64), 5.0)))
     m.add_frame(_wall_frame(1, 1.0, torch.full((48, 64), 4.0)))
     again = Mapper.from_state_dict(m.state_dict())
-    for name in ("variance", "support", "violations"):
+    for name in ("variance", "support", "violations", "label_views"):
         assert torch.equal(getattr(again.fusion, name), getattr(m.fusion, name))
-    assert int(m.fusion.support.max()) == 2
+    assert int(m.fusion.support.max()) == 2 and int(m.fusion.label_views.max()) == 2
+    older = m.state_dict()  # saved before the label views were counted: the depth agreements stand in
+    del older["fusion"]["label_views"]
+    assert torch.equal(Mapper.from_state_dict(older).fusion.label_views, m.fusion.support)
 
 
 def test_bad_fusion_settings_name_the_field():
@@ -298,3 +302,69 @@ def test_reseeding_claims_one_sample_per_new_voxel_and_one_per_emptied_voxel():
                                       [2.6, 0.6, 0.6]]), voxels, occupied)
     # the occupied voxel: none; the emptied one: one; the new one at x 2: one
     assert sorted(p[0] // 1 for p in again.points.tolist()) == [1.0, 2.0]
+
+
+def test_fuse_semantics_is_the_running_mean_over_the_views_by_hand():
+    logits = torch.tensor([[3.0, 0.0, 0.0], [1.5, 1.5, 0.0]])
+    support = torch.tensor([1, 2], dtype=torch.int32)  # the seed alone; the seed and one more view
+    observed = torch.tensor([[0.0, 3.0, 0.0], [0.0, 3.0, 0.0]])
+    fused = fuse_semantics(logits, support, observed)
+    assert torch.allclose(fused, torch.tensor([[1.5, 1.5, 0.0], [1.0, 2.0, 0.0]]))
+
+
+def test_pixel_values_take_the_pixel_holding_the_coordinates_clamped():
+    image = torch.arange(12).reshape(3, 4)
+    u, v = torch.tensor([0.0, 0.99, 3.5, 9.0, -1.0]), torch.tensor([0.0, 1.2, 2.99, 0.5, 1.0])
+    assert pixel_values(image, u, v).tolist() == [0, 4, 11, 3, 4]
+
+
+def test_uniform_cell_refuses_class_edges_and_the_image_border():
+    image = torch.zeros(6, 8, dtype=torch.long)
+    image[:, 4:] = 1  # a class edge between columns 3 and 4
+    u = torch.tensor([2.0, 4.2, 3.9, 6.0, 0.3, 7.8])
+    v = torch.tensor([3.0, 3.0, 3.0, 2.0, 3.0, 3.0])
+    # cells: columns 1-2 (one class); 3-4 and 3-4 (the edge); 5-6; beyond the first / last pixel centre
+    assert uniform_cell(image, u, v).tolist() == [True, False, False, True, False, False]
+
+
+def _labelled(frame: Frame, label: int, sky_rows: slice = slice(0, 0)) -> Frame:
+    labels = torch.full((frame.height, frame.width), label, dtype=torch.uint8)
+    labels[sky_rows] = SKY
+    return dataclasses.replace(frame, labels=labels)
+
+
+@pytest.mark.parametrize("semantics", [True, False])
+def test_agreeing_views_outvote_the_seed_frames_label_only_with_semantic_fusion(semantics):
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       fusion=FusionConfig(disparity_sigma=0.1, semantics=semantics))
+    m = Mapper(cfg)
+    wall = torch.full((48, 64), 5.0)
+    m.add_frame(_labelled(_wall_frame(0, 0.0, wall), ROCK))  # the seed frame mislabels the wall
+    seeds = len(m.map)
+    for i in (1, 2):  # two nearer views agree on its depth and call it regolith
+        m.add_frame(_labelled(_wall_frame(i, 0.5 * i, wall - 0.5 * i), REGOLITH))
+    labels = m.map.semantic_logits.detach()[:seeds].argmax(1)
+    seen = m.fusion.support[:seeds] == 3  # both later views agree on its depth
+    if semantics:  # and give it their label (away from the image's border)
+        seen &= m.fusion.label_views[:seeds] == 3
+    else:
+        assert bool((m.fusion.label_views == 1).all())
+    assert int(seen.sum()) > 0.3 * seeds
+    expected = REGOLITH if semantics else ROCK
+    assert bool((labels[seen] == expected).all())
+    if semantics:  # seed 3 at rock, then two views: the mean of three one-hot views
+        fused = m.map.semantic_logits.detach()[:seeds][seen]
+        assert torch.allclose(fused[:, ROCK], torch.full_like(fused[:, ROCK], 1.0))
+        assert torch.allclose(fused[:, REGOLITH], torch.full_like(fused[:, REGOLITH], 2.0))
+
+
+def test_a_pixel_labelled_sky_gives_no_semantic_vote():
+    cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                       fusion=FusionConfig(disparity_sigma=0.1))
+    m = Mapper(cfg)
+    wall = torch.full((48, 64), 5.0)
+    m.add_frame(_labelled(_wall_frame(0, 0.0, wall), ROCK))
+    before = m.map.semantic_logits.detach().clone()
+    m.add_frame(_labelled(_wall_frame(1, 1.0, wall - 1.0), REGOLITH, sky_rows=slice(0, 48)))  # all sky
+    assert int(m.frame_log[-1]["fused"]) > 0  # the depth still fuses
+    assert torch.equal(m.map.semantic_logits.detach()[:len(before)], before)

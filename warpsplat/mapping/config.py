@@ -138,6 +138,10 @@ class FusionConfig:
     # m; the optimiser moves a mean by var / (var + anchor_sigma^2) of its Adam step (``var`` its depth
     # variance): a seed of exact depth stays where it was measured, an uncertain one moves freely
     anchor_sigma: float = 0.01
+    # an agreeing view's label (not sky) joins the Gaussian's semantic logits as a running mean over its
+    # agreeing views (fusion.fuse_semantics); off: a Gaussian keeps its seed frame's label until the
+    # optimiser's semantic loss moves it
+    semantics: bool = True
 
     @property
     def stereo_sigma(self) -> float:
@@ -275,6 +279,9 @@ class MapperConfig:
                 raise ValueError(f"MapperConfig.fusion.{name} must be {kind}, got {v!r}")
         if isinstance(fu.cull_violations, bool) or not isinstance(fu.cull_violations, int) or fu.cull_violations < 1:
             raise ValueError(f"MapperConfig.fusion.cull_violations must be an int >= 1, got {fu.cull_violations!r}")
+        for name in ("enabled", "semantics"):
+            if not isinstance(getattr(fu, name), bool):
+                raise ValueError(f"MapperConfig.fusion.{name} must be True or False, got {getattr(fu, name)!r}")
         mv = self.prune.min_visibility
         if isinstance(mv, bool) or not isinstance(mv, (int, float)) or not 0 <= mv < float("inf"):
             raise ValueError(f"MapperConfig.prune.min_visibility must be a finite number >= 0 (px), got {mv!r}")

@@ -17,7 +17,10 @@ depth (and no depth edge) votes:
 - **is hidden** (the frame sees a surface in front of it): no verdict (it may be occluded).
 
 Gaussians with ``cull_violations`` violations or more, and more violations than support (agreements,
-the seeding one included), are removed. The point-cloud baseline does none of this (it stays the plain
+the seeding one included), are removed. With ``semantics`` on, an agreeing frame's label at the
+Gaussian's pixel (away from class edges) also joins its semantic logits as a running mean over the views that agreed
+(:func:`fuse_semantics`): a Gaussian seeded from the one frame that mislabelled it takes the label most
+of its views give (multi-view label fusion, as classical semantic mapping does). The point-cloud baseline does none of this (it stays the plain
 accumulated cloud of the seed paper).
 """
 
@@ -77,6 +80,8 @@ class FusionVotes:
     variance: torch.Tensor  # [N] m^2
     agreed: torch.Tensor  # [N] bool
     violated: torch.Tensor  # [N] bool
+    u: torch.Tensor  # [N] the means' pixel coordinates in the frame (pixel centres at +0.5)
+    v: torch.Tensor  # [N]
 
 
 def fuse_depth(means: torch.Tensor, variance: torch.Tensor, depth: torch.Tensor, K: torch.Tensor,
@@ -107,13 +112,47 @@ def fuse_depth(means: torch.Tensor, variance: torch.Tensor, depth: torch.Tensor,
     new_means = (pc_new - t) @ R  # back to world (R orthonormal)
     new_var = torch.where(agreed, variance * var_m / (variance + var_m), variance)  # (1 - gain) var, without the
     # cancellation of 1 - gain in float32 (an unknown variance of 1e4 m^2 and a 1 cm measurement: gain 1.0)
-    return FusionVotes(torch.where(agreed[:, None], new_means, means), new_var, agreed, violated)
+    return FusionVotes(torch.where(agreed[:, None], new_means, means), new_var, agreed, violated, u, v)
+
+
+def pixel_values(image: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """The values of ``image [H, W, ...]`` at the pixels holding coordinates ``u, v [N]`` (nearest; clamped
+    to the image).  # -> [N, ...]"""
+    H, W = image.shape[:2]
+    xi = torch.floor(u).long().clamp(0, W - 1)
+    yi = torch.floor(v).long().clamp(0, H - 1)
+    return image[yi, xi]
+
+
+def uniform_cell(image: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Whether the four pixels around coordinates ``u, v [N]`` (the cell :func:`sample_depth` interpolates
+    in) hold one value of ``image [H, W]``, inside the image: no class edge where a projection a pixel
+    off would read another class.  # -> [N] bool"""
+    H, W = image.shape
+    x0, y0 = torch.floor(u - 0.5), torch.floor(v - 0.5)
+    inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 <= W - 1) & (y0 + 1 <= H - 1)
+    xi, yi = x0.clamp(0, W - 2).long(), y0.clamp(0, H - 2).long()
+    c = image[yi, xi]
+    return inside & (image[yi, xi + 1] == c) & (image[yi + 1, xi] == c) & (image[yi + 1, xi + 1] == c)
+
+
+def fuse_semantics(logits: torch.Tensor, views: torch.Tensor, observed: torch.Tensor) -> torch.Tensor:
+    """Semantic logits ``[M, K]`` after one more view: the running mean ``L + (obs - L) / (n + 1)`` with
+    ``n = views [M]`` the views already in it (the seed counts as one) and ``observed [M, K]`` the new
+    view's logits (``frontend.semantic_logits_of``), so the label most views give wins and the logits stay
+    as large as one view's.  # -> [M, K]"""
+    weight = 1.0 / (views.to(logits.dtype) + 1.0)
+    return logits + (observed.to(logits) - logits) * weight[:, None]
+
+
+_STATE_FIELDS = ("variance", "support", "violations", "label_views")
 
 
 class SeedFusionState:
     """Per Gaussian of ``gmap``: ``variance [N]`` (m^2) of its depth estimate, ``support [N]`` and
-    ``violations [N]`` (int32 vote counts), kept in step with every add, prune and load of the map
-    through its change hook. Rows added without :meth:`set_new` get the ``default_variance`` (unknown)."""
+    ``violations [N]`` (int32 depth vote counts), ``label_views [N]`` (int32: the views in its semantic
+    logits, :func:`fuse_semantics`; the seed's counts), kept in step with every add, prune and load of the
+    map through its change hook. Rows added without :meth:`set_new` get the ``default_variance`` (unknown)."""
 
     def __init__(self, gmap: GaussianMap, default_variance: float = UNKNOWN_DEPTH_VARIANCE):
         self.default_variance = float(default_variance)
@@ -121,11 +160,12 @@ class SeedFusionState:
         self.variance = torch.empty(0, device=dev)
         self.support = torch.empty(0, dtype=torch.int32, device=dev)
         self.violations = torch.empty(0, dtype=torch.int32, device=dev)
+        self.label_views = torch.empty(0, dtype=torch.int32, device=dev)
         self._handle = gmap.add_change_hook(self._follow)
 
     def _follow(self, change: MapChange) -> None:
         n = int(change.new["means"].shape[0])
-        fills = {"variance": self.default_variance, "support": 1, "violations": 0}
+        fills = {"variance": self.default_variance, "support": 1, "violations": 0, "label_views": 1}
         for name, fill in fills.items():
             t = getattr(self, name)
             if change.reset:
@@ -141,12 +181,14 @@ class SeedFusionState:
         self.variance[start:] = variance.to(self.variance)
 
     def state_dict(self) -> dict:
-        return {"variance": self.variance.cpu().clone(), "support": self.support.cpu().clone(),
-                "violations": self.violations.cpu().clone()}
+        return {name: getattr(self, name).cpu().clone() for name in _STATE_FIELDS}
 
     def load_state_dict(self, state: dict) -> None:
+        """The state :meth:`state_dict` saved; one saved before ``label_views`` existed counts its depth
+        agreements (``support``) as the views in the logits."""
         n = self.variance.shape[0]
-        for name in ("variance", "support", "violations"):
+        state = {"label_views": state.get("support"), **state}
+        for name in _STATE_FIELDS:
             t = torch.as_tensor(state[name])
             if t.shape != (n,):
                 raise ValueError(f"fusion state {name} must have shape ({n},), got {tuple(t.shape)}")

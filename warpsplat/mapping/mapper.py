@@ -39,13 +39,14 @@ from ..frame import Frame
 from ..render import RenderOutput, render
 from .active_region import RegionIndex, cell_order, view_wedge
 from .config import MapperConfig
-from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs
-from .fusion import SeedFusionState, depth_sigma, fuse_depth, step_gain
+from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs, semantic_logits_of
+from .fusion import (FusionVotes, SeedFusionState, depth_sigma, fuse_depth, fuse_semantics, pixel_values, step_gain,
+                     uniform_cell)
 from .gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from .masked_adam import masked_adam_step
 from .insertions import InsertionLog
 from .keyframes import KeyframeBuffer, dequantize_probs, moved, quantize_probs
-from .losses import LossTarget, loss_terms, prepare_target, scale_ratio_loss
+from .losses import LossTarget, dense_and_empty_masks, hard_labels, loss_terms, prepare_target, scale_ratio_loss
 from .neighbours import knn_mean_distance
 from .normals import flat_rotations
 from .pruning import keep_mask
@@ -267,6 +268,8 @@ class Mapper:
             votes = fuse_depth(pick(self.map.means.detach()), pick(self.fusion.variance), inputs.depth.to(self.device),
                                f.K.float(), viewmat, f.baseline, noise, fc.min_sigma, fc.gate,
                                self.config.max_depth)
+            if fc.semantics and inputs.labels is not None:
+                self._fuse_labels(inputs, votes, rows)
             v, s = pick(self.fusion.violations) + votes.violated.int(), pick(self.fusion.support) + votes.agreed.int()
             cull = (v >= fc.cull_violations) & (v > s)
             if rows is None:
@@ -284,6 +287,25 @@ class Mapper:
             self.voxels.insert(votes.means[votes.agreed])
             culled = self.map.prune(keep)
         return {"fused": int(votes.agreed.sum()), "culled": culled}
+
+    def _fuse_labels(self, inputs: FrameInputs, votes: FusionVotes, rows: Optional[torch.Tensor]) -> None:
+        """The agreeing Gaussians' semantic logits take the frame's label at their pixel as one more view
+        (``fusion.fuse_semantics``) where the four pixels around it are of that class and in the map (a
+        class edge, sky or no depth: no vote). ``votes`` are of ``rows`` of the map (None: every row)."""
+        labels = inputs.labels.to(self.device)
+        dense, _ = dense_and_empty_masks(inputs.depth.to(self.device), labels, self.config.max_depth)
+        classes = torch.where(dense, hard_labels(labels), torch.full_like(dense, -1, dtype=torch.long))
+        voting = votes.agreed & uniform_cell(classes, votes.u, votes.v) & (pixel_values(classes, votes.u, votes.v) >= 0)
+        if not bool(voting.any()):
+            return
+        at = voting.nonzero().squeeze(1)
+        observed = semantic_logits_of(pixel_values(labels, votes.u[at], votes.v[at]), self.num_classes,
+                                      self.config.semantic_init_logit)
+        target = at if rows is None else rows.index_select(0, at)
+        logits, views = self.map.semantic_logits.detach(), self.fusion.label_views
+        logits.index_copy_(0, target, fuse_semantics(logits.index_select(0, target), views.index_select(0, target),
+                                                     observed))
+        views.index_add_(0, target, torch.ones_like(target, dtype=views.dtype))
 
     def _region_rows(self, centres: list, mark: bool = True, wedges=None) -> torch.Tensor:
         """The active region's rows [M] int64 on the map's device within reach of ``centres`` ([x, y] each)
