@@ -10,7 +10,7 @@ import pytest
 
 from warpsplat.demo import DATASET_FOLDER, STAGES_FILE, demo_config, run_demo
 from warpsplat.eval import ablation, evaluate
-from warpsplat.eval.evaluate import PARTS_FOLDER, RESULTS_FILE
+from warpsplat.eval.evaluate import PART_SECONDS_FILE, PARTS_FOLDER, RESULTS_FILE
 from warpsplat.sim.simulate import simulate
 
 CONFIG = demo_config(iterations_per_frame=1, final_iterations=2)
@@ -66,7 +66,9 @@ def test_a_cut_off_map_and_evaluation_resume_to_the_uninterrupted_scores(tmp_pat
     with pytest.raises(Killed):
         _demo(cut)
     parts = sorted(p.name for p in (cut / RUN / PARTS_FOLDER).iterdir())
-    assert parts == ["surface_3dgs.json", "surface_point_cloud.json", "views.json"]
+    assert parts == ["seconds.json", "surface_3dgs.json", "surface_point_cloud.json", "views.json"]
+    kept = json.loads((cut / RUN / PARTS_FOLDER / PART_SECONDS_FILE).read_text())
+    assert sorted(kept) == ["surface_3dgs", "surface_point_cloud", "views"] and all(v > 0 for v in kept.values())
     assert not (cut / RUN / RESULTS_FILE).exists()
     monkeypatch.undo()
 
@@ -80,6 +82,10 @@ def test_a_cut_off_map_and_evaluation_resume_to_the_uninterrupted_scores(tmp_pat
         want = json.loads((whole / "runs" / name / RESULTS_FILE).read_text())
         got = json.loads((cut / "runs" / name / RESULTS_FILE).read_text())
         assert _comparable(got) == _comparable(want), name
+    # each part's seconds: those scored before the cut keep theirs, the rest are timed now
+    seconds = json.loads((cut / RUN / RESULTS_FILE).read_text())["eval_seconds"]
+    assert {k: seconds[k] for k in kept} == kept
+    assert set(seconds) == {"views", "surface_3dgs", "surface_point_cloud", "density_surface", "dems", "perception"}
     stages = json.loads((cut / STAGES_FILE).read_text())
     assert stages[f"map {RUN.name}"]["runs"] == 2 and stages[f"map {RUN.name}"]["done"]
     assert stages[f"eval {RUN.name}"]["runs"] == 2 and stages[f"eval {RUN.name}"]["done"]
@@ -88,3 +94,18 @@ def test_a_cut_off_map_and_evaluation_resume_to_the_uninterrupted_scores(tmp_pat
     before = (cut / RUN / RESULTS_FILE).stat().st_mtime_ns
     _demo(cut)  # all done: nothing is mapped or scored again
     assert (cut / RUN / RESULTS_FILE).stat().st_mtime_ns == before
+
+
+def test_a_first_call_cut_off_mid_evaluation_keeps_the_parts_it_scored(tmp_path, monkeypatch):
+    simulate("tiny", tmp_path / "out" / DATASET_FOLDER, seed=0, progress=False, device="cpu")
+
+    def killed_density(*args, **kwargs):
+        raise Killed("eval")
+
+    monkeypatch.setattr(evaluate, "density_surface", killed_density)
+    with pytest.raises(Killed):
+        _demo(tmp_path / "out")  # no earlier call: nothing to resume, the map made afresh
+    runs = [p for p in (tmp_path / "out" / "runs").iterdir() if (p / PARTS_FOLDER).is_dir()]
+    assert len(runs) == 1
+    parts = sorted(p.name for p in (runs[0] / PARTS_FOLDER).iterdir())
+    assert parts == ["seconds.json", "surface_3dgs.json", "surface_point_cloud.json", "views.json"]

@@ -121,8 +121,10 @@ def _scored(cell: Cell, dataset_dir, run_dir: Path, config: MapperConfig, device
     map_seconds = time.perf_counter() - start if map_now else None
     with timed(f"eval {cell.name}"):
         run = load_run(run_dir, device)
+        # the parts scored so far are kept, also on a first call (its map was made afresh, which removed an
+        # older run's parts), so a call cut off mid-evaluation leaves them to the next
         results = evaluate(run, open_dataset(run, dataset_dir), progress=progress, mapped_every=mapped_every,
-                           parts_dir=run_dir / PARTS_FOLDER if resume else None)
+                           parts_dir=run_dir / PARTS_FOLDER)
         write_json(run_dir / RESULTS_FILE, results)
     timing = {"map_seconds": map_seconds, "wall_seconds": time.perf_counter() - start}
     # with the scores, before the cell's post: a job cut off after them keeps them with their times

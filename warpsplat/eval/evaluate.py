@@ -35,6 +35,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
@@ -263,21 +264,40 @@ def run_frames(run: LoadedRun, ds: TraverseDataset) -> dict[str, list[int]]:
 PARTS_FOLDER = "eval_parts"  # in the run folder: one JSON per scored part, so a resumed evaluation skips it
 
 
-def _part(parts_dir: Optional[Path], name: str, compute):
+PART_SECONDS_FILE = "seconds.json"  # in PARTS_FOLDER: the wall seconds each part took when it was scored
+
+
+def _kept_seconds(parts_dir: Path) -> dict:
+    path = parts_dir / PART_SECONDS_FILE
+    try:
+        return _read_json(path) if path.is_file() else {}
+    except ValueError:  # cut off while writing it
+        return {}
+
+
+def _part(parts_dir: Optional[Path], name: str, compute, seconds: dict):
     """``compute()``'s JSON-ready dict, or the one already stored as ``parts_dir/name.json``. Stored
-    parts are read back as JSON (NaN as None), so a resumed evaluation equals an uninterrupted one."""
-    if parts_dir is None:
-        return compute()
-    path = parts_dir / f"{name}.json"
-    if path.is_file():
+    parts are read back as JSON (NaN as None), so a resumed evaluation equals an uninterrupted one.
+    ``seconds[name]``: the wall time the part took (kept beside the parts: a stored part keeps its own)."""
+    path = None if parts_dir is None else parts_dir / f"{name}.json"
+    if path is not None and path.is_file():
         try:
-            return _read_json(path)
+            out = _read_json(path)
         except ValueError:  # cut off while writing it: score the part again
             pass
+        else:
+            seconds[name] = _kept_seconds(parts_dir).get(name)
+            return out
+    start = time.perf_counter()
+    out = compute()
+    seconds[name] = time.perf_counter() - start
+    if path is None:
+        return out
     parts_dir.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
-    write_json(tmp, compute())
+    write_json(tmp, out)
     tmp.replace(path)
+    write_json(parts_dir / PART_SECONDS_FILE, {**_kept_seconds(parts_dir), name: seconds[name]})
     return _read_json(path)
 
 
@@ -290,6 +310,7 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
     if isinstance(mapped_every, bool) or not isinstance(mapped_every, int) or mapped_every < 1:
         raise ValueError(f"mapped_every must be an int >= 1, got {mapped_every!r}")
     parts_dir = Path(parts_dir) if parts_dir is not None else None
+    seconds: dict = {}
     frames = run_frames(run, ds)
     scored = {"held_out": frames["held_out"], "mapped": frames["mapped"][::mapped_every]}
     results = {"run": str(run.run_dir), "dataset": str(ds.root), "depth_source": run.settings.get("depth_source"),
@@ -297,7 +318,7 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
                "frames": frames, "scored_frames": scored, "max_range": max_range, "threshold": SURFACE_DISTANCE_THRESHOLD,
                "timings": {k: v for k, v in run.timings.items() if k != "memory_vs_frames"},
                "memory_vs_frames": run.timings.get("memory_vs_frames", []),
-               "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress))}
+               "methods": _part(parts_dir, "views", lambda: score_views(run, ds, scored, max_range, progress), seconds)}
 
     @functools.cache  # opened at most once, and only if a part still needs it
     def chunks():  # memory-mapped (never all in memory)
@@ -316,7 +337,7 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
     for m, (xyz, lab) in recs.items():
         xyz, lab = xyz.cpu().numpy().astype(np.float64), lab.cpu().numpy()
         results["methods"][m].update(_part(parts_dir, f"surface_{m}",
-                                           lambda: score_surface(xyz, lab, *ground_truth(lac=m == "3dgs"))))
+                                           lambda: score_surface(xyz, lab, *ground_truth(lac=m == "3dgs")), seconds))
         results["methods"][m].update({"count": int(len(xyz)), "memory": memory[m]})
 
     def score_density():
@@ -324,17 +345,19 @@ def evaluate(run: LoadedRun, ds: TraverseDataset, max_range: float = DEPTH_EVAL_
         density = score_surface(xyz.numpy().astype(np.float64), lab.numpy(), *ground_truth(lac=False))
         return {"surface": density["surface"], "count": int(len(xyz))}
 
-    results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density)
+    results["methods"]["3dgs"]["density_surface"] = _part(parts_dir, "density_surface", score_density, seconds)
 
     results["methods"]["3dgs"]["lac_means"] = results["methods"]["3dgs"]["lac"]  # the means per cell, for comparison
-    dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems(ds)))
+    dems = _part(parts_dir, "dems", lambda: score_dems(run, *natural_dems(ds)), seconds)
     for m, scores in dems.items():
         results["methods"][m].update(scores)
     results["methods"]["3dgs"]["mapping_fps"] = run.timings.get("frames_per_second")
     depth_source, semantic_source = run.settings.get("depth_source"), run.settings.get("semantic_source")
     if depth_source and semantic_source:
         results["perception"] = _part(parts_dir, "perception", lambda: score_perception(
-            ds, depth_source, semantic_source, sorted(frames["held_out"] + frames["mapped"]), max_range, progress))
+            ds, depth_source, semantic_source, sorted(frames["held_out"] + frames["mapped"]), max_range, progress),
+            seconds)
+    results["eval_seconds"] = seconds  # per part: where an evaluation's time goes (a stored part: when scored)
     return results
 
 
