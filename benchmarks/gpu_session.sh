@@ -36,6 +36,8 @@ if [ "${SKIP_SPEED:-0}" != 1 ]; then
 fi
 left=$(( (END - $(date +%s)) / 60 ))
 if [ "${PAPER:-0}" = 1 ]; then
+  # each training's part of the card beside the demo too (0.35 with RAFT-Stereo alone overran by 2.5x, H200)
+  export SHARE=${SHARE:-0.2}
   say "the paper demo beside the campaign (at most $(( left - 2 )) minutes)"
   # shellcheck disable=SC2086
   PYTHON=$PY RUN_DIR=$J/paper OUT=$J/paper_out LIMIT_S=$(( (left - 2) * 60 )) bash benchmarks/paper_demo.sh ${PAPER_ARGS:-} \

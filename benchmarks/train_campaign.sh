@@ -43,7 +43,10 @@ RAFT_INIT=${RAFT_INIT:-warpsplat/perception/models/raft-stereo}
 SCENES=${SCENES:-144,6,12}; DEMO_SCENES=${DEMO_SCENES:-0,1,8}; FRAMES=${FRAMES:-20}; WORKERS=${WORKERS:-12}
 DATA_SEED=${DATA_SEED:-21}; TRAVERSE_PRESET=${TRAVERSE_PRESET:-paper}
 DD_ARGS=${DD_ARGS:---preset demo --spirals 1 --size 1024x768}
-SEG_BATCH=${SEG_BATCH:-32}; SEG_CROP=${SEG_CROP:-512x384}; SEG_SCALES=${SEG_SCALES:-1,0.5,0.3125}; SEG_LR=${SEG_LR:-8e-4}
+# SEG_LR: a continued model's fine-tuning. 8e-4 (the first campaigns, from weak weights) took the shipped
+# MANet's validation mIoU from 78 to 64-74 % in a 7-minute job that ended before its cosine decayed
+# (H200, 2026-12-22, benchmarks/RESULTS.md)
+SEG_BATCH=${SEG_BATCH:-32}; SEG_CROP=${SEG_CROP:-512x384}; SEG_SCALES=${SEG_SCALES:-1,0.5,0.3125}; SEG_LR=${SEG_LR:-4e-4}
 # the shipped MANet's architecture and rock weight (an --init must match the architecture)
 SEG_ARGS=${SEG_ARGS:---arch manet --encoder mobilenet_v2 --encoder-depth 4 --decoder-channels 128,64,32,16 --class-weights 1,3,1,1,1,1}
 RAFT_BATCH=${RAFT_BATCH:-8}; RAFT_CROP=${RAFT_CROP:-512x256}; RAFT_ARGS=${RAFT_ARGS:---workers 6}
