@@ -12,7 +12,8 @@
 # SKIP_SPEED=1 (the campaign alone), PAPER=1 (the paper demo, benchmarks/paper_demo.sh, beside the campaign
 # into $J/paper with PAPER_ARGS, e.g. "--depth gt sgbm raft --semantics manet gt", the shipped models; its
 # report, scores and stage times in $J/paper_out; it shares the GPU with the training, so its stage times
-# are not an idle card's); the campaign's own knobs pass through.
+# are not an idle card's), CAMPAIGN=0 (no training: the paper demo alone; on an H200 its first cell mapped
+# in 204 s beside the training, and its evaluation took more than 420 s); the campaign's own knobs pass through.
 set -u
 export J=${J:-/tmp/job}; PY=${PY:-python3}; mkdir -p "$J/speed"
 MINUTES=${MINUTES:-25}
@@ -43,7 +44,9 @@ if [ "${PAPER:-0}" = 1 ]; then
   PYTHON=$PY RUN_DIR=$J/paper OUT=$J/paper_out LIMIT_S=$(( (left - 2) * 60 )) bash benchmarks/paper_demo.sh ${PAPER_ARGS:-} \
     > "$J/paper_demo.log" 2>&1 & paper=$!
 fi
-say "3. the training campaign for $left minutes"
-MINUTES=$left bash benchmarks/train_campaign.sh
+if [ "${CAMPAIGN:-1}" = 1 ]; then
+  say "3. the training campaign for $left minutes"
+  MINUTES=$left bash benchmarks/train_campaign.sh
+fi
 [ "${PAPER:-0}" = 1 ] && { wait $paper; say "paper demo: $(tail -n 1 "$J/paper_demo.log")"; }
 say "session finished"
