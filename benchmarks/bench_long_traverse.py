@@ -265,6 +265,8 @@ def main(argv=None) -> dict:
     p.add_argument("--device", default="cpu")
     p.add_argument("--dense", action="store_true", help="the active region off (today's mapper)")
     p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--active-range", type=float, default=None,
+                   help="m; MapperConfig.active_range (default: ACTIVE_RANGE_FACTOR x max_depth)")
     p.add_argument("--iterations-per-frame", type=int, default=LONG_CONFIG["iterations_per_frame"])
     p.add_argument("--out", type=Path, default=Path("long_traverse.json"))
     p.add_argument("--figure", type=Path, default=None)
@@ -279,7 +281,7 @@ def main(argv=None) -> dict:
     from warpsplat._warp import cpu_threads
 
     config = dataclasses.replace(MapperConfig(**LONG_CONFIG), active_region=not args.dense,
-                                 iterations_per_frame=args.iterations_per_frame)
+                                 iterations_per_frame=args.iterations_per_frame, active_range=args.active_range)
     mmap_set = set_mmap_threshold(args.mmap_threshold)
     data = ensure_dataset(args.data, args.device)
     t = time.perf_counter()

@@ -275,10 +275,11 @@ def _kept_seconds(parts_dir: Path) -> dict:
         return {}
 
 
-def _part(parts_dir: Optional[Path], name: str, compute, seconds: dict):
+def _part(parts_dir: Optional[Path], name: str, compute, seconds: Optional[dict] = None):
     """``compute()``'s JSON-ready dict, or the one already stored as ``parts_dir/name.json``. Stored
     parts are read back as JSON (NaN as None), so a resumed evaluation equals an uninterrupted one.
     ``seconds[name]``: the wall time the part took (kept beside the parts: a stored part keeps its own)."""
+    seconds = {} if seconds is None else seconds
     path = None if parts_dir is None else parts_dir / f"{name}.json"
     if path is not None and path.is_file():
         try:
