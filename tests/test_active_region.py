@@ -9,7 +9,7 @@ import torch
 
 from planar_world import ground_frame, ground_traverse
 from warpsplat.mapping import mapper as mapper_module
-from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges, view_wedge
+from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges, far_plane, view_wedge
 from warpsplat.mapping.config import FusionConfig, MapperConfig, PruneConfig
 from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
 from warpsplat.mapping.mapper import Mapper
@@ -44,13 +44,13 @@ def test_the_index_keeps_every_row_in_a_chunk_of_its_cell_through_adds_and_prune
 
     assert index.starts[0] == 0 and index.ends[-1] == len(gmap) and np.array_equal(index.starts[1:], index.ends[:-1])
     keys = cell_keys(gmap.means.detach()[:, :2], 2.0).numpy()
-    xy = gmap.means.detach()[:, :2].double().numpy()
+    xyz = gmap.means.detach().double().numpy()
     for s, e, lo, hi in zip(index.starts, index.ends, index.lo, index.hi):
         assert len(set(keys[s:e])) == 1  # one cell a chunk
-        assert (xy[s:e] >= lo - 1e-9).all() and (xy[s:e] <= hi + 1e-9).all()
-    # a query returns exactly the rows of the chunks whose box is within reach
+        assert (xyz[s:e] >= lo - 1e-9).all() and (xyz[s:e] <= hi + 1e-9).all()  # its box holds its means
+    # a query returns exactly the rows of the chunks whose box is within reach (x, y)
     rows = index.rows([[5.0, 5.0]], reach=3.0)
-    d = np.maximum(np.maximum(index.lo - 5.0, 5.0 - index.hi), 0)
+    d = np.maximum(np.maximum(index.lo[:, :2] - 5.0, 5.0 - index.hi[:, :2]), 0)
     near = (d * d).sum(1) <= 9.0
     assert 0 < near.sum() < len(index)
     assert np.array_equal(rows, concat_ranges(index.starts[near], index.ends[near]))
@@ -186,6 +186,48 @@ def test_the_region_takes_the_cells_in_a_views_wedge():
         index.chunks_within([[0.0, 0.0]], 40.0, [wedge, wedge])
 
 
+def test_a_views_far_plane_is_at_its_z_depth_along_the_optical_axis():
+    f = ground_frame(0, 0.0)  # 1.5 m up, looking along +x pitched down onto the ground 4 m ahead
+    origin, axis, depth = far_plane(f.c2w, 20.0)
+    p = np.arctan(1.5 / 4.0)
+    assert np.allclose(origin, [0.0, 0.0, 1.5]) and np.allclose(axis, [np.cos(p), 0.0, -np.sin(p)]) and depth == 20.0
+    # z-depth against the world: the ground point 21 m ahead lies at 21 cos p + 1.5 sin p = 20.2 m
+    assert (np.array([21.0, 0.0, 0.0]) - origin) @ axis > 20.0 > (np.array([20.0, 0.0, 0.0]) - origin) @ axis
+
+
+def test_the_region_leaves_out_the_cells_beyond_a_views_far_plane():
+    gmap = GaussianMap()
+    g = torch.Generator().manual_seed(5)
+    # one chunk a cell, on the ground ahead: 10 m, 26 m (z-depth 24.9 m, beyond 20 m), and one 26 m ahead
+    # lifted 20 m, nearer along the pitched-down axis (z-depth 26 cos p - 18.5 sin p = 17.8 m)
+    _gaussians(gmap, [[10.0, 0.0], [26.0, 0.0]], g)
+    lifted = _gaussians(gmap, [[26.0, 8.0]], g)[0]
+    with torch.no_grad():
+        gmap.means[lifted, 2] = 20.0
+    index = RegionIndex(gmap, pad=0.0)
+    f = ground_frame(0, 0.0)
+    far = far_plane(f.c2w, 20.0)
+    assert index.chunks_within([[0.0, 0.0]], 40.0).tolist() == [0, 1, 2]
+    assert index.chunks_within([[0.0, 0.0]], 40.0, fars=[far]).tolist() == [0, 2]
+    assert index.chunks_within([[0.0, 0.0], [20.0, 0.0]], 40.0, fars=[far, None]).tolist() == [0, 1, 2]
+    with pytest.raises(ValueError, match="fars"):
+        index.chunks_within([[0.0, 0.0]], 40.0, fars=[far, far])
+
+
+def test_an_index_saved_with_ground_boxes_loads_with_boxes_from_the_map():
+    gmap = GaussianMap()
+    g = torch.Generator().manual_seed(6)
+    _gaussians(gmap, [[1.0, 1.0], [9.0, 1.0], [1.0, 9.0]], g)
+    index = RegionIndex(gmap)
+    index.dirty[:] = [True, False, True]
+    state = index.state_dict()
+    state["lo"], state["hi"] = state["lo"][:, :2], state["hi"][:, :2]  # as saved before the far plane
+    again = RegionIndex(gmap)
+    again.load_state_dict(state)
+    assert np.array_equal(again.lo, index.lo) and np.array_equal(again.hi, index.hi)
+    assert again.dirty.tolist() == [True, False, True]  # what was worked on since the last prune stays marked
+
+
 def test_a_gaussian_behind_every_drawn_keyframe_is_neither_projected_nor_stepped(monkeypatch):
     m = Mapper(dataclasses.replace(FAST, active_region=True, iterations_per_frame=0, prune=PruneConfig(every=0),
                                    fusion=FusionConfig(disparity_sigma=0.5)))
@@ -208,6 +250,13 @@ def test_a_gaussian_behind_every_drawn_keyframe_is_neither_projected_nor_stepped
     assert projected == [len(m.map) - 1] * 3
     for name, p in m.map.named_parameters().items():
         assert torch.equal(p.detach()[behind], before[name][behind]), name
+    # ahead of every camera but beyond its far plane (max_depth 20 m): not projected either
+    beyond = _gaussians(m.map, [[25.0, 0.0]], g)[0]
+    m.keyframes._views = [None] * len(m.keyframes._views)
+    projected.clear()
+    m.optimize(2)
+    assert projected == [len(m.map) - 2] * 2  # z-depth from the cameras (x 0-0.6) >= 22.9 m
+    assert torch.equal(m.map.means.detach()[beyond], torch.tensor([25.0, 0.0, 0.0]))
     # with the frustum test off the disc takes it
     m.config = dataclasses.replace(m.config, active_frustum=False)
     m.keyframes._views = [None] * len(m.keyframes._views)  # views made again, without wedges

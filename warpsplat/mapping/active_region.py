@@ -4,10 +4,12 @@ An iteration renders a few keyframes; a Gaussian far from all of their cameras c
 renders, so it need not be projected nor stepped. :class:`RegionIndex` is the mapper's spatial index
 for that: the map's rows grouped into *chunks*, each a contiguous row range of one insertion batch
 (one frame's new Gaussians) that lie in one ground cell (``ACTIVE_CELL_SIZE`` m squares in x, y),
-with the (x, y) box of its means. The mapper adds a frame's new Gaussians sorted by cell
+with the (x, y, z) box of its means. The mapper adds a frame's new Gaussians sorted by cell
 (:func:`cell_order`), so a frame makes one chunk per cell it seeds. A query (:meth:`RegionIndex.rows`)
-tests the chunks' boxes against discs around the cameras on the host (no device sync) and returns
-their rows; its cost is the number of chunks (about cells per frame times frames), not of rows.
+tests the chunks' boxes against discs around the cameras, and against each view's frustum (its wedge
+on the ground, :func:`view_wedge`, and its far plane at the losses' range, :func:`far_plane`), on the
+host (no device sync) and returns their rows; its cost is the number of chunks (about cells per frame
+times frames), not of rows.
 
 The index follows every add, prune and load of the map through its change hook (a prune keeps row
 order, so a chunk's range maps to its kept rows by a binary search). Means move (fusion, Adam), so
@@ -83,11 +85,22 @@ def view_wedge(c2w: torch.Tensor, K: torch.Tensor, width: int, height: int) -> O
     return np.array([[right[1], -right[0]], [-left[1], left[0]]])
 
 
+def far_plane(c2w: torch.Tensor, depth: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """A camera's far plane at z-depth ``depth``: ``(origin [3], axis [3], depth)``, the camera centre and its
+    unit optical axis (OpenCV: the camera's +z) in the world. A point ``p`` lies beyond it when
+    ``(p - origin) . axis > depth``. With ``depth`` the losses' ``max_depth``, the view scores no surface
+    there: its depth, dense and semantic terms stop at ``max_depth`` and its pixels beyond count as
+    empty space, which would only push a Gaussian there towards transparency."""
+    m = c2w.double().cpu().numpy()
+    axis = m[:3, 2] / np.linalg.norm(m[:3, 2])
+    return m[:3, 3].copy(), axis, float(depth)
+
+
 class RegionIndex:
-    """Chunks of ``gmap``'s rows by insertion batch and ground cell, with their (x, y) boxes.
+    """Chunks of ``gmap``'s rows by insertion batch and ground cell, with their boxes.
 
     Host arrays, ``C`` chunks in row order: ``starts [C]``, ``ends [C]`` int64 (row range),
-    ``lo [C, 2]``, ``hi [C, 2]`` float64 (box of the means' x, y, m), ``dirty [C]`` bool (selected or
+    ``lo [C, 3]``, ``hi [C, 3]`` float64 (box of the means, m), ``dirty [C]`` bool (selected or
     moved since the last :meth:`refresh`; new chunks are dirty).
     """
 
@@ -105,8 +118,8 @@ class RegionIndex:
     def _clear(self) -> None:
         self.starts = np.zeros(0, np.int64)
         self.ends = np.zeros(0, np.int64)
-        self.lo = np.zeros((0, 2))
-        self.hi = np.zeros((0, 2))
+        self.lo = np.zeros((0, 3))
+        self.hi = np.zeros((0, 3))
         self.dirty = np.zeros(0, bool)
 
     def __len__(self) -> int:
@@ -118,19 +131,19 @@ class RegionIndex:
         return int((self.ends - self.starts).sum())
 
     def nbytes(self) -> int:
-        """Host bytes of the index (8 + 8 + 16 + 16 + 1 a chunk)."""
+        """Host bytes of the index (8 + 8 + 24 + 24 + 1 a chunk)."""
         return sum(a.nbytes for a in (self.starts, self.ends, self.lo, self.hi, self.dirty))
 
     # -- following the map ----------------------------------------------------------------------
 
     def _append(self, start: int, end: int) -> None:
         """Index rows ``[start, end)`` as chunks of consecutive rows in one cell (one host read)."""
-        xy = self.gmap.means.detach()[start:end, :2].double().cpu()
-        keys = cell_keys(xy, self.cell_size).numpy()
+        xyz = self.gmap.means.detach()[start:end].double().cpu()
+        keys = cell_keys(xyz[:, :2], self.cell_size).numpy()
         bounds = _runs(keys)
-        xy = xy.numpy()
-        lo = np.minimum.reduceat(xy, bounds[:-1], axis=0) if keys.size else np.zeros((0, 2))
-        hi = np.maximum.reduceat(xy, bounds[:-1], axis=0) if keys.size else np.zeros((0, 2))
+        xyz = xyz.numpy()
+        lo = np.minimum.reduceat(xyz, bounds[:-1], axis=0) if keys.size else np.zeros((0, 3))
+        hi = np.maximum.reduceat(xyz, bounds[:-1], axis=0) if keys.size else np.zeros((0, 3))
         self.starts = np.concatenate([self.starts, start + bounds[:-1]])
         self.ends = np.concatenate([self.ends, start + bounds[1:]])
         self.lo = np.concatenate([self.lo, lo])
@@ -158,31 +171,38 @@ class RegionIndex:
 
     # -- queries --------------------------------------------------------------------------------
 
-    def chunks_within(self, centres: np.ndarray, reach: float, wedges=None) -> np.ndarray:
+    def chunks_within(self, centres: np.ndarray, reach: float, wedges=None, fars=None) -> np.ndarray:
         """Chunks [S] (ascending) whose padded box comes within ``reach`` m (x, y) of any of
         ``centres [V, 2]`` and, where ``wedges`` (one :func:`view_wedge` or None per centre) gives the
-        view's, is not wholly outside one of its two edges (conservative: a box is kept unless an edge
-        separates it from the wedge)."""
+        view's, is not wholly outside one of its two edges, and, where ``fars`` (one :func:`far_plane` or
+        None per centre) gives it, not wholly beyond the view's far plane (conservative: a box is kept
+        unless an edge or the plane separates it from the view)."""
         centres = np.asarray(centres, np.float64).reshape(-1, 2)
         wedges = [None] * len(centres) if wedges is None else list(wedges)
-        if len(wedges) != len(centres):
-            raise ValueError(f"wedges must give one wedge (or None) per centre: {len(wedges)} for {len(centres)}")
+        fars = [None] * len(centres) if fars is None else list(fars)
+        for name, given in (("wedges", wedges), ("fars", fars)):
+            if len(given) != len(centres):
+                raise ValueError(f"{name} must give one entry (or None) per centre: {len(given)} for {len(centres)}")
         lo, hi = self.lo - self.pad, self.hi + self.pad
         near = np.zeros(len(self), bool)
-        for c, wedge in zip(centres, wedges):
-            d = np.maximum(np.maximum(lo - c, c - hi), 0.0)
+        for c, wedge, far in zip(centres, wedges, fars):
+            d = np.maximum(np.maximum(lo[:, :2] - c, c - hi[:, :2]), 0.0)
             hit = (d * d).sum(1) <= reach * reach
             if wedge is not None:
                 for n in np.asarray(wedge, np.float64):  # the box corner furthest inside the edge's half-plane
-                    inner = np.where(n < 0, hi, lo)
+                    inner = np.where(n < 0, hi[:, :2], lo[:, :2])
                     hit &= (inner - c) @ n <= 0.0
+            if far is not None:  # the box corner nearest along the optical axis
+                origin, axis, depth = far
+                hit &= (np.where(axis < 0, hi, lo) - origin) @ axis <= depth
             near |= hit
         return np.flatnonzero(near)
 
-    def rows(self, centres: np.ndarray, reach: float, mark: bool = True, wedges=None) -> np.ndarray:
+    def rows(self, centres: np.ndarray, reach: float, mark: bool = True, wedges=None, fars=None) -> np.ndarray:
         """Rows [M] int64 (ascending) of the chunks within ``reach`` of ``centres [V, 2]`` (and their
-        ``wedges``: :meth:`chunks_within`); ``mark``: their chunks become dirty (their means may move)."""
-        chunks = self.chunks_within(centres, reach, wedges)
+        ``wedges`` and ``fars``: :meth:`chunks_within`); ``mark``: their chunks become dirty (their means
+        may move)."""
+        chunks = self.chunks_within(centres, reach, wedges, fars)
         if mark:
             self.dirty[chunks] = True
         return concat_ranges(self.starts[chunks], self.ends[chunks])
@@ -198,10 +218,10 @@ class RegionIndex:
             return
         starts, ends = self.starts[chunks], self.ends[chunks]
         rows = torch.from_numpy(concat_ranges(starts, ends))
-        xy = self.gmap.means.detach().index_select(0, rows.to(self.gmap.device))[:, :2].double().cpu().numpy()
+        xyz = self.gmap.means.detach().index_select(0, rows.to(self.gmap.device)).double().cpu().numpy()
         offsets = np.concatenate([[0], np.cumsum(ends - starts)[:-1]])
-        self.lo[chunks] = np.minimum.reduceat(xy, offsets, axis=0)
-        self.hi[chunks] = np.maximum.reduceat(xy, offsets, axis=0)
+        self.lo[chunks] = np.minimum.reduceat(xyz, offsets, axis=0)
+        self.hi[chunks] = np.maximum.reduceat(xyz, offsets, axis=0)
         self.dirty[:] = False
 
     # -- checkpoints ----------------------------------------------------------------------------
@@ -225,3 +245,9 @@ class RegionIndex:
         self.lo = np.asarray(state["lo"], np.float64).copy()
         self.hi = np.asarray(state["hi"], np.float64).copy()
         self.dirty = np.asarray(state["dirty"], bool).copy()
+        if self.lo.shape[1:] == (2,):  # saved with (x, y) boxes (before the far plane): boxes from the map
+            self.lo, self.hi = np.pad(self.lo, ((0, 0), (0, 1))), np.pad(self.hi, ((0, 0), (0, 1)))
+            worked_on = self.dirty.copy()
+            self.dirty[:] = True
+            self.refresh()
+            self.dirty = worked_on

@@ -220,9 +220,10 @@ class MapperConfig:
     # ``mapping.masked_adam``); fusion and pruning look at that region too. Off: every iteration projects
     # and steps the whole map (its cost grows with the map)
     active_region: bool = False
-    # ... and of those, only the cells not wholly outside the drawn keyframe's frustum as it falls on the
-    # ground (its view wedge, ``active_region.view_wedge``): a view culls what lies behind or beside it,
-    # so leaving those rows out changes none of its renders
+    # ... and of those, only the cells not wholly outside the drawn keyframe's frustum: its wedge on the
+    # ground (``active_region.view_wedge``: a view culls what lies behind or beside it, so leaving those rows
+    # out changes none of its renders) and its far plane at max_depth z-depth (``active_region.far_plane``:
+    # the view scores no surface beyond it)
     active_frustum: bool = True
     active_range: Optional[float] = None
     active_cell_size: float = ACTIVE_CELL_SIZE

@@ -18,10 +18,11 @@ depth (and no depth edge) votes:
 
 Gaussians with ``cull_violations`` violations or more, and more violations than support (agreements,
 the seeding one included), are removed. With ``semantics`` on, an agreeing frame's label at the
-Gaussian's pixel (away from class edges) also joins its semantic logits as a running mean over the views that agreed
-(:func:`fuse_semantics`): a Gaussian seeded from the one frame that mislabelled it takes the label most
-of its views give (multi-view label fusion, as classical semantic mapping does). The point-cloud baseline does none of this (it stays the plain
-accumulated cloud of the seed paper).
+Gaussian's pixel (away from class edges) also joins its semantic logits as a running mean over the
+views that labelled it (:func:`fuse_semantics`): a Gaussian seeded from the one frame that mislabelled
+it takes the label most of its views give (multi-view label fusion, as classical semantic mapping
+does). The point-cloud baseline does none of this (it stays the plain accumulated cloud of the seed
+paper).
 """
 
 from __future__ import annotations

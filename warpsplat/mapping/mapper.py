@@ -37,7 +37,7 @@ from ..checkpoint import save_atomic
 from ..constants import NUM_CLASSES, WORLD_MAX_EXTENT
 from ..frame import Frame
 from ..render import RenderOutput, render
-from .active_region import RegionIndex, cell_order, view_wedge
+from .active_region import RegionIndex, cell_order, far_plane, view_wedge
 from .config import MapperConfig
 from .frontend import FrameInputs, frame_samples, new_voxel_points, prepare_inputs, semantic_logits_of
 from .fusion import (FusionVotes, SeedFusionState, depth_sigma, fuse_depth, fuse_semantics, pixel_values, step_gain,
@@ -106,6 +106,7 @@ class View:
     target: LossTarget
     centre: tuple = (0.0, 0.0)  # the camera's world (x, y), m, on the host (the active region's query)
     wedge: Optional[object] = None  # [2, 2] numpy: its frustum's ground wedge (active_region.view_wedge), or None
+    far: Optional[tuple] = None  # its frustum's far plane at max_depth (active_region.far_plane), or None
 
     @property
     def nbytes(self) -> int:
@@ -172,11 +173,18 @@ class Mapper:
         frame was added (``prepare_inputs``), so none are checked here: a keyframe past the device budget
         is prepared at every draw, and the check is a host sync."""
         centre = tuple(float(x) for x in keyframe.c2w[:2, 3].tolist())  # host-side (stored) keyframe
-        wedge = self._wedge(keyframe)
+        wedge, far = self._wedge(keyframe), self._far(keyframe)
         f = moved(keyframe, self.device, non_blocking=True)
         target = prepare_target(LossTarget(f.rgb, f.depth, semantic_target(f)), self.config.loss.max_depth)
         return View(f.index, Camera(viewmat_from_c2w(f.c2w.float()), f.K.float(), f.width, f.height), target,
-                    centre, wedge)
+                    centre, wedge, far)
+
+    def _far(self, frame: Frame):
+        """The frame's far plane at ``max_depth`` for the active region's query (no loss term sees what
+        lies beyond it), or None (no active region, or ``active_frustum`` off)."""
+        if self.region is None or not self.config.active_frustum:
+            return None
+        return far_plane(frame.c2w, self.config.max_depth)
 
     def _wedge(self, frame: Frame):
         """The frame's frustum wedge on the ground for the active region's query (host tensors), or None
@@ -263,7 +271,8 @@ class Mapper:
             return {"fused": 0, "culled": 0}
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
-            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()], wedges=[self._wedge(f)])
+            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()], wedges=[self._wedge(f)],
+                                                                      fars=[self._far(f)])
             pick = (lambda t: t) if rows is None else (lambda t: t.index_select(0, rows))
             votes = fuse_depth(pick(self.map.means.detach()), pick(self.fusion.variance), inputs.depth.to(self.device),
                                f.K.float(), viewmat, f.baseline, noise, fc.min_sigma, fc.gate,
@@ -307,10 +316,11 @@ class Mapper:
                                                      observed))
         views.index_add_(0, target, torch.ones_like(target, dtype=views.dtype))
 
-    def _region_rows(self, centres: list, mark: bool = True, wedges=None) -> torch.Tensor:
+    def _region_rows(self, centres: list, mark: bool = True, wedges=None, fars=None) -> torch.Tensor:
         """The active region's rows [M] int64 on the map's device within reach of ``centres`` ([x, y] each)
-        and of their views' ``wedges`` (one ``View.wedge`` or None each; None: discs alone)."""
-        rows = self.region.rows(centres, self.config.reach, mark=mark, wedges=wedges)
+        and of their views' ``wedges`` and ``fars`` (one ``View.wedge`` / ``View.far`` or None each; None:
+        discs alone)."""
+        rows = self.region.rows(centres, self.config.reach, mark=mark, wedges=wedges, fars=fars)
         return torch.from_numpy(rows).to(self.device, non_blocking=True)
 
     def _occupied_voxels(self) -> Optional[VoxelHashSet]:
@@ -412,7 +422,8 @@ class Mapper:
             views = self.keyframes.sample_prepared(c.views_per_iteration, self.generator)
             rows, leaves = None, None
             if self.region is not None:  # the active region: gathered leaf copies of its rows
-                rows = self._region_rows([v.centre for v in views], wedges=[v.wedge for v in views])
+                rows = self._region_rows([v.centre for v in views], wedges=[v.wedge for v in views],
+                                         fars=[v.far for v in views])
                 leaves = {name: p.detach().index_select(0, rows).requires_grad_(True)
                           for name, p in self.map.named_parameters().items()}
         total, logged = None, []
