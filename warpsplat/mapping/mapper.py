@@ -180,8 +180,8 @@ class Mapper:
                     centre, wedge, far)
 
     def _far(self, frame: Frame):
-        """The frame's far plane at ``max_depth`` for the active region's query (no loss term sees what
-        lies beyond it), or None (no active region, or ``active_frustum`` off)."""
+        """The frame's far plane at ``max_depth`` for the active region's query (the view scores no surface
+        beyond it), or None (no active region, or ``active_frustum`` off)."""
         if self.region is None or not self.config.active_frustum:
             return None
         return far_plane(frame.c2w, self.config.max_depth)
