@@ -368,3 +368,26 @@ def test_a_pixel_labelled_sky_gives_no_semantic_vote():
     m.add_frame(_labelled(_wall_frame(1, 1.0, wall - 1.0), REGOLITH, sky_rows=slice(0, 48)))  # all sky
     assert int(m.frame_log[-1]["fused"]) > 0  # the depth still fuses
     assert torch.equal(m.map.semantic_logits.detach()[:len(before)], before)
+
+
+def test_with_the_active_region_the_occupied_voxels_are_the_frames_regions_and_reseed_the_same():
+    added, hashed = {}, {}
+    for active in (False, True):
+        cfg = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, normal_offset=0,
+                           active_region=active, fusion=FusionConfig(disparity_sigma=0.0))
+        m = Mapper(cfg)
+        m.add_frame(_wall_frame(0, 0.0, torch.full((48, 64), 5.0)))
+        n = len(m.map)
+        g = torch.Generator().manual_seed(0)
+        far = torch.rand(500, 3, generator=g) + torch.tensor([300.0, 0.0, 5.0])  # a far part of the map
+        m.map.add(far, torch.rand(500, 3, generator=g), torch.full((500, 3), -3.0), torch.zeros(500, m.num_classes))
+        keep = torch.ones(len(m.map), dtype=torch.bool)
+        keep[:3] = False  # three of the wall's Gaussians gone
+        m.map.prune(keep)
+        occupied = m._occupied_voxels(_wall_frame(1, 0.0, torch.full((48, 64), 5.0)))
+        hashed[active] = len(occupied)
+        m.add_frame(_wall_frame(1, 0.0, torch.full((48, 64), 5.0)))
+        added[active] = m.frame_log[-1]["added"]
+    assert added == {False: 3, True: 3}  # the emptied voxels are seeded again either way
+    far_voxels = len({tuple(v) for v in torch.floor(far / 0.1).long().tolist()})
+    assert hashed == {False: n - 3 + far_voxels, True: n - 3}  # the far map is not hashed with the region

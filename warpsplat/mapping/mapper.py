@@ -216,7 +216,7 @@ class Mapper:
         with self.lock:
             fused = self._fuse(inputs, noise) if self.fusion is not None else {}
             slots = self.voxels.capacity
-            new = new_voxel_points(samples, self.voxels, self._occupied_voxels())
+            new = new_voxel_points(samples, self.voxels, self._occupied_voxels(inputs.frame))
             if self.region is not None and len(new):  # a frame's new rows by ground cell: one chunk a cell
                 new = _permuted(new, cell_order(new.points, self.config.active_cell_size))
             self.insertions.current = frame.index
@@ -323,12 +323,19 @@ class Mapper:
         rows = self.region.rows(centres, self.config.reach, mark=mark, wedges=wedges, fars=fars)
         return torch.from_numpy(rows).to(self.device, non_blocking=True)
 
-    def _occupied_voxels(self) -> Optional[VoxelHashSet]:
-        """The voxels the map's means lie in now, when emptied voxels are seeded again (``reseed_empty``)."""
+    def _occupied_voxels(self, frame: Frame) -> Optional[VoxelHashSet]:
+        """The voxels the map's means lie in now, when emptied voxels are seeded again (``reseed_empty``).
+        With the active region, those of the region's means in ``frame``'s reach and frustum only: the
+        frame's samples lie in its frustum, so no other mean can share their voxels (up to the boxes' pad),
+        and the set costs the frame's region, not the map."""
         if not self.config.reseed_empty or len(self.map) == 0:
             return None
-        occupied = VoxelHashSet(self.config.voxel_size, device=self.device, capacity=2 * len(self.map))
-        occupied.insert(self.map.means.detach())
+        means = self.map.means.detach()
+        if self.region is not None:
+            means = means.index_select(0, self._region_rows([frame.c2w[:2, 3].tolist()], mark=False,
+                                                             wedges=[self._wedge(frame)], fars=[self._far(frame)]))
+        occupied = VoxelHashSet(self.config.voxel_size, device=self.device, capacity=max(2 * len(means), 64))
+        occupied.insert(means)
         return occupied
 
     def _seed_variance(self, frame: Frame, points: torch.Tensor, noise: float) -> torch.Tensor:
