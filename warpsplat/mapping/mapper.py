@@ -271,8 +271,7 @@ class Mapper:
             return {"fused": 0, "culled": 0}
         with torch.no_grad():
             viewmat = viewmat_from_c2w(f.c2w.float()).to(self.device)
-            rows = None if self.region is None else self._region_rows([f.c2w[:2, 3].tolist()], wedges=[self._wedge(f)],
-                                                                      fars=[self._far(f)])
+            rows = None if self.region is None else self._frame_rows(f)
             pick = (lambda t: t) if rows is None else (lambda t: t.index_select(0, rows))
             votes = fuse_depth(pick(self.map.means.detach()), pick(self.fusion.variance), inputs.depth.to(self.device),
                                f.K.float(), viewmat, f.baseline, noise, fc.min_sigma, fc.gate,
@@ -305,9 +304,7 @@ class Mapper:
         dense, _ = dense_and_empty_masks(inputs.depth.to(self.device), labels, self.config.max_depth)
         classes = torch.where(dense, hard_labels(labels), torch.full_like(dense, -1, dtype=torch.long))
         voting = votes.agreed & uniform_cell(classes, votes.u, votes.v) & (pixel_values(classes, votes.u, votes.v) >= 0)
-        if not bool(voting.any()):
-            return
-        at = voting.nonzero().squeeze(1)
+        at = voting.nonzero().squeeze(1)  # none voting: every update below is empty
         observed = semantic_logits_of(pixel_values(labels, votes.u[at], votes.v[at]), self.num_classes,
                                       self.config.semantic_init_logit)
         target = at if rows is None else rows.index_select(0, at)
@@ -323,6 +320,11 @@ class Mapper:
         rows = self.region.rows(centres, self.config.reach, mark=mark, wedges=wedges, fars=fars)
         return torch.from_numpy(rows).to(self.device, non_blocking=True)
 
+    def _frame_rows(self, frame: Frame, mark: bool = True) -> torch.Tensor:
+        """The active region's rows [M] within reach of ``frame``'s camera and inside its frustum."""
+        return self._region_rows([frame.c2w[:2, 3].tolist()], mark=mark, wedges=[self._wedge(frame)],
+                                 fars=[self._far(frame)])
+
     def _occupied_voxels(self, frame: Frame) -> Optional[VoxelHashSet]:
         """The voxels the map's means lie in now, when emptied voxels are seeded again (``reseed_empty``).
         With the active region, those of the region's means in ``frame``'s reach and frustum only: the
@@ -332,8 +334,7 @@ class Mapper:
             return None
         means = self.map.means.detach()
         if self.region is not None:
-            means = means.index_select(0, self._region_rows([frame.c2w[:2, 3].tolist()], mark=False,
-                                                             wedges=[self._wedge(frame)], fars=[self._far(frame)]))
+            means = means.index_select(0, self._frame_rows(frame, mark=False))
         occupied = VoxelHashSet(self.config.voxel_size, device=self.device, capacity=max(2 * len(means), 64))
         occupied.insert(means)
         return occupied

@@ -303,6 +303,11 @@ class TrainingLoop:
                     bar.set_postfix(r.postfix())
                 pending.clear()
 
+        def checkpoint() -> tuple[float, int]:  # (when, at which step) the state was saved
+            read_losses()  # the saved state holds every step's log
+            self.save()
+            return time.perf_counter(), self.step
+
         complete = True
         while self.step < r.total_steps:
             if self.budget.stop_after is not None and steps_now >= self.budget.stop_after:
@@ -321,9 +326,7 @@ class TrainingLoop:
                 complete = False
                 break
             if save_due and saved_step != self.step:
-                read_losses()  # the saved state holds every step's log
-                self.save()
-                last_save, saved_step = time.perf_counter(), self.step
+                last_save, saved_step = checkpoint()
             t0 = time.perf_counter()
             batches = batches or iter(loader)
             frames = r.step_frames(self.step)
@@ -361,12 +364,9 @@ class TrainingLoop:
                 if self.main:
                     r.end_epoch(self)
                     r.model.train()
-                self.save()
-                last_save, saved_step = time.perf_counter(), self.step
+                last_save, saved_step = checkpoint()
             elif self.budget.checkpoint_every and self.step % self.budget.checkpoint_every == 0:
-                read_losses()  # the saved state holds every step's log
-                self.save()
-                last_save, saved_step = time.perf_counter(), self.step
+                last_save, saved_step = checkpoint()
         read_losses()
         bar.close()
         if saved_step != self.step or not self.state_path.is_file():
