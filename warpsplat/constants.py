@@ -33,9 +33,11 @@ CLASS_COLORS = (
 )
 
 # The rasterizer path a device takes unless told otherwise (warpsplat.ops.rasterize; WARPSPLAT_RASTERIZER
-# overrides it). CUDA stays on the per-pixel kernels until the tiled ones have passed their CUDA tests on
-# a GPU (issue 13: written and checked against the reference on the CPU only, no GPU came).
-DEFAULT_RASTERIZER_PATHS = {"cpu": "pixel", "cuda": "pixel"}
+# overrides it). CUDA takes "warp" (a warp per 8x4 part of a tile): its CUDA test files pass on an H100
+# (2026-12-22, every CUDA case of the rasterizer, render and mapper tests under WARPSPLAT_RASTERIZER=warp)
+# and it is the fastest path there (forward+backward at 1e6 Gaussians 11.7 ms against 16.1 per-pixel and
+# 19.7 "tile", benchmarks/RESULTS.md). The CPU keeps the per-pixel kernels, the reference.
+DEFAULT_RASTERIZER_PATHS = {"cpu": "pixel", "cuda": "warp"}
 
 # torch's intra-op threads on the CPU device (warpsplat._warp.limit_cpu_threads): Warp's CPU backend runs
 # each kernel on one thread, and more torch threads spin against it instead of helping.

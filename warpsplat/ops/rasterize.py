@@ -3,10 +3,10 @@
 "tile" (``kernels.rasterize_tiled``): one block per 16x16 tile, batches of the tile's list in shared
 memory, block-wide early exit and gradient reduction, for CUDA; "warp": the same kernels with one
 32-thread block (a warp) per 8x4 part of a tile, so every reduction is a warp's and each warp skips
-what none of its pixels uses. Both need a binning on TILE_SIZE tiles and are opt-in until they have
-run on a GPU (``DEFAULT_RASTERIZER_PATHS``). "pixel"
-(``kernels.rasterize_forward`` / ``rasterize_backward``): one thread per pixel, on a binning of any
-tile side (the CPU's default: CPU_TILE_SIZE); the default everywhere for now. All three give the same
+what none of its pixels uses. Both need a binning on TILE_SIZE tiles; "warp" is CUDA's default
+(``DEFAULT_RASTERIZER_PATHS``). "pixel" (``kernels.rasterize_forward`` / ``rasterize_backward``): one
+thread per pixel, on a binning of any tile side (the CPU's default: CPU_TILE_SIZE), the CPU's path and
+the reference. All three give the same
 images and gradients (to float32 rounding). The path is chosen here and only here: the op's ``path``
 argument, else the innermost :func:`rasterizer_path`, else the device's default; the tile side with
 it (:func:`resolve_tiling`).
