@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+import torch
 from scipy.spatial import cKDTree
 
-from warpsplat.eval.breakdown import UNSEEN, breakdown_table, error_breakdown, visibility
+from warpsplat.eval.breakdown import UNSEEN, breakdown_table, error_breakdown, ground_truth_visibility, visibility
 from warpsplat.eval.surface_metrics import PointChunks
 
 W, H, F = 40, 30, 30.0
@@ -134,3 +135,22 @@ def test_breakdown_rejects_an_empty_map_and_unlabelled_ground_truth(scene):
         error_breakdown(gt[:10], PointChunks.from_array(gt), c2w, K, depths, 8.0)
     with pytest.raises(ValueError, match="depths"):
         visibility(gt[:10], c2w, K, depths[:2], 8.0)
+
+
+def test_the_samples_views_computed_once_give_the_same_breakdown(scene, device):
+    """A run scores both maps against one ground truth: its samples' views, computed once
+    (ground_truth_visibility, on the run's device, from depths already there) and passed to each
+    error_breakdown, give what each would compute itself."""
+    rec, gt, gt_cls = scene
+    c2w, depths = cameras()
+    chunks = PointChunks.from_array(gt, gt_cls.astype(np.uint8), chunk_points=700)  # several chunks
+    views_on_device = torch.from_numpy(depths).to(device)
+    seen = ground_truth_visibility(chunks, c2w, K, views_on_device, MAX_DEPTH)
+    want_v, want_n = loop_visibility(gt, c2w, depths)
+    np.testing.assert_array_equal(np.concatenate([v for v, _ in seen]), want_v)
+    np.testing.assert_allclose(np.concatenate([z for _, z in seen]), want_n)
+    alone = error_breakdown(rec, chunks, c2w, K, depths, MAX_DEPTH)
+    shared = error_breakdown(rec, chunks, c2w, K, views_on_device, MAX_DEPTH, gt_seen=seen)
+    assert shared == alone
+    with pytest.raises(ValueError):  # views of another ground truth (fewer chunks) do not pass silently
+        error_breakdown(rec, chunks, c2w, K, depths, MAX_DEPTH, gt_seen=seen[:-1])

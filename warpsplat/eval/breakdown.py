@@ -29,24 +29,29 @@ UNSEEN = "unseen"
 BREAKDOWN_CHUNK = 1 << 20  # points projected into every view at a time
 
 
-def visibility(points, c2w, K, depths, max_depth: float,
-               tolerance: float = VISIBILITY_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+def visibility(points, c2w, K, depths, max_depth: float, tolerance: float = VISIBILITY_TOLERANCE,
+               device=None) -> tuple[np.ndarray, np.ndarray]:
     """How many of the views see each point and the z-depth of the nearest that does (inf: none).
 
     ``points [P, 3]``, ``c2w [F, 4, 4]`` (camera-to-world, OpenCV axes), ``K [3, 3]``, ``depths
-    [F, H, W]`` ground-truth z-depth per view (inf: sky). A view sees a point that projects inside
-    its image with ``NEAR_PLANE < z <= max_depth`` and ``z <= depth * (1 + tolerance)`` at its pixel.
-    Returns ``views [P] int64`` and ``range [P] float64``."""
-    pts = torch.as_tensor(np.asarray(points), dtype=torch.float64).reshape(-1, 3)
-    c2w = torch.as_tensor(np.asarray(c2w), dtype=torch.float64).reshape(-1, 4, 4)
-    depths = torch.as_tensor(np.asarray(depths), dtype=torch.float32)
-    K = torch.as_tensor(np.asarray(K), dtype=torch.float64)
+    [F, H, W]`` ground-truth z-depth per view (inf: sky; a tensor already on ``device`` is not
+    copied). A view sees a point that projects inside its image with ``NEAR_PLANE < z <= max_depth``
+    and ``z <= depth * (1 + tolerance)`` at its pixel. Computed on ``device`` (default: where
+    ``depths`` is, else the CPU). Returns ``views [P] int64`` and ``range [P] float64``."""
+    if device is None:
+        device = depths.device if isinstance(depths, torch.Tensor) else torch.device("cpu")
+    as_tensor = lambda x, dtype: torch.as_tensor(x if isinstance(x, torch.Tensor) else np.asarray(x),  # noqa: E731
+                                                 dtype=dtype, device=device)
+    pts = as_tensor(points, torch.float64).reshape(-1, 3)
+    c2w = as_tensor(c2w, torch.float64).reshape(-1, 4, 4)
+    depths = as_tensor(depths, torch.float32)
+    K = as_tensor(K, torch.float64)
     if depths.ndim != 3 or depths.shape[0] != c2w.shape[0]:
         raise ValueError(f"depths must be [F, H, W] with F = {c2w.shape[0]} views, got {tuple(depths.shape)}")
     H, W = depths.shape[1:]
     w2c = torch.linalg.inv(c2w)
-    views = torch.zeros(len(pts), dtype=torch.int64)
-    nearest = torch.full((len(pts),), float("inf"), dtype=torch.float64)
+    views = torch.zeros(len(pts), dtype=torch.int64, device=device)
+    nearest = torch.full((len(pts),), float("inf"), dtype=torch.float64, device=device)
     for start in range(0, len(pts), BREAKDOWN_CHUNK):
         p = pts[start:start + BREAKDOWN_CHUNK]
         for f in range(c2w.shape[0]):
@@ -61,7 +66,7 @@ def visibility(points, c2w, K, depths, max_depth: float,
             idx = idx[z[idx] <= surface * (1.0 + tolerance)]
             views[start + idx] += 1
             nearest[start + idx] = torch.minimum(nearest[start + idx], z[idx])
-    return views.numpy(), nearest.numpy()
+    return views.cpu().numpy(), nearest.cpu().numpy()
 
 
 def _bin_names(edges, unit: str) -> list[str]:
@@ -105,12 +110,20 @@ class _Bins:
         return out
 
 
+def ground_truth_visibility(gt: PointChunks, c2w, K, depths, max_depth: float, device=None) -> list:
+    """:func:`visibility` of each chunk of the ground-truth samples: ``[(views [P], range [P])]``, one
+    pair a chunk (the same for every map of a run: compute it once)."""
+    return [visibility(xyz, c2w, K, depths, max_depth, device=device) for xyz, _ in gt]
+
+
 def error_breakdown(rec_xyz, gt: PointChunks, c2w, K, depths, max_depth: float,
                     threshold: float = SURFACE_DISTANCE_THRESHOLD, range_edges=BREAKDOWN_RANGE_EDGES,
-                    view_edges=BREAKDOWN_VIEW_EDGES, class_names=CLASS_NAMES) -> dict:
+                    view_edges=BREAKDOWN_VIEW_EDGES, class_names=CLASS_NAMES, device=None,
+                    gt_seen: Optional[list] = None) -> dict:
     """The surface metrics of ``rec_xyz [N, 3]`` against ``gt`` (ground-truth samples with classes),
     by range, by views and by class (a point's class: its nearest sample's), with the views of
-    :func:`visibility` (``c2w [F, 4, 4]``, ``K``, ``depths [F, H, W]``: the mapped frames).
+    :func:`visibility` (``c2w [F, 4, 4]``, ``K``, ``depths [F, H, W]``: the mapped frames; on
+    ``device``). ``gt_seen``: the samples' :func:`ground_truth_visibility`, if already computed.
 
     Returns ``{"threshold", "range": [row], "views": [row], "class": [row]}``, a row being ``{"bin",
     "n_rec", "rec_share", "accuracy", "precision", "n_gt", "gt_share", "completeness", "recall"}``
@@ -123,18 +136,20 @@ def error_breakdown(rec_xyz, gt: PointChunks, c2w, K, depths, max_depth: float,
     by = {"range": _Bins(_bin_names(range_edges, " m")), "views": _Bins(_bin_names(view_edges, "")),
           "class": _Bins(list(class_names))}
 
-    def add(side: str, xyz: np.ndarray, d: np.ndarray, cls: np.ndarray) -> None:
-        views, rng = visibility(xyz, c2w, K, depths, max_depth)
+    def add(side: str, seen_by: tuple, d: np.ndarray, cls: np.ndarray) -> None:
+        views, rng = seen_by
         seen = views > 0
         for key, bins in (("range", _bin_of(rng, range_edges, seen)), ("views", _bin_of(views, view_edges, seen)),
                           ("class", cls)):
             by[key].add(getattr(by[key], side), bins, d, threshold)
 
     d_rec, cls_rec = _nearest_to_gt(rec, gt)
-    add("rec", rec, d_rec, cls_rec)
+    add("rec", visibility(rec, c2w, K, depths, max_depth, device=device), d_rec, cls_rec)
+    if gt_seen is None:
+        gt_seen = ground_truth_visibility(gt, c2w, K, depths, max_depth, device)
     to_rec = nearest_index(rec)
-    for xyz, lab in gt:
-        add("gt", xyz, to_rec(xyz)[0], lab.astype(np.int64))
+    for (xyz, lab), seen_by in zip(gt, gt_seen, strict=True):
+        add("gt", seen_by, to_rec(xyz)[0], lab.astype(np.int64))
     return {"threshold": float(threshold), **{k: b.rows() for k, b in by.items()}}
 
 
@@ -175,6 +190,12 @@ def run_breakdown(run, ds, parts_dir=None) -> dict:
     gt = ground_truth_chunks(ds)
     recs = {"3dgs": run.mapper.map.means.detach(), "point_cloud": run.baseline.cloud.points}
     parts = run.run_dir / PARTS_FOLDER if parts_dir is None else parts_dir
-    return _part(parts, "breakdown", lambda: {
-        m: error_breakdown(xyz.cpu().numpy(), gt, c2w, K, depths, run.mapper.config.max_depth)
-        for m, xyz in recs.items()})
+    max_depth, device = run.mapper.config.max_depth, run.mapper.device
+
+    def both() -> dict:  # the samples' views once, on the run's device (the paper traverse: 193 views)
+        views = torch.from_numpy(depths).to(device)
+        seen = ground_truth_visibility(gt, c2w, K, views, max_depth)
+        return {m: error_breakdown(xyz.cpu().numpy(), gt, c2w, K, views, max_depth, gt_seen=seen)
+                for m, xyz in recs.items()}
+
+    return _part(parts, "breakdown", both)
