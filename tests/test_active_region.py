@@ -9,6 +9,7 @@ import torch
 
 from planar_world import ground_frame, ground_traverse
 from warpsplat.mapping import mapper as mapper_module
+from warpsplat.constants import ACTIVE_QUERY_BLOCK
 from warpsplat.mapping.active_region import RegionIndex, cell_keys, concat_ranges, far_plane, view_wedge
 from warpsplat.mapping.config import FusionConfig, MapperConfig, PruneConfig
 from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
@@ -184,6 +185,56 @@ def test_the_region_takes_the_cells_in_a_views_wedge():
     assert index.chunks_within([[0.0, 0.0], [0.0, 0.0]], 40.0, [wedge, None]).tolist() == [0, 1, 2, 3]
     with pytest.raises(ValueError, match="wedges"):
         index.chunks_within([[0.0, 0.0]], 40.0, [wedge, wedge])
+
+
+def test_a_query_through_the_blocks_takes_the_chunks_a_test_of_every_chunk_takes():
+    """The blocks of ACTIVE_QUERY_BLOCK chunks only speed a query up: over a long strip of chunks (many
+    blocks), after adds, a prune, means moved metres and a refresh, each query returns the chunks that
+    testing every chunk's padded box against each view (disc, wedge, far plane: written out here) returns."""
+    g = torch.Generator().manual_seed(7)
+    gmap = GaussianMap()
+    index = RegionIndex(gmap, cell_size=2.0, pad=0.25)
+    f = ground_frame(0, 0.0)  # looking along +x
+    wedge, far = view_wedge(f.c2w, f.K, f.width, f.height), far_plane(f.c2w, 20.0)
+
+    def every_chunk(centre, reach, w, fp):
+        lo, hi, c = index.lo - index.pad, index.hi + index.pad, np.asarray(centre, np.float64)
+        d = np.maximum(np.maximum(lo[:, :2] - c, c - hi[:, :2]), 0.0)
+        hit = (d * d).sum(1) <= reach * reach
+        if w is not None:
+            for n in w:
+                hit &= (np.where(n < 0, hi[:, :2], lo[:, :2]) - c) @ n <= 0.0
+        if fp is not None:
+            origin, axis, depth = fp
+            hit &= (np.where(axis < 0, hi, lo) - origin) @ axis <= depth
+        return hit
+
+    def check():
+        for centre in ([0.0, 0.0], [60.0, 1.0], [130.0, -2.0], [400.0, 0.0]):
+            moved = (far[0] + np.array([centre[0], centre[1], 0.0]), far[1], far[2])
+            for reach, w, fp in ((12.0, None, None), (30.0, wedge, None), (30.0, wedge, moved), (8.0, None, moved)):
+                want = np.flatnonzero(every_chunk(centre, reach, w, fp))
+                got = index.chunks_within([centre], reach, None if w is None else [w], None if fp is None else [fp])
+                assert np.array_equal(got, want), (centre, reach)
+        both = index.chunks_within([[0.0, 0.0], [130.0, -2.0]], 15.0)
+        assert np.array_equal(both, np.flatnonzero(every_chunk([0.0, 0.0], 15.0, None, None)
+                                                   | every_chunk([130.0, -2.0], 15.0, None, None)))
+        assert 0 < len(both) < len(index)
+
+    for k in range(40):  # 40 "frames" along x, each seeding a few cells: a few hundred chunks
+        _gaussians(gmap, torch.rand(40, 2, generator=g) * torch.tensor([6.0, 8.0]) + torch.tensor([5.0 * k, -4.0]), g)
+    assert len(index) > 4 * ACTIVE_QUERY_BLOCK
+    check()
+    gmap.prune(torch.rand(len(gmap), generator=g) > 0.3)
+    check()
+    with torch.no_grad():  # a third of the rows move 40 m along y, then their chunks' boxes are refreshed
+        gmap.means[::3, 1] += 40.0
+    index.dirty[:] = True
+    index.refresh()
+    check()
+    assert len(index.chunks_within([[100.0, 40.0]], 6.0)) > 0
+    _gaussians(gmap, torch.rand(30, 2, generator=g) * 4 + 60, g)
+    check()
 
 
 def test_a_views_far_plane_is_at_its_z_depth_along_the_optical_axis():

@@ -154,6 +154,9 @@ KEYFRAME_DEVICE_BYTES = 2 * 2**30
 ACTIVE_CELL_SIZE = 4.0  # m
 ACTIVE_RANGE_FACTOR = 2.0  # of max_depth: the losses see surfaces to max_depth, renders draw beyond it
 ACTIVE_BOX_PAD = 0.5  # m
+# a query tests the boxes of blocks of this many consecutive chunks (a few frames' cells) first, then the
+# chunks of the blocks it meets: its cost grows with the chunks near the views, not with the map
+ACTIVE_QUERY_BLOCK = 64
 # a pose whose camera lies farther than this from the world origin on any axis is refused (frame named):
 # inside the voxel hash's coordinate range (2^20 voxels = 52 km at 5 cm), beyond any traverse
 WORLD_MAX_EXTENT = 20_000.0  # m

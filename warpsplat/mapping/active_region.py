@@ -8,8 +8,10 @@ with the (x, y, z) box of its means. The mapper adds a frame's new Gaussians sor
 (:func:`cell_order`), so a frame makes one chunk per cell it seeds. A query (:meth:`RegionIndex.rows`)
 tests the chunks' boxes against discs around the cameras, and against each view's frustum (its wedge
 on the ground, :func:`view_wedge`, and its far plane at the losses' range, :func:`far_plane`), on the
-host (no device sync) and returns their rows; its cost is the number of chunks (about cells per frame
-times frames), not of rows.
+host (no device sync) and returns their rows. It tests the boxes of blocks of ``ACTIVE_QUERY_BLOCK``
+consecutive chunks (a few frames' cells: consecutive frames seed near each other) first, and the chunks
+of the blocks it meets after, so its cost grows with the chunks near the views, not with the map (a
+block's box holds its chunks', and a box a test keeps keeps every box around it: the same chunks).
 
 The index follows every add, prune and load of the map through its change hook (a prune keeps row
 order, so a chunk's range maps to its kept rows by a binary search). Means move (fusion, Adam), so
@@ -26,7 +28,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..constants import ACTIVE_BOX_PAD, ACTIVE_CELL_SIZE
+from ..constants import ACTIVE_BOX_PAD, ACTIVE_CELL_SIZE, ACTIVE_QUERY_BLOCK
 from .gaussian_map import GaussianMap, MapChange
 
 _FORMAT = "warpsplat.RegionIndex"
@@ -96,6 +98,25 @@ def far_plane(c2w: torch.Tensor, depth: float) -> tuple[np.ndarray, np.ndarray, 
     return m[:3, 3].copy(), axis, float(depth)
 
 
+def _boxes_in_views(lo: np.ndarray, hi: np.ndarray, views: list, reach: float) -> np.ndarray:
+    """Which boxes ``lo, hi [n, 3]`` come within ``reach`` m (x, y) of a view's centre and are neither
+    wholly outside its wedge's edges nor wholly beyond its far plane, for any of ``views`` ((centre [2],
+    wedge or None, far or None) each; :meth:`RegionIndex.chunks_within`).  # -> [n] bool"""
+    near = np.zeros(len(lo), bool)
+    for c, wedge, far in views:
+        d = np.maximum(np.maximum(lo[:, :2] - c, c - hi[:, :2]), 0.0)
+        hit = (d * d).sum(1) <= reach * reach
+        if wedge is not None:
+            for n in np.asarray(wedge, np.float64):  # the box corner furthest inside the edge's half-plane
+                inner = np.where(n < 0, hi[:, :2], lo[:, :2])
+                hit &= (inner - c) @ n <= 0.0
+        if far is not None:  # the box corner nearest along the optical axis
+            origin, axis, depth = far
+            hit &= (np.where(axis < 0, hi, lo) - origin) @ axis <= depth
+        near |= hit
+    return near
+
+
 class RegionIndex:
     """Chunks of ``gmap``'s rows by insertion batch and ground cell, with their boxes.
 
@@ -116,6 +137,7 @@ class RegionIndex:
             self._append(0, len(gmap))
 
     def _clear(self) -> None:
+        self._blocks = None
         self.starts = np.zeros(0, np.int64)
         self.ends = np.zeros(0, np.int64)
         self.lo = np.zeros((0, 3))
@@ -149,6 +171,7 @@ class RegionIndex:
         self.lo = np.concatenate([self.lo, lo])
         self.hi = np.concatenate([self.hi, hi])
         self.dirty = np.concatenate([self.dirty, np.ones(bounds.size - 1, bool)])
+        self._blocks = None
 
     def _follow(self, change: MapChange) -> None:
         n_new = int(change.new["means"].shape[0])
@@ -165,6 +188,7 @@ class RegionIndex:
             alive = self.ends > self.starts
             self.starts, self.ends = self.starts[alive], self.ends[alive]
             self.lo, self.hi, self.dirty = self.lo[alive], self.hi[alive], self.dirty[alive]
+            self._blocks = None
         indexed = self.rows_indexed
         if n_new > indexed:
             self._append(indexed, n_new)
@@ -183,20 +207,22 @@ class RegionIndex:
         for name, given in (("wedges", wedges), ("fars", fars)):
             if len(given) != len(centres):
                 raise ValueError(f"{name} must give one entry (or None) per centre: {len(given)} for {len(centres)}")
-        lo, hi = self.lo - self.pad, self.hi + self.pad
-        near = np.zeros(len(self), bool)
-        for c, wedge, far in zip(centres, wedges, fars):
-            d = np.maximum(np.maximum(lo[:, :2] - c, c - hi[:, :2]), 0.0)
-            hit = (d * d).sum(1) <= reach * reach
-            if wedge is not None:
-                for n in np.asarray(wedge, np.float64):  # the box corner furthest inside the edge's half-plane
-                    inner = np.where(n < 0, hi[:, :2], lo[:, :2])
-                    hit &= (inner - c) @ n <= 0.0
-            if far is not None:  # the box corner nearest along the optical axis
-                origin, axis, depth = far
-                hit &= (np.where(axis < 0, hi, lo) - origin) @ axis <= depth
-            near |= hit
-        return np.flatnonzero(near)
+        views = list(zip(centres, wedges, fars))
+        block_lo, block_hi = self._block_boxes()
+        blocks = np.flatnonzero(_boxes_in_views(block_lo - self.pad, block_hi + self.pad, views, reach))
+        first = blocks * ACTIVE_QUERY_BLOCK
+        candidates = concat_ranges(first, np.minimum(first + ACTIVE_QUERY_BLOCK, len(self)))
+        keep = _boxes_in_views(self.lo[candidates] - self.pad, self.hi[candidates] + self.pad, views, reach)
+        return candidates[keep]
+
+    def _block_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The boxes [B, 3] of the blocks of ``ACTIVE_QUERY_BLOCK`` consecutive chunks (kept until the
+        chunks change)."""
+        if self._blocks is None:
+            first = np.arange(0, len(self), ACTIVE_QUERY_BLOCK)
+            self._blocks = ((np.minimum.reduceat(self.lo, first, axis=0), np.maximum.reduceat(self.hi, first, axis=0))
+                            if len(self) else (np.zeros((0, 3)), np.zeros((0, 3))))
+        return self._blocks
 
     def rows(self, centres: np.ndarray, reach: float, mark: bool = True, wedges=None, fars=None) -> np.ndarray:
         """Rows [M] int64 (ascending) of the chunks within ``reach`` of ``centres [V, 2]`` (and their
@@ -223,6 +249,7 @@ class RegionIndex:
         self.lo[chunks] = np.minimum.reduceat(xyz, offsets, axis=0)
         self.hi[chunks] = np.maximum.reduceat(xyz, offsets, axis=0)
         self.dirty[:] = False
+        self._blocks = None
 
     # -- checkpoints ----------------------------------------------------------------------------
 
@@ -245,6 +272,7 @@ class RegionIndex:
         self.lo = np.asarray(state["lo"], np.float64).copy()
         self.hi = np.asarray(state["hi"], np.float64).copy()
         self.dirty = np.asarray(state["dirty"], bool).copy()
+        self._blocks = None
         if self.lo.shape[1:] == (2,):  # saved with (x, y) boxes (before the far plane): boxes from the map
             self.lo, self.hi = np.pad(self.lo, ((0, 0), (0, 1))), np.pad(self.hi, ((0, 0), (0, 1)))
             worked_on = self.dirty.copy()
