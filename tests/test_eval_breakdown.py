@@ -16,6 +16,9 @@ W, H, F = 40, 30, 30.0
 K = np.array([[F, 0, W / 2], [0, F, H / 2], [0, 0, 1.0]])
 MAX_DEPTH = 8.0
 TOL = 0.03
+# the breakdown's nearest distances: scipy's k-d tree in float64 on a CPU machine, Warp's hash grid in
+# float32 where CUDA is present (surface_metrics.nearest_index "auto"; float32 rounds ~6e-8 relative)
+DISTANCE_REL = 1e-6 if torch.cuda.is_available() else 1e-9
 
 
 def plane_z(x, y):
@@ -116,7 +119,7 @@ def test_breakdown_equals_a_loop_over_points_and_views(scene):
                 r = got[name]
                 assert r[f"n_{side}"] == n
                 first, second = ("accuracy", "precision") if side == "rec" else ("completeness", "recall")
-                assert r[first] == pytest.approx(mean_d, rel=1e-9)
+                assert r[first] == pytest.approx(mean_d, rel=DISTANCE_REL)
                 assert r[second] == pytest.approx(hit, rel=1e-9)
     ranges = {r["bin"]: r for r in out["range"]}
     assert all(ranges[b]["n_rec"] > 100 for b in ("0-3.8 m", "3.8-4.6 m", ">= 4.6 m"))
