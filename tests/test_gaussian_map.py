@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from warpsplat.constants import INITIAL_OPACITY, MAP_MIN_CAPACITY, NUM_CLASSES
-from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer
+from warpsplat.constants import INITIAL_OPACITY, LANDER, MAP_MIN_CAPACITY, NUM_CLASSES, REGOLITH, ROCK, SKY
+from warpsplat.mapping.gaussian_map import PARAM_NAMES, GaussianMap, attach_optimizer, read_map_ply, surface_class
 from warpsplat.mapping.pointcloud import SemanticPointCloud
 from warpsplat.ply import read_ply, write_ply
 
@@ -28,6 +28,12 @@ def random_batch(n: int, gen: torch.Generator, k: int = NUM_CLASSES) -> dict:
         "opacity_logits": torch.randn(n, generator=gen),
         "quats": torch.randn(n, 4, generator=gen),
     }
+
+
+def surface_argmax(logits: torch.Tensor) -> np.ndarray:
+    """The best class of each row of ``logits [N, NUM_CLASSES]`` but sky (a Gaussian's label).  # [N]"""
+    surface = [c for c in range(NUM_CLASSES) if c != SKY]
+    return np.array(surface)[logits.numpy()[:, surface].argmax(1)]
 
 
 def filled_map(n: int, device: str, seed: int = 0) -> tuple[GaussianMap, dict]:
@@ -271,7 +277,7 @@ def test_export_ply_layout_values_and_round_trip(tmp_path):
     np.testing.assert_allclose(cols["opacity"], batch["opacity_logits"].numpy())
     np.testing.assert_allclose(np.stack([cols[f"scale_{i}"] for i in range(3)], 1), batch["log_scales"].numpy())
     np.testing.assert_allclose(np.stack([cols[f"rot_{i}"] for i in range(4)], 1), batch["quats"].numpy())
-    np.testing.assert_array_equal(cols["label"], np.argmax(batch["semantic_logits"].numpy(), axis=1))
+    np.testing.assert_array_equal(cols["label"], surface_argmax(batch["semantic_logits"]))
 
     loaded = GaussianMap.load_ply(path)
     assert loaded.num_classes == NUM_CLASSES and len(loaded) == 64
@@ -307,7 +313,7 @@ def test_export_points_ply(tmp_path):
     assert rgb.dtype == np.uint8
     np.testing.assert_array_equal(rgb, np.rint(batch["colors"].numpy().astype(np.float64) * 255).astype(np.uint8))
     np.testing.assert_allclose(cols["z"], batch["means"][:, 2].numpy())
-    np.testing.assert_array_equal(cols["label"], batch["semantic_logits"].argmax(1).numpy())
+    np.testing.assert_array_equal(cols["label"], surface_argmax(batch["semantic_logits"]))
 
 
 # --- the point-cloud baseline ------------------------------------------------------------------
@@ -361,3 +367,24 @@ def test_point_cloud_rejects_bad_input():
     with pytest.raises(TypeError, match="labels"):
         cloud.add(p, torch.zeros(3, 3), torch.zeros(3, dtype=torch.bool))
     assert len(cloud) == 0
+
+
+def test_a_gaussians_class_is_a_surface_class_never_sky(tmp_path, device):
+    """labels() (and the map PLY's reader) take the argmax of the semantic logits over the surface
+    classes: a Gaussian whose sky logit is the largest (its surface classes' logits all pushed below
+    it, as where views disagree) takes its best surface class; another class list, the plain argmax."""
+    gmap = GaussianMap(device=device)
+    logits = torch.full((3, NUM_CLASSES), -8.0)
+    logits[0, ROCK] = 2.0  # a plain rock
+    logits[1, SKY], logits[1, LANDER], logits[1, REGOLITH] = -0.65, -0.71, -0.9  # sky on top, lander next
+    logits[2, SKY] = 5.0  # sky far on top, the surface classes tied: the first of them
+    gmap.add(torch.zeros(3, 3), torch.full((3, 3), 0.5), torch.full((3, 3), -3.0), logits)
+    assert gmap.labels().tolist() == [ROCK, LANDER, REGOLITH]
+    assert gmap.semantic_logits.detach().argmax(1).tolist() == [ROCK, SKY, SKY]  # the logits are kept as they are
+    gmap.export_ply(tmp_path / "map.ply")
+    assert read_map_ply(tmp_path / "map.ply")["labels"].tolist() == [ROCK, LANDER, REGOLITH]
+    probs = torch.softmax(logits, 1).reshape(1, 3, NUM_CLASSES)  # rendered pixels' class probabilities
+    assert surface_class(probs).tolist() == [[ROCK, LANDER, REGOLITH]]
+    other = GaussianMap(num_classes=3, device=device)
+    other.add(torch.zeros(1, 3), torch.full((1, 3), 0.5), torch.full((1, 3), -3.0), torch.tensor([[0.0, 0.0, 1.0]]))
+    assert other.labels().tolist() == [SKY]  # class 2 of a 3-class map is no sky

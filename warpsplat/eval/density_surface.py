@@ -11,6 +11,7 @@ import torch
 
 from ..camera import backproject
 from ..constants import DENSITY_SURFACE_MIN_ALPHA, DENSITY_SURFACE_STRIDE
+from ..mapping.gaussian_map import surface_class
 from ..mapping.mapper import Mapper
 from ..mapping.voxel_hash import VoxelHashSet
 
@@ -35,7 +36,7 @@ def density_surface(mapper: Mapper, frames, stride: int = DENSITY_SURFACE_STRIDE
         keep &= sub
         xyz = backproject(torch.where(keep, depth, torch.zeros_like(depth)), f.K.to(depth.device),
                           f.c2w.to(depth.device))[keep]
-        lab = out.semantics.argmax(-1)[keep]
+        lab = surface_class(out.semantics)[keep]
         new = voxels.insert(xyz)
         points.append(xyz[new])
         labels.append(lab[new])

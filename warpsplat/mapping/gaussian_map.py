@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torch.utils.hooks import RemovableHandle
 
-from ..constants import INITIAL_OPACITY, MAP_GROWTH_FACTOR, MAP_MIN_CAPACITY, NUM_CLASSES, SH_C0
+from ..constants import INITIAL_OPACITY, MAP_GROWTH_FACTOR, MAP_MIN_CAPACITY, NUM_CLASSES, SH_C0, SKY
 from ..ply import read_ply, write_ply
 
 PARAM_NAMES = ("means", "quats", "log_scales", "opacity_logits", "colors", "semantic_logits")
@@ -177,12 +177,25 @@ SPLAT_PROPERTIES = ("x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "sca
                     "rot_0", "rot_1", "rot_2", "rot_3")  # what every 3DGS PLY holds (nx..nz, f_rest_* optional)
 
 
+def surface_class(scores: torch.Tensor) -> torch.Tensor:
+    """The class of a map element (or a rendered surface pixel) from its class scores ``[..., K]``
+    (logits or probabilities): the argmax over the last dimension, and with the project's classes
+    (``K == NUM_CLASSES``) the best of the surface classes, never sky. (A map holds surfaces. No frame
+    seeds, votes or renders sky onto a Gaussian, but where the views disagree every surface class's
+    logit can fall below the sky logit a Gaussian started with: 13 of 54k Gaussians on the demo's
+    SGBM + MANet map, each entering the 3-D mIoU as a sky class of IoU 0.)  # [...] int64"""
+    if scores.shape[-1] == NUM_CLASSES:
+        sky = torch.tensor([SKY], device=scores.device)
+        scores = scores.index_fill(scores.dim() - 1, sky, -math.inf)
+    return scores.argmax(dim=-1)
+
+
 def read_map_ply(path) -> dict:
     """The Gaussians of a 3DGS PLY (ours or another tool's; SH degree 0 is used, ``f_rest_*`` ignored) in
     the map's parametrisation, float64 CPU tensors: ``means [N, 3]``, ``quats [N, 4]`` (w, x, y, z from
     ``rot_0..3``), ``log_scales [N, 3]``, ``opacity_logits [N]``, ``colors [N, 3]`` (``f_dc * SH_C0 + 0.5``
-    clamped to ``[0, 1]``), ``semantic_logits [N, K]`` (None without ``sem_*``), ``labels [N]`` int64 (argmax
-    of ``sem_*``, else the ``label`` column, else None) and ``columns`` (every property as read, e.g.
+    clamped to ``[0, 1]``), ``semantic_logits [N, K]`` (None without ``sem_*``), ``labels [N]`` int64
+    (:func:`surface_class` of ``sem_*``, else the ``label`` column, else None) and ``columns`` (every property as read, e.g.
     ``frame``). The one reader of map PLYs (the map, the products, the viewer); ValueError naming the file."""
     try:
         cols = read_ply(path)
@@ -201,7 +214,7 @@ def read_map_ply(path) -> dict:
         raise ValueError(f"{path}: semantic properties must be sem_0..sem_{num_classes - 1}")
     semantic = stack(sem_names) if num_classes else None
     if semantic is not None:
-        labels = semantic.argmax(dim=1)
+        labels = surface_class(semantic)
     elif "label" in cols:
         labels = torch.from_numpy(cols["label"].astype(np.int64))
     else:
@@ -437,8 +450,8 @@ class GaussianMap:
         return memory_report_of({n: p.detach() for n, p in self._params.items()}, "gaussian")
 
     def labels(self) -> torch.Tensor:
-        """Most likely class per Gaussian.  # [N] int64"""
-        return self._params["semantic_logits"].detach().argmax(dim=1)
+        """Each Gaussian's class: :func:`surface_class` of its semantic logits.  # [N] int64"""
+        return surface_class(self._params["semantic_logits"].detach())
 
     # -- checkpoints ----------------------------------------------------------------------------
 

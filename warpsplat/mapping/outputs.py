@@ -14,6 +14,7 @@ from ..camera import Camera, look_at, viewmat_from_c2w
 from ..constants import (LOSS_AXIS_TAIL_PERCENT, NOVEL_CHASE_BACK, NOVEL_CHASE_UP, NOVEL_LOOK_AHEAD, NOVEL_LOOK_DOWN,
                          NOVEL_SIDE_OFFSET, SKY)
 from ..render import RenderOutput
+from .gaussian_map import surface_class
 
 RENDER_ALPHA_MIN = 0.5  # pixels with less rendered alpha show as sky / no depth in the pictures
 
@@ -92,7 +93,7 @@ def render_pictures(out: RenderOutput):
     depth = np.where(solid, out.depth_normalized.detach().cpu().numpy(), np.inf)
     labels = np.full(solid.shape, SKY, dtype=np.uint8)
     if out.semantics is not None:
-        labels = np.where(solid, out.semantics.detach().argmax(-1).cpu().numpy().astype(np.uint8), SKY)
+        labels = np.where(solid, surface_class(out.semantics.detach()).cpu().numpy().astype(np.uint8), SKY)
     return rgb, depth, labels
 
 
