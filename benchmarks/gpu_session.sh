@@ -13,7 +13,8 @@
 # into $J/paper with PAPER_ARGS, e.g. "--depth gt sgbm raft --semantics manet gt", the shipped models; its
 # report, scores and stage times in $J/paper_out; it shares the GPU with the training, so its stage times
 # are not an idle card's), CAMPAIGN=0 (no training: the paper demo alone; on an H200 its first cell mapped
-# in 204 s beside the training, and its evaluation took more than 420 s); the campaign's own knobs pass through.
+# in 204 s beside the training, and its evaluation took more than 420 s, before the error breakdown moved to the
+# GPU); the campaign's own knobs pass through.
 set -u
 export J=${J:-/tmp/job}; PY=${PY:-python3}; mkdir -p "$J/speed"
 MINUTES=${MINUTES:-25}
