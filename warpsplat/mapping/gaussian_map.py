@@ -195,8 +195,8 @@ def read_map_ply(path) -> dict:
     the map's parametrisation, float64 CPU tensors: ``means [N, 3]``, ``quats [N, 4]`` (w, x, y, z from
     ``rot_0..3``), ``log_scales [N, 3]``, ``opacity_logits [N]``, ``colors [N, 3]`` (``f_dc * SH_C0 + 0.5``
     clamped to ``[0, 1]``), ``semantic_logits [N, K]`` (None without ``sem_*``), ``labels [N]`` int64
-    (:func:`surface_class` of ``sem_*``, else the ``label`` column, else None) and ``columns`` (every property as read, e.g.
-    ``frame``). The one reader of map PLYs (the map, the products, the viewer); ValueError naming the file."""
+    (:func:`surface_class` of ``sem_*``, else the ``label`` column, else None) and ``columns`` (every
+    property as read, e.g. ``frame``). The one reader of map PLYs (the map, the products, the viewer); ValueError naming the file."""
     try:
         cols = read_ply(path)
     except (UnicodeDecodeError, KeyError, IndexError) as exc:

@@ -6,10 +6,9 @@ memory, block-wide early exit and gradient reduction, for CUDA; "warp": the same
 what none of its pixels uses. Both need a binning on TILE_SIZE tiles; "warp" is CUDA's default
 (``DEFAULT_RASTERIZER_PATHS``). "pixel" (``kernels.rasterize_forward`` / ``rasterize_backward``): one
 thread per pixel, on a binning of any tile side (the CPU's default: CPU_TILE_SIZE), the CPU's path and
-the reference. All three give the same
-images and gradients (to float32 rounding). The path is chosen here and only here: the op's ``path``
-argument, else the innermost :func:`rasterizer_path`, else the device's default; the tile side with
-it (:func:`resolve_tiling`).
+the reference. All three give the same images and gradients (to float32 rounding). The path is chosen
+here and only here: the op's ``path`` argument, else the innermost :func:`rasterizer_path`, else the
+device's default; the tile side with it (:func:`resolve_tiling`).
 """
 
 from __future__ import annotations
