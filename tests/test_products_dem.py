@@ -379,18 +379,18 @@ def test_every_layer_figure_has_axes_a_key_and_hatched_unknown_cells():
         plt.close(fig)
 
 
-@pytest.mark.parametrize("object_label", [LANDER, SKY])
-def test_the_class_legend_lists_the_classes_the_picture_draws(object_label):
-    """The majority-class picture's legend names each class it draws, sky too where a model's labels left
-    mapped Gaussians most likely sky (drawn in the sky's black), and the unknown pattern."""
+@pytest.mark.parametrize("object_label,drawn", [(LANDER, [REGOLITH, LANDER]), (SKY, [REGOLITH])])
+def test_the_class_legend_lists_the_classes_the_picture_draws(object_label, drawn):
+    """The majority-class picture's legend names each class it draws and the unknown pattern. Gaussians
+    whose logits favour sky (a model's labels, views that disagree) take their best surface class
+    (gaussian_map.surface_class; here regolith, the others tie): a map draws no sky."""
     import matplotlib.pyplot as plt
 
     from warpsplat.products.pictures import layer_figure
 
     fig = layer_figure(_picture_products(object_label), "classes")
     (ax,) = _map_axes(fig)
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == [CLASS_NAMES[REGOLITH], CLASS_NAMES[object_label],
-                                                                   "unknown"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [CLASS_NAMES[c] for c in drawn] + ["unknown"]
     plt.close(fig)
 
 

@@ -34,8 +34,8 @@ def colour_labels(labels: np.ndarray) -> np.ndarray:
 
 def map_classes(*labels: np.ndarray) -> tuple[int, ...]:
     """The class ids a map's legend lists: every class but sky, and sky as well where one of ``labels``
-    (arrays of class ids) holds it (the mapper inserts no sky pixel, but a model's soft labels can leave
-    a mapped surface's Gaussians most likely sky: they are drawn in the sky's colour)."""
+    (arrays of class ids) holds it (a class array from elsewhere, e.g. a PLY's ``label`` column; a map's
+    own elements are never sky: :func:`warpsplat.mapping.gaussian_map.surface_class`)."""
     sky = any(bool((np.asarray(lab) == SKY).any()) for lab in labels)
     return tuple(c for c in range(len(CLASS_NAMES)) if c != SKY or sky)
 

@@ -122,7 +122,7 @@ def draw_layer(ax, p: MapProducts, name: str):
         return scalar_panel(ax, p.elevation, g, ELEVATION_COLORMAP, *terrain_range(p, p.elevation), "elevation",
                             "height z [m]", extend="both")
     if name == "classes":
-        present = sorted(set(np.unique(p.classes).tolist()) - {UNKNOWN_CLASS})  # sky too, if a cell is
+        present = sorted(set(np.unique(p.classes).tolist()) - {UNKNOWN_CLASS})  # sky too, if a cell is (a PLY's labels)
         return legend_panel(ax, class_image(p.classes), g, "majority class",
                             [(CLASS_NAMES[k], CLASS_COLORS[k]) for k in present])
     if name == "slope":
