@@ -102,6 +102,12 @@ def _results(pool, futures: list, processes: list) -> Iterator:
             for f in futures:
                 yield f.result()
         except BrokenProcessPool as exc:
+            # the pool's manager thread fails the futures first and then joins the workers itself: a
+            # join here at the same time can lose the race for a worker's exit status (waitpid: ECHILD,
+            # its exit code reads None), so the codes are read once that thread is done
+            manager = getattr(pool, "_executor_manager_thread", None)
+            if manager is not None:
+                manager.join(constants.WORKER_STOP_GRACE_SECONDS)
             for p in processes:  # their exit codes
                 p.join(constants.WORKER_STOP_GRACE_SECONDS)
             codes = sorted({p.exitcode for p in processes if p.exitcode not in (None, 0, -signal.SIGTERM)})
