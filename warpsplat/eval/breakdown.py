@@ -29,17 +29,16 @@ UNSEEN = "unseen"
 BREAKDOWN_CHUNK = 1 << 20  # points projected into every view at a time
 
 
-def visibility(points, c2w, K, depths, max_depth: float, tolerance: float = VISIBILITY_TOLERANCE,
-               device=None) -> tuple[np.ndarray, np.ndarray]:
+def visibility(points, c2w, K, depths, max_depth: float,
+               tolerance: float = VISIBILITY_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """How many of the views see each point and the z-depth of the nearest that does (inf: none).
 
     ``points [P, 3]``, ``c2w [F, 4, 4]`` (camera-to-world, OpenCV axes), ``K [3, 3]``, ``depths
-    [F, H, W]`` ground-truth z-depth per view (inf: sky; a tensor already on ``device`` is not
-    copied). A view sees a point that projects inside its image with ``NEAR_PLANE < z <= max_depth``
-    and ``z <= depth * (1 + tolerance)`` at its pixel. Computed on ``device`` (default: where
-    ``depths`` is, else the CPU). Returns ``views [P] int64`` and ``range [P] float64``."""
-    if device is None:
-        device = depths.device if isinstance(depths, torch.Tensor) else torch.device("cpu")
+    [F, H, W]`` ground-truth z-depth per view (inf: sky). A view sees a point that projects inside
+    its image with ``NEAR_PLANE < z <= max_depth`` and ``z <= depth * (1 + tolerance)`` at its pixel.
+    Computed where ``depths`` is (a tensor on a GPU: there, not copied; an array: the CPU). Returns
+    ``views [P] int64`` and ``range [P] float64``."""
+    device = depths.device if isinstance(depths, torch.Tensor) else torch.device("cpu")
     as_tensor = lambda x, dtype: torch.as_tensor(x if isinstance(x, torch.Tensor) else np.asarray(x),  # noqa: E731
                                                  dtype=dtype, device=device)
     pts = as_tensor(points, torch.float64).reshape(-1, 3)
@@ -110,20 +109,20 @@ class _Bins:
         return out
 
 
-def ground_truth_visibility(gt: PointChunks, c2w, K, depths, max_depth: float, device=None) -> list:
+def ground_truth_visibility(gt: PointChunks, c2w, K, depths, max_depth: float) -> list:
     """:func:`visibility` of each chunk of the ground-truth samples: ``[(views [P], range [P])]``, one
     pair a chunk (the same for every map of a run: compute it once)."""
-    return [visibility(xyz, c2w, K, depths, max_depth, device=device) for xyz, _ in gt]
+    return [visibility(xyz, c2w, K, depths, max_depth) for xyz, _ in gt]
 
 
 def error_breakdown(rec_xyz, gt: PointChunks, c2w, K, depths, max_depth: float,
                     threshold: float = SURFACE_DISTANCE_THRESHOLD, range_edges=BREAKDOWN_RANGE_EDGES,
-                    view_edges=BREAKDOWN_VIEW_EDGES, class_names=CLASS_NAMES, device=None,
+                    view_edges=BREAKDOWN_VIEW_EDGES, class_names=CLASS_NAMES,
                     gt_seen: Optional[list] = None) -> dict:
     """The surface metrics of ``rec_xyz [N, 3]`` against ``gt`` (ground-truth samples with classes),
     by range, by views and by class (a point's class: its nearest sample's), with the views of
-    :func:`visibility` (``c2w [F, 4, 4]``, ``K``, ``depths [F, H, W]``: the mapped frames; on
-    ``device``). ``gt_seen``: the samples' :func:`ground_truth_visibility`, if already computed.
+    :func:`visibility` (``c2w [F, 4, 4]``, ``K``, ``depths [F, H, W]``: the mapped frames;
+    computed where ``depths`` is). ``gt_seen``: the samples' :func:`ground_truth_visibility`, if already computed.
 
     Returns ``{"threshold", "range": [row], "views": [row], "class": [row]}``, a row being ``{"bin",
     "n_rec", "rec_share", "accuracy", "precision", "n_gt", "gt_share", "completeness", "recall"}``
@@ -144,9 +143,9 @@ def error_breakdown(rec_xyz, gt: PointChunks, c2w, K, depths, max_depth: float,
             by[key].add(getattr(by[key], side), bins, d, threshold)
 
     d_rec, cls_rec = _nearest_to_gt(rec, gt)
-    add("rec", visibility(rec, c2w, K, depths, max_depth, device=device), d_rec, cls_rec)
+    add("rec", visibility(rec, c2w, K, depths, max_depth), d_rec, cls_rec)
     if gt_seen is None:
-        gt_seen = ground_truth_visibility(gt, c2w, K, depths, max_depth, device)
+        gt_seen = ground_truth_visibility(gt, c2w, K, depths, max_depth)
     to_rec = nearest_index(rec)
     for (xyz, lab), seen_by in zip(gt, gt_seen, strict=True):
         add("gt", seen_by, to_rec(xyz)[0], lab.astype(np.int64))
@@ -190,12 +189,12 @@ def run_breakdown(run, ds, parts_dir=None) -> dict:
     gt = ground_truth_chunks(ds)
     recs = {"3dgs": run.mapper.map.means.detach(), "point_cloud": run.baseline.cloud.points}
     parts = run.run_dir / PARTS_FOLDER if parts_dir is None else parts_dir
-    max_depth, device = run.mapper.config.max_depth, run.mapper.device
+    max_depth = run.mapper.config.max_depth
 
     def both() -> dict:  # the samples' views once, on the run's device (the paper traverse: 193 views)
-        views = torch.from_numpy(depths).to(device)
-        seen = ground_truth_visibility(gt, c2w, K, views, max_depth)
-        return {m: error_breakdown(xyz.cpu().numpy(), gt, c2w, K, views, max_depth, gt_seen=seen)
+        depths_there = torch.from_numpy(depths).to(run.mapper.device)
+        seen = ground_truth_visibility(gt, c2w, K, depths_there, max_depth)
+        return {m: error_breakdown(xyz.cpu().numpy(), gt, c2w, K, depths_there, max_depth, gt_seen=seen)
                 for m, xyz in recs.items()}
 
     return _part(parts, "breakdown", both)

@@ -186,7 +186,7 @@ def surface_class(scores: torch.Tensor) -> torch.Tensor:
     SGBM + MANet map, each entering the 3-D mIoU as a sky class of IoU 0.)  # [...] int64"""
     if scores.shape[-1] == NUM_CLASSES:
         sky = torch.tensor([SKY], device=scores.device)
-        scores = scores.index_fill(scores.dim() - 1, sky, -math.inf)
+        scores = scores.index_fill(-1, sky, -math.inf)
     return scores.argmax(dim=-1)
 
 
