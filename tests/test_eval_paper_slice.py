@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from warpsplat.eval.paper_slice import _contributions, gap_explanation, table5_beside_paper, targets_table
+from warpsplat.eval.paper_slice import (_contributions, fidelity_targets_table, gap_explanation, scale_sections,
+                                       table5_beside_paper, targets_table)
 
 
 def _entry(depth, g, p):
@@ -68,3 +69,45 @@ def test_the_bins_parts_sum_to_the_overall_difference_and_the_costliest_are_name
     gt = gap_explanation(GT, None)  # GT loses on recall only
     assert "**Recall [%]**: 3DGS 80.0 against the point cloud's 81.0 (1.0 points worse)" in gt
     assert all(m not in gt for m in ("Accuracy", "Precision", "F-score", "Height"))
+
+
+def _with_lac(entry, g, p):
+    e = {**entry, "results": {"methods": {m: {**entry["results"]["methods"][m], "lac": {"score": s}}
+                                          for m, s in (("3dgs", g), ("point_cloud", p))}}}
+    return e
+
+
+def test_issue_29s_targets_are_checked_by_their_own_rules():
+    # SGBM: accuracy 0.06 / 0.07 = 0.86x (> 0.6x); F 2 points below (< +8); recall 1 point below (within 2);
+    # height 3.0 cm (> 2.8); LAC 0.93 against 0.88 (+5: met at the edge)
+    met = {(r[0], r[2]): (r[3], r[4]) for r in _rows(fidelity_targets_table([_with_lac(SGBM, 0.93, 0.88)]))}
+    assert met[("estimated (sgbm)", "3DGS accuracy <= 0.6x the point cloud's")] == ("6.00 against 7.00 cm (0.86x)",
+                                                                                   "**no**")
+    assert met[("estimated (sgbm)", "3DGS F-score >= the point cloud's + 8 points")][1] == "**no**"
+    assert met[("estimated (sgbm)", "3DGS recall within 2 points of the point cloud's")] == ("-1.00 points", "yes")
+    assert met[("estimated (sgbm)", "3DGS height error <= 2.8 cm")][1] == "**no**"
+    assert met[("estimated (sgbm)", "3DGS exported DEM's LAC >= the point cloud's + 5 points")][1] == "yes"
+    # ground truth: accuracy 1 cm better and height 0.2 cm lower (better than level is fine), F +2 points,
+    # LAC below the point cloud's
+    gt = {r[2]: r[4] for r in _rows(fidelity_targets_table([_with_lac(GT, 0.90, 0.91)]))}
+    assert gt == {"3DGS accuracy within 0.1 cm of the point cloud's": "yes",
+                  "3DGS F-score no more than 0.5 points below the point cloud's": "yes",
+                  "3DGS height error within 0.1 cm of the point cloud's": "yes",
+                  "3DGS exported DEM's LAC >= the point cloud's": "**no**"}
+    worse = _entry("gt", _s(0.0055, 1.0, 0.93, 0.96, 0.0025), _s(0.0042, 1.0, 0.93, 0.96, 0.0009))
+    gt = {r[2]: r[4] for r in _rows(fidelity_targets_table([worse]))}  # 0.13 cm and 0.16 cm worse
+    assert gt["3DGS accuracy within 0.1 cm of the point cloud's"] == "**no**"
+    assert gt["3DGS height error within 0.1 cm of the point cloud's"] == "**no**"
+    level = _entry("gt", _s(0.0042, 1.0, 0.91, 0.953, 0.0009), _s(0.0042, 1.0, 0.93, 0.96, 0.0009))
+    gt = {r[2]: r[4] for r in _rows(fidelity_targets_table([level]))}  # F 0.7 points below; no LAC scored
+    assert gt["3DGS F-score no more than 0.5 points below the point cloud's"] == "**no**"
+    assert gt["3DGS accuracy within 0.1 cm of the point cloud's"] == "yes"
+    assert gt["3DGS exported DEM's LAC >= the point cloud's"] == "—"
+
+
+def test_the_whole_traverse_gets_table_5_and_issue_29s_targets():
+    text = scale_sections([_with_lac(SGBM, 0.9, 0.8), _with_lac(GT, 0.9, 0.9)])
+    assert text.startswith("## Table 5: ours beside the seed paper's")
+    assert "## Issue 29's targets: map fidelity" in text and "Issue 18" not in text
+    assert "| ground truth (gt) | ground truth (gt) | 3DGS exported DEM's LAC >= the point cloud's | 90.0 against " \
+           "90.0 % (0.0 points) | yes |" in text

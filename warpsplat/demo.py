@@ -305,6 +305,10 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
 
         sections = slice_sections(summary["cells"], breakdowns)
         notes += _slice_notes(load)
+    elif preset == "paper":
+        from .eval.paper_slice import scale_sections
+
+        sections = scale_sections(summary["cells"])
     with stages.stage("report"):
         title = (f"The seed paper's experiment on a slice of its traverse ('{preset}', CPU)" if preset in SLICE_PRESETS
                  else f"warpsplat demo: the '{preset}' lunar traverse")

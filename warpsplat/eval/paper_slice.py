@@ -1,5 +1,6 @@
-"""The paper slice's report sections: our Table 5 cells beside the seed paper's, issue 18's targets
-met or not, and where the 3DGS map loses to the point cloud, by how much and where (from the error
+"""The seed paper's experiment's report sections: our Table 5 cells beside the seed paper's, the targets
+met or not (issue 18's on the slice; issue 29's, map fidelity, on the slice and the whole traverse), and,
+on the slice, where the 3DGS map loses to the point cloud, by how much and where (from the error
 breakdown of :mod:`.breakdown`: by range of the nearest view, by number of views, by class).
 
 Every function takes ablation entries (:func:`~.ablation.run_ablation`) and, for the explanation,
@@ -23,12 +24,26 @@ METRIC_NAMES = {"accuracy": "Accuracy [cm]", "precision": "Precision [%]", "reca
 METHODS = ("3dgs", "point_cloud")
 BREAKDOWNS = (("range", "range of the nearest mapped view"), ("views", "number of mapped views that saw it"),
               ("class", "class (of the nearest ground-truth sample)"))
+TABLE5_TITLE = "## Table 5: ours beside the seed paper's"
+FIDELITY_TITLE = "## Issue 29's targets: map fidelity"
+FIDELITY_RULE = ("Ground-truth depth: the 3DGS map level with its point cloud (both are seeded from the same exact "
+                 "points); estimated depth: ahead of it. LAC: of each map's exported DEM (the elevation models below).")
 # issue 18's targets on the slice (fractions and metres, as the scores are stored)
 GT_TARGET_ACCURACY, GT_TARGET_FSCORE = 0.047, 0.719
 EST_TARGET_ACCURACY_GAIN = 0.25  # 3DGS accuracy at least 25 % better than the point cloud's
 EST_TARGET_POINTS = 0.05  # precision and F-score at least 5 points above the point cloud's
 EST_TARGET_RECALL = 0.03  # recall within 3 points of it
 EST_TARGET_HEIGHT = 0.028
+# issue 29's targets, map fidelity (the slice and the whole traverse): ground-truth depth, 3DGS level with the
+# point cloud; estimated depth, 3DGS ahead of it (fractions and metres; LAC: the exported DEM's)
+GT_FIDELITY_ACCURACY = 0.001  # accuracy within 0.1 cm of the point cloud's (or better)
+GT_FIDELITY_FSCORE = 0.005  # F-score no more than 0.5 points below it
+GT_FIDELITY_HEIGHT = 0.001  # height error within 0.1 cm of it (or lower)
+EST_FIDELITY_ACCURACY_RATIO = 0.6  # accuracy at most 0.6x the point cloud's
+EST_FIDELITY_FSCORE = 0.08  # F-score at least 8 points above it
+EST_FIDELITY_RECALL = 0.02  # recall no more than 2 points below it
+EST_FIDELITY_HEIGHT = 0.028
+EST_FIDELITY_LAC = 0.05  # the exported DEM's LAC at least 5 points above the point cloud's
 
 
 def _overall(entry: dict, method: str) -> dict:
@@ -87,14 +102,63 @@ def _target_rows(entry: dict) -> list[tuple[str, str, Optional[bool]]]:
     return rows
 
 
-def targets_table(entries: list[dict]) -> str:
-    """Issue 18's targets, cell by cell: the target, ours, met or not."""
+def _lac(entry: dict, method: str) -> Optional[float]:
+    """The LAC score of a method's exported DEM (None if not scored)."""
+    return (entry["results"]["methods"][method].get("lac") or {}).get("score")
+
+
+def _fidelity_rows(entry: dict) -> list[tuple[str, str, Optional[bool]]]:
+    """(target, ours, met) of issue 29's targets for one cell; met None where a score is missing."""
+    g, p = _overall(entry, "3dgs"), _overall(entry, "point_cloud")
+    lg, lp = _lac(entry, "3dgs"), _lac(entry, "point_cloud")
+
+    def diff(a, b):
+        return a - b if _ok(a) and _ok(b) else None
+
+    def row(target, value, ours, ok):
+        return target, ours, None if value is None else bool(ok(value))
+
+    d_acc, d_f, d_r = (diff(g[k], p[k]) for k in ("accuracy", "fscore", "recall"))
+    d_h, d_lac = diff(g["height_error"], p["height_error"]), diff(lg, lp)
+    lac_text = f"{fmt(lg, 100)} against {fmt(lp, 100)} % ({fmt(d_lac, 100)} points)"
+    if entry["cell"]["depth_kind"] == "ground truth":
+        return [row("3DGS accuracy within 0.1 cm of the point cloud's", d_acc,
+                    f"{fmt(g['accuracy'], 100, 2)} against {fmt(p['accuracy'], 100, 2)} cm",
+                    lambda d: d <= GT_FIDELITY_ACCURACY),
+                row("3DGS F-score no more than 0.5 points below the point cloud's", d_f,
+                    f"{fmt(d_f, 100, 2)} points", lambda d: d >= -GT_FIDELITY_FSCORE),
+                row("3DGS height error within 0.1 cm of the point cloud's", d_h,
+                    f"{fmt(g['height_error'], 100, 2)} against {fmt(p['height_error'], 100, 2)} cm",
+                    lambda d: d <= GT_FIDELITY_HEIGHT),
+                row("3DGS exported DEM's LAC >= the point cloud's", d_lac, lac_text, lambda d: d >= 0)]
+    ratio = g["accuracy"] / p["accuracy"] if d_acc is not None and p["accuracy"] else None
+    return [row("3DGS accuracy <= 0.6x the point cloud's", ratio,
+                f"{fmt(g['accuracy'], 100, 2)} against {fmt(p['accuracy'], 100, 2)} cm ({fmt(ratio, 1, 2)}x)",
+                lambda r: r <= EST_FIDELITY_ACCURACY_RATIO),
+            row("3DGS F-score >= the point cloud's + 8 points", d_f, f"{fmt(d_f, 100)} points",
+                lambda d: d >= EST_FIDELITY_FSCORE),
+            row("3DGS recall within 2 points of the point cloud's", d_r, f"{fmt(d_r, 100, 2)} points",
+                lambda d: d >= -EST_FIDELITY_RECALL),
+            row("3DGS height error <= 2.8 cm", g["height_error"] if _ok(g["height_error"]) else None,
+                f"{fmt(g['height_error'], 100, 2)} cm", lambda h: h <= EST_FIDELITY_HEIGHT),
+            row("3DGS exported DEM's LAC >= the point cloud's + 5 points", d_lac, lac_text,
+                lambda d: d >= EST_FIDELITY_LAC)]
+
+
+def targets_table(entries: list[dict], rows_of=_target_rows) -> str:
+    """A set of targets (issue 18's by default, ``_fidelity_rows``: issue 29's), cell by cell: the target,
+    ours, met or not."""
     rows = []
     for e in (e for e in entries if e["available"]):
         depth, seg = _cell_label(e)
         rows += [[depth, seg, t, ours, {True: "yes", False: "**no**", None: "—"}[met]]
-                 for t, ours, met in _target_rows(e)]
+                 for t, ours, met in rows_of(e)]
     return _table(["Depth", "Segmentation", "Target", "Ours", "Met"], rows)
+
+
+def fidelity_targets_table(entries: list[dict]) -> str:
+    """Issue 29's targets (map fidelity), cell by cell."""
+    return targets_table(entries, _fidelity_rows)
 
 
 def _contributions(b3: list[dict], bp: list[dict], share: str, value: str) -> list[tuple[str, float, dict, dict]]:
@@ -158,10 +222,15 @@ def breakdown_tables(breakdown: dict) -> str:
     return "\n\n".join(parts)
 
 
+def scale_sections(entries: list[dict]) -> str:
+    """The whole traverse's sections (Markdown): Table 5 beside the paper's and issue 29's targets."""
+    return "\n\n".join([TABLE5_TITLE, table5_beside_paper(entries), FIDELITY_TITLE, FIDELITY_RULE,
+                         fidelity_targets_table(entries)])
+
+
 def slice_sections(entries: list[dict], breakdowns: dict) -> str:
     """The report's paper-slice sections (Markdown)."""
-    parts = ["## Table 5: ours beside the seed paper's", table5_beside_paper(entries),
-             "## Issue 18's targets on the slice", targets_table(entries),
+    parts = [scale_sections(entries), "## Issue 18's targets on the slice", targets_table(entries),
              "## Where 3DGS loses to the point cloud, and why (measured)",
              "Accuracy and precision are of the map's elements (3DGS means, points), recall of the ground-truth "
              "samples; each is binned by the range of the element's (sample's) nearest mapped view, by how many "
