@@ -55,6 +55,7 @@ nav:
       - GPU use: gpu.md
   - Results:
       - Results and their history: results.md
+      - "Report: the whole paper traverse (GPU)": paper_scale.md
       - "Report: the paper slice": paper_slice.md
   - Reference:
       - Command line: reference/cli.md
