@@ -35,8 +35,10 @@ RULES = ("hidden", "unconfirmed")
 
 def removal(mapper, best: torch.Tensor, rule: str, threshold: float) -> torch.Tensor:
     """[N] bool: the Gaussians ``rule`` removes at ``threshold`` px (``best``: their largest weight)."""
-    support = mapper.fusion.support if rule == "unconfirmed" and mapper.fusion is not None else None
-    return unseen_mask(best, mapper.insertions.frames, mapper.keyframes.frame_indices, threshold, support)
+    fusion = mapper.fusion
+    support = fusion.support if rule == "unconfirmed" and fusion is not None else None
+    variance = None if fusion is None else fusion.variance  # both rules spare the exact seeds, as the mapper does
+    return unseen_mask(best, mapper.insertions.frames, mapper.keyframes.frame_indices, threshold, support, variance)
 
 
 def scores(run_dir: Path, ds, keep: torch.Tensor) -> dict:

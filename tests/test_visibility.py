@@ -74,6 +74,27 @@ def test_only_the_seeds_of_held_keyframes_are_judged():
     # with the fusion's support: a hidden seed whose depth a second view confirmed is spared
     support = torch.tensor([1, 1, 1, 1, 1, 2], dtype=torch.int32)
     assert unseen_mask(best, frames, [3, 4], 0.03, support).tolist() == [True, False, False, False, True, False]
+    # with the fusion's variance: a hidden seed of exact depth (variance 0) is spared, an uncertain one is not
+    variance = torch.tensor([0.0, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4])
+    assert unseen_mask(best, frames, [3, 4], 0.03, variance=variance).tolist() == [False, False, False, False, True,
+                                                                                  True]
+
+
+def _wall_with_a_seed_behind(variance=None):
+    """A mapper holding an opaque wall of exact seeds (frame 0) and one seed 1 m behind it, logged as frame
+    0's, with depth variance ``variance`` (None: unknown, as rows added outside a frame get)."""
+    config = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, reseed_empty=False,
+                          prune=PruneConfig(min_visibility=0.03))
+    mapper = Mapper(config)
+    mapper.add_frame(_wall_frame(0), optimise=False)
+    with torch.no_grad():  # the wall made opaque, as the optimiser makes a surface it draws
+        mapper.map.opacity_logits.fill_(6.0)
+        mapper.insertions.current = 0
+        mapper.map.add(torch.tensor([[0.0, 0.0, 3.0]]), torch.full((1, 3), 0.4), torch.full((1, 3), -3.0),
+                       torch.zeros(1, mapper.map.semantic_logits.shape[1]))
+        if variance is not None:
+            mapper.fusion.variance[-1] = variance
+    return mapper
 
 
 def _wall_frame(index: int, width: int = 24, height: int = 16) -> Frame:
@@ -84,20 +105,21 @@ def _wall_frame(index: int, width: int = 24, height: int = 16) -> Frame:
 
 
 def test_finish_removes_the_seeds_no_keyframe_draws():
-    config = MapperConfig(voxel_size=0.1, iterations_per_frame=0, final_iterations=0, reseed_empty=False,
-                          prune=PruneConfig(min_visibility=0.03))
-    mapper = Mapper(config)
-    mapper.add_frame(_wall_frame(0), optimise=False)
-    wall = len(mapper.map)
-    with torch.no_grad():  # the wall made opaque, as the optimiser makes a surface it draws
-        mapper.map.opacity_logits.fill_(6.0)
-    # a seed smeared behind the wall (as stereo does past an edge), logged as frame 0's
-    with torch.no_grad():
-        mapper.insertions.current = 0
-        mapper.map.add(torch.tensor([[0.0, 0.0, 3.0]]), torch.full((1, 3), 0.4), torch.full((1, 3), -3.0),
-                       torch.zeros(1, mapper.map.semantic_logits.shape[1]))
-    assert len(mapper.map) == wall + 1
+    mapper = _wall_with_a_seed_behind()
+    wall = len(mapper.map) - 1
+    assert bool((mapper.fusion.variance[:wall] == 0).all()), "the wall's seeds are of exact depth"
     mapper.finish()
     means = mapper.map.means.detach()
     assert not (means[:, 2] > 2.5).any(), "the hidden seed should be gone"
     assert len(mapper.map) == wall  # the wall is drawn and stays
+
+
+def test_finish_keeps_a_hidden_seed_of_exact_depth():
+    # measured exactly where it lies, so a surface point, however faint the optimiser left it; one of
+    # the stereo default's variance goes
+    for variance, kept in ((0.0, True), (1e-4, False)):
+        mapper = _wall_with_a_seed_behind(variance)
+        n = len(mapper.map)
+        mapper.finish()
+        assert len(mapper.map) == (n if kept else n - 1)
+        assert bool((mapper.map.means.detach()[:, 2] > 2.5).any()) == kept

@@ -537,7 +537,9 @@ class Mapper:
                 return 0
             cameras = (self.camera_for(f.c2w, f.K, f.width, f.height) for f in self.keyframes)
             best, _ = max_blend_weights(self.map.named_parameters(), cameras, self.config.depth_mode, self.tile_size)
-            unseen = unseen_mask(best, self.insertions.frames, self.keyframes.frame_indices, threshold)
+            variance = None if self.fusion is None else self.fusion.variance  # exact seeds are not judged
+            unseen = unseen_mask(best, self.insertions.frames, self.keyframes.frame_indices, threshold,
+                                 variance=variance)
             return self.map.prune(~unseen)
 
     # -- views ----------------------------------------------------------------------------------

@@ -54,7 +54,8 @@ def max_blend_weights(params: dict, cameras: Iterable[Camera], depth_mode: str =
 
 
 def unseen_mask(best_weight: torch.Tensor, insertion_frames: torch.Tensor, held_frames: Iterable[int],
-                min_weight: float, support: Optional[torch.Tensor] = None) -> torch.Tensor:
+                min_weight: float, support: Optional[torch.Tensor] = None,
+                variance: Optional[torch.Tensor] = None) -> torch.Tensor:
     """[N] bool: True for the Gaussians to remove because no held keyframe draws them.
 
     best_weight [N] px (:func:`max_blend_weights` over the held keyframes), insertion_frames [N] int
@@ -63,11 +64,17 @@ def unseen_mask(best_weight: torch.Tensor, insertion_frames: torch.Tensor, held_
     of evicted keyframes, or of unknown frames, keep their place (a view no longer held may draw them).
     ``support`` [N] int (``fusion.SeedFusionState.support``, the seed's view counted), if given, spares
     the Gaussians whose depth a second view confirmed (``benchmarks/bench_unseen_prune.py`` measures
-    both rules; the mapper removes every hidden one).
+    both rules; the mapper removes every hidden one). ``variance`` [N] (m^2, the fusion state), if given,
+    spares the seeds of exact depth (variance 0): such a seed lies on the surface it was measured on, never
+    behind it, even where the optimiser faded it under its neighbours (the whole ``paper`` traverse with
+    ground-truth depth: 40,277 of 1.07M exact seeds hidden, median opacity 0.024, and recall 1.3 points
+    below the point cloud's once they went).
     """
     held = torch.as_tensor(sorted(set(int(i) for i in held_frames)), dtype=torch.int64)
     frames = insertion_frames.to(torch.int64).cpu()
     judged = (torch.isin(frames, held) & (frames != UNKNOWN_FRAME)).to(best_weight.device)
     if support is not None:
         judged &= support.to(best_weight.device) <= 1
+    if variance is not None:
+        judged &= variance.to(best_weight.device) > 0
     return judged & (best_weight < min_weight)
