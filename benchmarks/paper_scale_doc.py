@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 from warpsplat.eval.paper_slice import TABLE5_TITLE, scale_sections  # noqa: E402
 
 DOC = ROOT / "docs" / "paper_scale.md"
-FIGURES = ("top_down", "depth_errors", "dem_error_and_hazards", "final_holdout_views")  # the ones the doc keeps
+FIGURES = ("top_down", "depth_errors", "range_precision", "dem_error_and_hazards", "final_holdout_views")  # kept
 PHOTOS = ("final_holdout_views",)  # renders: kept as JPEG (a fifth of the PNG's bytes)
 JPEG_QUALITY = 85
 SUMMARY = "## Summary (the paper's Table 3)"

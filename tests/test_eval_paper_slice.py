@@ -111,3 +111,16 @@ def test_the_whole_traverse_gets_table_5_and_issue_29s_targets():
     assert "## Issue 29's targets: map fidelity" in text and "Issue 18" not in text
     assert "| ground truth (gt) | ground truth (gt) | 3DGS exported DEM's LAC >= the point cloud's | 90.0 against " \
            "90.0 % (0.0 points) | yes |" in text
+
+
+def test_the_whole_traverse_says_where_3dgs_loses_when_the_cells_were_broken_down():
+    b3 = _bins([("near", 0.5, 0.8, 0.03), ("far", 0.5, 0.2, 0.10)])
+    bp = _bins([("near", 0.6, 0.8, 0.03), ("far", 0.4, 0.3, 0.09)])
+    breakdown = {"3dgs": {"range": b3, "views": b3, "class": b3}, "point_cloud": {"range": bp, "views": bp, "class": bp}}
+    assert "## Where 3DGS loses" not in scale_sections([SGBM, GT])  # the paper preset's default: no breakdown
+    text = scale_sections([SGBM, GT], {SGBM["name"]: breakdown})
+    where = text.split("## Where 3DGS loses to the point cloud, and why (measured)", 1)[1]
+    sgbm, gt = where.split("### estimated (sgbm) depth, ground truth (gt) segmentation", 1)[1].split(
+        "### ground truth (gt) depth, ground truth (gt) segmentation")
+    assert "by range of the nearest mapped view: " in sgbm and "| near |" in sgbm  # the bins and their table
+    assert "**Recall [%]**" in gt and "| near |" not in gt  # a cell not broken down: its gaps only

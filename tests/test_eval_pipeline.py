@@ -231,6 +231,7 @@ def test_report_has_the_tables_and_links_existing_figures(demo):
     for heading in ("Summary (the paper's Table 3)", "Per class (the paper's Table 6)", "bytes per attribute",
                     "Perception inputs", "held-out vs mapped"):
         assert heading in text
+    assert "## Where 3DGS loses" not in text  # no breakdown unless asked for (--breakdown)
     summary = text.split("## Summary")[1].split("\n## ")[0]
     cells = len(DEMO_DEPTH_SOURCES) * len(SEMANTIC_SOURCES)
     assert summary.count("| 3DGS |") == cells and summary.count("| Point cloud |") == cells

@@ -27,8 +27,8 @@ def test_tiny_slice_job_in_two_workers_equals_one_process(tmp_path):
     report = _run(tmp_path / "two", 2, doc)
     assert report == doc
     text = doc.read_text()
-    for heading in ("## Table 5: ours beside the seed paper's", "## Issue 18's targets on the slice",
-                    "## Where 3DGS loses to the point cloud, and why (measured)", "## Summary (the paper's Table 3)"):
+    for heading in ("## Table 5: ours beside the seed paper's", "## Issue 29's targets: map fidelity",
+                    "## Issue 18's targets on the slice", "## Where 3DGS loses to the point cloud, and why (measured)", "## Summary (the paper's Table 3)"):
         assert heading in text
     assert "| 3DGS | ground truth (gt) | ground truth (gt) |" in text and "/ 4.7 |" in text
     figures = sorted(p.name for p in (doc.parent / "images" / "paper_slice").iterdir())
@@ -74,3 +74,17 @@ def test_demo_refuses_bad_workers_and_sources_before_any_work(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert named in err and "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_any_traverse_can_be_broken_down_on_request(tmp_path):
+    from warpsplat.cli import main
+
+    out = tmp_path / "out"
+    assert main(["demo", "--preset", "tiny", "--out", str(out), "--depth", "gt", "--semantics", "gt", "--breakdown",
+                 "--no-progress"]) == 0
+    text = (out / "report.md").read_text()
+    assert "## Where 3DGS loses to the point cloud, and why (measured)" in text
+    assert "### ground truth (gt) depth, ground truth (gt) segmentation" in text and "By range of the nearest" in text
+    assert "## Issue 18's targets" not in text  # the slices' and the paper's own sections are theirs
+    assert (out / "runs" / "depth-gt_seg-gt" / PARTS_FOLDER / "breakdown.json").is_file()

@@ -12,6 +12,7 @@ The mapper settings (``demo_config``) are chosen to keep ``--preset demo`` short
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import time
@@ -233,13 +234,15 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
              depth_sources: Optional[list[str]] = None, config: Optional[MapperConfig] = None,
              holdout_every: int = DEMO_HOLDOUT_EVERY, mapped_every: Optional[int] = None,
              progress: bool = True, workers: Optional[int] = None, report_path=None,
-             semantic_sources: Optional[list[str]] = None) -> Optional[Path]:
+             semantic_sources: Optional[list[str]] = None, breakdown: Optional[bool] = None) -> Optional[Path]:
     """Run the whole demo into ``out``; returns the path of the report (``out/report.md``, or
     ``report_path`` with its figures copied beside it). ``depth_sources`` limits the grid to those depth
     sources (default, None: the preset's, ground truth and SGBM; paper: ground truth and RAFT-Stereo),
     each with every segmentation source (or those of ``semantic_sources``). ``workers``: cells mapped,
-    scored and drawn side by side, each in its own process (default: :func:`default_workers`). Under torchrun
-    rank 0 simulates and reports (the others return None) and every process maps its share of the cells.
+    scored and drawn side by side, each in its own process (default: :func:`default_workers`). ``breakdown``:
+    each cell's error breakdown and the report's section on where 3DGS loses (default, None: on the slices).
+    Under torchrun rank 0 simulates and reports (the others return None) and every process maps its share of
+    the cells.
 
     Every stage resumes from what ``out`` holds: a complete data set is reused (an interrupted one
     resumed); when the runs there were made with the same settings, each is resumed (a scored run is
@@ -284,7 +287,7 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
         ds = TraverseDataset(out / DATASET_FOLDER)
     cells_start = time.perf_counter()
     # each cell's figures (and the slices' breakdown): in the cell's worker, beside the other cells
-    post = CellExtras(out / FIGURES_FOLDER, breakdown=preset in SLICE_PRESETS)
+    post = CellExtras(out / FIGURES_FOLDER, breakdown=preset in SLICE_PRESETS if breakdown is None else breakdown)
     summary = run_ablation(ds.root, out, config, device, holdout_every, progress and main, cells, mapped_every,
                            resume=resume, stages=stages, workers=workers, post=post)
     if not main:
@@ -308,7 +311,11 @@ def run_demo(out="runs/demo", preset: str = "demo", device: str = "cpu", seed: i
     elif preset == "paper":
         from .eval.paper_slice import scale_sections
 
-        sections = scale_sections(summary["cells"])
+        sections = scale_sections(summary["cells"], breakdowns)
+    elif breakdowns:  # another traverse broken down on request
+        from .eval.paper_slice import loss_sections
+
+        sections = loss_sections(summary["cells"], breakdowns)
     with stages.stage("report"):
         title = (f"The seed paper's experiment on a slice of its traverse ('{preset}', CPU)" if preset in SLICE_PRESETS
                  else f"warpsplat demo: the '{preset}' lunar traverse")
@@ -483,6 +490,9 @@ def add_parser(sub) -> None:
     p.add_argument("--report", default=None, metavar="PATH",
                    help="write the report there (default: OUT/report.md), its main figures copied into "
                         "images/STEM/ beside it")
+    p.add_argument("--breakdown", action=argparse.BooleanOptionalAction, default=None,
+                   help="each cell's error breakdown (accuracy, precision, recall by range, views and class) and the "
+                        "report's section on where 3DGS loses to the point cloud (default: on for the slices)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -500,7 +510,8 @@ def run(args) -> int:
     try:
         with dist.session(device) as device, cpu_threads(device):  # under torchrun: cuda:LOCAL_RANK each
             report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress,
-                              workers=args.workers, report_path=args.report, semantic_sources=args.semantics)
+                              workers=args.workers, report_path=args.report, semantic_sources=args.semantics,
+                              breakdown=args.breakdown)
     except KeyboardInterrupt as exc:  # Ctrl-C (in the worker processes too): say how to go on
         said = f"{exc}; " if str(exc) else ""
         raise KeyboardInterrupt(f"{said}what was done is kept in {args.out}: run the same command again to resume "

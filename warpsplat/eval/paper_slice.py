@@ -222,21 +222,18 @@ def breakdown_tables(breakdown: dict) -> str:
     return "\n\n".join(parts)
 
 
-def scale_sections(entries: list[dict]) -> str:
-    """The whole traverse's sections (Markdown): Table 5 beside the paper's and issue 29's targets."""
-    return "\n\n".join([TABLE5_TITLE, table5_beside_paper(entries), FIDELITY_TITLE, FIDELITY_RULE,
-                         fidelity_targets_table(entries)])
+LOSSES_TITLE = "## Where 3DGS loses to the point cloud, and why (measured)"
+LOSSES_RULE = ("Accuracy and precision are of the map's elements (3DGS means, points), recall of the ground-truth "
+               "samples; each is binned by the range of the element's (sample's) nearest mapped view, by how many "
+               "mapped views saw it (ground-truth depth decides occlusion), and by the class of the nearest "
+               "ground-truth sample (`warpsplat.eval.breakdown`). 'unseen': no mapped view sees it (an element "
+               "there lies off every mapped view's surface, e.g. below it).")
 
 
-def slice_sections(entries: list[dict], breakdowns: dict) -> str:
-    """The report's paper-slice sections (Markdown)."""
-    parts = [scale_sections(entries), "## Issue 18's targets on the slice", targets_table(entries),
-             "## Where 3DGS loses to the point cloud, and why (measured)",
-             "Accuracy and precision are of the map's elements (3DGS means, points), recall of the ground-truth "
-             "samples; each is binned by the range of the element's (sample's) nearest mapped view, by how many "
-             "mapped views saw it (ground-truth depth decides occlusion), and by the class of the nearest "
-             "ground-truth sample (`warpsplat.eval.breakdown`). 'unseen': no mapped view sees it (an element "
-             "there lies off every mapped view's surface, e.g. below it)."]
+def loss_sections(entries: list[dict], breakdowns: dict) -> str:
+    """Where 3DGS loses to the point cloud, cell by cell (Markdown): the gaps and, for the cells in
+    ``breakdowns`` (by entry name), the bins they come from and the breakdown's tables."""
+    parts = [LOSSES_TITLE, LOSSES_RULE]
     for e in (e for e in entries if e["available"]):
         depth, seg = _cell_label(e)
         b = breakdowns.get(e["name"])
@@ -244,3 +241,18 @@ def slice_sections(entries: list[dict], breakdowns: dict) -> str:
         if b:
             parts.append(breakdown_tables(b))
     return "\n\n".join(parts)
+
+
+def scale_sections(entries: list[dict], breakdowns: Optional[dict] = None) -> str:
+    """The whole traverse's sections (Markdown): Table 5 beside the paper's, issue 29's targets and, with
+    ``breakdowns`` (by entry name; the demo's ``--breakdown``), where 3DGS loses to the point cloud."""
+    parts = [TABLE5_TITLE, table5_beside_paper(entries), FIDELITY_TITLE, FIDELITY_RULE, fidelity_targets_table(entries)]
+    if breakdowns:
+        parts.append(loss_sections(entries, breakdowns))
+    return "\n\n".join(parts)
+
+
+def slice_sections(entries: list[dict], breakdowns: dict) -> str:
+    """The report's paper-slice sections (Markdown)."""
+    return "\n\n".join([scale_sections(entries), "## Issue 18's targets on the slice", targets_table(entries),
+                         loss_sections(entries, breakdowns)])
