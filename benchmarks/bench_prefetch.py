@@ -1,6 +1,6 @@
 """Does perceiving the next frame while this one is mapped (``RunOptions.prefetch``, ``warpsplat map
 --prefetch N``) shorten a run? The same mapping run side by side: sequential (``--prefetch 0``: read,
-depth, semantics, then the mapper, frame after frame) and with the prefetch thread, alternating, the
+depth, semantics, then the mapper, frame after frame) and with ``--ahead`` prefetch threads, alternating, the
 order rotating between repeats. Time: the wall time of the traverse loop (the final optimisation pass
 and the outputs are not part of it; an untimed warm-up run goes first). The table gives each mode's
 median and the median ratio sequential / prefetch (above 1: prefetch is faster), beside the
@@ -32,7 +32,7 @@ from warpsplat.mapping.run import RunOptions, frames_to_map, run_mapping
 from warpsplat.perception.depth import make_depth_estimator
 from warpsplat.perception.semantics import make_semantic_source
 
-MODES = {"sequential": 0, "prefetch": 1}
+MODES = ("sequential", "prefetch")
 
 
 def map_once(data: Path, out: Path, args, prefetch: int) -> float:
@@ -64,6 +64,8 @@ def main(argv=None) -> int:
     p.add_argument("--semantics", default="gt", help="semantic source (default %(default)s)")
     p.add_argument("--device", default="cpu", help="mapping device (default %(default)s)")
     p.add_argument("--max-frames", type=int, default=None, help="frames per run (default: all)")
+    p.add_argument("--ahead", type=int, default=1,
+                   help="the prefetch mode's --prefetch: threads perceiving frames side by side (default %(default)s)")
     p.add_argument("--repeats", type=int, default=3, help="rounds of the two modes (default %(default)s)")
     p.add_argument("--out", default="bench_prefetch.json", help="JSON results (default %(default)s)")
     args = p.parse_args(argv)
@@ -80,7 +82,7 @@ def main(argv=None) -> int:
         for r in range(args.repeats):  # the modes alternate, their order rotating, so drifts hit each alike
             row = {"repeat": r}
             for k, mode in enumerate(names[r % 2:] + names[:r % 2]):
-                row[mode] = map_once(data, Path(tmp) / f"{r}_{k}", args, MODES[mode])
+                row[mode] = map_once(data, Path(tmp) / f"{r}_{k}", args, args.ahead if mode == "prefetch" else 0)
             rows.append(row)
             print(f"repeat {r}: " + "   ".join(f"{m} {row[m]:7.2f} s" for m in names)
                   + f"   ratio {row['sequential'] / row['prefetch']:.3f}", flush=True)
@@ -92,11 +94,11 @@ def main(argv=None) -> int:
     print("| mode | median traverse wall [s] | median ratio sequential / prefetch |")
     print("|---|---|---|")
     print(f"| sequential | {med['sequential']:.2f} | 1.000 |")
-    print(f"| prefetch | {med['prefetch']:.2f} | {ratio:.3f} |")
+    print(f"| prefetch {args.ahead} | {med['prefetch']:.2f} | {ratio:.3f} |")
     print(f"perception alone: {perception:.2f} s, {100 * share:.1f} % of the sequential loop; "
           f"the most an overlap could give: {best:.3f}")
     write_results(args.out, rows=rows, median_seconds=med, median_ratio=ratio, perception_seconds=perception,
-                  perception_share=share, best_ratio=best, depth=args.depth, semantics=args.semantics,
+                  perception_share=share, best_ratio=best, ahead=args.ahead, depth=args.depth, semantics=args.semantics,
                   device=args.device, max_frames=args.max_frames, dataset=args.dataset or f"{args.preset} (temporary)",
                   date=time.strftime("%Y-%m-%d %H:%M"))
     return 0

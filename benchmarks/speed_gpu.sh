@@ -19,3 +19,7 @@ run profile_mapper_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/profile_map
 run profile_mapper_warp env WARPSPLAT_RASTERIZER=warp $PY benchmarks/profile_mapper.py --device cuda --out "$OUT/profile_mapper_warp.json"
 run bench_mapping $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping.json"
 run bench_mapping_tile env WARPSPLAT_RASTERIZER=tile $PY benchmarks/bench_mapping.py --skip-cpu --cuda-max-frames ${FRAMES:-40} --out "$OUT/bench_mapping_tile.json"
+# perception side by side with the mapper: SGBM + MANet on the paper camera (the slice's 21 frames), sequential
+# against --prefetch ${AHEAD:-4} (issue 30, point 3)
+run bench_prefetch $PY benchmarks/bench_prefetch.py --dataset "${PREFETCH_DATA:-/tmp/prefetch_slice}" --preset paper-slice \
+  --depth sgbm --semantics manet --device cuda --ahead ${AHEAD:-4} --repeats 2 --out "$OUT/bench_prefetch.json"

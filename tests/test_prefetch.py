@@ -47,7 +47,7 @@ def thread_names():
     return {t.name for t in threading.enumerate()}
 
 
-@pytest.mark.parametrize("ahead", [0, 1, 2])
+@pytest.mark.parametrize("ahead", [0, 1, 2, 4])
 def test_frames_come_in_order_with_what_the_sequential_perception_gives(ahead):
     ds = FakeDataset(8, damaged={3})
     indices = [0, 1, 3, 4, 6, 7]
@@ -75,19 +75,43 @@ def test_the_thread_stays_at_most_ahead_frames_in_advance():
     assert ds.reads == [0, 1, 2, 3]  # closing stops it after the frame it was on
 
 
+def test_several_threads_perceive_side_by_side_within_the_bound():
+    lock, active, most = threading.Lock(), [0], [0]
+
+    def slow(frame):  # records how many calls run at once
+        with lock:
+            active[0] += 1
+            most[0] = max(most[0], active[0])
+        time.sleep(0.2)
+        with lock:
+            active[0] -= 1
+        return frame * 2.0
+
+    ds = FakeDataset(12)
+    frames = perceived_frames(ds, range(12), slow, semantics_of, ahead=3)
+    first = next(frames)
+    time.sleep(1.0)  # time for the threads to run as far as the bound lets them
+    assert first.index == 0 and sorted(ds.reads) == [0, 1, 2, 3, 4]  # at most ahead + 1 past the held frame
+    assert most[0] == 3  # three frames perceived at once
+    rest = list(frames)
+    assert [p.index for p in rest] == list(range(1, 12)) and all(p.depth.item() == 2.0 * p.index for p in rest)
+    assert "warpsplat-prefetch" not in thread_names()
+
+
 def test_a_source_error_is_raised_at_its_frame_naming_it_after_the_frames_before():
     def failing(frame):
         if frame.item() == 4:
             raise ValueError("frame 4: no right image")
         return frame
 
-    frames = perceived_frames(FakeDataset(8), range(8), failing, semantics_of, ahead=1)
-    assert [next(frames).index for _ in range(4)] == [0, 1, 2, 3]
-    with pytest.raises(ValueError, match="no right image") as err:
-        next(frames)
-    if sys.version_info >= (3, 11):  # exception notes (add_note) are Python 3.11's
-        assert any("frame 4" in note and "ahead" in note for note in err.value.__notes__)
-    assert "warpsplat-prefetch" not in thread_names()
+    for ahead in (1, 3):  # one thread, or several (frames after the failing one may be done already)
+        frames = perceived_frames(FakeDataset(8), range(8), failing, semantics_of, ahead=ahead)
+        assert [next(frames).index for _ in range(4)] == [0, 1, 2, 3]
+        with pytest.raises(ValueError, match="no right image") as err:
+            next(frames)
+        if sys.version_info >= (3, 11):  # exception notes (add_note) are Python 3.11's
+            assert any("frame 4" in note and "ahead" in note for note in err.value.__notes__)
+        assert "warpsplat-prefetch" not in thread_names()
 
 
 def test_bad_prefetch_counts_are_refused():
@@ -134,7 +158,7 @@ def test_a_run_with_prefetch_maps_what_the_sequential_run_maps(tmp_path, tiny_tr
     monkeypatch.setattr(run_module, "make_depth_estimator", recording)
     config = MapperConfig(voxel_size=0.5, iterations_per_frame=3, final_iterations=2)
     states = []
-    for prefetch in (0, 1):
+    for prefetch in (0, 1, 3):
         threads.clear()
         run = tmp_path / f"prefetch{prefetch}"
         opts = RunOptions(depth_source="sgbm", progress=False, config=config, max_frames=4, prefetch=prefetch)
@@ -145,6 +169,34 @@ def test_a_run_with_prefetch_maps_what_the_sequential_run_maps(tmp_path, tiny_tr
     assert default_prefetch("cuda:0") == 1 and default_prefetch("cpu") == 0  # on a GPU by default: it changes nothing
     assert default_prefetch("cpu", 2) == 2
     _assert_same_state(states[0], states[1])
+    _assert_same_state(states[0], states[2])  # three frames' SGBM side by side, each thread its own matcher
+
+
+def test_an_opencv_matcher_is_each_threads_own_and_a_copy_makes_its_own(tiny_traverse):
+    import copy
+    import pickle
+
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.perception.depth import make_depth_estimator
+
+    sgbm, frame = make_depth_estimator("sgbm"), TraverseDataset(tiny_traverse)[0]
+    want = sgbm(frame)
+    got, matchers = {}, {}
+
+    def work(name):
+        got[name] = sgbm(frame)
+        matchers[name] = sgbm._matcher(sgbm.num_disparities_for(float(frame.K[0, 0]), frame.baseline, frame.width))
+
+    threads = [threading.Thread(target=work, args=(f"t{k}",)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert matchers["t0"] is not matchers["t1"]
+    for depth in got.values():
+        assert torch.equal(torch.nan_to_num(depth), torch.nan_to_num(want)) and torch.equal(depth.isnan(), want.isnan())
+    for twin in (copy.deepcopy(sgbm), pickle.loads(pickle.dumps(sgbm))):
+        assert torch.equal(torch.nan_to_num(twin(frame)), torch.nan_to_num(want))
 
 
 def test_ctrl_c_while_waiting_for_a_frame_stops_the_thread_after_its_frame():

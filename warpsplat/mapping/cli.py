@@ -85,9 +85,9 @@ def add_parser(sub) -> None:
     p.add_argument("--live-every", type=int, default=0, metavar="N",
                    help="write RUN/live.npz every N frames for 'warpsplat view RUN --live' (default %(default)s: off)")
     p.add_argument("--prefetch", type=int, default=None, metavar="N",
-                   help="frames whose depth and semantics a background thread computes while the mapper works "
-                        f"(the map is the same; default: {PREFETCH_FRAMES} on a GPU, 0 on the CPU, where both "
-                        "share the cores; 0: one after the other)")
+                   help="background threads that read the next frames and compute their depth and semantics side "
+                        "by side while the mapper works, up to N + 1 frames ahead (the map is the same; default: "
+                        f"{PREFETCH_FRAMES} on a GPU, 0 on the CPU, where both share the cores; 0: one after the other)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_mapper_options(p)
     p.set_defaults(func=run)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import abc
 import math
+import threading
 
 import cv2
 import numpy as np
@@ -70,15 +71,24 @@ class OpenCVStereoDepth(DepthEstimator):
         self.speckle_range = int(speckle_range)
         self.lr_max_diff = float(lr_max_diff)
         self.min_texture = float(min_texture)
-        self._matchers: dict[int, object] = {}
+        self._local = threading.local()  # each thread's matchers: an OpenCV matcher is not shared between threads
+
+    def __getstate__(self) -> dict:  # a copy (pickle, deepcopy) makes its own matchers
+        return {k: v for k, v in self.__dict__.items() if k != "_local"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
 
     @abc.abstractmethod
     def _create(self, num_disparities: int): ...
 
     def _matcher(self, num_disparities: int):
-        if num_disparities not in self._matchers:
-            self._matchers[num_disparities] = self._create(num_disparities)
-        return self._matchers[num_disparities]
+        """This thread's matcher for ``num_disparities`` (made on first use)."""
+        matchers = self._local.__dict__.setdefault("matchers", {})
+        if num_disparities not in matchers:
+            matchers[num_disparities] = self._create(num_disparities)
+        return matchers[num_disparities]
 
     def disparity(self, left: np.ndarray, right: np.ndarray, num_disparities: int) -> np.ndarray:
         """Raw matcher disparity of the left view (no left-right or texture check), NaN where none.
