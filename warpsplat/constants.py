@@ -320,6 +320,10 @@ WORKER_STOP_GRACE_SECONDS = 30.0
 # (perception on the host overlaps the device's work); on the CPU both compete for the same cores (tiny
 # traverse, SGBM, 2 loaded cores: prefetch 0.90x the sequential speed), so there it is off
 PREFETCH_FRAMES = 1
+# the evaluation's perception scores: the first frames perceived one at a time (their FPS is the source's),
+# the rest side by side on at most this many threads (warpsplat.eval.evaluate.score_perception)
+PERCEPTION_TIMED_FRAMES = 5
+PERCEPTION_EVAL_THREADS = 4
 PREFETCH_POLL_SECONDS = 0.1
 
 # --- Several processes (warpsplat.distributed, torchrun) ---------------------------------------------

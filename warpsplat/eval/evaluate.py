@@ -32,9 +32,11 @@ mapper was given), with their FPS. Results are a JSON-ready dict (NaN as ``None`
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -45,7 +47,8 @@ import torch
 
 from ..camera import project, viewmat_from_c2w
 from ..checkpoint import load as load_checkpoint
-from ..constants import DEPTH_EVAL_MAX_RANGE, NEAR_PLANE, NUM_CLASSES, SKY, SURFACE_DISTANCE_THRESHOLD
+from ..constants import (DEPTH_EVAL_MAX_RANGE, NEAR_PLANE, NUM_CLASSES, PERCEPTION_EVAL_THREADS,
+                         PERCEPTION_TIMED_FRAMES, SKY, SURFACE_DISTANCE_THRESHOLD)
 from ..dataset import RUN_SETTINGS_FILE, TraverseDataset
 from ..dem import Dem
 from ..mapfile import not_a_run
@@ -53,6 +56,7 @@ from ..frame import Frame
 from ..mapping.baseline import PointCloudMapper
 from ..mapping.mapper import Mapper
 from ..mapping.outputs import render_pictures, write_json
+from ..mapping.prefetch import perceived_frames
 from ..mapping.run import CHECKPOINT
 from ..perception.depth import make_depth_estimator
 from ..perception.semantics import make_semantic_source
@@ -220,18 +224,41 @@ def score_surface(rec_xyz: np.ndarray, rec_labels: np.ndarray, gt_xyz, gt_labels
     return out
 
 
+def perception_threads() -> int:
+    """Threads the evaluation's perception scores run on: one per core, at most ``PERCEPTION_EVAL_THREADS``."""
+    return max(1, min(PERCEPTION_EVAL_THREADS, os.cpu_count() or 1))
+
+
 def score_perception(ds: TraverseDataset, depth_source: str, semantic_source: str, frames: list[int],
-                     max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = False) -> dict:
-    """The run's depth and semantic sources against the ground truth of ``frames``, with their FPS."""
+                     max_range: float = DEPTH_EVAL_MAX_RANGE, progress: bool = False,
+                     threads: Optional[int] = None) -> dict:
+    """The run's depth and semantic sources against the ground truth of ``frames``, with their FPS.
+
+    The first ``PERCEPTION_TIMED_FRAMES`` are perceived one at a time and timed (the FPS of one call at a
+    time, as a front-end calls it); the rest on ``threads`` threads side by side
+    (:func:`~warpsplat.mapping.prefetch.perceived_frames`; default :func:`perception_threads`; 0: in turn),
+    scored in frame order, so the scores are those of a sequential pass."""
     depth_of, semantics_of = make_depth_estimator(depth_source), make_semantic_source(semantic_source)
     d_acc, s_acc = DepthAccumulator(max_range), SegmentationAccumulator(NUM_CLASSES)
     d_timer, s_timer = FpsTimer(), FpsTimer()
-    for i in _bar(frames, progress, f"scoring {depth_source} depth"):
-        frame = ds[i]
-        with d_timer.measure(1):
-            depth = depth_of(frame)
-        with s_timer.measure(1):
-            sem = semantics_of(frame)
+    timed, rest = frames[:PERCEPTION_TIMED_FRAMES], frames[PERCEPTION_TIMED_FRAMES:]
+
+    def perceived():
+        for i in timed:
+            frame = ds[i]
+            with d_timer.measure(1):
+                depth = depth_of(frame)
+            with s_timer.measure(1):
+                sem = semantics_of(frame)
+            yield frame, depth, sem
+        with contextlib.closing(perceived_frames(ds, rest, depth_of, semantics_of,
+                                                 perception_threads() if threads is None else threads)) as items:
+            for item in items:
+                if item.error is not None:  # a damaged frame: named, as reading it here would
+                    raise item.error
+                yield item.frame, item.depth, item.semantics
+
+    for frame, depth, sem in _bar(perceived(), progress, f"scoring {depth_source} depth", total=len(frames)):
         d_acc.update(depth, frame.depth)
         s_acc.update(sem.labels, frame.labels)
     return {"depth": {"source": depth_source, **d_acc.compute().as_dict(), "fps": d_timer.fps},
@@ -372,10 +399,10 @@ def evaluate_run(run_dir, dataset_dir=None, device="cpu", max_range: float = DEP
     return results
 
 
-def _bar(items: list, enabled: bool, desc: str):
+def _bar(items, enabled: bool, desc: str, total: Optional[int] = None):
     if not enabled:
         return items
     from ..progress import bar
 
-    return bar(items, desc=desc, unit="frame", leave=False)
+    return bar(items, desc=desc, unit="frame", leave=False, total=total)
 
