@@ -6,7 +6,7 @@
 
 The report is the demo's own; this adds a line saying where it ran, the Table 5 and issue-29 sections
 (``warpsplat.eval.paper_slice.scale_sections``, from the tar's ``ablation.json``) where a report written
-before them lacks them, and keeps the figures a reader of the docs wants (``FIGURES``: copied into
+before them lacks them, draws the table of the seed paper's figures again by today's rules, and keeps the figures a reader of the docs wants (``FIGURES``: copied into
 ``docs/images/paper_scale/``, linked there); the rest of the run's images stay in the tar.
 """
 
@@ -26,6 +26,7 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from warpsplat.eval.paper_reference import paper_table  # noqa: E402
 from warpsplat.eval.paper_slice import TABLE5_TITLE, scale_sections  # noqa: E402
 
 DOC = ROOT / "docs" / "paper_scale.md"
@@ -33,6 +34,7 @@ FIGURES = ("top_down", "depth_errors", "range_precision", "dem_error_and_hazards
 PHOTOS = ("final_holdout_views",)  # renders: kept as JPEG (a fifth of the PNG's bytes)
 JPEG_QUALITY = 85
 SUMMARY = "## Summary (the paper's Table 3)"
+PAPER_FIGURES = "## The seed paper's figures beside ours"
 # a figure of the report: its bold caption, then the image
 FIGURE = re.compile(r"\*\*[^*\n]+\*\*\n\n!\[(?P<name>\w+)\]\((?P<path>[^)\s]+)\)\n\n?")
 
@@ -58,6 +60,16 @@ def _figures(report: str, run: Path, images: Path, base: Path) -> str:
     return FIGURE.sub(keep, report)
 
 
+def _paper_figures(report: str, cells: list[dict]) -> str:
+    """The report with its table of the seed paper's figures drawn again from ``cells`` by today's rules
+    (``paper_reference.paper_table``), where it has that section."""
+    if PAPER_FIGURES not in report:
+        return report
+    head, rest = report.split(PAPER_FIGURES, 1)
+    tail = rest[rest.find("\n## "):] if "\n## " in rest else "\n"
+    return f"{head}{PAPER_FIGURES}\n\n{paper_table(cells)}\n{tail}"
+
+
 def paper_scale_doc(tar: Path, what: str, doc: Path = DOC) -> Path:
     """Write ``doc`` (and its images beside it in ``images/<stem>/``) from the packed run ``tar``."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -70,9 +82,10 @@ def paper_scale_doc(tar: Path, what: str, doc: Path = DOC) -> Path:
         report = (run / "report.md").read_text()
         if SUMMARY not in report:
             raise ValueError(f"{tar}: its report.md has no '{SUMMARY}' section (not a demo report?)")
+        cells = json.loads((run / "ablation.json").read_text())["cells"]
         if TABLE5_TITLE not in report:  # a report written before the demo put them in
-            cells = json.loads((run / "ablation.json").read_text())["cells"]
             report = report.replace(SUMMARY, f"{scale_sections(cells)}\n\n{SUMMARY}", 1)
+        report = _paper_figures(report, cells)
         title, rest = report.split("\n", 1)
         made = (f"Run by `benchmarks/paper_demo.sh` on {what}; brought into the docs by "
                 f"`python benchmarks/paper_scale_doc.py {tar.name}` (the figures below; the rest of the run's images "

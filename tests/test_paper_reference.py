@@ -34,3 +34,10 @@ def test_missing_cells_show_a_dash():
     t = paper_table([_entry("gt", "gt", 0.01, 0.02, 0.9)])
     assert _row(t, "3DGS height error")[2] == "—"
     assert _row(t, "F-score lost")[2] == "—"
+
+
+def test_the_segmentation_rows_come_from_any_estimated_segmentation_cell_without_learned_stereo():
+    """The model's scores on the traverse's frames: the same whichever depth its cell mapped with."""
+    t = paper_table([_entry("gt", "gt", 0.01, 0.02, 0.9), _entry("sgbm", "manet", 0.03, 0.08, 0.88, miou=0.687)])
+    assert _row(t, "MANet mean IoU")[2] == "68.7" and _row(t, "MANet frames/s")[2] == "120.0"
+    assert _row(t, "Learned stereo δ")[2] == "—" and _row(t, "3DGS height error")[2] == "—"

@@ -22,7 +22,8 @@ def _surface(acc, prec, rec, f, h):
 CELL = {"cell": {"depth_kind": "estimated", "segmentation_kind": "estimated", "depth_source": "sgbm",
                  "semantic_source": "manet"}, "name": "depth-sgbm_seg-manet", "available": True,
         "results": {"methods": {"3dgs": {**_surface(0.03, 0.9, 0.86, 0.88, 0.029), "lac": {"score": 0.88}},
-                                "point_cloud": {**_surface(0.07, 0.7, 0.88, 0.78, 0.085), "lac": {"score": 0.85}}}}}
+                                "point_cloud": {**_surface(0.07, 0.7, 0.88, 0.78, 0.085), "lac": {"score": 0.85}}},
+                    "perception": {"segmentation": {"mean_iou": 0.687, "pixel_accuracy": 0.959, "fps": 11.5}}}}
 FIGURES = """## Figures
 
 ### estimated (sgbm) depth, estimated (manet) segmentation
@@ -42,6 +43,18 @@ FIGURES = """## Figures
 ## Notes
 
 - a note
+
+## The seed paper's figures beside ours
+
+An old table.
+
+| Figure | Paper | warpsplat |
+|---|---|---|
+| MANet mean IoU on the traverse's frames [%] (the paper: its spirals test split) | 83.1 | — |
+
+## Wall time and peak memory of each stage
+
+a table
 """
 
 
@@ -81,7 +94,10 @@ def test_an_older_report_gets_the_sections_where_it_ran_and_its_figures_beside_i
     assert "![final_holdout_views](images/x/depth-sgbm_seg-manet_final_holdout_views.jpg)" in text
     assert "losses" not in text and "runs/" not in text
     assert cv2.imread(str(images / "depth-sgbm_seg-manet_final_holdout_views.jpg")).shape == (8, 8, 3)
-    assert text.endswith("## Notes\n\n- a note\n")
+    # the seed paper's figures drawn again by today's rules: the model's scores from the estimated-segmentation cell
+    assert "An old table" not in text
+    assert "| MANet mean IoU on the traverse's frames [%] (the paper: its spirals test split) | 83.1 | 68.7 |" in text
+    assert "## Notes\n\n- a note\n" in text and text.endswith("## Wall time and peak memory of each stage\n\na table\n")
 
 
 def test_a_report_that_has_the_sections_keeps_them_once(tmp_path):

@@ -43,6 +43,13 @@ def _cell(entries: list[dict], seg_gt: bool) -> Optional[dict]:
     return None
 
 
+def _segmentation_cell(entries: list[dict]) -> Optional[dict]:
+    """The entry whose segmentation model's scores the MANet rows show: the learned-stereo one, else any scored
+    entry of estimated segmentation (the model's scores on the traverse's frames do not depend on the depth)."""
+    return _cell(entries, False) or next((e for e in entries if e["available"] and
+                                          e["cell"].get("segmentation_kind") == "estimated"), None)
+
+
 def _surface(e: Optional[dict], method: str, key: str):
     return e["results"]["methods"][method]["surface"]["overall"].get(key) if e else None
 
@@ -69,11 +76,11 @@ ROWS: list[tuple[str, str, Callable[[list[dict]], object], Callable[[object], st
     ("Learned stereo frames/s", "4.4",
      lambda es: _perception(_cell(es, False), "depth", "fps"), lambda x: fmt(x, 1, 1)),
     ("MANet mean IoU on the traverse's frames [%] (the paper: its spirals test split)", "83.1",
-     lambda es: _perception(_cell(es, False), "segmentation", "mean_iou"), lambda x: fmt(x, 100)),
+     lambda es: _perception(_segmentation_cell(es), "segmentation", "mean_iou"), lambda x: fmt(x, 100)),
     ("MANet pixel accuracy [%] (the paper: its spirals test split)", "98.8",
-     lambda es: _perception(_cell(es, False), "segmentation", "pixel_accuracy"), lambda x: fmt(x, 100)),
+     lambda es: _perception(_segmentation_cell(es), "segmentation", "pixel_accuracy"), lambda x: fmt(x, 100)),
     ("MANet frames/s", "154",
-     lambda es: _perception(_cell(es, False), "segmentation", "fps"), lambda x: fmt(x, 1, 1)),
+     lambda es: _perception(_segmentation_cell(es), "segmentation", "fps"), lambda x: fmt(x, 1, 1)),
 ]
 
 
