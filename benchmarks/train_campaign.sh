@@ -10,8 +10,8 @@
 #      throughput (epochs for MANet, steps for RAFT-Stereo) so its schedule ends before the machine does;
 #      MANet at three image scales (512x384 crops of the 1024x768 frames, and the whole frames at 512x384
 #      and 320x240: one model for the paper and the demo camera);
-#   4. the start weights against the new on the unseen sets: bench-seg (paper and demo test scenes),
-#      bench-depth (SGBM, RAFT-Stereo before and after) on the unseen traverse.
+#   4. the start weights against the new on the unseen sets: bench-seg (paper and demo test scenes, and every
+#      frame of the unseen traverse), bench-depth (SGBM, RAFT-Stereo before and after) on that traverse.
 # Every stage logs to $J/<stage>.log; GPU utilisation every 5 s to $J/out/gpu_util.csv. Back home, a model
 # ships only where it beats the shipped one on the unseen sets: benchmarks/ship_model.py with the bench JSONs.
 # (Stage 4 took 1 minute on an H100 on 2026-12-22: BENCH_MINUTES=2 is what stage 3 leaves for it. The
@@ -113,7 +113,11 @@ if ! timeout $(( END - $(date +%s) > 60 ? END - $(date +%s) - 60 : 1 )) tail --p
 fi
 [ $traverse_ok = 1 ] && $W bench-depth "$R/paper_traverse" --methods sgbm "raft:$RAFT_INIT" "raft:$R/raft" --max-frames "$BENCH_FRAMES" \
   --out "$J/out/bench_depth_paper" --no-progress > "$J/bench_depth.log" 2>&1
-for f in bench_seg_paper bench_seg_demo bench_depth; do tail -n 12 "$J/$f.log"; done
+# the segmentation on the frames a rover sees (the shipped MANet: 68.7 % mIoU on the whole paper traverse's
+# frames, against 83.4 on unseen spirals test scenes)
+[ $traverse_ok = 1 ] && $W bench-seg "$R/paper_traverse" --models "$SEG_INIT" "$R/seg" --fps-runs "$FPS_RUNS" \
+  --out "$J/out/bench_seg_traverse" --no-progress > "$J/bench_seg_traverse.log" 2>&1
+for f in bench_seg_paper bench_seg_demo bench_depth bench_seg_traverse; do tail -n 12 "$J/$f.log" 2>/dev/null; done
 # the trained models as files that come back through $OUT (each under 16 MiB: fp16 weights and card,
 # curves, no training state)
 for m in seg raft; do tar czf "$J/${m}_model.tar.gz" --exclude=train_state.pt -C "$R" "$m" 2>/dev/null; done

@@ -63,3 +63,23 @@ def test_markdown_table_prints_each_score():
     assert line == "| m | 5.0 | 2.50 | 123.4 | 0.0 | 10.0 | 20.0 | 30.0 | 40.0 | 50.0 | 50.0 | 98.7 |"
     torch.manual_seed(0)
     assert SegmentationModel(**tiny_model_kwargs("pan")).num_classes == 6
+
+
+def test_a_traverse_is_scored_frame_by_frame_as_a_rover_sees_it(tiny_traverse, tmp_path):
+    from warpsplat.dataset import TraverseDataset
+
+    torch.manual_seed(0)
+    model_dir = tmp_path / "fpn"
+    SegmentationModel(**tiny_model_kwargs("fpn")).save(model_dir)
+    frames = load_split(tiny_traverse, "test", depth=True)
+    ds = TraverseDataset(tiny_traverse)
+    assert frames.labels.shape[0] == len(ds) and torch.equal(frames.labels[2], ds.labels(2))  # every frame, in order
+    for split in ("train", "val"):
+        with pytest.raises(ValueError, match="a traverse is a test split only"):
+            load_split(tiny_traverse, split)
+    out = tmp_path / "bench"
+    assert main(["bench-seg", str(tiny_traverse), "--models", str(model_dir), "--out", str(out), "--fps-size", "64x48",
+                 "--fps-runs", "1", "--device", "cpu", "--no-progress"]) == 0
+    row = json.loads((out / BENCH_JSON).read_text())["rows"][0]
+    assert row["mean_iou"] == pytest.approx(score_split(SegmentationModel.load(model_dir), frames, native=True)["mean_iou"])
+    assert (out / BENCH_MD).read_text().startswith(f"Every frame of the traverse `{tiny_traverse}`")

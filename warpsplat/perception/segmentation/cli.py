@@ -150,10 +150,11 @@ def add_parser(sub) -> None:
                    help="encoder of one architecture (repeatable; default: each architecture's)")
     z.set_defaults(func=run_zoo)
 
-    b = sub.add_parser("bench-seg", help="benchmark segmentation models on a spirals test split (Table 4)",
+    b = sub.add_parser("bench-seg", help="benchmark segmentation models on a spirals test split or a traverse (Table 4)",
                        description="Size, parameters, FPS at 1024x768, per-class IoU, mIoU and pixel accuracy "
                                    "on the test split, as Markdown and JSON.")
-    b.add_argument("dataset", help="a spirals data set folder")
+    b.add_argument("dataset", help="a spirals data set folder (its test split), or a traverse (all its frames: "
+                                   "what a rover sees)")
     b.add_argument("--archs", nargs="*", choices=tuple(ARCHITECTURES), default=[],
                    help="architectures: MODELS_ROOT/<arch> if trained, else untrained (size and FPS only)")
     b.add_argument("--models-root", default=None, help="folder of trained models, one per architecture")
@@ -221,7 +222,7 @@ def run_bench(args) -> int:
     from ..._warp import default_device
     from ...benchmarking import write_results
     from .bench import bench_row, markdown_table, model_candidates, rock_distribution_table, rock_recall_table
-    from .data import load_split
+    from .data import is_traverse, load_split
     from .model import SegmentationModel
     from .rock_recall import rock_distribution
     from .rocks import split_rocks
@@ -246,7 +247,8 @@ def run_bench(args) -> int:
     table = markdown_table(rows, device_name)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    text = f"Test split of `{args.dataset}`; FPS at {format_size(args.fps_size)} on {device_name}.\n\n{table}\n"
+    scored = "Every frame of the traverse" if is_traverse(args.dataset) else "Test split of"
+    text = f"{scored} `{args.dataset}`; FPS at {format_size(args.fps_size)} on {device_name}.\n\n{table}\n"
     extra = {}
     if rocks is not None:
         extra["rock_sizes"] = dist = rock_distribution(rocks)

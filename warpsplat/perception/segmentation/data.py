@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Optional
 
 import cv2
@@ -53,16 +54,36 @@ def _read(seq, j: int, size, depth: bool) -> tuple:
     return out + (torch.from_numpy(np.ascontiguousarray(z)), torch.stack([K[0, 0] * scale[0], K[1, 1] * scale[1]]))
 
 
+def is_traverse(root) -> bool:
+    """Whether ``root`` holds a sequence folder (a traverse) rather than a spirals set."""
+    from ...dataset import META_FILE, SPIRALS_FORMAT, read_json
+
+    meta = Path(root) / META_FILE
+    return meta.is_file() and read_json(meta).get("format") != SPIRALS_FORMAT
+
+
+def split_sequences(root, split: str) -> list:
+    """The sequence folders of ``split``: a spirals set's scenes of that split, or a traverse's own frames as
+    its ``test`` split (a model is scored on the frames a rover sees; a traverse has no train or val split)."""
+    from ...dataset import SpiralsDataset, TraverseDataset
+
+    if is_traverse(root):
+        if split != "test":
+            raise ValueError(f"{root}: a traverse is a test split only (all its frames); train on a spirals set "
+                             "('warpsplat simulate --dataset spirals')")
+        return [TraverseDataset(root)]
+    return SpiralsDataset(root, split).sequences
+
+
 def load_split(root, split: str, size: Optional[tuple[int, int]] = None, progress: bool = False,
                threads: int = LOAD_THREADS, depth: bool = False) -> SplitImages:
-    """Every left image and label image of ``split`` of the spirals set at ``root``, at ``size`` (W, H),
-    decoded by ``threads`` threads (OpenCV releases the GIL); ``depth``: the depth and focal lengths too."""
-    from ...dataset import SpiralsDataset
-
-    ds = SpiralsDataset(root, split)
-    if len(ds) == 0:
+    """Every left image and label image of ``split`` (:func:`split_sequences`: of a spirals set, or a
+    traverse as its test split) at ``root``, at ``size`` (W, H), decoded by ``threads`` threads (OpenCV
+    releases the GIL); ``depth``: the depth and focal lengths too."""
+    sequences = split_sequences(root, split)
+    jobs = [(seq, j) for seq in sequences for j in range(len(seq))]
+    if not jobs:
         raise ValueError(f"split {split!r} of {root} holds no frames")
-    jobs = [(seq, j) for seq in ds.sequences for j in range(len(seq))]
     with ThreadPoolExecutor(max(1, threads)) as pool:
         pairs = list(tqdm(pool.map(lambda job: _read(*job, size, depth), jobs), total=len(jobs), desc=f"load {split}",
                           unit="frame", disable=not progress, leave=False))
