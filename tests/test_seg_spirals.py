@@ -54,3 +54,26 @@ def test_an_interrupted_set_resumes_to_the_same_set(serial, tmp_path, monkeypatc
         simulate_spirals(_cfg(), tmp_path / "r", seed=6, progress=False, device="cpu", resume=True)
     done = simulate_spirals(_cfg(), tmp_path / "r", seed=5, progress=False, device="cpu", resume=True)
     assert _same_tree(serial, done) and not (done / PROGRESS_FILE).exists()
+
+
+def test_the_cli_sets_the_spirals_radius_and_refuses_a_bad_one(tmp_path, capsys):
+    import json
+
+    import numpy as np
+
+    from warpsplat.cli import main
+    from warpsplat.dataset import SpiralsDataset
+
+    args = ["simulate", "--dataset", "spirals", "--preset", "tiny", "--scenes", "1,0,0", "--frames-per-scene", "2",
+            "--device", "cpu", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "far"), "--radius", "30,3.5"]) == 0
+    meta = json.loads((tmp_path / "far" / "meta.json").read_text())
+    assert tuple(meta["config"]["radius"]) == (30.0, 3.5)
+    first = SpiralsDataset(tmp_path / "far", "train")[0]  # the spiral starts 30 m out, looking at its target
+    assert float(np.linalg.norm(first.c2w[:2, 3].numpy())) == pytest.approx(30.0, rel=0.1)
+    for bad, said in (("30", "--radius must be two distances"), ("x,3", "--radius must be two distances"),
+                      ("0,3", "radius must be two positive distances")):
+        assert main([*args, "--out", str(tmp_path / "bad"), "--radius", bad]) == 1
+        assert said in capsys.readouterr().err and not (tmp_path / "bad" / "meta.json").exists()
+    assert main(["simulate", "--preset", "tiny", "--out", str(tmp_path / "t"), "--radius", "30,3.5"]) == 1
+    assert "only for --dataset spirals" in capsys.readouterr().err

@@ -33,6 +33,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="spirals only: scenes per split, e.g. 24,3,3 (default: the preset's)")
     p.add_argument("--frames-per-scene", type=int, default=None,
                    help="spirals only: frames per scene (default: the preset's)")
+    p.add_argument("--radius", default=None, metavar="START,END",
+                   help="spirals only: the camera's distance from each scene's target at the spiral's start and end, "
+                        "m (default: the preset's, 12,3.5; the whole paper traverse sees its objects from farther)")
     p.add_argument("--resume", action="store_true",
                    help="go on with an interrupted simulation of the same settings in --out (a traverse keeps "
                         "the frames and ground truth it wrote, a spirals set its complete scenes)")
@@ -56,6 +59,13 @@ def _spirals_config(args):
             raise ValueError(f"scenes must be three counts TRAIN,VAL,TEST, got {args.scenes!r}") from None
     if args.frames_per_scene:
         changes["frames_per_scene"] = args.frames_per_scene
+    if args.radius:
+        try:
+            changes["radius"] = tuple(float(v) for v in args.radius.split(","))
+        except ValueError:
+            raise ValueError(f"--radius must be two distances START,END in metres, got {args.radius!r}") from None
+        if len(changes["radius"]) != 2:
+            raise ValueError(f"--radius must be two distances START,END in metres, got {args.radius!r}")
     return dataclasses.replace(cfg, **changes)
 
 
@@ -70,10 +80,10 @@ def run(args) -> int:
     job = simulate if args.dataset == "traverse" else spirals.simulate_spirals
     device = None if args.device is None else check_device(args.device, "--device")
     what = args.preset
-    if args.dataset == "spirals" and (args.scenes or args.frames_per_scene):
+    if args.dataset == "spirals" and (args.scenes or args.frames_per_scene or args.radius):
         what = _spirals_config(args)
-    elif args.scenes or args.frames_per_scene:
-        raise ValueError("--scenes, --frames-per-scene: only for --dataset spirals")
+    elif args.scenes or args.frames_per_scene or args.radius:
+        raise ValueError("--scenes, --frames-per-scene, --radius: only for --dataset spirals")
     start = time.perf_counter()
     complete = args.resume and writer.is_complete(args.out, progress_file)  # the job returns it as it is
     try:
