@@ -9,7 +9,8 @@
 #   PYTHON=python3 RUN_DIR=runs/paper LIMIT_S=500 DEVICE=cuda OUT=... bash benchmarks/paper_demo.sh [--depth gt]
 #   NPROC=4 OUT=... bash benchmarks/paper_demo.sh   # the grid's cells spread over 4 GPUs (torchrun)
 # (extra arguments go to `warpsplat demo`, e.g. --breakdown: each cell's error breakdown by range, views and
-# class, and the report's section on where 3DGS loses; a run with fewer depth sources is reused by a later full one)
+# class, and the report's section on where 3DGS loses; --active-region: each iteration on the Gaussians in reach
+# of its keyframes, in a RUN_DIR of its own; a run with fewer depth sources is reused by a later full one)
 set -u
 PYTHON=${PYTHON:-.venv/bin/python}
 RUN_DIR=${RUN_DIR:-runs/paper}

@@ -88,3 +88,18 @@ def test_any_traverse_can_be_broken_down_on_request(tmp_path):
     assert "### ground truth (gt) depth, ground truth (gt) segmentation" in text and "By range of the nearest" in text
     assert "## Issue 18's targets" not in text  # the slices' and the paper's own sections are theirs
     assert (out / "runs" / "depth-gt_seg-gt" / PARTS_FOLDER / "breakdown.json").is_file()
+
+
+@pytest.mark.slow
+def test_the_demo_maps_with_the_active_region_on_request(tmp_path):
+    from warpsplat.cli import main
+
+    out = tmp_path / "out"
+    assert main(["demo", "--preset", "tiny", "--out", str(out), "--depth", "gt", "--semantics", "gt", "--active-region",
+                 "--no-progress"]) == 0
+    run = json.loads((out / "runs" / "depth-gt_seg-gt" / "run.json").read_text())
+    settings = json.loads((out / "demo_settings.json").read_text())
+    assert run["config"]["active_region"] is True and settings["config"]["active_region"] is True
+    others = {k: v for k, v in settings["config"].items() if k != "active_region"}  # (run.json: the source's noise)
+    assert others == {k: v for k, v in preset_defaults("tiny")["config"].to_dict().items() if k != "active_region"}
+    assert "the active region on" in (out / "report.md").read_text()

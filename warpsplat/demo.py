@@ -440,7 +440,8 @@ def _notes(ds, config: MapperConfig, holdout_every: int, mapped_every: int, sim_
         f"{which}: voxel size {config.voxel_size:g} m (one Gaussian / point per new voxel), pixel "
         f"stride {config.pixel_stride} (every {ordinal(config.pixel_stride)} pixel in x and y back-projected), "
         f"{config.iterations_per_frame} optimiser iteration(s) per frame and {config.final_iterations} after "
-        f"the traverse, {config.mode} mode; every {ordinal(holdout_every)} frame held out (not mapped) and "
+        f"the traverse, {config.mode} mode{', the active region on' if config.active_region else ''}; every "
+        f"{ordinal(holdout_every)} frame held out (not mapped) and "
         f"scored as a novel view; of the mapped frames, the views of every {ordinal(mapped_every)} are scored."
         f"{caveat}",
         f"Wall time of this invocation: {wall:.0f} s in all; {simulated} (every stage over every invocation: "
@@ -490,6 +491,10 @@ def add_parser(sub) -> None:
     p.add_argument("--report", default=None, metavar="PATH",
                    help="write the report there (default: OUT/report.md), its main figures copied into "
                         "images/STEM/ beside it")
+    p.add_argument("--active-region", action="store_true",
+                   help="map with the active region on (each optimiser iteration works on the Gaussians within "
+                        "reach of its keyframes only; the preset's mapper settings otherwise; an --out mapped "
+                        "without it maps its cells afresh)")
     p.add_argument("--breakdown", action=argparse.BooleanOptionalAction, default=None,
                    help="each cell's error breakdown (accuracy, precision, recall by range, views and class) and the "
                         "report's section on where 3DGS loses to the point cloud (default: on for the slices)")
@@ -506,12 +511,14 @@ def run(args) -> int:
     device = check_device(args.device, "--device")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    config = dataclasses.replace(preset_defaults(args.preset)["config"], active_region=True) \
+        if args.active_region else None  # None: the preset's
     terminate_as_exit()  # a time limit's SIGTERM keeps what was done (stage times, checkpoints)
     try:
         with dist.session(device) as device, cpu_threads(device):  # under torchrun: cuda:LOCAL_RANK each
-            report = run_demo(args.out, args.preset, device, args.seed, args.depth, progress=not args.no_progress,
-                              workers=args.workers, report_path=args.report, semantic_sources=args.semantics,
-                              breakdown=args.breakdown)
+            report = run_demo(args.out, args.preset, device, args.seed, args.depth, config=config,
+                              progress=not args.no_progress, workers=args.workers, report_path=args.report,
+                              semantic_sources=args.semantics, breakdown=args.breakdown)
     except KeyboardInterrupt as exc:  # Ctrl-C (in the worker processes too): say how to go on
         said = f"{exc}; " if str(exc) else ""
         raise KeyboardInterrupt(f"{said}what was done is kept in {args.out}: run the same command again to resume "
