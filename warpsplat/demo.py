@@ -165,7 +165,8 @@ def _resumable(out: Path, settings: dict) -> bool:
 @dataclasses.dataclass(frozen=True)
 class CellExtras:
     """The ablation's ``post`` for the demo: a scored cell's figures into ``figures_dir`` and, with
-    ``breakdown`` (the slices), its error breakdown, made in the cell's worker beside the other cells:
+    ``breakdown`` (the slices by default, any preset with ``--breakdown``), its error breakdown, made in the
+    cell's worker beside the other cells:
     ``{"figures": {name: png path}, "breakdown": run_breakdown's dict}``. Kept in the run folder
     (``CELL_EXTRAS_FILE``: paths relative to it, and the hash of the scores they show), so a resumed
     demo reads them back and a run mapped and scored again is drawn again."""

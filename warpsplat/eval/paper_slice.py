@@ -1,7 +1,8 @@
 """The seed paper's experiment's report sections: our Table 5 cells beside the seed paper's, the targets
-met or not (issue 18's on the slice; issue 29's, map fidelity, on the slice and the whole traverse), and,
-on the slice, where the 3DGS map loses to the point cloud, by how much and where (from the error
-breakdown of :mod:`.breakdown`: by range of the nearest view, by number of views, by class).
+met or not (issue 18's on the slice; issue 29's, map fidelity, on the slice and the whole traverse), and
+where the 3DGS map loses to the point cloud, by how much and, for the cells broken down (the slices, or
+``warpsplat demo --breakdown``), where (from the error breakdown of :mod:`.breakdown`: by range of the
+nearest view, by number of views, by class).
 
 Every function takes ablation entries (:func:`~.ablation.run_ablation`) and, for the explanation,
 the breakdowns of :func:`~.breakdown.run_breakdown` by entry name.

@@ -82,8 +82,8 @@ class _Failed:
 
 class _Prefetcher:
     """The background threads of :func:`perceived_frames`: ``ahead`` of them, each perceiving the next
-    frame not yet started, none more than ``ahead`` frames past the last one done and waiting, so at most
-    ``ahead + 1`` frames beyond the one the caller holds are read; the caller takes them in order."""
+    frame not yet started, none starting more than ``ahead + 1`` frames past the one the caller holds;
+    the caller takes the frames in order, each once it is done."""
 
     def __init__(self, dataset, indices: list, depth_of, semantics_of, ahead: int, cuda_device):
         self.dataset, self.indices, self.depth_of, self.semantics_of = dataset, indices, depth_of, semantics_of
