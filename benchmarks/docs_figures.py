@@ -4,10 +4,15 @@
     python benchmarks/docs_figures.py run --run runs/demo/runs/depth-sgbm_seg-manet
         # docs/images/demo_heldout_view.png and demo_top_down.png
 
+    python benchmarks/docs_figures.py segmentation --data runs/slice/dataset --frames 2 10 18
+        # docs/images/paper_slice_segmentation.png: the shipped MANet on the slice's frames
+
 ``range`` draws the report's own table "By range of the nearest mapped view" of its SGBM-depth,
 MANet-label cell (precision and recall of 3DGS against the point cloud by range), as the demo draws a
 slice's breakdown; ``run`` renders a scored run's map at one held-out frame beside that frame's
-ground truth (RGB, depth, classes), and its top-down figure as the demo draws it.
+ground truth (RGB, depth, classes), and its top-down figure as the demo draws it; ``segmentation`` puts a
+segmentation model's classes beside the true ones on frames of a data set, with each frame's IoU of
+the classes in it in the caption.
 """
 
 from __future__ import annotations
@@ -82,6 +87,36 @@ def run_pictures(run_dir: Path, out_dir: Path, pick: int) -> list[Path]:
     return written
 
 
+def class_ious(truth, predicted) -> dict:
+    """``{class name: IoU}`` of the classes ``truth`` holds, sky aside (class id arrays of one frame)."""
+    import numpy as np
+
+    from warpsplat.constants import CLASS_NAMES, SKY
+
+    out = {}
+    for c in sorted(set(np.unique(truth).tolist()) - {SKY}):
+        inter, union = ((truth == c) & (predicted == c)).sum(), ((truth == c) | (predicted == c)).sum()
+        out[CLASS_NAMES[c]] = float(inter / union)
+    return out
+
+
+def segmentation_pictures(data: Path, model: str, frames: list[int], out: Path, title: str = "") -> Path:
+    """Frames of a traverse (or a spirals scene) with their true classes and ``model``'s (a semantic source
+    name or ``model:DIR``), each with the frame's IoU of the classes it holds (``title``: the sheet's)."""
+    from warpsplat.dataset import TraverseDataset
+    from warpsplat.perception.semantics import make_semantic_source
+    from warpsplat.viz import segmentation_sheet
+
+    ds, source = TraverseDataset(data), make_semantic_source(model)
+    rows = []
+    for i in frames:
+        f = ds[i]
+        truth, predicted = f.labels.numpy(), source(f).labels.cpu().numpy()
+        ious = ", ".join(f"{name} {100 * iou:.0f}" for name, iou in class_ious(truth, predicted).items())
+        rows.append((f"frame {i}", f.rgb.numpy(), truth, predicted, f"IoU %: {ious}"))
+    return segmentation_sheet(out, rows, title or f"{model} on frames of {data}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -92,9 +127,19 @@ def main(argv=None) -> int:
     v.add_argument("--run", type=Path, required=True, help="a scored run folder")
     v.add_argument("--held-out", type=int, default=1, help="which held-out frame (0: the first)")
     v.add_argument("--out-dir", type=Path, default=IMAGES)
+    g = sub.add_parser("segmentation", help="a segmentation model's classes beside the true ones on a data set's frames")
+    g.add_argument("--data", type=Path, required=True, help="a traverse folder")
+    g.add_argument("--model", default="manet", help="semantic source (default %(default)s: the shipped MANet)")
+    g.add_argument("--frames", type=int, nargs="+", default=[0], help="frame indices (default: 0)")
+    g.add_argument("--out", type=Path, default=IMAGES / "paper_slice_segmentation.png")
+    g.add_argument("--title", default="", help="the sheet's title (default: the model and the data set)")
     args = p.parse_args(argv)
-    paths = [range_figure(args.report, args.out)] if args.what == "range" else run_pictures(args.run, args.out_dir,
-                                                                                              args.held_out)
+    if args.what == "range":
+        paths = [range_figure(args.report, args.out)]
+    elif args.what == "segmentation":
+        paths = [segmentation_pictures(args.data, args.model, args.frames, args.out, args.title)]
+    else:
+        paths = run_pictures(args.run, args.out_dir, args.held_out)
     print("wrote " + ", ".join(map(str, paths)))
     return 0
 

@@ -1,7 +1,9 @@
-"""``warpsplat bench-seg`` (Table 4) and ``train-seg-zoo`` on the tiny spirals set."""
+"""``warpsplat bench-seg`` (Table 4) and ``train-seg-zoo`` on the tiny spirals set, ``bench-seg`` on a traverse,
+and the docs' segmentation sheet."""
 
 import json
 
+import numpy as np
 import pytest
 import torch
 from seg_helpers import TINY_ENCODERS, tiny_model_kwargs
@@ -83,3 +85,20 @@ def test_a_traverse_is_scored_frame_by_frame_as_a_rover_sees_it(tiny_traverse, t
     row = json.loads((out / BENCH_JSON).read_text())["rows"][0]
     assert row["mean_iou"] == pytest.approx(score_split(SegmentationModel.load(model_dir), frames, native=True)["mean_iou"])
     assert (out / BENCH_MD).read_text().startswith(f"Every frame of the traverse `{tiny_traverse}`")
+
+
+def test_the_docs_segmentation_sheet_puts_a_models_classes_beside_the_true_ones(tiny_traverse, tmp_path, capsys):
+    import cv2
+    from benchmark_scripts import load_script
+
+    out = tmp_path / "sheet.png"
+    assert load_script("docs_figures").main(["segmentation", "--data", str(tiny_traverse), "--model", "gt",
+                                             "--frames", "0", "2", "--out", str(out)]) == 0
+    image = cv2.imread(str(out))
+    assert image is not None and image.shape[0] > image.shape[1] / 2  # two rows of three pictures
+    assert str(out) in capsys.readouterr().out
+    df = load_script("docs_figures")
+    truth = np.array([[0, 0, 1, 1], [2, 2, 3, 3]])  # regolith, rock, sky, rover
+    assert df.class_ious(truth, truth) == {"regolith": 1.0, "rock": 1.0, "rover": 1.0}  # sky aside
+    ious = df.class_ious(truth, np.array([[0, 1, 1, 1], [2, 2, 0, 3]]))
+    assert ious == {"regolith": pytest.approx(1 / 3), "rock": pytest.approx(2 / 3), "rover": 0.5}

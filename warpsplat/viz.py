@@ -1,6 +1,6 @@
 """Pictures shared by the simulator, the mapping run and the evaluation: class colours, the class
-legend, the depth colour map, the "no map here" overlay and the (RGB, depth, labels) contact sheet.
-Matplotlib draws off-screen."""
+legend, the depth colour map, the "no map here" overlay, the (RGB, depth, labels) contact sheet and the
+(RGB, true labels, a model's labels) segmentation sheet. Matplotlib draws off-screen."""
 
 from __future__ import annotations
 
@@ -89,4 +89,20 @@ def contact_sheet(path: Path, rows: list, title: str, max_depth: float = MAPPING
     fig.suptitle(title, fontsize=10)
     truth = any(len(r) == 4 for r in rows)  # sky appears in ground truth only; a render shows "no map here"
     class_legend(fig, skip=() if truth else (SKY,), extra=[("no map here", NO_MAP_COLOR)] if rendered else ())
+    return save_figure(fig, path)
+
+
+def segmentation_sheet(path: Path, rows: list, title: str) -> Path:
+    """Save a grid of rows as a PNG: ``(caption, rgb [H, W, 3], truth [H, W], predicted [H, W], note)`` (class
+    ids; ``note``: a line under the model's picture, e.g. its scores), the image beside its true classes and
+    a segmentation model's, with the class legend."""
+    fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.6 * len(rows) + 0.9), squeeze=False, layout="constrained")
+    for ax_row, (caption, rgb, truth, predicted, note) in zip(axes, rows):
+        titles = (f"{caption}: left RGB", "true classes", f"the model's classes\n{note}")
+        for ax, image, what in zip(ax_row, (rgb, colour_labels(truth), colour_labels(predicted)), titles):
+            ax.imshow(image, interpolation="nearest")
+            ax.set_title(what, fontsize=8)
+            ax.axis("off")
+    fig.suptitle(title, fontsize=10)
+    class_legend(fig)
     return save_figure(fig, path)
