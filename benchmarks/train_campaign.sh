@@ -27,7 +27,7 @@
 #   ln -sfn ../kernels warpsplat/kernels && export PYTHONPATH=/tmp/wsrc:/tmp/site:/tmp/peers
 #   ...  bash .device/warp2/job.sh collect $J/out && cp $J/seg_model.tar.gz $J/raft_model.tar.gz $OUT/
 # Knobs (environment): MINUTES (the whole job, default 23), J, R, PY, SEG_INIT, RAFT_INIT, SCENES,
-# DEMO_SCENES, FRAMES, SPIRAL_RADIUS, WORKERS, DATA_SEED, DD_ARGS, TRAVERSE_PRESET, SEG_BATCH, SEG_CROP, SEG_SCALES,
+# DEMO_SCENES, FRAMES, SPIRAL_RADIUS, SPIRAL_OTHERS, WORKERS, DATA_SEED, DD_ARGS, TRAVERSE_PRESET, SEG_BATCH, SEG_CROP, SEG_SCALES,
 # SEG_LR, SEG_ARGS, RAFT_BATCH, RAFT_CROP, RAFT_ARGS, SHARE (the part of the card's throughput each
 # training is counted on, side by side and with its data, augmentation and validation), BENCH_MINUTES,
 # BENCH_FRAMES, FPS_RUNS. A tiny dry run on the CPU (about 4 minutes on 2 cores):
@@ -46,6 +46,9 @@ DATA_SEED=${DATA_SEED:-21}; TRAVERSE_PRESET=${TRAVERSE_PRESET:-paper}
 # whole paper traverse's frames against 83.4 on spirals test scenes, and 15.5 / 3.3 % on the rover and the
 # astronaut on the slice's frames, which see them far off (2026-12-22, docs/perception.md)
 SPIRAL_RADIUS=${SPIRAL_RADIUS:-25,3.5}
+# ... and the two other objects may stand from 1.5 m of the target (the preset: 4-16 m): on the slice the
+# rover and the astronaut beside the lander are taken for the lander
+SPIRAL_OTHERS=${SPIRAL_OTHERS:-1.5,16}
 DD_ARGS=${DD_ARGS:---preset demo --spirals 1 --size 1024x768}
 # SEG_LR: a continued model's fine-tuning. 8e-4 (the first campaigns, from weak weights) took the shipped
 # MANet's validation mIoU from 78 to 64-74 % in a 7-minute job that ended before its cosine decayed
@@ -71,7 +74,7 @@ cat "$J/throughput.log"
 
 say "2. data"
 $W simulate --dataset spirals --preset paper --out "$R/spirals_paper" --scenes "$SCENES" --frames-per-scene "$FRAMES" \
-  --radius "$SPIRAL_RADIUS" --workers "$WORKERS" --seed "$DATA_SEED" --resume --no-progress > "$J/sim_spirals.log" 2>&1 & spirals=$!
+  --radius "$SPIRAL_RADIUS" --other-distance "$SPIRAL_OTHERS" --workers "$WORKERS" --seed "$DATA_SEED" --resume --no-progress > "$J/sim_spirals.log" 2>&1 & spirals=$!
 $W simulate --dataset spirals --preset demo --out "$R/spirals_demo" --scenes "$DEMO_SCENES" --workers 4 \
   --seed $((DATA_SEED + 1)) --resume --no-progress > "$J/sim_demo.log" 2>&1 & demo=$!
 $W make-depth-data --out "$R/depth_data" $DD_ARGS --seed 100 --no-progress > "$J/depth_data.log" 2>&1 & depth=$!

@@ -56,7 +56,7 @@ def test_an_interrupted_set_resumes_to_the_same_set(serial, tmp_path, monkeypatc
     assert _same_tree(serial, done) and not (done / PROGRESS_FILE).exists()
 
 
-def test_the_cli_sets_the_spirals_radius_and_refuses_a_bad_one(tmp_path, capsys):
+def test_the_cli_sets_the_spirals_distances_and_refuses_bad_ones(tmp_path, capsys):
     import json
 
     import numpy as np
@@ -66,14 +66,20 @@ def test_the_cli_sets_the_spirals_radius_and_refuses_a_bad_one(tmp_path, capsys)
 
     args = ["simulate", "--dataset", "spirals", "--preset", "tiny", "--scenes", "1,0,0", "--frames-per-scene", "2",
             "--device", "cpu", "--no-progress"]
-    assert main([*args, "--out", str(tmp_path / "far"), "--radius", "30,3.5"]) == 0
+    assert main([*args, "--out", str(tmp_path / "far"), "--radius", "30,3.5", "--other-distance", "1.5,2.5"]) == 0
     meta = json.loads((tmp_path / "far" / "meta.json").read_text())
-    assert tuple(meta["config"]["radius"]) == (30.0, 3.5)
+    assert tuple(meta["config"]["radius"]) == (30.0, 3.5) and tuple(meta["config"]["other_distance"]) == (1.5, 2.5)
     first = SpiralsDataset(tmp_path / "far", "train")[0]  # the spiral starts 30 m out, looking at its target
     assert float(np.linalg.norm(first.c2w[:2, 3].numpy())) == pytest.approx(30.0, rel=0.1)
-    for bad, said in (("30", "--radius must be two distances"), ("x,3", "--radius must be two distances"),
-                      ("0,3", "radius must be two positive distances")):
-        assert main([*args, "--out", str(tmp_path / "bad"), "--radius", bad]) == 1
+    target, *others = json.loads((tmp_path / "far" / "train" / "scene_000" / "meta.json").read_text())["objects"]
+    assert others and all(1.5 <= np.hypot(o["position"][0] - target["position"][0],
+                                          o["position"][1] - target["position"][1]) <= 2.5 for o in others)
+    for option, bad, said in (("--radius", "30", "--radius must be two distances"),
+                              ("--radius", "x,3", "--radius must be two distances"),
+                              ("--radius", "0,3", "radius must be two positive distances"),
+                              ("--other-distance", "3", "--other-distance must be two distances"),
+                              ("--other-distance", "5,2", "other_distance must be an interval")):
+        assert main([*args, "--out", str(tmp_path / "bad"), option, bad]) == 1
         assert said in capsys.readouterr().err and not (tmp_path / "bad" / "meta.json").exists()
     assert main(["simulate", "--preset", "tiny", "--out", str(tmp_path / "t"), "--radius", "30,3.5"]) == 1
     assert "only for --dataset spirals" in capsys.readouterr().err

@@ -36,6 +36,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--radius", default=None, metavar="START,END",
                    help="spirals only: the camera's distance from each scene's target at the spiral's start and end, "
                         "m (default: the preset's, 12,3.5; the whole paper traverse sees its objects from farther)")
+    p.add_argument("--other-distance", default=None, metavar="LO,HI",
+                   help="spirals only: how far from each scene's target the two other objects may stand, m (default: "
+                        "the preset's, 4,16; the paper traverse's rover and astronaut stand beside its lander)")
     p.add_argument("--resume", action="store_true",
                    help="go on with an interrupted simulation of the same settings in --out (a traverse keeps "
                         "the frames and ground truth it wrote, a spirals set its complete scenes)")
@@ -59,14 +62,22 @@ def _spirals_config(args):
             raise ValueError(f"scenes must be three counts TRAIN,VAL,TEST, got {args.scenes!r}") from None
     if args.frames_per_scene:
         changes["frames_per_scene"] = args.frames_per_scene
-    if args.radius:
-        try:
-            changes["radius"] = tuple(float(v) for v in args.radius.split(","))
-        except ValueError:
-            raise ValueError(f"--radius must be two distances START,END in metres, got {args.radius!r}") from None
-        if len(changes["radius"]) != 2:
-            raise ValueError(f"--radius must be two distances START,END in metres, got {args.radius!r}")
+    for option, field, what in (("--radius", "radius", "START,END"), ("--other-distance", "other_distance", "LO,HI")):
+        given = getattr(args, field)
+        if given:
+            changes[field] = _two_distances(given, option, what)
     return dataclasses.replace(cfg, **changes)
+
+
+def _two_distances(text: str, option: str, what: str) -> tuple:
+    """``"a,b"`` as two floats (m), else a ValueError naming ``option``."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 2:
+        raise ValueError(f"{option} must be two distances {what} in metres, got {text!r}")
+    return values
 
 
 def run(args) -> int:
@@ -80,10 +91,11 @@ def run(args) -> int:
     job = simulate if args.dataset == "traverse" else spirals.simulate_spirals
     device = None if args.device is None else check_device(args.device, "--device")
     what = args.preset
-    if args.dataset == "spirals" and (args.scenes or args.frames_per_scene or args.radius):
+    spirals_only = args.scenes or args.frames_per_scene or args.radius or args.other_distance
+    if args.dataset == "spirals" and spirals_only:
         what = _spirals_config(args)
-    elif args.scenes or args.frames_per_scene or args.radius:
-        raise ValueError("--scenes, --frames-per-scene, --radius: only for --dataset spirals")
+    elif spirals_only:
+        raise ValueError("--scenes, --frames-per-scene, --radius, --other-distance: only for --dataset spirals")
     start = time.perf_counter()
     complete = args.resume and writer.is_complete(args.out, progress_file)  # the job returns it as it is
     try:

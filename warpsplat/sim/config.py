@@ -264,6 +264,7 @@ class SpiralsConfig:
     scenes: tuple = (12, 3, 3)  # scenes in train, val, test
     frames_per_scene: int = 24
     radius: tuple = (12.0, 3.5)  # m, start and end distance from the target
+    other_distance: tuple = (4.0, 16.0)  # m from the target where the two other objects may stand
     camera_height: tuple = (0.6, 3.0)  # m above the ground, range the height oscillates in
     turns: float = 1.25  # revolutions around the target
     sun_elevation: tuple = (5.0, 40.0)  # degrees, U(lo, hi) per scene
@@ -277,6 +278,9 @@ class SpiralsConfig:
                  "scenes", "must be three non-negative counts (train, val, test), not all zero")
         self.scenes = tuple(int(n) for n in self.scenes)
         _require(self, min(self.radius) > 0 and len(self.radius) == 2, "radius", "must be two positive distances")
+        _require(self, len(self.other_distance) == 2, "other_distance", "must be two distances (lo, hi)")
+        self.other_distance = tuple(float(v) for v in self.other_distance)
+        _interval(self, "other_distance", 0.5)
         _interval(self, "camera_height", 0.05)
         _interval(self, "sun_elevation", 0.0, 90.0)
         _require(self, 0 <= self.light_probability <= 1, "light_probability", "must lie in [0, 1]")

@@ -34,19 +34,19 @@ from .writer import SequenceWriter, check_same_settings, is_complete, prepare_fo
 
 TARGETS = ("rover", "lander", "astronaut")
 TARGET_HEIGHT = {"rover": 0.8, "lander": 2.2, "astronaut": 1.0}  # m above the ground, the point looked at
-OTHER_DISTANCE = (4.0, 16.0)  # m from the target where the other objects may stand
 PLACEMENT_TRIES = 50
 CAMERA_CLEARANCE = 1.0  # m between a camera position and an object's footprint
 PROGRESS_FILE = "spirals_progress.json"  # settings of a spirals set being written (removed when complete)
 
 
-def _others(target: str, xy: np.ndarray, rng: np.random.Generator) -> list:
-    """The two other objects at random spots clear of the cameras and of each other (skipped if none)."""
+def _others(target: str, xy: np.ndarray, rng: np.random.Generator, distance: tuple) -> list:
+    """The two other objects at random spots ``distance`` (lo, hi) m from the target, clear of the cameras
+    and of each other (skipped if none)."""
     placed = [Placement(target, (0.0, 0.0, 0.0), rng.uniform(0, 2 * np.pi))]
     cams = cKDTree(xy)
     for kind in (k for k in TARGETS if k != target):
         for _ in range(PLACEMENT_TRIES):
-            r, a = rng.uniform(*OTHER_DISTANCE), rng.uniform(0, 2 * np.pi)
+            r, a = rng.uniform(*distance), rng.uniform(0, 2 * np.pi)
             p = Placement(kind, (r * np.cos(a), r * np.sin(a), 0.0), rng.uniform(0, 2 * np.pi))
             clear_of_cams = cams.query(np.asarray(p.position[:2]))[0] > p.footprint + CAMERA_CLEARANCE
             clear_of_objects = all(np.hypot(p.position[0] - q.position[0], p.position[1] - q.position[1])
@@ -83,7 +83,7 @@ def plan_scene(cfg: SpiralsConfig, seed: int, s: int, split: str) -> ScenePlan:
     rng = stream(seed, "spiral-scene", s)
     target = TARGETS[s % len(TARGETS)]
     xy = spiral_xy((0.0, 0.0), cfg.frames_per_scene, cfg.radius, cfg.turns, rng)
-    placements = _others(target, xy, rng)
+    placements = _others(target, xy, rng, cfg.other_distance)
     scene_seed = int(rng.integers(0, 2**31 - 1))
     world = build_world(cfg.world, scene_seed, np.concatenate([xy, [[0.0, 0.0]]]), placements, xy)
     aim = world.placements[0].position  # the target, now on the ground
