@@ -88,16 +88,15 @@ def run_pictures(run_dir: Path, out_dir: Path, pick: int) -> list[Path]:
 
 
 def class_ious(truth, predicted) -> dict:
-    """``{class name: IoU}`` of the classes ``truth`` holds, sky aside (class id arrays of one frame)."""
+    """``{class name: IoU}`` of the classes ``truth`` holds, sky aside (class id arrays of one frame;
+    ``warpsplat.eval.segmentation_metrics``'s definition)."""
     import numpy as np
 
     from warpsplat.constants import CLASS_NAMES, SKY
+    from warpsplat.eval.segmentation_metrics import confusion_matrix, scores_from_confusion
 
-    out = {}
-    for c in sorted(set(np.unique(truth).tolist()) - {SKY}):
-        inter, union = ((truth == c) & (predicted == c)).sum(), ((truth == c) | (predicted == c)).sum()
-        out[CLASS_NAMES[c]] = float(inter / union)
-    return out
+    iou = scores_from_confusion(confusion_matrix(np.asarray(predicted), np.asarray(truth))).per_class()
+    return {CLASS_NAMES[c]: iou[CLASS_NAMES[c]] for c in sorted(set(np.unique(truth).tolist()) - {SKY})}
 
 
 def segmentation_pictures(data: Path, model: str, frames: list[int], out: Path, title: str = "") -> Path:

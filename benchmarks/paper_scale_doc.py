@@ -26,11 +26,12 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from warpsplat.demo import DOC_FIGURES  # noqa: E402
 from warpsplat.eval.paper_reference import paper_table  # noqa: E402
 from warpsplat.eval.paper_slice import TABLE5_TITLE, scale_sections  # noqa: E402
 
 DOC = ROOT / "docs" / "paper_scale.md"
-FIGURES = ("top_down", "depth_errors", "range_precision", "dem_error_and_hazards", "final_holdout_views")  # kept
+FIGURES = (*DOC_FIGURES, "dem_error_and_hazards", "final_holdout_views")  # the demo's docs figures, and these
 PHOTOS = ("final_holdout_views",)  # renders: kept as JPEG (a fifth of the PNG's bytes)
 JPEG_QUALITY = 85
 SUMMARY = "## Summary (the paper's Table 3)"

@@ -125,14 +125,12 @@ class _Prefetcher:
             return _Failed(i, exc)
 
     def _work(self) -> None:
+        stream, failure = None, None
         try:
-            stream = None
             if self.cuda_device is not None and self.cuda_device.type == "cuda":
                 stream = torch.cuda.Stream(self.cuda_device)  # each thread's work on a stream of its own
-        except BaseException as exc:  # noqa: BLE001 (raised again in the caller's thread, at the first frame)
-            stream, failure = None, exc
-        else:
-            failure = None
+        except BaseException as exc:  # noqa: BLE001 (raised again in the caller's thread, at its first frame)
+            failure = exc
         while True:
             position = self._claim()
             if position is None:
